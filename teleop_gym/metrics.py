@@ -1,0 +1,467 @@
+# Metrics of DESIGN.md section 4: coordination, delay-free deviation, force reflection, stability.
+"""Pure-numpy metrics over logged time series, shared by tests, benchmarks and rewards.
+
+Inputs are arrays over ``N`` samples: the time ``t`` (N,) in s, strictly increasing; joint
+series (N, 2); predictor states (N, 4) ordered ``(q1, q2, dq1, dq2)`` or (N, 8) for both
+sides stacked. A "norm" is the Euclidean norm over the joints of one sample; an RMS is taken
+over samples of that norm, ``sqrt(mean_k |x_k|^2)``. Masks are boolean arrays of shape (N,).
+
+=================================  ===========  ===============================================
+quantity                           unit         meaning
+=================================  ===========  ===============================================
+``t``                              s            sample times
+``q_m``, ``q_s``                   rad          master / slave joint angles
+``dq_m``, ``dq_s``                 rad/s        master / slave joint velocities
+``tau_op``, ``tau_env``            N m          operator / environment joint torques
+``z``, ``zhat``                    rad, rad/s   true / predicted ``[q; dq]`` (eqs 22, 23)
+``rms_coordination_error``         rad          RMS of ``|q_m - q_s|`` over the driven window
+``final_coordination_error``       rad          mean ``|q_m - q_s|`` over the last 1 s
+``rms_delay_free_deviation``       rad          RMS of ``|[q_m - q_m^free; q_s - q_s^free]|``
+``static_force_reflection_error``  1            ``mean|tau_op - tau_env| / mean|tau_env|``
+``rms_prediction_error``           mixed        RMS of ``|zhat - z|`` (rad and rad/s summed)
+``stable``                         bool         all finite and ``|X| < bound`` (eq 31)
+``max_abs_X``                      mixed        ``max_k |X_k|``, ``X = [dq_m; dq_s; q_m - q_s]``
+operator power                     W            ``tau_op . dq_m``
+energy                             J            trapezoidal integral of a power
+=================================  ===========  ===============================================
+
+Metrics that do not apply (no prediction, no delay-free partner, no static contact, no release)
+are NaN, never 0, so that "did not happen" and "perfect" stay apart.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CONTACT_THRESHOLD",
+    "STABILITY_BOUND",
+    "SUMMARY_KEYS",
+    "UNITS",
+    "DelayFreeDeviation",
+    "ForceReflectionError",
+    "coordination_error",
+    "delay_free_deviation",
+    "energy",
+    "final_coordination_error",
+    "operator_power",
+    "prediction_error_rms",
+    "rms",
+    "rms_coordination_error",
+    "stability",
+    "static_force_reflection_error",
+    "static_windows",
+    "summarize",
+    "window_mask",
+]
+
+# |tau_env| (N m) above which a sample counts as in contact: well above sensor noise, well
+# below the paper's contact torques (about 1 N m on joint 2).
+CONTACT_THRESHOLD = 0.05
+
+# |X| (rad, rad/s) that no working teleoperator reaches: a blow-up detector, not a tolerance.
+STABILITY_BOUND = 100.0
+
+SUMMARY_KEYS = (
+    "rms_coordination_error",
+    "final_coordination_error",
+    "rms_delay_free_deviation",
+    "static_force_reflection_error",
+    "rms_prediction_error",
+    "stable",
+    "max_abs_X",
+)
+
+UNITS = {
+    "rms_coordination_error": "rad",
+    "final_coordination_error": "rad",
+    "rms_delay_free_deviation": "rad",
+    "static_force_reflection_error": "1",
+    "rms_prediction_error": "rad, rad/s",
+    "stable": "bool",
+    "max_abs_X": "rad, rad/s",
+}
+
+# Slack when comparing times built as k * dt, so that 40.000000000000004 - 35 counts as 5.
+_TIME_TOL = 1e-9
+
+
+def _series(name: str, x: Any, *, ncols: tuple[int, ...] | None = None) -> np.ndarray:
+    """``x`` as a float array of shape (N,) or (N, k); ``ncols`` restricts k (2-D only)."""
+    a = np.asarray(x, dtype=float)
+    if ncols is None:
+        if a.ndim not in (1, 2):
+            raise ValueError(f"{name} must have shape (N,) or (N, k), actual shape: {a.shape}")
+    elif a.ndim != 2 or a.shape[1] not in ncols:
+        want = " or ".join(f"(N, {k})" for k in ncols)
+        raise ValueError(f"{name} must have shape {want}, actual shape: {a.shape}")
+    return a
+
+
+def _same_shape(**arrays: np.ndarray) -> None:
+    shapes = {name: a.shape for name, a in arrays.items()}
+    if len(set(shapes.values())) > 1:
+        raise ValueError(f"shapes must match, actual shapes: {shapes}")
+
+
+def _same_length(**arrays: np.ndarray) -> int:
+    lengths = {name: a.shape[0] for name, a in arrays.items()}
+    if len(set(lengths.values())) > 1:
+        raise ValueError(f"sample counts must match, actual lengths: {lengths}")
+    return next(iter(lengths.values()))
+
+
+def _time(t: Any) -> np.ndarray:
+    a = np.asarray(t, dtype=float)
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"t must have shape (N,) with N >= 1, actual shape: {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("t must be finite")
+    if np.any(np.diff(a) <= 0):
+        k = int(np.argmax(np.diff(a) <= 0))
+        raise ValueError(f"t must be strictly increasing, actual t[{k}:{k + 2}] = {a[k : k + 2]}")
+    return a
+
+
+def _mask(mask: Any, n: int) -> np.ndarray:
+    if mask is None:
+        return np.ones(n, dtype=bool)
+    m = np.asarray(mask)
+    if m.dtype != bool:
+        raise ValueError(f"mask must be boolean, actual dtype: {m.dtype}")
+    if m.shape != (n,):
+        raise ValueError(f"mask must have shape ({n},), actual shape: {m.shape}")
+    return m
+
+
+def _norms(x: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(x, axis=1) if x.ndim == 2 else np.abs(x)
+
+
+def coordination_error(q_m: Any, q_s: Any) -> np.ndarray:
+    """Position coordination error ``|q_m - q_s|`` (rad) per sample, shape (N,).
+
+    ``q_m``, ``q_s``: master and slave joint angles (rad), equal shapes (N, k).
+    """
+    q_m = _series("q_m", q_m)
+    q_s = _series("q_s", q_s)
+    _same_shape(q_m=q_m, q_s=q_s)
+    return _norms(q_m - q_s)
+
+
+def rms(x: Any, mask: Any = None) -> float:
+    """Root mean square over samples of ``x`` (same unit as ``x``).
+
+    ``x`` (N,) or (N, k); for (N, k) the per-sample Euclidean norm is averaged, so a constant
+    offset ``(0.03, 0.04)`` gives 0.05. ``mask`` (N,) boolean selects samples; an empty
+    selection gives NaN.
+    """
+    x = _series("x", x)
+    m = _mask(mask, x.shape[0])
+    if not np.any(m):
+        return math.nan
+    n = _norms(x[m])
+    scale = np.max(n)
+    if not 0 < scale < math.inf:  # all zero, or inf / NaN to propagate
+        return float(np.sqrt(np.mean(n**2)))
+    # Scaled so that tiny or huge values neither underflow nor overflow when squared.
+    return float(scale * np.sqrt(np.mean((n / scale) ** 2)))
+
+
+def window_mask(t: Any, start: float, end: float) -> np.ndarray:
+    """Boolean mask (N,) of samples with ``start <= t <= end`` (s); ``end`` may be ``inf``."""
+    t = _time(t)
+    if math.isnan(start) or math.isnan(end) or not start <= end:
+        raise ValueError(f"require start <= end, actual window: ({start}, {end})")
+    return (t >= start) & (t <= end)
+
+
+def rms_coordination_error(
+    t: Any, q_m: Any, q_s: Any, window: tuple[float, float] | None = None
+) -> float:
+    """RMS of ``|q_m - q_s|`` (rad) over the driven window ``(start, end)`` (s), default all.
+
+    Raises ValueError if the window holds no sample: a window outside the run is a caller bug.
+    """
+    t = _time(t)
+    e = coordination_error(q_m, q_s)
+    _same_length(t=t, q_m=e)
+    m = np.ones_like(t, dtype=bool) if window is None else window_mask(t, *window)
+    if not np.any(m):
+        raise ValueError(f"window {window} holds no sample of t in [{t[0]}, {t[-1]}]")
+    return rms(e, m)
+
+
+def final_coordination_error(
+    t: Any, q_m: Any, q_s: Any, t_release: float, settle: float = 5.0, tail: float = 1.0
+) -> float:
+    """Mean ``|q_m - q_s|`` (rad) over the last ``tail`` seconds of the run (objective 2).
+
+    The operator is released at ``t_release`` (s); the run must extend at least ``settle`` s
+    past it, else ValueError. The mean (not the RMS) is used: it is the plain "how far apart
+    are they at the end" number, and on a converged tail the two agree.
+    """
+    t = _time(t)
+    e = coordination_error(q_m, q_s)
+    _same_length(t=t, q_m=e)
+    if not settle >= 0:
+        raise ValueError(f"require settle >= 0, actual value: {settle}")
+    if not tail > 0:
+        raise ValueError(f"require tail > 0, actual value: {tail}")
+    if not t[-1] - t_release >= settle - _TIME_TOL:
+        raise ValueError(
+            f"the series must extend settle = {settle} s past t_release = {t_release} s, "
+            f"actual end: {t[-1]} s"
+        )
+    return float(np.mean(e[t >= t[-1] - tail - _TIME_TOL]))
+
+
+@dataclass(frozen=True)
+class DelayFreeDeviation:
+    """RMS deviation (rad) from the delay-free run (objective 4).
+
+    ``combined`` is the RMS of the stacked ``[q_m - q_m^free; q_s - q_s^free]``, i.e.
+    ``sqrt(master^2 + slave^2)``.
+    """
+
+    master: float
+    slave: float
+    combined: float
+
+
+def delay_free_deviation(
+    q_m: Any, q_s: Any, q_m_free: Any, q_s_free: Any, mask: Any = None
+) -> DelayFreeDeviation:
+    """RMS of ``|q_m - q_m^free|`` and ``|q_s - q_s^free|`` (rad) over ``mask``.
+
+    The ``*_free`` series come from the same scenario, operator and seed run with ``T = 0``
+    and the same controller; all four have equal shapes (N, k).
+    """
+    arrays = {
+        "q_m": _series("q_m", q_m),
+        "q_s": _series("q_s", q_s),
+        "q_m_free": _series("q_m_free", q_m_free),
+        "q_s_free": _series("q_s_free", q_s_free),
+    }
+    _same_shape(**arrays)
+    m = _mask(mask, arrays["q_m"].shape[0])
+    master = rms(arrays["q_m"] - arrays["q_m_free"], m)
+    slave = rms(arrays["q_s"] - arrays["q_s_free"], m)
+    return DelayFreeDeviation(master=master, slave=slave, combined=math.hypot(master, slave))
+
+
+def static_windows(
+    t: Any,
+    dq_m: Any,
+    dq_s: Any,
+    tau_env: Any,
+    vel_threshold: float = 0.02,
+    min_duration: float = 0.5,
+    contact_threshold: float = CONTACT_THRESHOLD,
+) -> np.ndarray:
+    """Boolean mask (N,) of samples in static contact (objective 3, Proposition 1).
+
+    A sample is static-contact when ``|dq_m| < vel_threshold`` and ``|dq_s| < vel_threshold``
+    (rad/s) and ``|tau_env| > contact_threshold`` (N m); a contiguous run of such samples is
+    kept only if it spans ``t[last] - t[first] >= min_duration`` (s).
+    """
+    t = _time(t)
+    dq_m = _series("dq_m", dq_m)
+    dq_s = _series("dq_s", dq_s)
+    tau_env = _series("tau_env", tau_env)
+    _same_shape(dq_m=dq_m, dq_s=dq_s, tau_env=tau_env)
+    _same_length(t=t, dq_m=dq_m)
+    for name, value in (("vel_threshold", vel_threshold), ("min_duration", min_duration)):
+        if not value >= 0:
+            raise ValueError(f"require {name} >= 0, actual value: {value}")
+    if not contact_threshold >= 0:
+        raise ValueError(f"require contact_threshold >= 0, actual value: {contact_threshold}")
+    candidate = (
+        (_norms(dq_m) < vel_threshold)
+        & (_norms(dq_s) < vel_threshold)
+        & (_norms(tau_env) > contact_threshold)
+    )
+    edges = np.diff(np.concatenate(([0], candidate.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1) - 1  # inclusive last index of each run
+    out = np.zeros_like(candidate)
+    for i, j in zip(starts, ends, strict=True):
+        if t[j] - t[i] >= min_duration - _TIME_TOL:
+            out[i : j + 1] = True
+    return out
+
+
+@dataclass(frozen=True)
+class ForceReflectionError:
+    """Relative static force reflection error (dimensionless).
+
+    ``per_joint[j] = mean|tau_op_j - tau_env_j| / mean|tau_env_j|`` over the mask, and
+    ``norm`` the same with per-sample Euclidean norms. NaN where it does not apply: an empty
+    mask, or a joint whose ``tau_env`` is zero over the whole mask.
+    """
+
+    per_joint: np.ndarray
+    norm: float
+
+
+def _relative(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), math.nan)
+
+
+def static_force_reflection_error(tau_op: Any, tau_env: Any, mask: Any) -> ForceReflectionError:
+    """Relative error of ``tau_op`` against ``tau_env`` (N m, (N, k)) over ``mask``.
+
+    Proposition 1 asks for ``tau_op = tau_env`` in static contact, so ``tau_op = 1.1 tau_env``
+    gives 0.1. ``mask`` is usually :func:`static_windows`; an empty mask gives all NaN, so
+    "no static contact" is not mistaken for perfect reflection.
+    """
+    tau_op = _series("tau_op", tau_op)
+    tau_env = _series("tau_env", tau_env)
+    _same_shape(tau_op=tau_op, tau_env=tau_env)
+    if tau_op.ndim == 1:
+        tau_op, tau_env = tau_op[:, None], tau_env[:, None]
+    m = _mask(mask, tau_op.shape[0])
+    k = tau_op.shape[1]
+    if not np.any(m):
+        return ForceReflectionError(per_joint=np.full(k, math.nan), norm=math.nan)
+    diff = tau_op[m] - tau_env[m]
+    per_joint = _relative(np.mean(np.abs(diff), axis=0), np.mean(np.abs(tau_env[m]), axis=0))
+    norm = _relative(np.mean(_norms(diff)), np.mean(_norms(tau_env[m])))
+    return ForceReflectionError(per_joint=per_joint, norm=float(norm))
+
+
+def prediction_error_rms(z_hat: Any, z: Any, mask: Any = None) -> float:
+    """RMS of ``|zhat - z|`` over samples; (N, 4) for one predictor, (N, 8) for both stacked.
+
+    Angles (rad) and velocities (rad/s) enter one norm unweighted, as in Lemma 2.
+    """
+    z_hat = _series("z_hat", z_hat, ncols=(4, 8))
+    z = _series("z", z, ncols=(4, 8))
+    _same_shape(z_hat=z_hat, z=z)
+    return rms(z_hat - z, mask)
+
+
+def stability(
+    q_m: Any, dq_m: Any, q_s: Any, dq_s: Any, bound: float = STABILITY_BOUND
+) -> dict[str, Any]:
+    """Boundedness of ``X = [dq_m; dq_s; q_m - q_s]`` (eq 31; rad/s and rad).
+
+    Returns ``stable`` (every sample finite and ``|X| < bound``), ``max_abs_X`` (the largest
+    Euclidean norm ``|X_k|``; ``inf`` if any sample is non-finite) and ``first_failure`` (index
+    of the first non-finite or out-of-bound sample, or None).
+    """
+    arrays = {
+        "q_m": _series("q_m", q_m),
+        "dq_m": _series("dq_m", dq_m),
+        "q_s": _series("q_s", q_s),
+        "dq_s": _series("dq_s", dq_s),
+    }
+    _same_shape(**arrays)
+    if not bound > 0:
+        raise ValueError(f"require bound > 0, actual value: {bound}")
+    X = np.column_stack([arrays["dq_m"], arrays["dq_s"], arrays["q_m"] - arrays["q_s"]])  # eq (31)
+    finite = np.all(np.isfinite(X), axis=1)
+    norm_X = np.where(finite, np.linalg.norm(np.where(np.isfinite(X), X, 0.0), axis=1), math.inf)
+    failed = norm_X >= bound
+    first = int(np.argmax(failed)) if np.any(failed) else None
+    max_abs_X = float(np.max(norm_X)) if norm_X.size else 0.0
+    return {"stable": first is None, "max_abs_X": max_abs_X, "first_failure": first}
+
+
+def operator_power(tau_op: Any, dq_m: Any) -> np.ndarray:
+    """Power the operator puts into the master, ``tau_op . dq_m`` (W) per sample, (N,)."""
+    tau_op = _series("tau_op", tau_op)
+    dq_m = _series("dq_m", dq_m)
+    _same_shape(tau_op=tau_op, dq_m=dq_m)
+    return tau_op * dq_m if tau_op.ndim == 1 else np.sum(tau_op * dq_m, axis=1)
+
+
+def energy(t: Any, power: Any) -> np.ndarray:
+    """Cumulative trapezoidal integral of ``power`` (W) over ``t`` (s): energy (J), (N,).
+
+    Starts at 0 J on ``t[0]``; exact for piecewise-linear power.
+    """
+    t = _time(t)
+    p = np.asarray(power, dtype=float)
+    if p.shape != t.shape:
+        raise ValueError(f"power must have shape {t.shape} like t, actual shape: {p.shape}")
+    return np.concatenate(([0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))))
+
+
+def summarize(
+    series: Mapping[str, Any],
+    *,
+    window: tuple[float, float] | None = None,
+    t_release: float | None = None,
+    contact_window: tuple[float, float] | None = None,
+    settle: float = 5.0,
+    vel_threshold: float = 0.02,
+    min_duration: float = 0.5,
+    contact_threshold: float = CONTACT_THRESHOLD,
+    bound: float = STABILITY_BOUND,
+) -> dict[str, float | bool]:
+    """Every scalar metric of one run, keyed by :data:`SUMMARY_KEYS` (units in :data:`UNITS`).
+
+    ``series`` holds ``t, q_m, dq_m, q_s, dq_s, tau_op, tau_env`` and optionally ``zhat`` with
+    ``z`` (prediction and truth) and ``q_m_free`` with ``q_s_free`` (the delay-free run).
+    ``window`` (s) is the driven window, default the whole run, used for the coordination and
+    delay-free RMS; ``t_release`` (s) the time the operator lets go, None if never;
+    ``contact_window`` (s) limits the static-contact search, default the whole run (free motion
+    finds none, as ``|tau_env|`` stays below ``contact_threshold``).
+
+    NaN marks a metric that does not apply: ``final_coordination_error`` without a release,
+    ``rms_delay_free_deviation`` without the free run, ``rms_prediction_error`` without a
+    prediction, ``static_force_reflection_error`` (the norm-wise value) without static contact.
+    """
+    required = ("t", "q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env")
+    missing = [k for k in required if k not in series]
+    if missing:
+        raise ValueError(f"series lacks keys {missing}, actual keys: {sorted(series)}")
+    for a, b in (("zhat", "z"), ("q_m_free", "q_s_free")):
+        if (a in series) != (b in series):
+            raise ValueError(f"series must hold both {a!r} and {b!r} or neither")
+    t = _time(series["t"])
+    q_m, q_s = series["q_m"], series["q_s"]
+    driven = np.ones_like(t, dtype=bool) if window is None else window_mask(t, *window)
+
+    static = static_windows(
+        t,
+        series["dq_m"],
+        series["dq_s"],
+        series["tau_env"],
+        vel_threshold=vel_threshold,
+        min_duration=min_duration,
+        contact_threshold=contact_threshold,
+    )
+    if contact_window is not None:
+        static &= window_mask(t, *contact_window)
+
+    final = math.nan
+    if t_release is not None:
+        final = final_coordination_error(t, q_m, q_s, t_release, settle=settle)
+    free = math.nan
+    if "q_m_free" in series:
+        free = delay_free_deviation(
+            q_m, q_s, series["q_m_free"], series["q_s_free"], driven
+        ).combined
+    pred = math.nan
+    if "zhat" in series:
+        pred = prediction_error_rms(series["zhat"], series["z"])
+    stab = stability(q_m, series["dq_m"], q_s, series["dq_s"], bound=bound)
+    return {
+        "rms_coordination_error": rms_coordination_error(t, q_m, q_s, window),
+        "final_coordination_error": final,
+        "rms_delay_free_deviation": free,
+        "static_force_reflection_error": static_force_reflection_error(
+            series["tau_op"], series["tau_env"], static
+        ).norm,
+        "rms_prediction_error": pred,
+        "stable": bool(stab["stable"]),
+        "max_abs_X": stab["max_abs_X"],
+    }
