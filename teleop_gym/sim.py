@@ -1,0 +1,461 @@
+# The PyBullet world: master and slave 2-link arms, the wall, torques in, states and contact out.
+"""Physics of the teleoperator: the only module that imports PyBullet.
+
+Frames and conventions
+----------------------
+* World: z up, gravity ``-9.81`` m/s^2 along z. The arms are horizontal (joint axes along z),
+  so gravity does no work on the joints.
+* Each arm's base frame is world-aligned (no rotation), at ``master_base`` (default
+  ``(-1, 0, 0.1)``) and ``slave_base`` (default ``(+1, 0, 0.1)``) m; joint angles, tip
+  positions (:func:`teleop_gym.arm.forward_kinematics`) and Jacobians are in that frame,
+  so a planar force in the base frame is the world ``(x, y)`` force.
+* The wall stands on the slave side. Its face is the line ``n . p = wall_distance`` in the
+  slave base plane, with unit normal ``n = (cos wall_angle, sin wall_angle)``; the wall fills
+  ``n . p >= wall_distance``. The tip is a sphere of radius :data:`TIP_RADIUS`, so it touches
+  the wall when its centre reaches ``n . p = wall_distance - TIP_RADIUS``.
+* After construction both arms rest at :data:`HOME_Q`; :meth:`TeleopSim.reset` does not
+  check for penetration, so a start inside the wall produces a large contact force.
+* :meth:`TeleopSim.contact_force` is the force the wall exerts *on the tip* (world frame, N);
+  :meth:`TeleopSim.tau_env` is the joint torque of the force the slave applies *to the
+  environment*, so that ``M ddq_s + C dq_s = tau_s - tau_env`` (the paper's convention).
+* Joint limits of the URDF (joint 1 +/- 2.7 rad, joint 2 +/- 2.6 rad) are hard stops in
+  PyBullet; inside them the arms obey :mod:`teleop_gym.arm` exactly (motors off, no damping).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from teleop_gym.arm import ArmParams, asset_path, forward_kinematics, jacobian
+
+__all__ = ["HOME_Q", "TIP_RADIUS", "PlantState", "TeleopSim", "arm_urdf"]
+
+TIP_RADIUS = 0.02  # m, collision sphere of the tip (planar_2link.urdf)
+_WALL_HALF_THICKNESS = 0.02  # m, half the x size of wall.urdf's box
+_JOINTS = (0, 1)  # the two revolute joints; link 2 (fixed joint) is the tip
+_TIP_LINK = 2
+_GRAVITY = -9.81  # m/s^2 along z
+_MARKER_PARK = (0.0, 0.0, -10.0)  # where unused target markers wait, out of the camera's view
+HOME_Q = (0.0, math.pi / 2)  # rad, joint angles of both arms after construction (off the wall)
+
+
+class PlantState(NamedTuple):
+    """Joint states of both arms: angles in rad, velocities in rad/s, each of shape (2,)."""
+
+    q_m: np.ndarray
+    dq_m: np.ndarray
+    q_s: np.ndarray
+    dq_s: np.ndarray
+
+
+def arm_urdf(params: ArmParams) -> str:
+    """URDF text of a planar 2-link arm whose PyBullet mass matrix is ``M(params.theta, q)``.
+
+    Body 1 carries ``m1`` at ``lc1`` with ``I1``; body 2 carries ``m2`` at ``lc2`` with ``I2``
+    (tip included); the tip link is massless and holds the collision sphere at ``l2``.
+    Same joint and link names, order and limits as ``planar_2link.urdf``.
+    """
+    p = params
+
+    def inertial(mass: float, x: float, izz: float) -> str:
+        # Only izz enters the planar dynamics; ixx = iyy = izz keeps the tensor physical.
+        return (
+            f'<inertial><origin xyz="{x!r} 0 0"/><mass value="{mass!r}"/>'
+            f'<inertia ixx="{izz!r}" ixy="0" ixz="0" iyy="{izz!r}" iyz="0" izz="{izz!r}"/>'
+            "</inertial>"
+        )
+
+    def box(length: float, width: float, rgba: str) -> str:
+        return (
+            f'<visual><origin xyz="{length / 2!r} 0 0"/>'
+            f'<geometry><box size="{length!r} {width!r} 0.03"/></geometry>'
+            f'<material name="c{rgba.replace(" ", "_")}"><color rgba="{rgba}"/></material>'
+            "</visual>"
+        )
+
+    sphere = f'<geometry><sphere radius="{TIP_RADIUS!r}"/></geometry>'
+    return f"""<?xml version="1.0"?>
+<robot name="planar_2link_from_params">
+  <link name="base">
+    <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
+  </link>
+  <joint name="joint1" type="revolute">
+    <parent link="base"/><child link="link1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2.7" upper="2.7" effort="40" velocity="10"/>
+    <dynamics damping="0" friction="0"/>
+  </joint>
+  <link name="link1">{inertial(p.m1, p.lc1, p.I1)}{box(p.l1, 0.04, "0.2 0.4 0.8 1")}</link>
+  <joint name="joint2" type="revolute">
+    <parent link="link1"/><child link="link2"/><origin xyz="{p.l1!r} 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2.6" upper="2.6" effort="20" velocity="10"/>
+    <dynamics damping="0" friction="0"/>
+  </joint>
+  <link name="link2">{inertial(p.m2, p.lc2, p.I2)}{box(p.l2, 0.03, "0.9 0.5 0.1 1")}</link>
+  <joint name="tip_joint" type="fixed">
+    <parent link="link2"/><child link="tip"/><origin xyz="{p.l2!r} 0 0"/>
+  </joint>
+  <link name="tip">
+    <inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>
+    <visual>{sphere}<material name="steel"><color rgba="0.8 0.8 0.8 1"/></material></visual>
+    <collision>{sphere}</collision>
+  </link>
+</robot>
+"""
+
+
+def _vector(name: str, value, size: int = 2) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), actual value: {value!r}")
+    if not np.isfinite(array).all():
+        raise ValueError(f"{name} must be finite, actual value: {value!r}")
+    return array
+
+
+def _positive(name: str, value: float, allow_zero: bool = False) -> float:
+    ok = isinstance(value, (int, float)) and math.isfinite(value)
+    ok = ok and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be finite and {bound}, actual value: {value!r}")
+    return float(value)
+
+
+class TeleopSim:
+    """Two planar 2-link arms (master, slave) and a soft wall on the slave side, in PyBullet.
+
+    Arguments (all keyword-only):
+
+    | name | type | default | meaning |
+    |---|---|---|---|
+    | `dt` | float | `1e-3` | physics time step, s, in (0, 0.01] |
+    | `master_params`, `slave_params` | ArmParams/None | None | true plant; None: the URDF |
+    | `master_base`, `slave_base` | 3 floats | `(-1, 0, 0.1)`, `(1, 0, 0.1)` | base positions, m |
+    | `wall` | bool | True | whether the wall exists |
+    | `wall_distance` | float | `0.45` | distance of the wall face from the slave base, m |
+    | `wall_angle` | float | `0.0` | wall normal in the slave base frame, rad from +x |
+    | `wall_stiffness` | float | `5000.0` | contact stiffness, N/m (force = it x penetration) |
+    | `wall_damping` | float | `50.0` | contact damping, N s/m |
+    | `wall_friction` | float | `0.8` | lateral friction coefficient of the wall |
+    | `gui` | bool | False | open PyBullet's GUI instead of a headless (DIRECT) server |
+
+    None for a plant loads ``planar_2link.urdf`` (parameters ``ArmParams.from_urdf()``);
+    other ``ArmParams`` plants are written to a temporary URDF (:func:`arm_urdf`), so the
+    geometry (``l1``, ``l2``, ``lc1``, ``lc2``) may differ too, not only masses and inertias.
+    Contact parameters are set on the wall only: PyBullet puts the two bodies in series.
+    """
+
+    def __init__(
+        self,
+        *,
+        dt: float = 1e-3,
+        master_params: ArmParams | None = None,
+        slave_params: ArmParams | None = None,
+        master_base: Sequence[float] = (-1.0, 0.0, 0.1),
+        slave_base: Sequence[float] = (1.0, 0.0, 0.1),
+        wall: bool = True,
+        wall_distance: float = 0.45,
+        wall_angle: float = 0.0,
+        wall_stiffness: float = 5000.0,
+        wall_damping: float = 50.0,
+        wall_friction: float = 0.8,
+        gui: bool = False,
+    ) -> None:
+        self._client: BulletClient | None = None  # set first, so close() works if init fails
+        self.dt = _positive("dt", dt)
+        if self.dt > 0.01:
+            raise ValueError(f"dt must be <= 0.01 s, actual value: {dt!r}")
+        for name, params in (("master_params", master_params), ("slave_params", slave_params)):
+            if params is not None and not isinstance(params, ArmParams):
+                raise TypeError(f"{name} must be an ArmParams or None, actual value: {params!r}")
+        self.master_params = master_params if master_params is not None else ArmParams.from_urdf()
+        self.slave_params = slave_params if slave_params is not None else ArmParams.from_urdf()
+        self.master_base = _vector("master_base", master_base, 3)
+        self.slave_base = _vector("slave_base", slave_base, 3)
+        self.wall_enabled = bool(wall)
+        self.wall_distance = float(_vector("wall_distance", [wall_distance], 1)[0])
+        self.wall_angle = float(_vector("wall_angle", [wall_angle], 1)[0])
+        self.wall_stiffness = _positive("wall_stiffness", wall_stiffness)
+        self.wall_damping = _positive("wall_damping", wall_damping, allow_zero=True)
+        self.wall_friction = _positive("wall_friction", wall_friction, allow_zero=True)
+
+        self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        c = self._client
+        c.setGravity(0.0, 0.0, _GRAVITY)
+        c.setTimeStep(self.dt)
+        self._master = self._load_arm(master_params, self.master_base)
+        self._slave = self._load_arm(slave_params, self.slave_base)
+        self._wall = self._load_wall() if self.wall_enabled else None
+        self._exclude_contacts()
+        self._markers: list[int] = []
+
+        # Bind the per-tick calls once: BulletClient.__getattr__ builds a partial on every call.
+        self._set_torques = c.setJointMotorControlArray
+        self._step_simulation = c.stepSimulation
+        self._joint_states = c.getJointStates
+        self._contact_points = c.getContactPoints
+        self._contact_cache: tuple[np.ndarray, float] | None = None
+        self.reset(HOME_Q, HOME_Q)
+
+    # ----------------------------------------------------------------------------- building
+
+    def _load_arm(self, params: ArmParams | None, base: np.ndarray) -> int:
+        c = self._client
+        flags = pybullet.URDF_USE_INERTIA_FROM_FILE
+        if params is None:
+            body = c.loadURDF(
+                str(asset_path("planar_2link.urdf")), base, useFixedBase=True, flags=flags
+            )
+        else:
+            # PyBullet reads the file during loadURDF, so the folder can go right after.
+            with tempfile.TemporaryDirectory(prefix="teleop_gym_") as folder:
+                path = Path(folder) / "arm.urdf"
+                path.write_text(arm_urdf(params))
+                body = c.loadURDF(str(path), base, useFixedBase=True, flags=flags)
+        c.setJointMotorControlArray(
+            body, _JOINTS, pybullet.VELOCITY_CONTROL, targetVelocities=(0.0, 0.0), forces=(0, 0)
+        )
+        for link in range(-1, c.getNumJoints(body)):
+            c.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+        return body
+
+    def _load_wall(self) -> int:
+        c = self._client
+        n = np.array([math.cos(self.wall_angle), math.sin(self.wall_angle), 0.0])
+        centre = self.slave_base + (self.wall_distance + _WALL_HALF_THICKNESS) * n
+        orientation = pybullet.getQuaternionFromEuler((0.0, 0.0, self.wall_angle))
+        body = c.loadURDF(str(asset_path("wall.urdf")), centre, orientation, useFixedBase=True)
+        c.changeDynamics(
+            body,
+            -1,
+            contactStiffness=self.wall_stiffness,
+            contactDamping=self.wall_damping,
+            lateralFriction=self.wall_friction,
+        )
+        return body
+
+    def _exclude_contacts(self) -> None:
+        """Only the slave tip may touch the wall; the arms never touch each other."""
+        c = self._client
+        pairs = [(self._master, self._slave)]
+        if self._wall is not None:
+            pairs.append((self._master, self._wall))
+        for a, b in pairs:
+            for link_a in range(-1, c.getNumJoints(a)):
+                for link_b in range(-1, c.getNumJoints(b)):
+                    c.setCollisionFilterPair(a, b, link_a, link_b, enableCollision=0)
+
+    # ----------------------------------------------------------------------------- lifecycle
+
+    @property
+    def closed(self) -> bool:
+        return self._client is None
+
+    @property
+    def client_id(self) -> int:
+        """PyBullet's physics client id of this world (for tests and diagnostics)."""
+        return self._live()._client
+
+    def _live(self) -> BulletClient:
+        if self._client is None:
+            raise RuntimeError("TeleopSim is closed")
+        return self._client
+
+    def close(self) -> None:
+        """Disconnect from the physics server; safe to call more than once."""
+        client, self._client = self._client, None
+        if client is not None:
+            client.disconnect()
+
+    def __enter__(self) -> TeleopSim:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: pybullet may already be gone
+            pass
+
+    # ----------------------------------------------------------------------------- physics
+
+    def reset(
+        self,
+        q_master: Sequence[float],
+        q_slave: Sequence[float],
+        dq_master: Sequence[float] | None = None,
+        dq_slave: Sequence[float] | None = None,
+    ) -> None:
+        """Place both arms at joint angles (rad) and velocities (rad/s, default zero)."""
+        c = self._live()
+        values = (
+            (self._master, _vector("q_master", q_master), dq_master, "dq_master"),
+            (self._slave, _vector("q_slave", q_slave), dq_slave, "dq_slave"),
+        )
+        for body, q, dq, dq_name in values:
+            dq = np.zeros(2) if dq is None else _vector(dq_name, dq)
+            for joint in _JOINTS:
+                c.resetJointState(body, joint, float(q[joint]), float(dq[joint]))
+        self._contact_cache = None
+
+    def step(self, tau_master: Sequence[float], tau_slave: Sequence[float]) -> None:
+        """Apply joint torques (N m, shape (2,)) for one time step and advance the physics.
+
+        TORQUE_CONTROL lasts a single stepSimulation, so this sends both torques every call.
+        """
+        if self._client is None:
+            raise RuntimeError("TeleopSim is closed")
+        tau_m = _vector("tau_master", tau_master)
+        tau_s = _vector("tau_slave", tau_slave)
+        self._set_torques(self._master, _JOINTS, pybullet.TORQUE_CONTROL, forces=tau_m)
+        self._set_torques(self._slave, _JOINTS, pybullet.TORQUE_CONTROL, forces=tau_s)
+        self._step_simulation()
+        self._contact_cache = None
+
+    def _arm_state(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        self._live()
+        j1, j2 = self._joint_states(body, _JOINTS)
+        return np.array((j1[0], j2[0])), np.array((j1[1], j2[1]))
+
+    def master_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_m, dq_m)`` of the master, rad and rad/s."""
+        return self._arm_state(self._master)
+
+    def slave_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_s, dq_s)`` of the slave, rad and rad/s."""
+        return self._arm_state(self._slave)
+
+    def state(self) -> PlantState:
+        """Joint states of both arms."""
+        return PlantState(*self.master_state(), *self.slave_state())
+
+    def _contact(self) -> tuple[np.ndarray, float]:
+        """Total wall force on the slave tip (world, N) and its moment about the tip centre.
+
+        The moment (N m, about z) comes from friction only: the normal of a sphere contact
+        passes through the sphere's centre, and the contact point is ``-TIP_RADIUS * n``.
+        """
+        self._live()
+        if self._contact_cache is not None:
+            return self._contact_cache
+        force = np.zeros(3)
+        moment = 0.0
+        if self._wall is not None:
+            for point in self._contact_points(self._slave, self._wall):
+                # Field 7 is the normal on B (the wall) pointing towards A (the tip), so each
+                # term is a force on the tip; fields 10-13 are the two friction components.
+                n = point[7]
+                f = [
+                    point[9] * n[i] + point[10] * point[11][i] + point[12] * point[13][i]
+                    for i in range(3)
+                ]
+                force += f
+                moment += -TIP_RADIUS * (n[0] * f[1] - n[1] * f[0])
+        self._contact_cache = (force, moment)
+        return self._contact_cache
+
+    def contact_force(self) -> np.ndarray:
+        """Force the wall exerts on the slave tip in the last step (world frame, N, shape (3,)).
+
+        Sum over PyBullet's contact points of normal force along the contact normal plus the
+        two lateral friction forces; zeros when not in contact or without a wall.
+        """
+        return self._contact()[0].copy()
+
+    def tau_env(self) -> np.ndarray:
+        """Joint torque (N m) of the force the slave applies to the environment.
+
+        ``tau_env = J_s(q_s)^T F_env + m_env [1, 1]`` with ``F_env = -contact_force()[:2]``
+        (the slave base is world-aligned) and the analytic Jacobian of the slave's
+        ``ArmParams``; ``m_env`` is the moment of the friction force, applied on the tip
+        surface, about the tip centre (zero for frictionless contact, where
+        ``tau_env = J^T F_env`` exactly). With it, ``M ddq_s + C dq_s = tau_s - tau_env``.
+        """
+        force, moment = self._contact()
+        q_s, _ = self.slave_state()
+        return jacobian(self.slave_params, q_s).T @ -force[:2] - moment
+
+    # ----------------------------------------------------------------------------- helpers
+
+    def master_tip(self) -> np.ndarray:
+        """Master tip centre in the world frame, m, shape (3,)."""
+        return self.master_base + np.append(
+            forward_kinematics(self.master_params, self.master_state()[0]), 0
+        )
+
+    def slave_tip(self) -> np.ndarray:
+        """Slave tip centre in the world frame, m, shape (3,)."""
+        return self.slave_base + np.append(
+            forward_kinematics(self.slave_params, self.slave_state()[0]), 0
+        )
+
+    def mass_matrix(self, side: str, q: Sequence[float]) -> np.ndarray:
+        """PyBullet's joint-space mass matrix of ``side`` ("master" or "slave") at ``q``."""
+        c = self._live()
+        body = self._body(side)
+        return np.array(c.calculateMassMatrix(body, [float(v) for v in _vector("q", q)]))
+
+    def inverse_dynamics(
+        self, side: str, q: Sequence[float], dq: Sequence[float], ddq: Sequence[float]
+    ) -> np.ndarray:
+        """PyBullet's joint torques (N m) for ``(q, dq, ddq)`` of ``side``, without contacts."""
+        c = self._live()
+        args = [[float(v) for v in _vector(n, x)] for n, x in (("q", q), ("dq", dq), ("ddq", ddq))]
+        return np.array(c.calculateInverseDynamics(self._body(side), *args))
+
+    def _body(self, side: str) -> int:
+        if side == "master":
+            return self._master
+        if side == "slave":
+            return self._slave
+        raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
+
+    def render_rgb(
+        self,
+        width: int = 640,
+        height: int = 360,
+        targets: Sequence[Sequence[float]] | None = None,
+    ) -> np.ndarray:
+        """Top view of both arms and the wall as a uint8 image of shape (height, width, 3).
+
+        ``targets`` are points in the world frame (m; 2 values put them at the arms' height)
+        drawn as small red spheres, e.g. desired tip positions. Uses the TinyRenderer, so it
+        works headless.
+        """
+        c = self._live()
+        for name, value in (("width", width), ("height", height)):
+            if not (isinstance(value, int) and 1 <= value <= 4096):
+                raise ValueError(f"{name} must be an int in [1, 4096], actual value: {value!r}")
+        points = [] if targets is None else list(targets)
+        while len(self._markers) < len(points):
+            shape = c.createVisualShape(
+                pybullet.GEOM_SPHERE, radius=0.025, rgbaColor=(0.9, 0.1, 0.1, 1.0)
+            )
+            self._markers.append(c.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape))
+        for index, marker in enumerate(self._markers):
+            if index < len(points):
+                point = np.asarray(points[index], dtype=float)
+                if point.shape == (2,):
+                    point = np.append(point, self.slave_base[2])
+                position = _vector(f"targets[{index}]", point, 3)
+            else:
+                position = np.array(_MARKER_PARK)
+            c.resetBasePositionAndOrientation(marker, position, (0.0, 0.0, 0.0, 1.0))
+        centre = (self.master_base + self.slave_base) / 2
+        eye = centre + (0.0, 0.0, 3.0)
+        view = c.computeViewMatrix(eye, centre, (0.0, 1.0, 0.0))
+        projection = c.computeProjectionMatrixFOV(40.0, width / height, 0.1, 10.0)
+        _, _, rgba, _, _ = c.getCameraImage(
+            width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
