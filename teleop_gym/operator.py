@@ -1,0 +1,450 @@
+# Scripted human operators: reference trajectories and an impedance model of the human arm.
+"""Scripted operators that produce ``tau_op`` on the master (pure numpy).
+
+A *reference* is a callable ``ref(t) -> (value, rate)`` of the time ``t`` in s, returning two
+arrays of the same shape: joint angles (rad) and rates (rad/s), or tip positions in the master
+base frame (m) and velocities (m/s). The space is chosen by the operator that uses it.
+References with random content have ``reset(rng)``; the others ignore it.
+
+The operator, :class:`ImpedanceOperator`, is the human arm as a spring-damper pulling the
+master towards the reference. It sees only master-local signals (``t``, ``q_m``, ``dq_m``):
+the information-structure rule of DESIGN.md section 1. A list of :class:`Phase` tags the run;
+in a ``"release"`` phase the operator lets go and ``tau_op`` is exactly zero.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Literal, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+from teleop_gym.arm import ArmParams, forward_kinematics, jacobian
+
+__all__ = [
+    "DEFAULT_JOINT_DAMPING",
+    "DEFAULT_JOINT_STIFFNESS",
+    "DEFAULT_TASK_DAMPING",
+    "DEFAULT_TASK_STIFFNESS",
+    "DEFAULT_TAU_MAX",
+    "PHASE_KINDS",
+    "Hold",
+    "ImpedanceOperator",
+    "MinJerk",
+    "Phase",
+    "Piecewise",
+    "Reference",
+    "ReferencePoint",
+    "Sinusoid",
+    "SmoothRandom",
+    "inverse_kinematics",
+    "phase_at",
+]
+
+# Relaxed human arm holding the master handle (joint space): stiff enough to drag the master
+# impedance (Mbar = Bbar = diag(1.5, 0.5)) and, through Kp = Kd = diag(6, 2), the slave along a
+# reference of a few seconds period; damping ratio about 0.5-0.7 for the coupled pair.
+DEFAULT_JOINT_STIFFNESS = (8.0, 3.0)  # K_h, N m/rad
+DEFAULT_JOINT_DAMPING = (1.5, 0.5)  # B_h, N m s/rad
+DEFAULT_TASK_STIFFNESS = (150.0, 150.0)  # K_x, N/m (isotropic hand stiffness)
+DEFAULT_TASK_DAMPING = (20.0, 20.0)  # B_x, N s/m
+# A human's force is bounded: about 30 N at the hand on a 0.3-0.5 m arm. Saturation is a
+# model of that, not a controller nonlinearity; the operator counts how often it happens.
+DEFAULT_TAU_MAX = (10.0, 5.0)  # N m per joint
+
+PHASE_KINDS = ("free", "approach", "push", "hold", "retract", "release")
+
+FloatArray = np.ndarray
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """``ref(t) -> (value, rate)``; both arrays have the same shape."""
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]: ...
+
+
+class ReferencePoint(NamedTuple):
+    """The operator's reference at one instant, in both spaces (master base frame).
+
+    ``q`` (rad), ``dq`` (rad/s), ``x`` (m), ``dx`` (m/s). Values that cannot be computed (a
+    task-space reference outside the workspace or at a singularity) are NaN.
+    """
+
+    q: FloatArray
+    dq: FloatArray
+    x: FloatArray
+    dx: FloatArray
+
+
+def _vector(value, name: str) -> FloatArray:
+    array = np.array(value, dtype=float)
+    if array.ndim > 1:
+        raise ValueError(f"{name} must be a scalar or a 1-D array, actual shape: {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite, actual value: {value!r}")
+    return array
+
+
+def _reset_child(reference: object, rng: np.random.Generator) -> None:
+    reset = getattr(reference, "reset", None)
+    if callable(reset):
+        reset(rng)
+
+
+class Hold:
+    """A constant reference ``value`` with zero rate."""
+
+    def __init__(self, value) -> None:
+        self.value = _vector(value, "value")
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        return self.value.copy(), np.zeros_like(self.value)
+
+    def __repr__(self) -> str:
+        return f"Hold({self.value.tolist()})"
+
+
+class Sinusoid:
+    """``center + amplitude * sin(2 pi t / period + phase)``, per component.
+
+    ``period`` in s (> 0), ``phase`` in rad; all four broadcast against each other, so one
+    period may serve both joints or each joint may have its own.
+    """
+
+    def __init__(self, center, amplitude, period, phase=0.0) -> None:
+        self.center = _vector(center, "center")
+        self.amplitude = _vector(amplitude, "amplitude")
+        self.period = _vector(period, "period")
+        self.phase = _vector(phase, "phase")
+        if not np.all(self.period > 0):
+            raise ValueError(f"period must be > 0 s, actual value: {period!r}")
+        self._omega = 2.0 * math.pi / self.period
+        np.broadcast_shapes(self.center.shape, self.amplitude.shape, self._omega.shape)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        angle = self._omega * t + self.phase
+        value = self.center + self.amplitude * np.sin(angle)
+        rate = np.zeros_like(value) + self.amplitude * self._omega * np.cos(angle)
+        return value, rate
+
+
+class MinJerk:
+    """Minimum-jerk move from ``start`` (at ``t0``) to ``goal`` (at ``t0 + duration``).
+
+    ``s = (t - t0) / duration`` clipped to [0, 1]; ``value = start + (goal - start) p(s)`` with
+    ``p = 10 s^3 - 15 s^4 + 6 s^5``: zero rate and acceleration at both ends, constant outside.
+    """
+
+    def __init__(self, start, goal, t0: float, duration: float) -> None:
+        self.start = _vector(start, "start")
+        self.goal = _vector(goal, "goal")
+        if self.start.shape != self.goal.shape:
+            raise ValueError(f"start {self.start.shape} and goal {self.goal.shape} shapes differ")
+        if not (math.isfinite(t0) and math.isfinite(duration)):
+            raise ValueError(f"t0 and duration must be finite, actual values: {t0}, {duration}")
+        if not duration > 0:
+            raise ValueError(f"duration must be > 0 s, actual value: {duration}")
+        self.t0 = float(t0)
+        self.duration = float(duration)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        s = min(max((t - self.t0) / self.duration, 0.0), 1.0)
+        p = s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+        dp = 30.0 * s**2 * (1.0 - s) ** 2 / self.duration
+        delta = self.goal - self.start
+        return self.start + delta * p, delta * dp
+
+
+class SmoothRandom:
+    """A seeded smooth random signal: ``center`` plus a sum of random-phase sinusoids.
+
+    Each component ``k`` of ``n_components`` has a frequency drawn uniformly in
+    ``[bandwidth / 10, bandwidth]`` Hz, a uniform phase and a random positive weight; the
+    weights sum to one per output, so ``|value - center| <= amplitude`` always (useful against
+    joint limits). ``reset(rng)`` draws a new signal; the constructor draws one from ``seed``.
+    """
+
+    def __init__(
+        self, center, amplitude, bandwidth: float, n_components: int = 6, seed: int = 0
+    ) -> None:
+        self.center = _vector(center, "center")
+        self.amplitude = _vector(amplitude, "amplitude") * np.ones_like(self.center)
+        if not (math.isfinite(bandwidth) and bandwidth > 0):
+            raise ValueError(f"bandwidth must be > 0 Hz, actual value: {bandwidth}")
+        if n_components < 1:
+            raise ValueError(f"n_components must be >= 1, actual value: {n_components}")
+        self.bandwidth = float(bandwidth)
+        self.n_components = int(n_components)
+        self.reset(np.random.default_rng(seed))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        shape = (self.n_components, *self.center.shape)
+        self._omega = 2.0 * math.pi * rng.uniform(self.bandwidth / 10.0, self.bandwidth, shape)
+        self._phase = rng.uniform(0.0, 2.0 * math.pi, shape)
+        weights = rng.uniform(0.5, 1.0, shape)
+        self._gain = self.amplitude * weights / weights.sum(axis=0)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        angle = self._omega * t + self._phase
+        value = self.center + np.sum(self._gain * np.sin(angle), axis=0)
+        rate = np.sum(self._gain * self._omega * np.cos(angle), axis=0)
+        return value, rate
+
+
+class Piecewise:
+    """Switches between references by time: ``segments = [(t_start, ref), ...]``.
+
+    At time ``t`` the segment with the latest ``t_start <= t`` is used (the first one before its
+    start). Each reference receives the absolute time ``t``. Continuity at the switches is the
+    caller's job (e.g. a :class:`MinJerk` that starts where the previous segment ends).
+    """
+
+    def __init__(self, segments: Sequence[tuple[float, Reference]]) -> None:
+        if not segments:
+            raise ValueError("Piecewise needs at least one (t_start, reference) segment")
+        starts = [float(t) for t, _ in segments]
+        if any(b <= a for a, b in zip(starts, starts[1:], strict=False)):
+            raise ValueError(f"segment start times must increase strictly, actual: {starts}")
+        self.starts = starts
+        self.references = [ref for _, ref in segments]
+
+    def reset(self, rng: np.random.Generator) -> None:
+        for reference in self.references:
+            _reset_child(reference, rng)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        index = 0
+        for i, start in enumerate(self.starts):
+            if t >= start:
+                index = i
+        return self.references[index](t)
+
+
+@dataclass(frozen=True)
+class Phase:
+    """A named time interval ``[t_start, t_end)`` s of a scenario, of a kind in PHASE_KINDS."""
+
+    name: str
+    t_start: float
+    t_end: float
+    kind: str
+
+    def __post_init__(self) -> None:
+        if self.kind not in PHASE_KINDS:
+            raise ValueError(
+                f"phase kind must be one of {PHASE_KINDS}, actual value: {self.kind!r}"
+            )
+        if not (math.isfinite(self.t_start) and self.t_start < self.t_end):
+            raise ValueError(
+                f"phase {self.name!r} needs finite t_start < t_end, actual: "
+                f"[{self.t_start}, {self.t_end})"
+            )
+
+
+def phase_at(phases: Sequence[Phase], t: float) -> Phase:
+    """The phase that holds at ``t``: the last with ``t_start <= t`` (the first before it).
+
+    Phases are taken as ordered; the last one lasts beyond its ``t_end``.
+    """
+    current = phases[0]
+    for phase in phases:
+        if t >= phase.t_start:
+            current = phase
+    return current
+
+
+def inverse_kinematics(params: ArmParams, x, elbow: float = 1.0) -> FloatArray:
+    """Joint angles (rad) that put the tip at ``x`` (m); ``elbow`` picks the sign of ``q2``.
+
+    NaN where ``x`` is out of reach.
+    """
+    x = np.asarray(x, dtype=float)
+    r2 = float(x @ x)
+    c2 = (r2 - params.l1**2 - params.l2**2) / (2.0 * params.l1 * params.l2)
+    if not -1.0 <= c2 <= 1.0:
+        return np.full(2, np.nan)
+    q2 = math.copysign(math.acos(c2), elbow)
+    q1 = math.atan2(x[1], x[0]) - math.atan2(
+        params.l2 * math.sin(q2), params.l1 + params.l2 * math.cos(q2)
+    )
+    return np.array([q1, q2])
+
+
+def _pair(value, name: str) -> FloatArray:
+    array = _vector(value, name) * np.ones(2)
+    if array.shape != (2,):
+        raise ValueError(f"{name} must be a scalar or have 2 entries, actual shape: {array.shape}")
+    return array
+
+
+def _gain_matrix(value, name: str) -> FloatArray:
+    """A 2x2 gain from a scalar, a diagonal (2,) or a full (2, 2) array; symmetric PSD."""
+    array = np.array(value, dtype=float)
+    matrix = array if array.shape == (2, 2) else np.diag(_pair(array, name))
+    if not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T):
+        raise ValueError(f"{name} must be a finite symmetric 2x2 gain, actual value: {value!r}")
+    if np.min(np.linalg.eigvalsh(matrix)) < 0:
+        raise ValueError(f"{name} must be positive semi-definite, actual value: {value!r}")
+    return matrix
+
+
+class ImpedanceOperator:
+    """A human arm modelled as a spring-damper pulling the master along a reference.
+
+    Joint space (``space="joint"``; the reference gives ``q_ref`` rad, ``dq_ref`` rad/s)::
+
+        tau_op = K (q_ref - q_m) + B (dq_ref - dq_m) + noise
+
+    Task space (``space="task"``; the reference gives the tip ``x_ref`` m, ``dx_ref`` m/s in the
+    master base frame, ``x_m = FK(q_m)``)::
+
+        tau_op = J_m(q_m)^T (K (x_ref - x_m) + B (dx_ref - dx_m)) + noise,   dx_m = J_m dq_m
+
+    then each joint is clipped to ``[-tau_max, tau_max]``. In a ``"release"`` phase
+    ``tau_op = 0`` exactly (no noise, no spring).
+
+    | argument | default | meaning |
+    |---|---|---|
+    | `reference` | required | callable ``t -> (value, rate)`` in the chosen space |
+    | `space` | `"joint"` | `"joint"` or `"task"` |
+    | `stiffness` | joint `diag(8, 3)` N m/rad, task `150 I` N/m | ``K``: scalar, (2,) or (2, 2) |
+    | `damping` | joint `diag(1.5, 0.5)` N m s/rad, task `20 I` N s/m | ``B``, same forms |
+    | `phases` | one `"free"` phase from 0 s | the scenario's :class:`Phase` list |
+    | `tau_max` | `(10, 5)` N m | human torque bound per joint; `inf` disables it |
+    | `noise_std` | `0` N m | std of the operator's torque noise per joint (scalar or (2,)) |
+    | `noise_bandwidth` | `2` Hz | noise frequencies lie in ``(0, bandwidth]`` |
+    | `params` | `ArmParams()` | master kinematics (FK, Jacobian) |
+    | `elbow` | `+1` | elbow sign for the joint-space view of a task-space reference |
+
+    The noise is band-limited and a function of ``t`` (not of how often ``torque`` is called):
+    ``n_noise`` sinusoids per joint with equal amplitudes, uniform random phases and
+    frequencies, scaled so that the std over time is ``noise_std``. ``reset(rng)`` draws it
+    (and resets random references); the same generator state gives bit-identical torques.
+    """
+
+    def __init__(
+        self,
+        reference: Reference,
+        space: Literal["joint", "task"] = "joint",
+        stiffness=None,
+        damping=None,
+        phases: Sequence[Phase] | None = None,
+        tau_max=DEFAULT_TAU_MAX,
+        noise_std=0.0,
+        noise_bandwidth: float = 2.0,
+        params: ArmParams | None = None,
+        elbow: float = 1.0,
+        n_noise: int = 16,
+    ) -> None:
+        if space not in ("joint", "task"):
+            raise ValueError(f"space must be 'joint' or 'task', actual value: {space!r}")
+        if not callable(reference):
+            raise ValueError(f"reference must be callable t -> (value, rate), got {reference!r}")
+        self.reference_fn: Callable[[float], tuple[FloatArray, FloatArray]] = reference
+        self.space = space
+        joint = space == "joint"
+        default_k = DEFAULT_JOINT_STIFFNESS if joint else DEFAULT_TASK_STIFFNESS
+        default_b = DEFAULT_JOINT_DAMPING if joint else DEFAULT_TASK_DAMPING
+        self.K = _gain_matrix(default_k if stiffness is None else stiffness, "stiffness")
+        self.B = _gain_matrix(default_b if damping is None else damping, "damping")
+        self.phases = (Phase("free", 0.0, math.inf, "free"),) if not phases else tuple(phases)
+        tau_max = np.array(tau_max, dtype=float) * np.ones(2)
+        if tau_max.shape != (2,) or not np.all(tau_max > 0):
+            raise ValueError(f"tau_max must be > 0 N m per joint, actual value: {tau_max}")
+        self.tau_max = tau_max
+        self.noise_std = _pair(noise_std, "noise_std")
+        if np.any(self.noise_std < 0):
+            raise ValueError(f"noise_std must be >= 0 N m, actual value: {noise_std!r}")
+        if not (math.isfinite(noise_bandwidth) and noise_bandwidth > 0):
+            raise ValueError(f"noise_bandwidth must be > 0 Hz, actual value: {noise_bandwidth}")
+        if n_noise < 1:
+            raise ValueError(f"n_noise must be >= 1, actual value: {n_noise}")
+        self.noise_bandwidth = float(noise_bandwidth)
+        self.n_noise = int(n_noise)
+        self.params = ArmParams() if params is None else params
+        self.elbow = float(elbow)
+        self._noise_omega: FloatArray | None = None
+        self._noise_phase: FloatArray | None = None
+        self._noise_gain = self.noise_std * math.sqrt(2.0 / self.n_noise)
+        self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self.n_active = 0
+        self.n_saturated = 0
+        self.last_saturated = False
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the noise and any random reference from ``rng``; zero the saturation counters."""
+        shape = (self.n_noise, 2)
+        self._noise_omega = 2.0 * math.pi * rng.uniform(0.0, self.noise_bandwidth, shape)
+        self._noise_phase = rng.uniform(0.0, 2.0 * math.pi, shape)
+        _reset_child(self.reference_fn, rng)
+        self._reset_counters()
+
+    def phase_at(self, t: float) -> Phase:
+        """The :class:`Phase` that holds at ``t`` s."""
+        return phase_at(self.phases, t)
+
+    def phase(self, t: float) -> str:
+        """The kind of the phase at ``t`` s (one of PHASE_KINDS)."""
+        return self.phase_at(t).kind
+
+    def noise(self, t: float) -> FloatArray:
+        """The operator's torque noise at ``t`` (N m); zeros when ``noise_std`` is 0."""
+        if not np.any(self.noise_std > 0):
+            return np.zeros(2)
+        if self._noise_omega is None:
+            raise RuntimeError("operator noise is on: call reset(rng) before torque()")
+        return np.sum(self._noise_gain * np.sin(self._noise_omega * t + self._noise_phase), axis=0)
+
+    def torque(self, t: float, q_m, dq_m) -> FloatArray:
+        """``tau_op`` (N m, shape (2,)) from the master's own joint angles and rates only."""
+        if self.phase(t) == "release":
+            self.last_saturated = False
+            return np.zeros(2)
+        q_m = np.asarray(q_m, dtype=float)
+        dq_m = np.asarray(dq_m, dtype=float)
+        value, rate = self.reference_fn(t)
+        if self.space == "joint":
+            tau = self.K @ (value - q_m) + self.B @ (rate - dq_m)
+        else:
+            J = jacobian(self.params, q_m)
+            x_m = forward_kinematics(self.params, q_m)
+            force = self.K @ (value - x_m) + self.B @ (rate - J @ dq_m)
+            tau = J.T @ force
+        tau = tau + self.noise(t)
+        clipped = np.clip(tau, -self.tau_max, self.tau_max)
+        self.last_saturated = bool(np.any(clipped != tau))
+        self.n_active += 1
+        self.n_saturated += self.last_saturated
+        return clipped
+
+    def info(self) -> dict[str, float | int | bool]:
+        """Saturation report: last call, counts and fraction of the non-released calls."""
+        fraction = self.n_saturated / self.n_active if self.n_active else 0.0
+        return {
+            "tau_op_saturated": self.last_saturated,
+            "tau_op_saturation_count": self.n_saturated,
+            "tau_op_active_count": self.n_active,
+            "tau_op_saturation_fraction": fraction,
+        }
+
+    def reference(self, t: float) -> ReferencePoint:
+        """The reference at ``t`` in joint and task space (for plots and targets)."""
+        value, rate = self.reference_fn(t)
+        value = np.asarray(value, dtype=float)
+        rate = np.asarray(rate, dtype=float)
+        if self.space == "joint":
+            J = jacobian(self.params, value)
+            x = forward_kinematics(self.params, value)
+            return ReferencePoint(value.copy(), rate.copy(), x, J @ rate)
+        q = inverse_kinematics(self.params, value, self.elbow)
+        dq = np.full(2, np.nan)
+        if np.all(np.isfinite(q)):
+            J = jacobian(self.params, q)
+            if abs(np.linalg.det(J)) > 1e-9:
+                dq = np.linalg.solve(J, rate)
+        return ReferencePoint(q, dq, value.copy(), rate.copy())
