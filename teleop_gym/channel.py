@@ -1,0 +1,897 @@
+# Delay profiles, packet loss and jitter, and the two-way packet channel between master and slave.
+"""The communication channel of a bilateral teleoperator (pure numpy, no physics).
+
+A :class:`DelayProfile` gives the delay ``T(t)`` (seconds) experienced by a packet that is
+received at time ``t``; it declares its bounds ``T*`` (``t_max``) and ``T+`` (``rate_max``)
+of the paper's Assumption 1, eq (3): ``0 <= T(t) <= T*`` and ``|dT/dt| <= T+ < 1``.
+
+A :class:`Link` carries packets in one direction. Within tick ``n`` the sender calls
+``send(n, payload)``, then the receiver calls ``receive(n)``. A packet sent at tick ``j`` has
+arrived at tick ``n`` iff ``j dt + jitter_j <= n dt - T(n dt)`` (to within ``1e-9`` s, so that a
+constant delay of ``k dt`` yields exactly the packet of tick ``n - k``). The receiver holds the
+newest arrived packet by send stamp until a newer one arrives, so it never goes back in time;
+each packet carries its send stamp, from which the receiver measures the delay (Assumption 2).
+
+A :class:`Channel` is two links, ``forward`` (master -> slave) and ``backward``
+(slave -> master). :func:`make_channel` builds one from a compact spec, e.g. ``0.1``,
+``"case1"``, ``{"type": "sinusoid", "mean": 0.5, "amplitude": 0.3}`` or
+``{"forward": "case1", "backward": 0.2, "loss": {"type": "gilbert_elliott", "rate": 0.05,
+"burst": 4}, "jitter": 0.002}``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import copy
+import csv
+import inspect
+import math
+import os
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "DT",
+    "PRESETS",
+    "BernoulliLoss",
+    "Channel",
+    "ConstantDelay",
+    "DelayProfile",
+    "GilbertElliottLoss",
+    "Link",
+    "LossModel",
+    "Packet",
+    "RandomSmoothDelay",
+    "SinusoidalDelay",
+    "TraceDelay",
+    "make_channel",
+    "make_loss",
+    "make_profile",
+]
+
+DT = 1e-3  # default control tick, seconds
+
+_TOL = 1e-9  # s; arrival and bound tolerance, far below one tick
+_BLOCK = 1024  # uniform variates drawn from the generator at a time
+
+
+# --- validation helpers -------------------------------------------------------------------
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
+    return value
+
+
+def _nonnegative(name: str, value: Any, unit: str = "s") -> float:
+    value = _finite(name, value)
+    if value < 0:
+        raise ValueError(f"{name} must be >= 0 {unit}, actual value: {value!r}")
+    return value
+
+
+def _rate_bound(name: str, value: Any) -> float:
+    value = _nonnegative(name, value, unit="s/s")
+    if value >= 1:
+        raise ValueError(
+            f"{name} must be < 1 (Assumption 1: |dT/dt| < 1, else packets reorder), "
+            f"actual value: {value!r}"
+        )
+    return value
+
+
+def _declared(name: str, declared: Any, actual: float) -> float:
+    """The declared bound if given (it must not be below the profile's own), else ``actual``."""
+    if declared is None:
+        return actual
+    declared = _finite(name, declared)
+    if declared < actual - _TOL:
+        raise ValueError(
+            f"declared bound {name}={declared!r} is below the profile's own bound {actual!r}"
+        )
+    return declared
+
+
+def _probability(name: str, value: Any, upper_closed: bool = False) -> float:
+    value = _finite(name, value)
+    ok = 0 <= value <= 1 if upper_closed else 0 <= value < 1
+    if not ok:
+        interval = "[0, 1]" if upper_closed else "[0, 1)"
+        raise ValueError(f"{name} must be in {interval}, actual value: {value!r}")
+    return value
+
+
+def _check_dt(dt: Any) -> float:
+    dt = _finite("dt", dt)
+    if dt <= 0:
+        raise ValueError(f"dt must be > 0 s, actual value: {dt!r}")
+    return dt
+
+
+def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
+    """``n`` independent child generators drawn from ``rng`` (any numpy >= 1.24)."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, actual value: {rng!r}")
+    entropy = rng.integers(0, 2**63, size=4).tolist()
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(entropy).spawn(n)]
+
+
+class _Uniforms:
+    """Uniform variates on [0, 1) served one at a time from blocks (no per-call numpy work)."""
+
+    __slots__ = ("_it", "_rng")
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._it = iter(())
+
+    def next(self) -> float:
+        try:
+            return next(self._it)
+        except StopIteration:
+            self._it = iter(self._rng.random(_BLOCK).tolist())
+            return next(self._it)
+
+
+# --- delay profiles ---------------------------------------------------------------------
+
+
+class DelayProfile:
+    """Base class: a delay ``T(t)`` in seconds at receive time ``t`` (seconds).
+
+    Subclasses set ``t_max`` (T*, s) and ``rate_max`` (T+, bound on ``|dT/dt|``, < 1) so that
+    eq (3) holds for every ``t``; a :class:`Link` also checks the values it gets at run time.
+    """
+
+    t_max: float
+    rate_max: float
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the random parts (if any) of the profile for a new episode."""
+
+    def __call__(self, t: float) -> float:
+        raise NotImplementedError
+
+    def check_dt(self, dt: float) -> None:
+        """Raise ``ValueError`` if the profile cannot be used with control tick ``dt``."""
+
+    def _identity(self) -> tuple | None:
+        """A key equal for profiles that give the same ``T(t)`` whatever the rng; None if random."""
+        return None
+
+
+class ConstantDelay(DelayProfile):
+    """``T(t) = delay`` seconds; ``t_max`` may be declared larger than ``delay``."""
+
+    def __init__(self, delay: float, t_max: float | None = None) -> None:
+        self.delay = _nonnegative("delay", delay)
+        self.t_max = _declared("t_max", t_max, self.delay)
+        self.rate_max = 0.0
+
+    def __call__(self, t: float) -> float:
+        return self.delay
+
+    def _identity(self) -> tuple:
+        return ("constant", self.delay)
+
+    def __repr__(self) -> str:
+        return f"ConstantDelay({self.delay!r})"
+
+
+class SinusoidalDelay(DelayProfile):
+    """``T(t) = mean + amplitude sin(omega t + phase)`` (s, rad/s, rad), as in the paper's cases.
+
+    The bounds are ``T* = mean + |amplitude|`` and ``T+ = |amplitude omega|`` unless declared
+    larger. With ``random_phase=True`` each :meth:`reset` draws the phase uniformly in [0, 2 pi).
+    """
+
+    def __init__(
+        self,
+        mean: float,
+        amplitude: float,
+        omega: float = 1.0,
+        phase: float = 0.0,
+        t_max: float | None = None,
+        rate_max: float | None = None,
+        random_phase: bool = False,
+    ) -> None:
+        self.mean = _finite("mean", mean)
+        self.amplitude = _finite("amplitude", amplitude)
+        self.omega = _finite("omega", omega)
+        self.phase = _finite("phase", phase)
+        self.random_phase = bool(random_phase)
+        if self.mean - abs(self.amplitude) < 0:
+            raise ValueError(
+                f"delay must be >= 0 s: mean - |amplitude| = {self.mean - abs(self.amplitude)!r}"
+                f" (mean={self.mean!r}, amplitude={self.amplitude!r})"
+            )
+        own_rate = _rate_bound("|amplitude * omega|", abs(self.amplitude * self.omega))
+        self.t_max = _declared("t_max", t_max, self.mean + abs(self.amplitude))
+        self.rate_max = _rate_bound("rate_max", _declared("rate_max", rate_max, own_rate))
+
+    @classmethod
+    def case1(cls) -> SinusoidalDelay:
+        """The paper's case 1: ``T(t) = 0.25 + 0.1 sin t`` (T* = 0.35 s, T+ = 0.1)."""
+        return cls(0.25, 0.1)
+
+    @classmethod
+    def case2(cls) -> SinusoidalDelay:
+        """The paper's case 2: ``T(t) = 0.5 + 0.3 sin t`` (T* = 0.8 s, T+ = 0.3)."""
+        return cls(0.5, 0.3)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        if self.random_phase:
+            self.phase = float(rng.uniform(0.0, 2 * math.pi))
+
+    def __call__(self, t: float) -> float:
+        return self.mean + self.amplitude * math.sin(self.omega * t + self.phase)
+
+    def _identity(self) -> tuple | None:
+        if self.random_phase:
+            return None
+        return ("sinusoid", self.mean, self.amplitude, self.omega, self.phase)
+
+    def __repr__(self) -> str:
+        return (
+            f"SinusoidalDelay(mean={self.mean!r}, amplitude={self.amplitude!r}, "
+            f"omega={self.omega!r}, phase={self.phase!r})"
+        )
+
+
+class RandomSmoothDelay(DelayProfile):
+    """A smooth random delay in ``[t_min, t_max]`` with ``|dT/dt| <= rate_max``, for training.
+
+    ``T(t) = c + sum_k a_k sin(w_k t + phi_k)`` with ``c = (t_min + t_max) / 2``, positive
+    weights ``a_k`` summing to ``(t_max - t_min) / 2``, frequencies ``w_k`` drawn in
+    ``[omega_min, omega_max]`` rad/s and phases in [0, 2 pi), all drawn at :meth:`reset`.
+    Then ``|T - c| <= sum a_k`` and ``|dT/dt| <= sum a_k w_k``; where the latter would exceed
+    ``rate_max`` all frequencies are scaled down by the same factor (the signal is slowed), so
+    both bounds hold by construction. Until the first reset it behaves as if reset with
+    ``numpy.random.default_rng(0)``.
+    """
+
+    def __init__(
+        self,
+        t_max: float,
+        rate_max: float,
+        t_min: float = 0.0,
+        n_terms: int = 6,
+        omega_min: float = 0.1,
+        omega_max: float = 2.0,
+    ) -> None:
+        self.t_max = _nonnegative("t_max", t_max)
+        self.rate_max = _rate_bound("rate_max", rate_max)
+        self.t_min = _nonnegative("t_min", t_min)
+        if self.t_min > self.t_max:
+            raise ValueError(f"t_min must be <= t_max={self.t_max!r}, actual value: {t_min!r}")
+        if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
+            raise ValueError(f"n_terms must be an integer >= 1, actual value: {n_terms!r}")
+        self.n_terms = int(n_terms)
+        self.omega_min = _finite("omega_min", omega_min)
+        self.omega_max = _finite("omega_max", omega_max)
+        if not 0 < self.omega_min <= self.omega_max:
+            raise ValueError(
+                f"need 0 < omega_min <= omega_max (rad/s), actual values: "
+                f"omega_min={self.omega_min!r}, omega_max={self.omega_max!r}"
+            )
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        half_range = 0.5 * (self.t_max - self.t_min)
+        weights = rng.uniform(0.5, 1.0, self.n_terms)
+        amplitudes = half_range * weights / weights.sum()
+        omegas = rng.uniform(self.omega_min, self.omega_max, self.n_terms)
+        phases = rng.uniform(0.0, 2 * math.pi, self.n_terms)
+        rate = float(np.sum(amplitudes * omegas))
+        if rate > self.rate_max:
+            omegas = omegas * (self.rate_max / rate)
+        self._centre = 0.5 * (self.t_min + self.t_max)
+        self._terms = list(zip(amplitudes.tolist(), omegas.tolist(), phases.tolist(), strict=True))
+
+    def __call__(self, t: float) -> float:
+        value = self._centre
+        for a, w, p in self._terms:
+            value += a * math.sin(w * t + p)
+        # Clamping to the range keeps the rate bound and removes rounding outside it.
+        return min(max(value, self.t_min), self.t_max)
+
+    def __repr__(self) -> str:
+        return (
+            f"RandomSmoothDelay(t_max={self.t_max!r}, rate_max={self.rate_max!r}, "
+            f"t_min={self.t_min!r}, n_terms={self.n_terms!r})"
+        )
+
+
+class TraceDelay(DelayProfile):
+    """Replay of a recorded delay trace: ``delays[i]`` (s) at receive times ``times[i]`` (s).
+
+    Linearly interpolated between samples, held constant before the first and after the last.
+    Times must increase strictly; every segment's slope must be < 1 in magnitude (Assumption
+    1). ``t_max`` and ``rate_max`` default to the trace's own maximum delay and slope. The
+    sample spacing must be a multiple of the control tick (checked by :meth:`check_dt`).
+    Evaluation is O(1) amortised for increasing ``t`` (a cursor), O(log n) otherwise.
+    """
+
+    def __init__(
+        self,
+        times: Sequence[float] | np.ndarray,
+        delays: Sequence[float] | np.ndarray,
+        t_max: float | None = None,
+        rate_max: float | None = None,
+    ) -> None:
+        times_arr = np.asarray(times, dtype=float)
+        delays_arr = np.asarray(delays, dtype=float)
+        if times_arr.ndim != 1 or delays_arr.shape != times_arr.shape or times_arr.size < 1:
+            raise ValueError(
+                f"trace times and delays must be 1-D of the same length >= 1, actual shapes: "
+                f"{times_arr.shape} and {delays_arr.shape}"
+            )
+        for name, arr in (("time", times_arr), ("delay", delays_arr)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise ValueError(
+                    f"trace {name} must be finite, actual value at sample {bad[0]}: {arr[bad[0]]!r}"
+                )
+        negative = np.flatnonzero(delays_arr < 0)
+        if negative.size:
+            i = negative[0]
+            raise ValueError(
+                f"trace delay must be >= 0 s, actual value at sample {i}: {delays_arr[i]!r}"
+            )
+        steps = np.diff(times_arr)
+        back = np.flatnonzero(steps <= 0)
+        if back.size:
+            i = back[0] + 1
+            raise ValueError(
+                f"trace times must increase strictly, actual value at sample {i}: "
+                f"{times_arr[i]!r} after {times_arr[i - 1]!r}"
+            )
+        slopes = np.diff(delays_arr) / steps if steps.size else np.zeros(0)
+        steep = np.flatnonzero(np.abs(slopes) >= 1)
+        if steep.size:
+            i = steep[0]
+            raise ValueError(
+                f"trace slope |dT/dt| must be < 1 (Assumption 1, else packets reorder), actual "
+                f"value {slopes[i]!r} between t={times_arr[i]!r} and t={times_arr[i + 1]!r} s"
+            )
+        own_rate = float(np.max(np.abs(slopes))) if slopes.size else 0.0
+        self.t_max = _declared("t_max", t_max, float(np.max(delays_arr)))
+        self.rate_max = _rate_bound("rate_max", _declared("rate_max", rate_max, own_rate))
+        self._times = times_arr.tolist()
+        self._delays = delays_arr.tolist()
+        self._slopes = slopes.tolist()
+        self._cursor = 0
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike, **bounds: float | None) -> TraceDelay:
+        """Read a CSV file with a header naming columns ``time`` and ``delay`` (seconds)."""
+        path = Path(path)
+        with path.open(newline="") as handle:
+            reader = csv.reader(handle)
+            header = next(reader, None)
+            if header is None:
+                raise ValueError(f"{path}: empty trace file, expected a header 'time,delay'")
+            names = [name.strip().lower() for name in header]
+            missing = [c for c in ("time", "delay") if c not in names]
+            if missing:
+                raise ValueError(
+                    f"{path}: trace file lacks column(s) {missing}, expected 'time' and 'delay',"
+                    f" actual header: {header}"
+                )
+            i_time, i_delay = names.index("time"), names.index("delay")
+            times, delays = [], []
+            for line, row in enumerate(reader, start=2):
+                if not row or all(not cell.strip() for cell in row):
+                    continue
+                try:
+                    times.append(float(row[i_time]))
+                    delays.append(float(row[i_delay]))
+                except (IndexError, ValueError):
+                    raise ValueError(
+                        f"{path}, line {line}: expected numbers in columns time and delay, "
+                        f"actual row: {row}"
+                    ) from None
+        if not times:
+            raise ValueError(f"{path}: trace file has a header but no samples")
+        try:
+            return cls(times, delays, **bounds)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
+
+    def check_dt(self, dt: float) -> None:
+        if len(self._times) < 2:
+            return
+        ticks = np.diff(np.asarray(self._times)) / dt
+        off = np.flatnonzero(
+            (np.abs(ticks - np.round(ticks)) > 1e-6 * np.maximum(1, ticks)) | (ticks < 1 - 1e-6)
+        )
+        if off.size:
+            i = off[0]
+            raise ValueError(
+                f"trace sample spacing must be a multiple of dt={dt!r} s, actual spacing "
+                f"{self._times[i + 1] - self._times[i]!r} s at t={self._times[i]!r} s"
+            )
+
+    def __call__(self, t: float) -> float:
+        times = self._times
+        if t <= times[0]:
+            return self._delays[0]
+        if t >= times[-1]:
+            return self._delays[-1]
+        i = self._cursor
+        if not times[i] <= t < times[i + 1]:
+            if times[i + 1] <= t < times[min(i + 2, len(times) - 1)]:
+                i += 1
+            else:
+                i = bisect.bisect_right(times, t) - 1
+            self._cursor = i
+        return self._delays[i] + (t - times[i]) * self._slopes[i]
+
+    def _identity(self) -> tuple:
+        return ("trace", tuple(self._times), tuple(self._delays))
+
+    def __repr__(self) -> str:
+        return f"TraceDelay(<{len(self._times)} samples>, t_max={self.t_max!r})"
+
+
+PRESETS = {
+    "none": lambda: ConstantDelay(0.0),
+    "case1": SinusoidalDelay.case1,
+    "case2": SinusoidalDelay.case2,
+}
+
+_PROFILE_TYPES: dict[str, type[DelayProfile]] = {
+    "constant": ConstantDelay,
+    "sinusoid": SinusoidalDelay,
+    "sinusoidal": SinusoidalDelay,
+    "random": RandomSmoothDelay,
+    "random_smooth": RandomSmoothDelay,
+    "trace": TraceDelay,
+}
+
+
+def _build(kind: str, cls: Any, params: Mapping[str, Any]) -> Any:
+    allowed = list(inspect.signature(cls).parameters)
+    unknown = sorted(set(params) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} for {kind!r}, expected some of {allowed}")
+    try:
+        return cls(**params)
+    except TypeError as err:
+        raise ValueError(f"invalid parameters for {kind!r}: {err}") from None
+
+
+def make_profile(spec: Any) -> DelayProfile:
+    """A :class:`DelayProfile` from a spec.
+
+    - a number: constant delay in seconds;
+    - a name: ``"none"`` (zero delay), ``"case1"``, ``"case2"`` (the paper's sinusoids), or the
+      path of a CSV trace (ending in ``.csv``);
+    - a dict with ``"type"`` one of ``constant`` (``delay``), ``sinusoid`` (``mean``,
+      ``amplitude``, ``omega``, ``phase``, ``t_max``, ``rate_max``, ``random_phase``),
+      ``random`` (``t_max``, ``rate_max``, ``t_min``, ``n_terms``, ``omega_min``,
+      ``omega_max``) or ``trace`` (``path``, or ``times`` and ``delays``; ``t_max``,
+      ``rate_max``); a ``preset`` type takes ``name``;
+    - a :class:`DelayProfile`, returned as is.
+    """
+    if isinstance(spec, DelayProfile):
+        return spec
+    if isinstance(spec, (int, float, np.integer, np.floating)) and not isinstance(spec, bool):
+        return ConstantDelay(spec)
+    if isinstance(spec, os.PathLike) or (isinstance(spec, str) and spec.endswith(".csv")):
+        return TraceDelay.from_csv(spec)
+    if isinstance(spec, str):
+        if spec not in PRESETS:
+            raise ValueError(
+                f"unknown delay name {spec!r}, expected one of {sorted(PRESETS)} or a .csv path"
+            )
+        return PRESETS[spec]()
+    if isinstance(spec, Mapping):
+        if "type" not in spec:
+            raise ValueError(
+                f"a delay profile dict needs a 'type' among {sorted(_PROFILE_TYPES)}, "
+                f"actual keys: {sorted(spec)}"
+            )
+        kind = spec["type"]
+        params = {k: v for k, v in spec.items() if k != "type"}
+        if kind == "preset":
+            if set(params) != {"name"}:
+                raise ValueError(
+                    f"a 'preset' delay takes only 'name', actual keys: {sorted(params)}"
+                )
+            return make_profile(params["name"])
+        if kind == "trace" and "path" in params:
+            path = params.pop("path")
+            unknown = sorted(set(params) - {"t_max", "rate_max"})
+            if unknown:
+                raise ValueError(f"unknown key(s) {unknown} for 'trace' with a path")
+            return TraceDelay.from_csv(path, **params)
+        if kind not in _PROFILE_TYPES:
+            raise ValueError(
+                f"unknown delay type {kind!r}, expected one of {sorted(_PROFILE_TYPES)}"
+            )
+        return _build(kind, _PROFILE_TYPES[kind], params)
+    raise ValueError(
+        f"cannot build a delay profile from {spec!r}: expected a number (s), a name "
+        f"{sorted(PRESETS)}, a dict with 'type', or a DelayProfile"
+    )
+
+
+# --- packet loss ------------------------------------------------------------------------
+
+
+class LossModel:
+    """Base class of seeded packet-loss models; ``rate`` is the long-run loss probability."""
+
+    rate: float
+
+    def reset(self, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def lost(self) -> bool:
+        """Whether the next packet sent is lost (one call per packet)."""
+        raise NotImplementedError
+
+
+class BernoulliLoss(LossModel):
+    """Each packet is lost independently with probability ``p`` in [0, 1)."""
+
+    def __init__(self, p: float) -> None:
+        self.p = _probability("loss probability p", p)
+        self.rate = self.p
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._u = _Uniforms(rng)
+
+    def lost(self) -> bool:
+        return self._u.next() < self.p
+
+    def __repr__(self) -> str:
+        return f"BernoulliLoss(p={self.p!r})"
+
+
+class GilbertElliottLoss(LossModel):
+    """Bursty loss: a two-state (good/bad) Markov chain, one step per packet.
+
+    ``p_gb`` and ``p_bg`` are the per-packet probabilities of moving good -> bad and
+    bad -> good; a packet is lost with probability ``loss_good`` in the good state and
+    ``loss_bad`` in the bad one (1 by default: the Gilbert model). The long-run loss rate is
+    ``pi_b loss_bad + (1 - pi_b) loss_good`` with ``pi_b = p_gb / (p_gb + p_bg)``; the state at
+    reset is drawn from that stationary distribution. :meth:`from_rate` builds the Gilbert
+    model from a loss rate and a mean burst length (packets).
+    """
+
+    def __init__(
+        self, p_gb: float, p_bg: float, loss_good: float = 0.0, loss_bad: float = 1.0
+    ) -> None:
+        self.p_gb = _probability("p_gb (good -> bad)", p_gb, upper_closed=True)
+        self.p_bg = _probability("p_bg (bad -> good)", p_bg, upper_closed=True)
+        if self.p_bg == 0:
+            raise ValueError("p_bg (bad -> good) must be > 0, else the link dies for good")
+        self.loss_good = _probability("loss_good", loss_good)
+        self.loss_bad = _probability("loss_bad", loss_bad, upper_closed=True)
+        self.pi_bad = self.p_gb / (self.p_gb + self.p_bg)
+        self.rate = self.pi_bad * self.loss_bad + (1 - self.pi_bad) * self.loss_good
+        if self.rate >= 1:
+            raise ValueError(f"long-run loss rate must be < 1, actual value: {self.rate!r}")
+        self.reset(np.random.default_rng(0))
+
+    @classmethod
+    def from_rate(cls, rate: float, burst: float) -> GilbertElliottLoss:
+        """Gilbert model with long-run loss ``rate`` in [0, 1) and mean burst ``burst`` >= 1."""
+        rate = _probability("loss rate", rate)
+        burst = _finite("burst", burst)
+        if burst < 1:
+            raise ValueError(f"mean burst length must be >= 1 packet, actual value: {burst!r}")
+        p_bg = 1.0 / burst
+        return cls(p_gb=rate * p_bg / (1 - rate), p_bg=p_bg)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._u = _Uniforms(rng)
+        self._bad = self._u.next() < self.pi_bad
+
+    def lost(self) -> bool:
+        u = self._u.next
+        lost = u() < (self.loss_bad if self._bad else self.loss_good)
+        self._bad = u() >= self.p_bg if self._bad else u() < self.p_gb
+        return lost
+
+    def __repr__(self) -> str:
+        return (
+            f"GilbertElliottLoss(p_gb={self.p_gb!r}, p_bg={self.p_bg!r}, "
+            f"loss_good={self.loss_good!r}, loss_bad={self.loss_bad!r})"
+        )
+
+
+_LOSS_TYPES: dict[str, type[LossModel]] = {
+    "bernoulli": BernoulliLoss,
+    "gilbert_elliott": GilbertElliottLoss,
+    "gilbert": GilbertElliottLoss,
+}
+
+
+def make_loss(spec: Any) -> LossModel | None:
+    """A loss model from a spec: ``None`` or ``0`` (no loss), a probability (Bernoulli), a dict
+    ``{"type": "bernoulli", "p": ...}``, ``{"type": "gilbert_elliott", "p_gb": ..., "p_bg":
+    ..., "loss_good": ..., "loss_bad": ...}`` or ``{"type": "gilbert_elliott", "rate": ...,
+    "burst": ...}``, or a :class:`LossModel` (returned as is)."""
+    if spec is None or isinstance(spec, LossModel):
+        return spec
+    if isinstance(spec, (int, float, np.integer, np.floating)) and not isinstance(spec, bool):
+        p = _probability("loss probability", spec)
+        return None if p == 0 else BernoulliLoss(p)
+    if isinstance(spec, Mapping):
+        kind = spec.get("type")
+        params = {k: v for k, v in spec.items() if k != "type"}
+        if kind not in _LOSS_TYPES:
+            raise ValueError(f"unknown loss type {kind!r}, expected one of {sorted(_LOSS_TYPES)}")
+        if _LOSS_TYPES[kind] is GilbertElliottLoss and ("rate" in params or "burst" in params):
+            return _build(kind, GilbertElliottLoss.from_rate, params)
+        return _build(kind, _LOSS_TYPES[kind], params)
+    raise ValueError(
+        f"cannot build a loss model from {spec!r}: expected None, a probability in [0, 1), "
+        f"a dict with 'type' among {sorted(_LOSS_TYPES)}, or a LossModel"
+    )
+
+
+# --- packets, links, channel -------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Packet:
+    """One packet as received: send tick ``stamp``, send ``time`` (s) and a read-only payload."""
+
+    stamp: int  # send tick index
+    time: float  # send time in s (= stamp * dt)
+    payload: np.ndarray  # read-only copy
+
+
+class Link:
+    """One direction of the channel: delay ``profile``, optional ``loss`` and ``jitter``.
+
+    ``jitter`` (s) is the bound of an extra delay drawn uniformly in ``[0, jitter]`` per packet.
+    ``t_max`` is the bound on the delay including jitter. Pending packets are kept in a deque
+    ordered by stamp with strictly increasing arrival keys (a packet overtaken by a newer
+    one can never be the newest arrived, so it is dropped at once): at most
+    ``max_buffer = ceil(t_max / dt) + 2`` packets, O(1) amortised work per tick.
+    ``n_sent`` and ``n_lost`` count packets since the last reset.
+    """
+
+    def __init__(self, profile: Any, dt: float = DT, loss: Any = None, jitter: float = 0.0) -> None:
+        self.profile = make_profile(profile)
+        self.dt = _check_dt(dt)
+        self.profile.check_dt(self.dt)
+        self.loss = make_loss(loss)
+        self.jitter = _nonnegative("jitter", jitter)
+        self.t_max = self.profile.t_max + self.jitter
+        self.max_buffer = math.ceil(self.t_max / self.dt - _TOL) + 2
+        self._profile_bound = self.profile.t_max + _TOL
+        self._jitter_u = _Uniforms(np.random.default_rng(0))
+        self._clear()
+
+    def _clear(self) -> None:
+        self._buffer: deque[tuple[float, int, np.ndarray]] = deque()
+        self._held: Packet | None = None
+        self._last_sent = -math.inf
+        self._last_tick = -math.inf
+        self._horizon = -math.inf
+        self.n_sent = 0
+        self.n_lost = 0
+
+    def reset(self, rng: np.random.Generator, reset_profile: bool = True) -> None:
+        """Empty the link and reseed the profile, loss and jitter from children of ``rng``.
+
+        ``reset_profile=False`` keeps the profile's current draw (a profile shared with the
+        other direction is reset once, by the channel).
+        """
+        profile_rng, loss_rng, jitter_rng = _spawn(rng, 3)
+        if reset_profile:
+            self.profile.reset(profile_rng)
+        if self.loss is not None:
+            self.loss.reset(loss_rng)
+        self._jitter_u = _Uniforms(jitter_rng)
+        self._clear()
+
+    def send(self, tick: int, payload: Any) -> None:
+        """Send a copy of ``payload`` (a float vector) stamped with ``tick``."""
+        if tick <= self._last_sent:
+            raise ValueError(
+                f"send tick must increase, actual value: {tick!r} after {self._last_sent!r}"
+            )
+        self._last_sent = tick
+        self.n_sent += 1
+        if self.loss is not None and self.loss.lost():
+            self.n_lost += 1
+            return
+        data = np.array(payload, dtype=np.float64)
+        data.flags.writeable = False
+        buffer = self._buffer
+        key = tick * self.dt
+        if self.jitter:
+            key += self.jitter * self._jitter_u.next()
+            while buffer and buffer[-1][0] >= key:
+                buffer.pop()
+        if len(buffer) >= self.max_buffer:
+            # Only reached when receive() is not called every tick: keep memory bounded anyway.
+            self._advance(tick)
+        buffer.append((key, tick, data))
+
+    def receive(self, tick: int) -> Packet | None:
+        """The newest packet arrived by ``tick`` (held until a newer one arrives), or None."""
+        if tick != self._last_tick:
+            self._advance(tick)
+        buffer = self._buffer
+        if buffer and buffer[0][0] <= self._horizon:
+            self._pop_arrived()
+        return self._held
+
+    def _advance(self, tick: int) -> None:
+        if tick < self._last_tick:
+            raise ValueError(
+                f"receive tick must not decrease, actual value: {tick!r} after {self._last_tick!r}"
+            )
+        t = tick * self.dt
+        delay = self.profile(t)
+        if not 0.0 <= delay <= self._profile_bound:
+            raise ValueError(
+                f"delay at t={t!r} s must be in [0, t_max={self.profile.t_max!r}] s, "
+                f"actual value: {delay!r}"
+            )
+        horizon = t - delay + _TOL
+        if horizon < self._horizon - _TOL:
+            raise ValueError(
+                f"delay profile violates Assumption 1 (|dT/dt| < 1) at t={t!r} s: t - T(t) "
+                f"went back from {self._horizon - _TOL!r} to {horizon - _TOL!r} s"
+            )
+        self._last_tick = tick
+        self._horizon = max(horizon, self._horizon)
+        self._pop_arrived()
+
+    def _pop_arrived(self) -> None:
+        buffer = self._buffer
+        horizon = self._horizon
+        newest = None
+        while buffer and buffer[0][0] <= horizon:
+            newest = buffer.popleft()
+        if newest is not None:
+            stamp = newest[1]
+            self._held = Packet(stamp, stamp * self.dt, newest[2])
+
+    def delay(self, tick: int) -> float:
+        """The nominal profile delay (s) at tick ``tick`` (without jitter)."""
+        return self.profile(tick * self.dt)
+
+    @property
+    def buffer_len(self) -> int:
+        """Packets in flight (sent, not lost, not yet arrived nor overtaken)."""
+        return len(self._buffer)
+
+    @property
+    def max_age_ticks(self) -> int:
+        """Bound on ``tick - stamp`` of the held packet once one has arrived, without loss."""
+        return math.ceil(self.t_max / self.dt - _TOL)
+
+    def __repr__(self) -> str:
+        return f"Link({self.profile!r}, dt={self.dt!r}, loss={self.loss!r}, jitter={self.jitter!r})"
+
+
+class Channel:
+    """Two links: ``forward`` (master -> slave) and ``backward`` (slave -> master)."""
+
+    def __init__(self, forward: Link, backward: Link) -> None:
+        if not (isinstance(forward, Link) and isinstance(backward, Link)):
+            raise ValueError(
+                f"Channel needs two Link objects, actual values: {forward!r}, {backward!r}"
+            )
+        if forward.dt != backward.dt:
+            raise ValueError(
+                f"both links need the same dt, actual: {forward.dt!r}, {backward.dt!r}"
+            )
+        if forward is backward:
+            raise ValueError("forward and backward must be distinct Link objects")
+        self.forward = forward
+        self.backward = backward
+        self.dt = forward.dt
+        self.t_max = max(forward.t_max, backward.t_max)
+
+    @property
+    def symmetric(self) -> bool:
+        """Both directions share the same delay ``T(t)``, with no jitter and no loss."""
+        f, b = self.forward, self.backward
+        same = f.profile is b.profile or (
+            f.profile._identity() is not None and f.profile._identity() == b.profile._identity()
+        )
+        clean = f.loss is None and b.loss is None and f.jitter == 0 and b.jitter == 0
+        return same and clean
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Reset both links from independent child generators of ``rng``."""
+        forward_rng, backward_rng = _spawn(rng, 2)
+        self.forward.reset(forward_rng)
+        self.backward.reset(
+            backward_rng, reset_profile=self.backward.profile is not self.forward.profile
+        )
+
+    def __repr__(self) -> str:
+        return f"Channel(forward={self.forward!r}, backward={self.backward!r})"
+
+
+_CHANNEL_KEYS = ("forward", "backward", "delay", "loss", "jitter")
+_LINK_KEYS = ("delay", "loss", "jitter")
+
+
+def _link_parts(spec: Any) -> tuple[Any, Any, Any]:
+    """(delay, loss, jitter) of a direction spec: a profile spec or a dict of _LINK_KEYS."""
+    if isinstance(spec, Mapping) and "type" not in spec:
+        unknown = sorted(set(spec) - set(_LINK_KEYS))
+        if unknown or "delay" not in spec:
+            raise ValueError(
+                f"a direction spec is a delay spec or a dict with 'delay' and optional 'loss',"
+                f" 'jitter'; actual keys: {sorted(spec)}"
+            )
+        return spec["delay"], spec.get("loss", _UNSET), spec.get("jitter", _UNSET)
+    return spec, _UNSET, _UNSET
+
+
+_UNSET = object()
+
+
+def make_channel(spec: Any, dt: float = DT) -> Channel:
+    """A :class:`Channel` from a spec.
+
+    - anything :func:`make_profile` takes: the same delay both ways (one shared profile);
+    - a dict with keys among ``forward``, ``backward`` (each a delay spec or a dict with
+      ``delay``, ``loss``, ``jitter``), ``delay`` (both ways, default of the two), ``loss``
+      and ``jitter`` (defaults for both directions; loss as :func:`make_loss`, jitter bound
+      in s). Each direction gets its own profile, loss and jitter, drawn independently;
+    - a :class:`Channel` (its ``dt`` must equal ``dt``), returned as is.
+    """
+    dt = _check_dt(dt)
+    if isinstance(spec, Channel):
+        if spec.dt != dt:
+            raise ValueError(f"channel dt={spec.dt!r} s differs from the requested dt={dt!r} s")
+        return spec
+    is_channel_dict = isinstance(spec, Mapping) and "type" not in spec
+    if not is_channel_dict:
+        profile = make_profile(spec)
+        return Channel(Link(profile, dt), Link(profile, dt))
+    unknown = sorted(set(spec) - set(_CHANNEL_KEYS))
+    if unknown:
+        raise ValueError(
+            f"unknown channel key(s) {unknown}, expected some of {list(_CHANNEL_KEYS)}"
+        )
+    if "forward" not in spec and "backward" not in spec:
+        if "delay" not in spec:
+            raise ValueError(
+                "channel spec needs 'delay', or 'forward' and 'backward', "
+                f"actual keys: {sorted(spec)}"
+            )
+        shared = make_profile(spec["delay"])
+        directions = [(shared, _UNSET, _UNSET)] * 2
+    else:
+        directions = []
+        for direction in ("forward", "backward"):
+            if direction not in spec and "delay" not in spec:
+                raise ValueError(
+                    f"channel spec needs '{direction}' or 'delay', actual keys: {sorted(spec)}"
+                )
+            delay, loss, jitter = _link_parts(spec.get(direction, spec.get("delay")))
+            directions.append((make_profile(delay), loss, jitter))
+    links: list[Link] = []
+    for profile, loss, jitter in directions:
+        loss_model = make_loss(spec.get("loss") if loss is _UNSET else loss)
+        if loss_model is not None and any(loss_model is link.loss for link in links):
+            loss_model = copy.deepcopy(loss_model)
+        jitter = spec.get("jitter", 0.0) if jitter is _UNSET else jitter
+        links.append(Link(profile, dt, loss=loss_model, jitter=jitter))
+    return Channel(*links)
