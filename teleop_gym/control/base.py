@@ -1,0 +1,161 @@
+# The narrow interface between a controller's two halves and the system that runs them.
+"""Controller halves: what each side may know, and what it sends.
+
+A teleoperator is two computers joined by a network (DESIGN.md section 1). A controller is
+a pair of :class:`Half` objects, one per side. Each 1 ms tick ``k`` the system calls, on
+each half, first :meth:`Half.emit` (the packet this side sends at tick ``k``, made from its
+own state at the start of the tick), then, once the channel has delivered, :meth:`Half.act`
+with the side's local measurements and the newest packet that has *arrived* from the other
+side (or ``None`` before the first one). A half never sees the other side's current state.
+
+Writing your own controller::
+
+    class Spring(Half):
+        packet_fields = ("q1", "q2")
+
+        def reset(self, handshake):
+            self.remote_q = handshake.q0(self.remote_side)
+
+        def emit(self, view):
+            return view.q.copy()
+
+        def act(self, view, packet):
+            if packet is not None:
+                self.remote_q = packet.payload
+            return 5.0 * (self.remote_q - view.q) - 0.5 * view.dq
+
+    controller = Controller(Spring("master"), Spring("slave"), name="spring")
+    env = gymnasium.make("PredPDTeleop-v0", controller=controller)
+
+The master's :meth:`Half.act` returns ``tau_m`` and the system applies ``tau_m + tau_op``
+to the master arm (eq 1); the slave's returns ``tau_s``. Torques in N m.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Controller", "Half", "Handshake", "SideView"]
+
+SIDES = ("master", "slave")
+
+
+@dataclass
+class SideView:
+    """What one side measures at the start of tick ``tick``.
+
+    ``tau_ext`` is the measured external torque: ``tau_op`` at the master, ``tau_env`` at the
+    slave (N m). ``q`` in rad, ``dq`` in rad/s, ``t = tick * dt`` in s.
+    """
+
+    tick: int
+    t: float
+    q: np.ndarray
+    dq: np.ndarray
+    tau_ext: np.ndarray
+
+
+@dataclass(frozen=True)
+class Handshake:
+    """What both sides agree on before t = 0: the tick, the delay bound, initial states."""
+
+    dt: float
+    t_max: float
+    q0_master: np.ndarray
+    q0_slave: np.ndarray
+    dq0_master: np.ndarray
+    dq0_slave: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {self.dt!r}")
+        if not (math.isfinite(self.t_max) and self.t_max >= 0):
+            raise ValueError(f"t_max must be a finite delay bound >= 0 s, got {self.t_max!r}")
+
+    def q0(self, side: str) -> np.ndarray:
+        return self.q0_master if _check_side(side) == "master" else self.q0_slave
+
+    def dq0(self, side: str) -> np.ndarray:
+        return self.dq0_master if _check_side(side) == "master" else self.dq0_slave
+
+    @property
+    def history_ticks(self) -> int:
+        """Ticks of history a side needs to look back over the longest delay."""
+        return int(math.ceil(self.t_max / self.dt - 1e-9)) + 2
+
+
+class Half(ABC):
+    """One side of a controller. Subclasses set ``packet_fields`` and implement the methods."""
+
+    packet_fields: tuple[str, ...] = ()
+    state_fields: tuple[str, ...] = ()
+
+    def __init__(self, side: str) -> None:
+        self.side = _check_side(side)
+
+    @property
+    def remote_side(self) -> str:
+        return "slave" if self.side == "master" else "master"
+
+    @property
+    def packet_size(self) -> int:
+        return len(self.packet_fields)
+
+    @abstractmethod
+    def reset(self, handshake: Handshake) -> None:
+        """Start a new episode."""
+
+    @abstractmethod
+    def emit(self, view: SideView) -> np.ndarray:
+        """The payload this side sends at ``view.tick`` (layout ``packet_fields``)."""
+
+    @abstractmethod
+    def act(self, view: SideView, packet: Any) -> np.ndarray:
+        """This side's torque (N m, shape (2,)) from local signals and the newest packet."""
+
+    def state(self) -> np.ndarray:
+        """The half's internal state as a flat vector (layout ``state_fields``)."""
+        return np.zeros(0)
+
+    def info(self) -> dict[str, float]:
+        """Scalar diagnostics (e.g. counters of stale packets)."""
+        return {}
+
+
+class Controller:
+    """A pair of halves built from one configuration.
+
+    ``zero_delay=True`` asks the system to run it over a channel with no delay (the
+    delay-free oracle of the paper's objective 4).
+    """
+
+    def __init__(self, master: Half, slave: Half, name: str, zero_delay: bool = False):
+        if not isinstance(master, Half) or master.side != "master":
+            raise ValueError(f"master must be a Half with side 'master', got {master!r}")
+        if not isinstance(slave, Half) or slave.side != "slave":
+            raise ValueError(f"slave must be a Half with side 'slave', got {slave!r}")
+        self.master = master
+        self.slave = slave
+        self.name = str(name)
+        self.zero_delay = bool(zero_delay)
+
+    def half(self, side: str) -> Half:
+        return self.master if _check_side(side) == "master" else self.slave
+
+    def reset(self, handshake: Handshake) -> None:
+        self.master.reset(handshake)
+        self.slave.reset(handshake)
+
+    def __repr__(self) -> str:
+        return f"Controller({self.name!r})"
+
+
+def _check_side(side: str) -> str:
+    if side not in SIDES:
+        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+    return side

@@ -1,0 +1,320 @@
+# The couplings: predictive PD (16)-(23), PD without prediction, wave variables; their halves.
+"""Controller halves of the paper's predictive PD and of the classical baselines.
+
+Every half wraps one :class:`~teleop_gym.control.impedance.ImpedanceLayer` and differs only
+in the coupling torque ``tau_md`` / ``tau_sd`` it feeds it and in what it sends.
+
+Predictive PD (the paper): each side runs its own copy of the predictors (22)/(23) for
+``zhat = [zhat_md; zhat_sd]`` with its own history. The delayed inputs are the same on
+both sides: the side that receives a signal through the channel uses the packet's value,
+the other delays its own copy by the same measured delay (``compensation="measured"``,
+Assumption 2), or both use everything delayed to the bound ``T*``
+(``compensation="max"``, Remark 1). The correction ``E (zhat(t-T) - z(t-T))`` uses the
+side's own stored prediction at the packet's time stamp.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .base import Controller, Half, Handshake, SideView
+from .gains import Gains
+from .impedance import ImpedanceLayer
+
+__all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf"]
+
+COMPENSATION_MODES = ("measured", "max")
+
+
+class _History:
+    """Ring buffer of per-tick vectors, indexed by tick; ticks < 0 read the initial value."""
+
+    def __init__(self, length: int, initial: np.ndarray) -> None:
+        self.length = length
+        self.initial = np.array(initial, dtype=float)
+        self.data = np.empty((length, self.initial.size))
+        self.newest = -1
+
+    def put(self, tick: int, value: np.ndarray) -> None:
+        self.data[tick % self.length] = value
+        self.newest = tick
+
+    def get(self, tick: int) -> np.ndarray:
+        if tick < 0:
+            return self.initial
+        return self.data[tick % self.length]
+
+    def oldest(self) -> int:
+        return max(0, self.newest - self.length + 1)
+
+
+class _CouplingHalf(Half):
+    """Common plumbing: the impedance layer, received-packet bookkeeping, diagnostics."""
+
+    def __init__(self, side: str, gains: Gains | None, theta_hat0, dt: float) -> None:
+        super().__init__(side)
+        self.gains = Gains() if gains is None else gains
+        if theta_hat0 is None:
+            raise ValueError("theta_hat0 (the controller's parameter estimate) is required")
+        self.dt = float(dt)
+        self.layer = ImpedanceLayer(side, self.gains, theta_hat0, self.dt)
+        self.Kp = self.gains.Kp
+        self.Kd = self.gains.Kd
+        self.stale_packets = 0
+        self.last_age = math.nan
+
+    def _reset_layer(self, handshake: Handshake) -> None:
+        if abs(handshake.dt - self.dt) > 1e-12:
+            raise ValueError(f"handshake dt {handshake.dt} differs from the half's dt {self.dt}")
+        self.layer.reset(handshake.q0(self.side), handshake.dq0(self.side))
+        self.stale_packets = 0
+        self.last_age = math.nan
+
+    def info(self) -> dict[str, float]:
+        return {"stale_packets": float(self.stale_packets), "packet_age": self.last_age}
+
+
+class PredictivePDHalf(_CouplingHalf):
+    """One side of the predictive PD controller (16)-(23).
+
+    Packets carry ``[q_d (2), dq_d (2), tau_ext (2)]``: the side's desired trajectory and its
+    measured external torque at the send tick.
+    """
+
+    packet_fields = ("q_d1", "q_d2", "dq_d1", "dq_d2", "tau_ext1", "tau_ext2")
+    state_fields = (
+        "q_d1", "q_d2", "dq_d1", "dq_d2",
+        "qhat_md1", "qhat_md2", "dqhat_md1", "dqhat_md2",
+        "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2",
+        "theta_hat1", "theta_hat2", "theta_hat3",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        side: str,
+        gains: Gains | None = None,
+        theta_hat0=None,
+        dt: float = 1e-3,
+        compensation: str = "measured",
+    ) -> None:
+        super().__init__(side, gains, theta_hat0, dt)
+        if compensation not in COMPENSATION_MODES:
+            raise ValueError(
+                f"compensation must be one of {COMPENSATION_MODES}, got {compensation!r}"
+            )
+        self.compensation = compensation
+        g = self.gains
+        phi_m, gam_m = self._zoh("m")
+        phi_s, gam_s = self._zoh("s")
+        self.Phi_m, self.Gam_m, self.Phi_s, self.Gam_s = phi_m, gam_m, phi_s, gam_s
+        self.dtE_m = self.dt * g.E_m
+        self.dtE_s = self.dt * g.E_s
+        self.master = self.side == "master"
+
+    def _zoh(self, s: str):
+        layer = self.layer if (s == "m") == (self.side == "master") else None
+        if layer is not None:
+            return layer.Phi, layer.Gam_u
+        other = ImpedanceLayer("slave" if s == "s" else "master", self.gains, np.ones(3), self.dt)
+        return other.Phi, other.Gam_u
+
+    def reset(self, handshake: Handshake) -> None:
+        self._reset_layer(handshake)
+        z_m0 = np.concatenate([handshake.q0_master, handshake.dq0_master])
+        z_s0 = np.concatenate([handshake.q0_slave, handshake.dq0_slave])
+        self.zhat = np.concatenate([z_m0, z_s0])
+        h = handshake.history_ticks
+        self.k_max = int(round(handshake.t_max / self.dt))
+        own_z0 = z_m0 if self.master else z_s0
+        remote_z0 = z_s0 if self.master else z_m0
+        self.own = _History(h, np.concatenate([own_z0, np.zeros(2)]))  # [z_d, tau_ext]
+        self.zhat_hist = _History(h, self.zhat)
+        self.received = _History(h, np.concatenate([remote_z0, np.zeros(2)]))
+        self.received_stamps = np.full(h, -1, dtype=np.int64)
+
+    def emit(self, view: SideView) -> np.ndarray:
+        payload = np.concatenate([self.layer.z_d, view.tau_ext])
+        self.own.put(view.tick, payload)
+        self.zhat_hist.put(view.tick, self.zhat)
+        return payload
+
+    def _delayed(self, tick: int, packet) -> tuple[int, np.ndarray]:
+        """The stamp ``j`` the predictors are fed with and the remote payload at ``j``."""
+        if packet is not None and packet.stamp > self.received.newest:
+            self.received.put(packet.stamp, packet.payload)
+            self.received_stamps[packet.stamp % self.received.length] = packet.stamp
+        if self.compensation == "measured":
+            if packet is None:
+                return -1, self.received.initial
+            j, remote = packet.stamp, packet.payload
+        else:
+            j = tick - self.k_max
+            remote = self._received_at(j)
+        if j < self.own.oldest():
+            self.stale_packets += 1
+            j = self.own.oldest()
+        return j, remote
+
+    def _received_at(self, j: int) -> np.ndarray:
+        """Newest received payload with stamp <= j (the packet itself unless it was lost)."""
+        if j < 0:
+            return self.received.initial
+        for stamp in range(j, max(-1, j - self.received.length), -1):
+            if self.received_stamps[stamp % self.received.length] == stamp:
+                return self.received.get(stamp)
+        self.stale_packets += 1
+        return (
+            self.received.initial
+            if self.received.newest < 0
+            else self.received.get(self.received.newest)
+        )
+
+    def act(self, view: SideView, packet) -> np.ndarray:
+        k = view.tick
+        j, remote = self._delayed(k, packet)
+        self.last_age = (k - j) * self.dt
+        own = self.own.get(j)
+        zhat_j = self.zhat_hist.get(j)
+        if self.master:
+            z_md_j, tau_op_j, z_sd_j, tau_env_j = own[:4], own[4:], remote[:4], remote[4:]
+        else:
+            z_md_j, tau_op_j, z_sd_j, tau_env_j = remote[:4], remote[4:], own[:4], own[4:]
+        zhat = self.zhat
+        zhat_md, zhat_sd = zhat[:4], zhat[4:]
+        # coupling torques of the predicted system (16)/(17) with both states predicted
+        tau_c_m = self.Kp @ (zhat_sd[:2] - zhat_md[:2]) + self.Kd @ (zhat_sd[2:] - zhat_md[2:])
+        tau_c_s = self.Kp @ (zhat_md[:2] - zhat_sd[:2]) + self.Kd @ (zhat_md[2:] - zhat_sd[2:])
+        # predictors (22)/(23), zero-order hold like the trajectory generator
+        next_md = (
+            self.Phi_m @ zhat_md
+            + self.Gam_m @ (tau_c_m + tau_op_j)
+            + self.dtE_m @ (zhat_j[:4] - z_md_j)
+        )
+        next_sd = (
+            self.Phi_s @ zhat_sd
+            + self.Gam_s @ (tau_c_s - tau_env_j)
+            + self.dtE_s @ (zhat_j[4:] - z_sd_j)
+        )
+        # the real coupling (16)/(17): own desired state against the predicted remote one
+        z_d = self.layer.z_d
+        zr = zhat_sd if self.master else zhat_md
+        tau_c = self.Kp @ (zr[:2] - z_d[:2]) + self.Kd @ (zr[2:] - z_d[2:])
+        tau = self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
+        self.zhat = np.concatenate([next_md, next_sd])
+        return tau
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.layer.z_d, self.zhat, self.layer.theta_hat])
+
+
+class PDHalf(_CouplingHalf):
+    """PD without prediction (Kawada et al. 2008): the received, delayed remote ``z_d``."""
+
+    packet_fields = ("q_d1", "q_d2", "dq_d1", "dq_d2")
+    state_fields = (
+        "q_d1", "q_d2", "dq_d1", "dq_d2",
+        "q_rd1", "q_rd2", "dq_rd1", "dq_rd2",
+        "theta_hat1", "theta_hat2", "theta_hat3",
+    )  # fmt: skip
+
+    def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = 1e-3):
+        super().__init__(side, gains, theta_hat0, dt)
+
+    def reset(self, handshake: Handshake) -> None:
+        self._reset_layer(handshake)
+        remote = self.remote_side
+        self.remote_z = np.concatenate([handshake.q0(remote), handshake.dq0(remote)])
+
+    def emit(self, view: SideView) -> np.ndarray:
+        return self.layer.z_d.copy()
+
+    def act(self, view: SideView, packet) -> np.ndarray:
+        if packet is not None:
+            self.remote_z = packet.payload
+            self.last_age = view.t - packet.time
+        z_d, zr = self.layer.z_d, self.remote_z
+        tau_c = self.Kp @ (zr[:2] - z_d[:2]) + self.Kd @ (zr[2:] - z_d[2:])
+        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.layer.z_d, self.remote_z, self.layer.theta_hat])
+
+
+class WaveHalf(_CouplingHalf):
+    """Wave variables / scattering (Niemeyer-Slotine) with position-drift correction.
+
+    Wave impedance ``b`` (N m s/rad, diagonal). The master sends ``u_m = sqrt(2b) dq_md -
+    v_m`` and applies ``tau_md = sqrt(2b) v_m - b dq_md``; the slave sends ``v_s =
+    sqrt(2b) dq_sd - u_s`` and applies ``tau_sd = sqrt(2b) u_s - b dq_sd``. The received
+    wave is scaled by ``sqrt(1 - T+)`` (Chopra et al. 2003) so the channel stays passive
+    under a delay whose rate is bounded by ``T+``. Drift correction: ``K_w (q_rd - q_d)``
+    with the received (delayed) remote desired position, as in Chopra et al. 2003.
+    Packets carry ``[wave (2), q_d (2)]``. :attr:`energy_in` accumulates the energy this
+    side put into the channel (J): the channel stores ``master.energy_in + slave.energy_in``.
+    """
+
+    packet_fields = ("wave1", "wave2", "q_d1", "q_d2")
+    state_fields = (
+        "q_d1", "q_d2", "dq_d1", "dq_d2",
+        "wave_in1", "wave_in2", "q_rd1", "q_rd2",
+        "theta_hat1", "theta_hat2", "theta_hat3",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        side: str,
+        gains: Gains | None = None,
+        theta_hat0=None,
+        dt: float = 1e-3,
+        b=(3.0, 1.0),
+        K_w=(1.0, 0.3),
+        rate_max: float = 0.0,
+    ) -> None:
+        super().__init__(side, gains, theta_hat0, dt)
+        b = np.asarray(b, dtype=float)
+        K_w = np.asarray(K_w, dtype=float)
+        if b.shape != (2,) or not np.all(np.isfinite(b)) or np.any(b <= 0):
+            raise ValueError(f"wave impedance b must be 2 positive numbers, got {b!r}")
+        if K_w.shape != (2,) or not np.all(np.isfinite(K_w)) or np.any(K_w < 0):
+            raise ValueError(f"drift gain K_w must be 2 numbers >= 0, got {K_w!r}")
+        if not (0 <= rate_max < 1):
+            raise ValueError(f"rate_max (T+) must be in [0, 1), got {rate_max!r}")
+        self.b = b
+        self.sqrt2b = np.sqrt(2.0 * b)
+        self.K_w = K_w
+        self.scale = math.sqrt(1.0 - rate_max)
+
+    def reset(self, handshake: Handshake) -> None:
+        self._reset_layer(handshake)
+        self.wave_in = np.zeros(2)
+        self.remote_q = np.array(handshake.q0(self.remote_side), dtype=float)
+        self.wave_out = np.zeros(2)
+        self.energy_in = 0.0
+
+    def emit(self, view: SideView) -> np.ndarray:
+        self.wave_out = self.sqrt2b * self.layer.z_d[2:] - self.wave_in
+        return np.concatenate([self.wave_out, self.layer.z_d[:2]])
+
+    def act(self, view: SideView, packet) -> np.ndarray:
+        if packet is not None:
+            self.wave_in = self.scale * packet.payload[:2]
+            self.remote_q = packet.payload[2:]
+            self.last_age = view.t - packet.time
+        # what this port put into the channel store this tick: (out^2 - in^2) / 2 (J/s)
+        out, inn = self.wave_out, self.wave_in
+        self.energy_in += 0.5 * self.dt * float(out @ out - inn @ inn)
+        z_d = self.layer.z_d
+        tau_c = self.sqrt2b * self.wave_in - self.b * z_d[2:] + self.K_w * (self.remote_q - z_d[:2])
+        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
+
+    def state(self) -> np.ndarray:
+        return np.concatenate([self.layer.z_d, self.wave_in, self.remote_q, self.layer.theta_hat])
+
+    def info(self) -> dict[str, float]:
+        return {**super().info(), "wave_energy_in": self.energy_in}
+
+
+def _pair(cls, name: str, zero_delay: bool = False, **kwargs) -> Controller:
+    return Controller(cls("master", **kwargs), cls("slave", **kwargs), name, zero_delay)

@@ -1,0 +1,138 @@
+# The closed loop and its tick order (DESIGN.md section 1): operator, halves, channel, physics.
+"""One teleoperation system: a plant, a channel, a controller and an operator.
+
+:class:`TeleopSystem` owns the order of each 1 ms tick ``k``:
+
+1. the sides measure: ``q_m, dq_m`` and ``tau_op`` at the master, ``q_s, dq_s`` and
+   ``tau_env`` at the slave (with optional sensor faults);
+2. each half emits its packet (made from its own state at the start of the tick);
+3. the channel carries them: forward (master -> slave) and backward, each side receiving
+   the newest packet that has arrived;
+4. each half computes its torque from local signals and that packet only;
+5. physics steps with ``tau_m + tau_op`` on the master and ``tau_s`` on the slave.
+
+The plant is :class:`teleop_gym.sim.TeleopSim` (PyBullet) or
+:class:`teleop_gym.plant.AnalyticPlant` (numpy); both have ``reset``, ``step``, ``state``,
+``tau_env`` and ``close``. The Gymnasium env and the benchmark runner both drive this class.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .channel import Channel, make_channel
+from .control.base import Controller, Handshake, SideView
+
+__all__ = ["TeleopSystem", "Tick"]
+
+
+@dataclass
+class Tick:
+    """Signals of one tick (all at the start of the tick, torques applied during it)."""
+
+    k: int
+    t: float
+    q_m: np.ndarray
+    dq_m: np.ndarray
+    q_s: np.ndarray
+    dq_s: np.ndarray
+    tau_op: np.ndarray
+    tau_env: np.ndarray
+    tau_m: np.ndarray
+    tau_s: np.ndarray
+    tau_m_ref: np.ndarray
+    tau_s_ref: np.ndarray
+    packet_m: object  # newest packet received at the master (from the slave), or None
+    packet_s: object  # newest packet received at the slave (from the master), or None
+
+
+class TeleopSystem:
+    """Plant + channel + controller halves + operator, stepped one tick at a time."""
+
+    def __init__(self, plant, channel, controller: Controller, operator=None, dt: float = 1e-3):
+        if not isinstance(controller, Controller):
+            raise ValueError(f"controller must be a Controller, got {controller!r}")
+        self.plant = plant
+        self.controller = controller
+        self.channel: Channel = make_channel(0.0 if controller.zero_delay else channel, dt=dt)
+        self.operator = operator
+        self.dt = float(dt)
+        self.k = 0
+
+    def reset(self, rng: np.random.Generator, q0_master, q0_slave, dq0_master=None, dq0_slave=None):
+        """Place the arms, reset channel, halves and operator from child generators of ``rng``."""
+        z = np.zeros(2)
+        q0_m = np.array(q0_master, dtype=float)
+        q0_s = np.array(q0_slave, dtype=float)
+        dq0_m = z.copy() if dq0_master is None else np.array(dq0_master, dtype=float)
+        dq0_s = z.copy() if dq0_slave is None else np.array(dq0_slave, dtype=float)
+        self.plant.reset(q0_m, q0_s, dq0_m, dq0_s)
+        channel_rng, operator_rng = rng.spawn(2)
+        self.channel.reset(channel_rng)
+        if self.operator is not None:
+            self.operator.reset(operator_rng)
+        self.handshake = Handshake(
+            dt=self.dt,
+            t_max=self.channel.t_max,
+            q0_master=q0_m,
+            q0_slave=q0_s,
+            dq0_master=dq0_m,
+            dq0_slave=dq0_s,
+        )
+        self.controller.reset(self.handshake)
+        self.k = 0
+
+    def tick(
+        self,
+        tau_op=None,
+        residual_master=None,
+        residual_slave=None,
+        tau_master=None,
+        tau_slave=None,
+    ) -> Tick:
+        """Advance one tick.
+
+        ``tau_op``: the operator's torque (N m) when the agent is the operator; otherwise the
+        scripted operator produces it. ``residual_*``: torques added to a half's output.
+        ``tau_master`` / ``tau_slave``: replace a half's output (the half still runs, so its
+        packets and state stay what the reference controller would have).
+        """
+        k = self.k
+        t = k * self.dt
+        q_m, dq_m, q_s, dq_s = self.plant.state()
+        tau_env = self.plant.tau_env()
+        if tau_op is None:
+            tau_op = (
+                self.operator.torque(t, q_m, dq_m) if self.operator is not None else np.zeros(2)
+            )
+        view_m = SideView(k, t, q_m, dq_m, tau_op)
+        view_s = SideView(k, t, q_s, dq_s, tau_env)
+        master, slave = self.controller.master, self.controller.slave
+        self.channel.forward.send(k, master.emit(view_m))
+        self.channel.backward.send(k, slave.emit(view_s))
+        packet_s = self.channel.forward.receive(k)
+        packet_m = self.channel.backward.receive(k)
+        tau_m_ref = master.act(view_m, packet_m)
+        tau_s_ref = slave.act(view_s, packet_s)
+        tau_m = tau_m_ref if tau_master is None else tau_master
+        tau_s = tau_s_ref if tau_slave is None else tau_slave
+        if residual_master is not None:
+            tau_m = tau_m + residual_master
+        if residual_slave is not None:
+            tau_s = tau_s + residual_slave
+        self.plant.step(tau_m + tau_op, tau_s)
+        self.k = k + 1
+        return Tick(
+            k, t, q_m, dq_m, q_s, dq_s, tau_op, tau_env, tau_m, tau_s,
+            tau_m_ref, tau_s_ref, packet_m, packet_s,
+        )  # fmt: skip
+
+    @property
+    def t(self) -> float:
+        """Time of the next tick (s)."""
+        return self.k * self.dt
+
+    def close(self) -> None:
+        self.plant.close()

@@ -1,0 +1,220 @@
+"""Closed-loop tests of the controllers on the pure-numpy harness (no PyBullet)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teleop_gym.arm import ArmParams
+from teleop_gym.channel import make_channel
+from teleop_gym.control import Gains, make_controller
+from teleop_gym.plant import AnalyticPlant
+from teleop_gym.system import TeleopSystem
+
+Q0 = np.array([-0.4, 1.6])
+THETA = ArmParams().theta
+
+
+class ScriptedTorque:
+    """Operator torque that is a fixed function of time, then zero after ``t_release``."""
+
+    def __init__(self, amplitude=(0.6, 0.25), period=(6.0, 4.0), t_release=np.inf, const=None):
+        self.amplitude = np.array(amplitude)
+        self.omega = 2 * np.pi / np.array(period)
+        self.t_release = t_release
+        self.const = None if const is None else np.array(const, dtype=float)
+
+    def reset(self, rng):
+        pass
+
+    def torque(self, t, q_m, dq_m):
+        if t >= self.t_release:
+            return np.zeros(2)
+        if self.const is not None:
+            return self.const.copy()
+        return self.amplitude * np.sin(self.omega * t)
+
+
+def build(controller="predictive_pd", delay=0.25, operator=None, wall=False, **kw):
+    channel = make_channel(delay)
+    ctrl = make_controller(controller, rate_max=channel.forward.profile.rate_max, **kw)
+    plant = AnalyticPlant(wall=wall)
+    system = TeleopSystem(plant, channel, ctrl, operator or ScriptedTorque())
+    system.reset(np.random.default_rng(0), Q0, Q0)
+    return system
+
+
+def run(system, seconds, every=None):
+    rows = []
+    for _ in range(int(round(seconds / system.dt))):
+        tick = system.tick()
+        rows.append(every(system, tick) if every else tick)
+    return rows
+
+
+def trajectory(system, seconds):
+    ticks = run(system, seconds)
+    return np.array([np.concatenate([t.q_m, t.q_s, t.dq_m, t.dq_s]) for t in ticks])
+
+
+def test_zero_delay_all_pd_variants_agree():
+    traj = {c: trajectory(build(c, delay=0.0), 3.0) for c in ("predictive_pd", "pd", "delay_free")}
+    assert np.abs(traj["predictive_pd"]).max() > 0.05  # it moved
+    np.testing.assert_allclose(traj["predictive_pd"], traj["pd"], atol=1e-10, rtol=0)
+    np.testing.assert_allclose(traj["predictive_pd"], traj["delay_free"], atol=0, rtol=0)
+
+
+def test_delay_free_ignores_the_channel_delay():
+    a = trajectory(build("delay_free", delay="case2"), 2.0)
+    b = trajectory(build("predictive_pd", delay=0.0), 2.0)
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("delay", ["case1", "case2", 0.1])
+def test_predictor_copies_agree_under_symmetric_measured_delay(delay):
+    system = build("predictive_pd", delay=delay, operator=ScriptedTorque(t_release=4.0))
+
+    def copies(s, tick):
+        return s.controller.master.zhat.copy(), s.controller.slave.zhat.copy()
+
+    pairs = run(system, 6.0, copies)
+    master = np.array([p[0] for p in pairs])
+    slave = np.array([p[1] for p in pairs])
+    assert np.abs(master - master[0]).max() > 0.05
+    np.testing.assert_allclose(master, slave, atol=1e-12, rtol=0)
+
+
+def test_predictor_copies_differ_under_asymmetric_delay_unless_max_mode():
+    spec = {"forward": 0.1, "backward": 0.3}
+    diffs = {}
+    for mode in ("measured", "max"):
+        system = build("predictive_pd", delay=spec, compensation=mode)
+        pairs = run(system, 3.0, lambda s, t: s.controller.master.zhat - s.controller.slave.zhat)
+        diffs[mode] = np.abs(np.array(pairs)).max()
+    assert diffs["measured"] > 1e-4
+    assert diffs["max"] < 1e-12
+
+
+def _prediction_error(system, seconds):
+    """|zhat - z| at the master copy against the true desired states of both sides."""
+
+    def err(s, tick):
+        true = np.concatenate([s.controller.master.layer.z_d, s.controller.slave.layer.z_d])
+        return np.linalg.norm(s.controller.master.zhat - true)
+
+    return np.array(run(system, seconds, err))
+
+
+def test_prediction_error_converges_for_constant_torques_and_E_speeds_it_up():
+    op = ScriptedTorque(const=(0.5, 0.2))
+    e_paper = _prediction_error(build("predictive_pd", delay=0.5, operator=op), 12.0)
+    zero = np.zeros((4, 4))
+    op = ScriptedTorque(const=(0.5, 0.2))
+    e_zero = _prediction_error(
+        build("predictive_pd", delay=0.5, operator=op, gains=Gains(E_m=zero, E_s=zero)), 12.0
+    )
+    peak = e_paper.max()
+    assert peak > 1e-3  # the step in tau_op does disturb the prediction while t < T
+    assert e_paper[-1] < 1e-4 * peak
+    # convergence rate: the paper's E reaches the tolerance first
+    tol = 1e-3 * peak
+    first = lambda e: np.argmax((e < tol) & (np.arange(e.size) > 500))  # noqa: E731
+    assert first(e_paper) < first(e_zero)
+    assert np.sum(e_paper[500:]) < np.sum(e_zero[500:])
+
+
+def _tracking_errors(gam, seconds):
+    gains = Gains(Gam_m=gam * np.eye(3), Gam_s=gam * np.eye(3))
+    op = ScriptedTorque(amplitude=(1.0, 0.4))
+    system = build("predictive_pd", delay="case1", theta_hat=0.5 * THETA, gains=gains, operator=op)
+
+    def errors(s, tick):
+        q_m, _, q_s, _ = s.plant.state()  # q(k+1) against z_d(k+1)
+        c = s.controller
+        return np.concatenate([q_m - c.master.layer.z_d[:2], q_s - c.slave.layer.z_d[:2]])
+
+    e = np.array(run(system, seconds, errors))
+    return e, system.controller
+
+
+def test_adaptive_layer_tracks_with_wrong_parameters():
+    """Lemma 1 with a 50 % wrong estimate: e_m, e_s shrink and theta_hat approaches theta.
+
+    With the paper's Gam = I the adaptation is slow for these arms (the tracking error is
+    already ~1e-4 rad because K dominates), so the test uses Gam = 300 I.
+    """
+    e_fixed, _ = _tracking_errors(1e-12, 20.0)  # adaptation switched off
+    e_adapt, ctrl = _tracking_errors(300.0, 20.0)
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    assert rms(e_fixed[-8000:]) > 1e-4
+    assert rms(e_adapt[-8000:]) < 0.25 * rms(e_fixed[-8000:])
+    assert rms(e_adapt[-8000:]) < 0.5 * rms(e_adapt[:4000])
+    for half in (ctrl.master, ctrl.slave):
+        err0 = np.linalg.norm(0.5 * THETA - THETA)
+        assert np.linalg.norm(half.layer.theta_hat - THETA) < 0.15 * err0
+
+
+@pytest.mark.parametrize("controller", ["predictive_pd", "pd"])
+@pytest.mark.parametrize("delay", ["case1", "case2"])
+def test_coordination_after_release(controller, delay):
+    system = build(controller, delay=delay, operator=ScriptedTorque(t_release=10.0))
+    err = np.array(run(system, 30.0, lambda s, t: np.linalg.norm(t.q_m - t.q_s)))
+    assert err[5000:10000].max() > 0.02  # there was a coordination error while driven
+    assert err[-1] < 2e-3
+    assert err[-1] < 0.05 * err[5000:10000].max()
+
+
+def test_wave_channel_energy_never_negative():
+    system = build("wave", delay="case2", operator=ScriptedTorque(t_release=12.0))
+    energy = np.array(
+        run(
+            system,
+            20.0,
+            lambda s, t: s.controller.master.energy_in + s.controller.slave.energy_in,
+        )
+    )
+    assert energy.max() > 1e-3
+    assert energy.min() >= -1e-12
+
+
+def test_wave_coordination_with_drift_correction():
+    system = build("wave", delay="case1", operator=ScriptedTorque(t_release=10.0))
+    err = np.array(run(system, 30.0, lambda s, t: np.linalg.norm(t.q_m - t.q_s)))
+    assert err[-1] < 0.1 * err[5000:10000].max()
+
+
+def test_controller_names_and_bad_configs():
+    with pytest.raises(ValueError, match="controller must be one of"):
+        make_controller("lqr")
+    with pytest.raises(ValueError, match="compensation"):
+        make_controller("predictive_pd", compensation="guess")
+    with pytest.raises(ValueError, match="theta_hat0"):
+        make_controller("pd", theta_hat=[1.0, np.nan, 1.0])
+    with pytest.raises(ValueError, match="wave impedance"):
+        make_controller("wave", wave={"b": (-1.0, 1.0)})
+
+
+def test_gains_validation():
+    with pytest.raises(ValueError, match="Kp must be positive definite"):
+        Gains(Kp=np.diag([1.0, -1.0]))
+    with pytest.raises(ValueError, match="shape"):
+        Gains(Mbar_m=np.eye(3))
+    with pytest.raises(ValueError, match="A_m \\+ E_m must be Hurwitz"):
+        Gains(E_m=5 * np.eye(4))
+    with pytest.raises(ValueError, match="finite"):
+        Gains(Kd=np.array([[np.nan, 0], [0, 1.0]]))
+    with pytest.raises(ValueError, match="symmetric"):
+        Gains(K_m=np.array([[1.0, 0.5], [0.0, 1.0]]))
+    g = Gains(Kp=[3.0, 1.0])
+    np.testing.assert_array_equal(g.Kp, np.diag([3.0, 1.0]))
+
+
+def test_paper_matrices():
+    g = Gains()
+    eig = np.sort_complex(np.linalg.eigvals(g.A("m") + g.E_m))
+    # A_m + E_m for eq (40): hand-checked eigenvalues, all real and negative
+    assert np.all(eig.real < 0)
+    np.testing.assert_allclose(g.E_m[0], [-0.3196, 0, 0.2615, 0])
+    np.testing.assert_allclose(g.E_m[2], [0.2635, 0, -0.3031, 0])
+    # A_e (2,3) block is +Mbar_s^-1 Kp (erratum)
+    np.testing.assert_allclose(g.A_e()[2:4, 4:6], np.linalg.inv(g.Mbar_s) @ g.Kp)
