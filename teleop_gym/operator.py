@@ -43,11 +43,13 @@ __all__ = [
     "phase_at",
 ]
 
-# Relaxed human arm holding the master handle (joint space): stiff enough to drag the master
-# impedance (Mbar = Bbar = diag(1.5, 0.5)) and, through Kp = Kd = diag(6, 2), the slave along a
-# reference of a few seconds period; damping ratio about 0.5-0.7 for the coupled pair.
-DEFAULT_JOINT_STIFFNESS = (8.0, 3.0)  # K_h, N m/rad
-DEFAULT_JOINT_DAMPING = (1.5, 0.5)  # B_h, N m s/rad
+# Human arm holding the master handle (joint space). It drags the master impedance
+# (Mbar = Bbar = diag(1.5, 0.5)) and, through Kp = Kd = diag(6, 2), the slave impedance, so it
+# moves twice Mbar: with diag(8, 3) the pair resonates near 1.7 rad/s and a 6 s sinusoid is
+# tracked with ~0.6 relative error; diag(15, 6) halves that (delay-free master error 0.07 rad
+# RMS on a 0.4 rad joint-2 sinusoid of 6 s period) and stays a moderate human joint stiffness.
+DEFAULT_JOINT_STIFFNESS = (15.0, 6.0)  # K_h, N m/rad
+DEFAULT_JOINT_DAMPING = (3.0, 1.2)  # B_h, N m s/rad
 DEFAULT_TASK_STIFFNESS = (150.0, 150.0)  # K_x, N/m (isotropic hand stiffness)
 DEFAULT_TASK_DAMPING = (20.0, 20.0)  # B_x, N s/m
 # A human's force is bounded: about 30 N at the hand on a 0.3-0.5 m arm. Saturation is a
@@ -310,8 +312,8 @@ class ImpedanceOperator:
     |---|---|---|
     | `reference` | required | callable ``t -> (value, rate)`` in the chosen space |
     | `space` | `"joint"` | `"joint"` or `"task"` |
-    | `stiffness` | joint `diag(8, 3)` N m/rad, task `150 I` N/m | ``K``: scalar, (2,) or (2, 2) |
-    | `damping` | joint `diag(1.5, 0.5)` N m s/rad, task `20 I` N s/m | ``B``, same forms |
+    | `stiffness` | joint `diag(15, 6)` N m/rad, task `150 I` N/m | ``K``: scalar, (2,) or (2, 2) |
+    | `damping` | joint `diag(3, 1.2)` N m s/rad, task `20 I` N s/m | ``B``, same forms |
     | `phases` | one `"free"` phase from 0 s | the scenario's :class:`Phase` list |
     | `tau_max` | `(10, 5)` N m | human torque bound per joint; `inf` disables it |
     | `noise_std` | `0` N m | std of the operator's torque noise per joint (scalar or (2,)) |
