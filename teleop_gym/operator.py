@@ -261,7 +261,7 @@ def phase_at(phases: Sequence[Phase], t: float) -> Phase:
 def inverse_kinematics(params: ArmParams, x, elbow: float = 1.0) -> FloatArray:
     """Joint angles (rad) that put the tip at ``x`` (m); ``elbow`` picks the sign of ``q2``.
 
-    NaN where ``x`` is out of reach.
+    ``q1`` is wrapped into [-pi, pi]; NaN where ``x`` is out of reach.
     """
     x = np.asarray(x, dtype=float)
     r2 = float(x @ x)
@@ -272,7 +272,7 @@ def inverse_kinematics(params: ArmParams, x, elbow: float = 1.0) -> FloatArray:
     q1 = math.atan2(x[1], x[0]) - math.atan2(
         params.l2 * math.sin(q2), params.l1 + params.l2 * math.cos(q2)
     )
-    return np.array([q1, q2])
+    return np.array([math.remainder(q1, 2.0 * math.pi), q2])
 
 
 def _pair(value, name: str) -> FloatArray:
