@@ -144,7 +144,7 @@ class TeleopSim:
     | `wall_angle` | float | `0.0` | wall normal in the slave base frame, rad from +x |
     | `wall_stiffness` | float | `5000.0` | contact stiffness, N/m (force = it x penetration) |
     | `wall_damping` | float | `50.0` | contact damping, N s/m |
-    | `wall_friction` | float | `0.8` | lateral friction coefficient of the wall |
+    | `wall_friction` | float | `0.8` | friction coefficient of the tip-wall contact |
     | `gui` | bool | False | open PyBullet's GUI instead of a headless (DIRECT) server |
 
     None for a plant loads ``planar_2link.urdf`` (parameters ``ArmParams.from_urdf()``);
@@ -225,6 +225,9 @@ class TeleopSim:
         )
         for link in range(-1, c.getNumJoints(body)):
             c.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+        # Bullet multiplies the two bodies' friction coefficients: 1 on the tip makes the wall's
+        # coefficient the contact's.
+        c.changeDynamics(body, _TIP_LINK, lateralFriction=1.0)
         return body
 
     def _load_wall(self) -> int:
@@ -377,9 +380,11 @@ class TeleopSim:
 
         ``tau_env = J_s(q_s)^T F_env + m_env [1, 1]`` with ``F_env = -contact_force()[:2]``
         (the slave base is world-aligned) and the analytic Jacobian of the slave's
-        ``ArmParams``; ``m_env`` is the moment of the friction force, applied on the tip
-        surface, about the tip centre (zero for frictionless contact, where
-        ``tau_env = J^T F_env`` exactly). With it, ``M ddq_s + C dq_s = tau_s - tau_env``.
+        ``ArmParams`` at the current ``q_s`` (the force acted over the last step, from the
+        previous ``q_s``: an O(dt |dq_s|) lag, like a sensor's). ``m_env`` is the moment of
+        the friction force, applied on the tip surface, about the tip centre (zero for
+        frictionless contact, where ``tau_env = J^T F_env`` exactly).
+        With it, ``M ddq_s + C dq_s = tau_s - tau_env``.
         """
         force, moment = self._contact()
         q_s, _ = self.slave_state()
