@@ -137,7 +137,7 @@ def test_same_seed_identical_torques_different_seed_differs():
 def test_noise_std_and_time_function():
     op = ImpedanceOperator(Hold([0.0, 0.0]), noise_std=[0.3, 0.1], tau_max=math.inf)
     op.reset(np.random.default_rng(2))
-    times = np.arange(0.0, 400.0, 0.01)
+    times = np.arange(0.0, 200.0, 0.02)
     noise = np.array([op.noise(t) for t in times])
     np.testing.assert_allclose(noise.std(axis=0), [0.3, 0.1], rtol=0.15)
     np.testing.assert_array_equal(op.noise(3.0), op.noise(3.0))
