@@ -594,7 +594,13 @@ class GilbertElliottLoss(LossModel):
         if burst < 1:
             raise ValueError(f"mean burst length must be >= 1 packet, actual value: {burst!r}")
         p_bg = 1.0 / burst
-        return cls(p_gb=rate * p_bg / (1 - rate), p_bg=p_bg)
+        p_gb = rate * p_bg / (1 - rate)
+        if p_gb > 1:
+            raise ValueError(
+                f"loss rate {rate!r} needs a mean burst >= rate / (1 - rate) = "
+                f"{rate / (1 - rate)!r} packets, actual value: {burst!r}"
+            )
+        return cls(p_gb=p_gb, p_bg=p_bg)
 
     def reset(self, rng: np.random.Generator) -> None:
         self._u = _Uniforms(rng)
@@ -714,7 +720,7 @@ class Link:
             self.n_lost += 1
             return
         data = np.array(payload, dtype=np.float64)
-        data.flags.writeable = False
+        data.setflags(write=False)
         buffer = self._buffer
         key = tick * self.dt
         if self.jitter:
@@ -723,7 +729,7 @@ class Link:
                 buffer.pop()
         if len(buffer) >= self.max_buffer:
             # Only reached when receive() is not called every tick: keep memory bounded anyway.
-            self._advance(tick)
+            self.receive(tick)
         buffer.append((key, tick, data))
 
     def receive(self, tick: int) -> Packet | None:
@@ -731,11 +737,17 @@ class Link:
         if tick != self._last_tick:
             self._advance(tick)
         buffer = self._buffer
-        if buffer and buffer[0][0] <= self._horizon:
-            self._pop_arrived()
+        horizon = self._horizon
+        if buffer and buffer[0][0] <= horizon:
+            newest = buffer.popleft()
+            while buffer and buffer[0][0] <= horizon:
+                newest = buffer.popleft()
+            stamp = newest[1]
+            self._held = Packet(stamp, stamp * self.dt, newest[2])
         return self._held
 
     def _advance(self, tick: int) -> None:
+        """Move the arrival horizon ``t - T(t)`` to ``tick``, checking eq (3) on the way."""
         if tick < self._last_tick:
             raise ValueError(
                 f"receive tick must not decrease, actual value: {tick!r} after {self._last_tick!r}"
@@ -754,18 +766,8 @@ class Link:
                 f"went back from {self._horizon - _TOL!r} to {horizon - _TOL!r} s"
             )
         self._last_tick = tick
-        self._horizon = max(horizon, self._horizon)
-        self._pop_arrived()
-
-    def _pop_arrived(self) -> None:
-        buffer = self._buffer
-        horizon = self._horizon
-        newest = None
-        while buffer and buffer[0][0] <= horizon:
-            newest = buffer.popleft()
-        if newest is not None:
-            stamp = newest[1]
-            self._held = Packet(stamp, stamp * self.dt, newest[2])
+        if horizon > self._horizon:
+            self._horizon = horizon
 
     def delay(self, tick: int) -> float:
         """The nominal profile delay (s) at tick ``tick`` (without jitter)."""

@@ -1,7 +1,9 @@
 # Tests of the delay channel: profiles, arrival semantics, loss, jitter, bounds and validation.
+import importlib.util
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -381,7 +383,7 @@ def test_property_stamps_monotone_and_age_bounded(spec, seed):
 )
 def test_property_lossy_stamps_monotone(spec, p, burst, seed):
     delay, jitter, dt = spec
-    loss = {"type": "gilbert_elliott", "rate": p, "burst": burst}
+    loss = {"type": "gilbert_elliott", "rate": p, "burst": max(burst, p / (1 - p))}
     link = Link(delay, dt=dt, jitter=jitter, loss=loss)
     received = run_link(link, 1500, seed=seed)
     s = stamps(received)
@@ -497,6 +499,7 @@ def test_trace_spacing_must_be_multiple_of_dt():
         ({"type": "gilbert_elliott", "p_gb": 0.1, "p_bg": 0.5, "loss_good": 1.0}, "loss_good"),
         ({"type": "gilbert_elliott", "rate": 1.0, "burst": 3}, "loss rate"),
         ({"type": "gilbert_elliott", "rate": 0.1, "burst": 0.5}, "burst"),
+        ({"type": "gilbert_elliott", "rate": 0.6, "burst": 1.2}, "needs a mean burst >="),
         ({"type": "gilbert_elliott", "rate": 0.1, "burst": 2, "p_bg": 0.1}, "unknown key"),
     ],
 )
@@ -550,3 +553,13 @@ def test_delay_defaults():
     assert isinstance(make_profile(0), ConstantDelay)
     assert make_loss(0) is None and make_loss(None) is None
     assert make_channel("none").t_max == 0.0
+
+
+def test_benchmark_smoke(capsys):
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_channel.py"
+    spec = importlib.util.spec_from_file_location("bench_channel", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    figures = bench.main(["--ticks", "500", "--repeat", "1", "--delay", '{"delay": 0.01}'])
+    assert figures["one_direction_us"] > 0 and figures["deque_us"] > 0
+    assert "ratio to the deque" in capsys.readouterr().out
