@@ -36,7 +36,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from teleop_gym.arm import ArmParams, asset_path, forward_kinematics, jacobian
 
-__all__ = ["HOME_Q", "TIP_RADIUS", "PlantState", "TeleopSim", "arm_urdf"]
+__all__ = ["DEFAULT_DT", "HOME_Q", "TIP_RADIUS", "PlantState", "TeleopSim", "arm_urdf"]
 
 TIP_RADIUS = 0.02  # m, collision sphere of the tip (planar_2link.urdf)
 _WALL_HALF_THICKNESS = 0.02  # m, half the x size of wall.urdf's box
@@ -44,6 +44,7 @@ _JOINTS = (0, 1)  # the two revolute joints; link 2 (fixed joint) is the tip
 _TIP_LINK = 2
 _GRAVITY = -9.81  # m/s^2 along z
 _MARKER_PARK = (0.0, 0.0, -10.0)  # where unused target markers wait, out of the camera's view
+DEFAULT_DT = 1e-3  # s, the paper's 1 kHz control rate
 HOME_Q = (0.0, math.pi / 2)  # rad, joint angles of both arms after construction (off the wall)
 
 
@@ -120,6 +121,20 @@ def _vector(name: str, value, size: int = 2) -> np.ndarray:
     return array
 
 
+def _torque(name: str, value) -> tuple[float, float]:
+    """Fast check of a 2-vector of joint torques (N m): this runs twice per tick."""
+    if isinstance(value, np.ndarray) and value.shape != (2,):
+        raise ValueError(f"{name} must have shape (2,), actual value: {value!r}")
+    try:
+        first, second = value
+        first, second = float(first), float(second)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must have shape (2,), actual value: {value!r}") from None
+    if not (math.isfinite(first) and math.isfinite(second)):
+        raise ValueError(f"{name} must be finite, actual value: {value!r}")
+    return first, second
+
+
 def _positive(name: str, value: float, allow_zero: bool = False) -> float:
     ok = isinstance(value, (int, float)) and math.isfinite(value)
     ok = ok and (value >= 0 if allow_zero else value > 0)
@@ -156,7 +171,7 @@ class TeleopSim:
     def __init__(
         self,
         *,
-        dt: float = 1e-3,
+        dt: float = DEFAULT_DT,
         master_params: ArmParams | None = None,
         slave_params: ArmParams | None = None,
         master_base: Sequence[float] = (-1.0, 0.0, 0.1),
@@ -318,8 +333,8 @@ class TeleopSim:
         """
         if self._client is None:
             raise RuntimeError("TeleopSim is closed")
-        tau_m = _vector("tau_master", tau_master)
-        tau_s = _vector("tau_slave", tau_slave)
+        tau_m = _torque("tau_master", tau_master)
+        tau_s = _torque("tau_slave", tau_slave)
         self._set_torques(self._master, _JOINTS, pybullet.TORQUE_CONTROL, forces=tau_m)
         self._set_torques(self._slave, _JOINTS, pybullet.TORQUE_CONTROL, forces=tau_s)
         self._step_simulation()

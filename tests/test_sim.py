@@ -1,5 +1,6 @@
 # Tests of the PyBullet plant against the analytic model: M, C, free motion, soft wall, lifecycle.
 import gc
+import importlib.util
 import math
 import os
 import shutil
@@ -435,3 +436,18 @@ def test_assets_ship_in_the_wheel(tmp_path):
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip().endswith("ok")
+
+
+def test_bench_plant_smoke(capsys):
+    spec = importlib.util.spec_from_file_location("bench_plant", REPO / "benchmarks/bench_plant.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    results = bench.main(["--ticks", "50"])
+    assert set(results) == {
+        "free_us_per_tick",
+        "free_real_time_factor",
+        "contact_us_per_tick",
+        "contact_real_time_factor",
+    }
+    assert "real-time factor" in capsys.readouterr().out
+    assert 0 < bench.measure_plant_tick(20) < 0.01
