@@ -31,6 +31,7 @@ __all__ = [
     "jacobian",
     "mass_matrix",
     "regressor",
+    "regressor_entries",
 ]
 
 
@@ -187,20 +188,27 @@ def coriolis(theta: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     return np.array([[-h * dq[1], -h * (dq[0] + dq[1])], [h * dq[0], 0.0]])
 
 
+def regressor_entries(q2: float, dq1: float, dq2: float, dqr1, dqr2, ddqr1, ddqr2) -> tuple:
+    """The six entries ``(Y11, Y12, Y13, Y21, Y22, Y23)`` of :func:`regressor`, as floats.
+
+    The controllers' hot path uses this scalar form; :func:`regressor` wraps it.
+    """
+    c2 = math.cos(q2)
+    s2 = math.sin(q2)
+    return (
+        ddqr1,
+        c2 * (2.0 * ddqr1 + ddqr2) - s2 * (dq2 * dqr1 + (dq1 + dq2) * dqr2),
+        ddqr2,
+        0.0,
+        c2 * ddqr1 + s2 * dq1 * dqr1,
+        ddqr1 + ddqr2,
+    )
+
+
 def regressor(q: np.ndarray, dq: np.ndarray, dqr: np.ndarray, ddqr: np.ndarray) -> np.ndarray:
     """Slotine-Li regressor ``Y`` (2x3) with ``Y theta = M(q) ddqr + C(q, dq) dqr``."""
-    c2 = math.cos(q[1])
-    s2 = math.sin(q[1])
-    return np.array(
-        [
-            [
-                ddqr[0],
-                c2 * (2.0 * ddqr[0] + ddqr[1]) - s2 * (dq[1] * dqr[0] + (dq[0] + dq[1]) * dqr[1]),
-                ddqr[1],
-            ],
-            [0.0, c2 * ddqr[0] + s2 * dq[0] * dqr[0], ddqr[0] + ddqr[1]],
-        ]
-    )
+    y = regressor_entries(q[1], dq[0], dq[1], dqr[0], dqr[1], ddqr[0], ddqr[1])
+    return np.array([y[:3], y[3:]], dtype=float)
 
 
 def inverse_dynamics(theta: np.ndarray, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray):

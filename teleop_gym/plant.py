@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .arm import ArmParams, coriolis, forward_kinematics, jacobian, mass_matrix
+from .arm import ArmParams, forward_kinematics, jacobian
 
 __all__ = ["AnalyticPlant"]
 
@@ -86,20 +86,9 @@ class AnalyticPlant:
 
     def step(self, tau_master, tau_slave) -> None:
         tau_m = _torque(tau_master, "tau_master")
-        tau_s = _torque(tau_slave, "tau_slave")
-        dt = self.dt
-        ddq_m = np.linalg.solve(
-            mass_matrix(self.theta_m, self.q_m),
-            tau_m - coriolis(self.theta_m, self.q_m, self.dq_m) @ self.dq_m,
-        )
-        ddq_s = np.linalg.solve(
-            mass_matrix(self.theta_s, self.q_s),
-            tau_s - self._tau_env - coriolis(self.theta_s, self.q_s, self.dq_s) @ self.dq_s,
-        )
-        self.dq_m = self.dq_m + dt * ddq_m
-        self.q_m = self.q_m + dt * self.dq_m
-        self.dq_s = self.dq_s + dt * ddq_s
-        self.q_s = self.q_s + dt * self.dq_s
+        tau_s = _torque(tau_slave, "tau_slave") - self._tau_env
+        self.q_m, self.dq_m = _euler(self.theta_m, self.q_m, self.dq_m, tau_m, self.dt)
+        self.q_s, self.dq_s = _euler(self.theta_s, self.q_s, self.dq_s, tau_s, self.dt)
         self._update_contact()
 
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -116,6 +105,25 @@ class AnalyticPlant:
 
     def close(self) -> None:
         """Nothing to release; present for symmetry with the PyBullet plant."""
+
+
+def _euler(theta, q, dq, tau, dt):
+    """One semi-implicit Euler step of ``M ddq + C dq = tau``, in scalar arithmetic."""
+    th1, th2, th3 = theta.tolist()
+    q1, q2 = q.tolist()
+    w1, w2 = dq.tolist()
+    c2, s2 = math.cos(q2), math.sin(q2)
+    m11 = th1 + 2.0 * th2 * c2
+    m12 = th3 + th2 * c2
+    h = th2 * s2  # C dq = h [-(2 w1 w2 + w2^2), w1^2]
+    b1 = tau[0] + h * (2.0 * w1 * w2 + w2 * w2)
+    b2 = tau[1] - h * w1 * w1
+    det = m11 * th3 - m12 * m12
+    a1 = (th3 * b1 - m12 * b2) / det
+    a2 = (m11 * b2 - m12 * b1) / det
+    w1 += dt * a1
+    w2 += dt * a2
+    return np.array((q1 + dt * w1, q2 + dt * w2)), np.array((w1, w2))
 
 
 def _torque(value, name: str) -> np.ndarray:

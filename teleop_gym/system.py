@@ -25,7 +25,9 @@ import numpy as np
 from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
 
-__all__ = ["TeleopSystem", "Tick"]
+__all__ = ["BACKENDS", "TeleopSystem", "Tick", "make_plant"]
+
+BACKENDS = ("pybullet", "numpy")
 
 
 @dataclass
@@ -136,3 +138,20 @@ class TeleopSystem:
 
     def close(self) -> None:
         self.plant.close()
+
+
+def make_plant(backend: str = "pybullet", **kwargs):
+    """The plant for ``backend``: ``"pybullet"`` (:class:`~teleop_gym.sim.TeleopSim`) or
+    ``"numpy"`` (:class:`~teleop_gym.plant.AnalyticPlant`); ``kwargs`` are shared by both:
+    ``master_params``, ``slave_params``, ``wall``, ``wall_distance``, ``wall_angle``,
+    ``wall_stiffness``, ``wall_damping``, ``dt`` (and ``gui`` for PyBullet)."""
+    if backend == "pybullet":
+        from .sim import TeleopSim  # the only module that imports pybullet
+
+        return TeleopSim(**kwargs)
+    if backend == "numpy":
+        from .plant import AnalyticPlant
+
+        kwargs.pop("gui", None)
+        return AnalyticPlant(**kwargs)
+    raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")

@@ -21,9 +21,9 @@ import numpy as np
 
 from .base import Controller, Half, Handshake, SideView
 from .gains import Gains
-from .impedance import ImpedanceLayer
+from .impedance import ImpedanceLayer, zoh
 
-__all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf"]
+__all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf", "predictor_map"]
 
 COMPENSATION_MODES = ("measured", "max")
 
@@ -50,6 +50,33 @@ class _History:
         return max(0, self.newest - self.length + 1)
 
 
+def predictor_map(gains: Gains, dt: float) -> np.ndarray:
+    """The one-tick predictor update (22)/(23) as one matrix ``L`` (8 x 28).
+
+    ``zhat+ = L @ [zhat (8), z_md(j), tau_op(j) (6), z_sd(j), tau_env(j) (6), zhat(j) (8)]``
+    where ``j`` is the stamp of the delayed inputs. Each half is integrated like the
+    trajectory generator (zero-order hold of ``Mbar ddq + Bbar dq = u``) with the coupling
+    torques of the predicted states, ``u_md = Kp (qhat_sd - qhat_md) + Kd (...) + tau_op(j)``,
+    plus the correction ``dt E (zhat(j) - z(j))``.
+    """
+    phi_m, gam_m = zoh(gains.Mbar_m, gains.Bbar_m, dt)
+    phi_s, gam_s = zoh(gains.Mbar_s, gains.Bbar_s, dt)
+    kk = np.hstack([gains.Kp, gains.Kd])  # tau_c = kk @ (z_remote - z_own)
+    dte_m, dte_s = dt * gains.E_m, dt * gains.E_s
+    L = np.zeros((8, 28))
+    L[:4, 0:4] = phi_m - gam_m @ kk
+    L[:4, 4:8] = gam_m @ kk
+    L[4:, 0:4] = gam_s @ kk
+    L[4:, 4:8] = phi_s - gam_s @ kk
+    L[:4, 8:12] = -dte_m  # z_md(j)
+    L[:4, 12:14] = gam_m  # tau_op(j)
+    L[4:, 14:18] = -dte_s  # z_sd(j)
+    L[4:, 18:20] = -gam_s  # tau_env(j)
+    L[:4, 20:24] = dte_m  # zhat_md(j)
+    L[4:, 24:28] = dte_s  # zhat_sd(j)
+    return L
+
+
 class _CouplingHalf(Half):
     """Common plumbing: the impedance layer, received-packet bookkeeping, diagnostics."""
 
@@ -60,8 +87,8 @@ class _CouplingHalf(Half):
             raise ValueError("theta_hat0 (the controller's parameter estimate) is required")
         self.dt = float(dt)
         self.layer = ImpedanceLayer(side, self.gains, theta_hat0, self.dt)
-        self.Kp = self.gains.Kp
-        self.Kd = self.gains.Kd
+        self._Kp = self.gains.Kp.ravel().tolist()
+        self._Kd = self.gains.Kd.ravel().tolist()
         self.stale_packets = 0
         self.last_age = math.nan
 
@@ -74,6 +101,17 @@ class _CouplingHalf(Half):
 
     def info(self) -> dict[str, float]:
         return {"stale_packets": float(self.stale_packets), "packet_age": self.last_age}
+
+    def _pd(self, zr) -> tuple[float, float]:
+        """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` against a remote (or predicted) state ``zr``."""
+        qd1, qd2, vd1, vd2 = self.layer._zd
+        p11, p12, p21, p22 = self._Kp
+        d11, d12, d21, d22 = self._Kd
+        e1, e2, v1, v2 = zr[0] - qd1, zr[1] - qd2, zr[2] - vd1, zr[3] - vd2
+        return (
+            p11 * e1 + p12 * e2 + d11 * v1 + d12 * v2,
+            p21 * e1 + p22 * e2 + d21 * v1 + d22 * v2,
+        )
 
 
 class PredictivePDHalf(_CouplingHalf):
@@ -105,20 +143,8 @@ class PredictivePDHalf(_CouplingHalf):
                 f"compensation must be one of {COMPENSATION_MODES}, got {compensation!r}"
             )
         self.compensation = compensation
-        g = self.gains
-        phi_m, gam_m = self._zoh("m")
-        phi_s, gam_s = self._zoh("s")
-        self.Phi_m, self.Gam_m, self.Phi_s, self.Gam_s = phi_m, gam_m, phi_s, gam_s
-        self.dtE_m = self.dt * g.E_m
-        self.dtE_s = self.dt * g.E_s
+        self.L = predictor_map(self.gains, self.dt)
         self.master = self.side == "master"
-
-    def _zoh(self, s: str):
-        layer = self.layer if (s == "m") == (self.side == "master") else None
-        if layer is not None:
-            return layer.Phi, layer.Gam_u
-        other = ImpedanceLayer("slave" if s == "s" else "master", self.gains, np.ones(3), self.dt)
-        return other.Phi, other.Gam_u
 
     def reset(self, handshake: Handshake) -> None:
         self._reset_layer(handshake)
@@ -135,7 +161,7 @@ class PredictivePDHalf(_CouplingHalf):
         self.received_stamps = np.full(h, -1, dtype=np.int64)
 
     def emit(self, view: SideView) -> np.ndarray:
-        payload = np.concatenate([self.layer.z_d, view.tau_ext])
+        payload = np.array(self.layer._zd + view.tau_ext.tolist())
         self.own.put(view.tick, payload)
         self.zhat_hist.put(view.tick, self.zhat)
         return payload
@@ -176,34 +202,15 @@ class PredictivePDHalf(_CouplingHalf):
         j, remote = self._delayed(k, packet)
         self.last_age = (k - j) * self.dt
         own = self.own.get(j)
-        zhat_j = self.zhat_hist.get(j)
-        if self.master:
-            z_md_j, tau_op_j, z_sd_j, tau_env_j = own[:4], own[4:], remote[:4], remote[4:]
-        else:
-            z_md_j, tau_op_j, z_sd_j, tau_env_j = remote[:4], remote[4:], own[:4], own[4:]
         zhat = self.zhat
-        zhat_md, zhat_sd = zhat[:4], zhat[4:]
-        # coupling torques of the predicted system (16)/(17) with both states predicted
-        tau_c_m = self.Kp @ (zhat_sd[:2] - zhat_md[:2]) + self.Kd @ (zhat_sd[2:] - zhat_md[2:])
-        tau_c_s = self.Kp @ (zhat_md[:2] - zhat_sd[:2]) + self.Kd @ (zhat_md[2:] - zhat_sd[2:])
-        # predictors (22)/(23), zero-order hold like the trajectory generator
-        next_md = (
-            self.Phi_m @ zhat_md
-            + self.Gam_m @ (tau_c_m + tau_op_j)
-            + self.dtE_m @ (zhat_j[:4] - z_md_j)
-        )
-        next_sd = (
-            self.Phi_s @ zhat_sd
-            + self.Gam_s @ (tau_c_s - tau_env_j)
-            + self.dtE_s @ (zhat_j[4:] - z_sd_j)
-        )
-        # the real coupling (16)/(17): own desired state against the predicted remote one
-        z_d = self.layer.z_d
-        zr = zhat_sd if self.master else zhat_md
-        tau_c = self.Kp @ (zr[:2] - z_d[:2]) + self.Kd @ (zr[2:] - z_d[2:])
-        tau = self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
-        self.zhat = np.concatenate([next_md, next_sd])
-        return tau
+        if self.master:
+            v = np.concatenate((zhat, own, remote, self.zhat_hist.get(j)))
+            zr = zhat[4:].tolist()  # the predicted slave state zhat_sd, used in (16)
+        else:
+            v = np.concatenate((zhat, remote, own, self.zhat_hist.get(j)))
+            zr = zhat[:4].tolist()  # zhat_md, used in (17)
+        self.zhat = self.L @ v  # predictors (22)/(23), one tick
+        return self.layer.torque(view.q, view.dq, view.tau_ext, self._pd(zr))
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.layer.z_d, self.zhat, self.layer.theta_hat])
@@ -228,15 +235,13 @@ class PDHalf(_CouplingHalf):
         self.remote_z = np.concatenate([handshake.q0(remote), handshake.dq0(remote)])
 
     def emit(self, view: SideView) -> np.ndarray:
-        return self.layer.z_d.copy()
+        return self.layer.z_d
 
     def act(self, view: SideView, packet) -> np.ndarray:
         if packet is not None:
             self.remote_z = packet.payload
             self.last_age = view.t - packet.time
-        z_d, zr = self.layer.z_d, self.remote_z
-        tau_c = self.Kp @ (zr[:2] - z_d[:2]) + self.Kd @ (zr[2:] - z_d[2:])
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
+        return self.layer.torque(view.q, view.dq, view.tau_ext, self._pd(self.remote_z.tolist()))
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.layer.z_d, self.remote_z, self.layer.theta_hat])
@@ -307,7 +312,7 @@ class WaveHalf(_CouplingHalf):
         self.energy_in += 0.5 * self.dt * float(out @ out - inn @ inn)
         z_d = self.layer.z_d
         tau_c = self.sqrt2b * self.wave_in - self.b * z_d[2:] + self.K_w * (self.remote_q - z_d[:2])
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
+        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c.tolist())
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.layer.z_d, self.wave_in, self.remote_q, self.layer.theta_hat])

@@ -1,0 +1,200 @@
+# One runner: play a scenario to the end and return its full time series and metrics.
+"""Play a scenario (operator, delay, controller, seed, plant parameters) to the end.
+
+:func:`run_scenario` drives :class:`~teleop_gym.system.TeleopSystem` tick by tick, records
+every signal (q, dq, desired and predicted states, tau_op, tau_env, delays, packet ages)
+and computes the metrics of DESIGN.md section 4 with :mod:`teleop_gym.metrics`. With
+``delay_free_partner=True`` it also runs the same scenario, operator and seed at ``T = 0``
+with the same controller, for the delay-free deviation (the paper's objective 4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import metrics
+from .arm import ArmParams
+from .control import Controller, PredictivePDHalf, make_controller
+from .scenarios import Scenario, get_scenario
+from .system import TeleopSystem, make_plant
+
+__all__ = ["RunResult", "run_scenario"]
+
+SERIES_2 = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
+
+
+@dataclass
+class RunResult:
+    """Time series (arrays with one row per tick, SI units) and metrics of one run."""
+
+    scenario: str
+    controller: str
+    seed: int
+    series: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def run_scenario(
+    scenario: str | Scenario = "case1.1",
+    controller: str | Controller = "predictive_pd",
+    seed: int = 0,
+    *,
+    delay: Any = None,
+    backend: str = "pybullet",
+    gains: Any = None,
+    theta_hat: Any = None,
+    master_params: ArmParams | None = None,
+    slave_params: ArmParams | None = None,
+    wall_stiffness: float = 5000.0,
+    wall_damping: float = 50.0,
+    duration: float | None = None,
+    compensation: str = "measured",
+    delay_free_partner: bool = True,
+    operator_kwargs: dict | None = None,
+) -> RunResult:
+    """Run ``scenario`` with ``controller`` and return series and metrics.
+
+    ``delay`` overrides the scenario's delay spec (anything the channel accepts);
+    ``duration`` shortens the run (s). ``backend``: ``"pybullet"`` or ``"numpy"``.
+    """
+    sc = get_scenario(scenario)
+    duration = sc.duration if duration is None else float(duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration!r}")
+    delay = sc.delay if delay is None else delay
+    kwargs = dict(
+        backend=backend,
+        gains=gains,
+        theta_hat=theta_hat,
+        master_params=master_params,
+        slave_params=slave_params,
+        wall_stiffness=wall_stiffness,
+        wall_damping=wall_damping,
+        duration=duration,
+        compensation=compensation,
+        operator_kwargs=operator_kwargs or {},
+    )
+    series, info = _play(sc, controller, seed, delay, **kwargs)
+    name = controller.name if isinstance(controller, Controller) else controller
+    free = None
+    if delay_free_partner and not isinstance(controller, Controller):
+        if name == "delay_free":
+            free = series
+        else:
+            free, _ = _play(sc, controller, seed, 0.0, **kwargs)
+    summary = _summarize(sc, series, free, duration)
+    return RunResult(sc.name, name, int(seed), series, summary, info)
+
+
+def _play(sc: Scenario, controller, seed, delay, *, backend, gains, theta_hat, master_params,
+          slave_params, wall_stiffness, wall_damping, duration, compensation, operator_kwargs):  # fmt: skip
+    from .channel import make_channel
+
+    channel = make_channel(delay)
+    if isinstance(controller, Controller):
+        ctrl = controller
+    else:
+        ctrl = make_controller(
+            controller,
+            gains=gains,
+            theta_hat=theta_hat,
+            compensation=compensation,
+            rate_max=max(channel.forward.profile.rate_max, channel.backward.profile.rate_max),
+        )
+    plant = make_plant(
+        backend,
+        master_params=master_params,
+        slave_params=slave_params,
+        wall=sc.contact,
+        wall_distance=sc.wall_x,
+        wall_stiffness=wall_stiffness,
+        wall_damping=wall_damping,
+    )
+    operator = sc.make_operator(master_params, **operator_kwargs)
+    system = TeleopSystem(plant, channel, ctrl, operator)
+    try:
+        system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
+        return _record(system, int(round(duration / system.dt)))
+    finally:
+        system.close()
+
+
+def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    ctrl = system.controller
+    predictive = isinstance(ctrl.master, PredictivePDHalf)
+    out = {name: np.empty((n, 2)) for name in SERIES_2}
+    out["t"] = np.empty(n)
+    out["z_md"] = np.empty((n, 4))
+    out["z_sd"] = np.empty((n, 4))
+    out["age_m"] = np.full(n, np.nan)
+    out["age_s"] = np.full(n, np.nan)
+    out["delay_forward"] = np.empty(n)
+    out["delay_backward"] = np.empty(n)
+    if predictive:
+        out["zhat"] = np.empty((n, 8))  # the master's predictor copy, at the start of each tick
+    fwd, bwd = system.channel.forward, system.channel.backward
+    stable = True
+    for k in range(n):
+        z_md, z_sd = ctrl.master.layer.z_d, ctrl.slave.layer.z_d
+        if predictive:
+            out["zhat"][k] = ctrl.master.zhat
+        tick = system.tick()
+        out["t"][k] = tick.t
+        for name in SERIES_2:
+            out[name][k] = getattr(tick, name)
+        out["z_md"][k] = z_md
+        out["z_sd"][k] = z_sd
+        if tick.packet_m is not None:
+            out["age_m"][k] = tick.t - tick.packet_m.time
+        if tick.packet_s is not None:
+            out["age_s"][k] = tick.t - tick.packet_s.time
+        out["delay_forward"][k] = fwd.delay(k)
+        out["delay_backward"][k] = bwd.delay(k)
+        if not np.all(np.isfinite(tick.q_s)) or np.abs(tick.dq_s).max() > 1e3:
+            stable = False
+            for name, arr in out.items():
+                arr[k + 1 :] = np.nan
+            break
+    info = {
+        "stopped_early": not stable,
+        "master": ctrl.master.info(),
+        "slave": ctrl.slave.info(),
+        "operator": system.operator.info() if hasattr(system.operator, "info") else {},
+    }
+    return out, info
+
+
+def _summarize(sc: Scenario, series, free, duration: float) -> dict[str, Any]:
+    s = dict(series)
+    end = series["t"][-1]
+    keep = np.isfinite(s["q_s"]).all(axis=1)
+    s = {k: v[keep] for k, v in s.items()}
+    if free is not None:
+        s["q_m_free"] = free["q_m"][keep]
+        s["q_s_free"] = free["q_s"][keep]
+    if "zhat" in s:
+        s["z"] = np.concatenate([s["z_md"], s["z_sd"]], axis=1)
+    driven = (sc.driven_window[0], min(sc.driven_window[1], end))
+    t_release = sc.t_release if sc.t_release is not None and end - sc.t_release >= 5.0 else None
+    contact = None
+    if sc.contact_window is not None and sc.contact_window[0] < end:
+        contact = (sc.contact_window[0], min(sc.contact_window[1], end))
+    summary = metrics.summarize(
+        {k: s[k] for k in _SUMMARY_INPUTS if k in s},
+        window=driven,
+        t_release=t_release,
+        contact_window=contact,
+    )
+    summary["stable"] = bool(summary["stable"]) and bool(keep.all())
+    summary["simulated_s"] = float(duration)
+    return summary
+
+
+_SUMMARY_INPUTS = (
+    "t", "q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "zhat", "z", "q_m_free", "q_s_free",
+)  # fmt: skip
