@@ -682,8 +682,8 @@ class Link:
         self.t_max = self.profile.t_max + self.jitter
         self.max_buffer = math.ceil(self.t_max / self.dt - _TOL) + 2
         self._profile_bound = self.profile.t_max + _TOL
-        self._jitter_u = _Uniforms(np.random.default_rng(0))
-        self._clear()
+        # Usable before the first reset, with independent loss and jitter streams.
+        self.reset(np.random.default_rng(0), reset_profile=False)
 
     def _clear(self) -> None:
         self._buffer: deque[tuple[float, int, np.ndarray]] = deque()

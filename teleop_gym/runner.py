@@ -92,7 +92,8 @@ def run_scenario(
 
 
 def _play(sc: Scenario, controller, seed, delay, *, backend, gains, theta_hat, master_params,
-          slave_params, wall_stiffness, wall_damping, duration, compensation, operator_kwargs):  # fmt: skip
+          slave_params, wall_stiffness, wall_damping, duration, compensation,
+          operator_kwargs):  # fmt: skip
     from .channel import make_channel
 
     channel = make_channel(delay)
@@ -157,7 +158,7 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
         out["delay_backward"][k] = bwd.delay(k)
         if not np.all(np.isfinite(tick.q_s)) or np.abs(tick.dq_s).max() > 1e3:
             stable = False
-            for name, arr in out.items():
+            for arr in out.values():
                 arr[k + 1 :] = np.nan
             break
     info = {

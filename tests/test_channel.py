@@ -1,8 +1,8 @@
 # Tests of the delay channel: profiles, arrival semantics, loss, jitter, bounds and validation.
+import copy
 import importlib.util
 import math
-import sys
-import time
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -294,6 +294,26 @@ def test_channel_shapes_and_symmetry():
     assert not independent.symmetric
 
 
+def test_channel_survives_pickle_and_deepcopy_mid_episode():
+    spec = {"forward": "case1", "backward": {"delay": 0.1, "loss": 0.2, "jitter": 0.01}}
+    channel = make_channel(spec)
+    channel.reset(np.random.default_rng(4))
+
+    def step(c, ticks):
+        out = []
+        for n in ticks:
+            c.forward.send(n, [n])
+            c.backward.send(n, [n])
+            f, b = c.forward.receive(n), c.backward.receive(n)
+            out.append((f and f.stamp, b and b.stamp))
+        return out
+
+    step(channel, range(500))
+    clones = [pickle.loads(pickle.dumps(channel)), copy.deepcopy(channel)]
+    expected = step(channel, range(500, 3000))
+    assert all(step(clone, range(500, 3000)) == expected for clone in clones)
+
+
 def test_channel_reset_gives_independent_random_directions():
     spec = {"type": "random", "t_max": 0.3, "rate_max": 0.5}
     channel = make_channel({"forward": spec, "backward": spec})
@@ -311,25 +331,20 @@ def test_send_only_still_bounded():
     assert link.receive(5000).stamp >= 5000 - link.max_age_ticks
 
 
-def test_memory_bounded_over_long_run():
-    """A simulated hour at 1 kHz if this machine does it in under ~10 s, else 10 minutes."""
+def test_memory_bounded_over_ten_simulated_minutes():
+    """10 simulated minutes at 1 kHz; an hour (3.6e6 ticks) took 6-11 s here, by machine load."""
     link = Link("case2", jitter=0.005)
     link.reset(np.random.default_rng(0))
     payload = np.zeros(4)
-    start = time.perf_counter()
-    for n in range(20_000):
-        link.send(n, payload)
-        link.receive(n)
-    per_tick = (time.perf_counter() - start) / 20_000
-    ticks = 3_600_000 if per_tick * 3_600_000 < 10 else 600_000
+    ticks = 600_000
     longest = 0
-    for n in range(20_000, ticks):
+    for n in range(ticks):
         link.send(n, payload)
-        longest = max(longest, link.buffer_len)
+        if link.buffer_len > longest:
+            longest = link.buffer_len
         link.receive(n)
     assert longest <= link.max_buffer == math.ceil(0.805 / DT) + 2
     assert link.receive(ticks - 1).stamp >= ticks - 1 - link.max_age_ticks
-    print(f"simulated {ticks / 1000 / 60:.0f} min, longest buffer {longest}", file=sys.stderr)
 
 
 # --- hypothesis properties ---------------------------------------------------------------

@@ -87,14 +87,14 @@ class Gains:
 
     @classmethod
     def paper(cls, **overrides) -> Gains:
-        """The paper's eq (40) with optional overrides, e.g. ``Gains.paper(E_m=np.zeros((4, 4)))``."""
+        """Eq (40) with optional overrides, e.g. ``Gains.paper(E_m=np.zeros((4, 4)))``."""
         return cls(**overrides)
 
     def replace(self, **overrides) -> Gains:
         return dataclasses.replace(self, **overrides)
 
     def scaled_impedance(self, factor: float) -> Gains:
-        """``Mbar`` and ``Bbar`` of both sides multiplied by ``factor`` (the paper's last paragraph)."""
+        """``Mbar``, ``Bbar`` of both sides times ``factor`` (the paper's last paragraph)."""
         if not factor > 0:
             raise ValueError(f"impedance scale factor must be > 0, got {factor!r}")
         return self.replace(

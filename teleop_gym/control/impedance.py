@@ -20,7 +20,7 @@ __all__ = ["ImpedanceLayer", "zoh"]
 
 
 def zoh(Mbar: np.ndarray, Bbar: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact discretisation ``z+ = Phi z + Gam u`` of ``Mbar ddq + Bbar dq = u``, ``z = [q; dq]``."""
+    """Exact ``z+ = Phi z + Gam u`` of ``Mbar ddq + Bbar dq = u`` with ``z = [q; dq]``."""
     n = Mbar.shape[0]
     minv = np.linalg.inv(Mbar)
     a = np.zeros((3 * n, 3 * n))
