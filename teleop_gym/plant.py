@@ -7,7 +7,8 @@ slave's base frame, ``n = (cos wall_angle, sin wall_angle)`` pointing into the w
 :class:`~teleop_gym.sim.TeleopSim`; with the tip sphere of radius ``tip_radius`` the
 penetration is ``p = n . x_tip + r - wall_distance`` and the normal force is
 ``max(0, k p + c dp/dt)`` for ``p > 0`` (no adhesion, no friction).
-``tau_env = J_s(q_s)^T F`` with ``F`` the force the tip applies to the wall, so the slave obeys ``M ddq + C dq = tau_s - tau_env`` (eq 1).
+``tau_env = J_s(q_s)^T F`` with ``F`` the force the tip applies to the wall, so the slave
+obeys ``M ddq + C dq = tau_s - tau_env`` (eq 1).
 """
 
 from __future__ import annotations

@@ -14,6 +14,11 @@
 -->
 <robot name="planar_2link">
   <link name="base">
+    <inertial>
+      <!-- fixed base: its mass never enters the joint dynamics -->
+      <mass value="3.0"/>
+      <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.005"/>
+    </inertial>
     <visual>
       <origin xyz="0 0 -0.05"/>
       <geometry><cylinder radius="0.06" length="0.1"/></geometry>
