@@ -267,10 +267,14 @@ def lemma2(
     """Lemma 2 (26)-(28), corrected, for delay bound ``t_max`` (T*, s) and rate bound ``t_rate``.
 
     ``E`` is the 8x8 ``diag(E_m, E_s)`` (default: the gains' own). With ``gamma`` given the LMI
-    is tested at that gamma; without, gamma is minimised (``g = gamma^2`` is a variable).
-    ``strict_decrease=False`` drops the ``+I`` of block (1,1): a pure feasibility test. The
-    LMI is then homogeneous in ``(P1, r1, r2, g)``, so its gamma means nothing (the infimum is
-    0 by scaling) and ``gamma=None`` just asks whether it holds for some gamma.
+    is tested at that gamma (the largest eigenvalue is minimised, so a failure is a measured
+    margin, not a solver crash); without, gamma is minimised, solved as ``max 1/gamma^2`` in
+    scaled variables (see ``_lemma2_min_problem``) and relaxed once by ``_BACKOFF`` if the
+    boundary point fails the numpy check. ``strict_decrease=False`` drops the ``+I`` of block
+    (1,1): a pure feasibility test. That LMI is homogeneous in ``(P1, r1, r2, g)``, so its gamma
+    means nothing (the infimum is 0 by scaling) and ``gamma=None`` runs
+    :func:`feasible_any_gamma` (the returned ``P1, r1, r2, max_eig`` then belong to its
+    normalised 3x3-block LMI).
     """
     t_max, t_rate = _check_delay(t_max, t_rate)
     solver = _check_solver(solver)
