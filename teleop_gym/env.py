@@ -1,0 +1,547 @@
+# The Gymnasium environment: composes plant, channel, controller and operator; one agent step.
+"""``PredPDTeleop-v0``: delayed bilateral teleoperation of two planar 2-link arms."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from . import metrics
+from .arm import ArmParams, forward_kinematics
+from .channel import make_channel
+from .control import Controller, Gains, make_controller
+from .scenarios import SCENARIOS, Scenario, get_scenario
+from .system import BACKENDS, TeleopSystem, make_plant
+
+__all__ = ["ROLES", "PredPDTeleopEnv"]
+
+ROLES = ("residual", "operator", "controller")
+SIDES = ("master", "slave")
+CONTROL_DT = 1e-3  # s, the control tick
+OBS_BOUND = 1e4  # |observation| bound of the Box; unstable states terminate long before
+DEFAULT_WEIGHTS = {"coordination": 1.0, "force": 0.5, "task": 1.0, "action": 0.01}
+
+
+class PredPDTeleopEnv(gym.Env, EzPickle):
+    """Delayed bilateral teleoperation with the predictive PD controller of the paper.
+
+    ## Description
+    Two identical planar, horizontal 2-link arms (master, slave) simulated in PyBullet at
+    1 kHz, a rubber-covered wall on the slave side, and a delay channel between the two
+    controller halves (DESIGN.md section 1). A scripted human operator drives the master
+    (except in the ``operator`` role). The reference controller is the paper's predictive
+    PD with adaptive impedance control; ``"pd"``, ``"wave"`` and ``"delay_free"`` are the
+    baselines. Each agent step runs ``agent_dt / 1 ms`` control ticks.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``, scaled per joint:
+
+    | role | action means | scale (default) | unit |
+    |---|---|---|---|
+    | `residual` | torque added to the chosen side's controller output | `max_residual` (1.0, 0.5) | N m |
+    | `operator` | the operator's torque `tau_op` on the master | `max_tau_op` (5.0, 2.5) | N m |
+    | `controller` | the chosen side's whole joint torque (replaces its half) | `max_torque` (10, 5) | N m |
+
+    ## Observation Space
+    A flat ``Box(-1e4, 1e4, (n,), float32)``; :attr:`obs_layout` names every entry.
+    ``residual`` / ``controller`` (the chosen side's view only): ``q (2), dq (2), tau_ext (2)``
+    (measured ``tau_op`` at the master, ``tau_env`` at the slave), the newest received packet
+    (its payload, layout of the controller's ``packet_fields``), its age (s), and the side's
+    controller state (``state_fields``: desired trajectory, predictions, parameter estimates).
+    ``operator``: master ``q, dq``, the newest slave packet as shown at the master and its
+    age, the task target (2; reach: slave tip ``(x, y)`` m; press: ``(force N, 0)``) and the
+    master tip position (2, m).
+
+    ## Rewards
+    ``reward = sum(info["reward_terms"].values())``, each term averaged over the ticks of
+    the step: ``coordination = -w |q_m - q_s|`` (rad), ``force = -w |tau_op - tau_env|``
+    while in contact (N m), ``task`` (operator role: ``-w |x_tip - target|`` in m for
+    reach, ``-w |F - target| / target`` for press), ``action = -w |a|^2``. Weights:
+    ``reward_weights`` (defaults ``{"coordination": 1, "force": 0.5, "task": 1,
+    "action": 0.01}``).
+
+    ## Starting State
+    Both arms at the scenario's ``q0`` at rest; all halves, channel and operator reset from
+    ``reset(seed=...)``. ``reset(options={"target": ...})`` sets the task target.
+
+    ## Episode End
+    Truncation at the scenario's duration (also ``max_episode_steps`` at registration).
+    Termination when the state is non-finite or ``|X| >= stability_bound`` (eq 31), with
+    ``info["termination_reason"]``; the observation is then the last finite one.
+
+    ## Arguments
+    | name | type | default | meaning |
+    |---|---|---|---|
+    | `scenario` | str or Scenario | `"case1.1"` | one of `SCENARIOS` (paper cases, `reach`, `press`) |
+    | `delay` | spec | scenario's (`"case1"`) | anything `teleop_gym.channel.make_channel` takes, s |
+    | `controller` | str, Controller or callable | `"predictive_pd"` | `predictive_pd`, `pd`, `wave`, `delay_free`, a Controller, or a factory returning one |
+    | `role` | str | `"residual"` | `residual`, `operator`, `controller` |
+    | `side` | str | `"slave"` | side the agent acts on (residual, controller roles) |
+    | `gains` | dict or Gains | eq (40) | overrides of the controller gains |
+    | `theta_hat` | 3 floats or dict | nominal theta | the controllers' initial parameter estimate, kg m^2 |
+    | `compensation` | str | `"measured"` | predictive PD delay compensation, `measured` or `max` |
+    | `master_params`, `slave_params` | ArmParams or dict | URDF arm | the true plants |
+    | `wall` | bool or None | scenario's | whether the wall exists |
+    | `wall_distance` | float | scenario's (0.45) | wall face from the slave base, m |
+    | `wall_stiffness`, `wall_damping` | float | 5000, 50 | contact stiffness N/m, damping N s/m |
+    | `backend` | str | `"pybullet"` | `pybullet` or `numpy` (the analytic twin) |
+    | `agent_dt` | float | 0.01 | agent step, s, a multiple of the 1 ms tick |
+    | `duration` | float or None | scenario's | episode length, s |
+    | `max_residual`, `max_tau_op`, `max_torque` | 2 floats | see above | action scales, N m |
+    | `reward_weights` | dict | see Rewards | |
+    | `operator_noise` | float | 0.0 | std of the scripted operator's torque noise, N m |
+    | `stability_bound` | float | 100 | `|X|` bound for termination |
+    | `render_mode` | str or None | None | `rgb_array` or `human` |
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "case1.1",
+        delay: Any = None,
+        controller: Any = "predictive_pd",
+        role: str = "residual",
+        side: str = "slave",
+        gains: Any = None,
+        theta_hat: Any = None,
+        compensation: str = "measured",
+        master_params: Any = None,
+        slave_params: Any = None,
+        wall: bool | None = None,
+        wall_distance: float | None = None,
+        wall_stiffness: float = 5000.0,
+        wall_damping: float = 50.0,
+        backend: str = "pybullet",
+        agent_dt: float = 0.01,
+        duration: float | None = None,
+        max_residual=(1.0, 0.5),
+        max_tau_op=(5.0, 2.5),
+        max_torque=(10.0, 5.0),
+        reward_weights: dict | None = None,
+        operator_noise: float = 0.0,
+        stability_bound: float = metrics.STABILITY_BOUND,
+        render_mode: str | None = None,
+    ) -> None:
+        EzPickle.__init__(**_locals_for_pickle(locals()))
+        self.scenario = get_scenario(scenario)
+        if role not in ROLES:
+            raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+        if side not in SIDES:
+            raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.role, self.side, self.backend, self.render_mode = role, side, backend, render_mode
+        self.n_sub = _ticks_per_step(agent_dt)
+        self.agent_dt = self.n_sub * CONTROL_DT
+        self.duration = (
+            self.scenario.duration if duration is None else _positive("duration", duration)
+        )
+        self.n_steps = int(math.ceil(self.duration / self.agent_dt - 1e-9))
+        self.delay_spec = self.scenario.delay if delay is None else delay
+        make_channel(self.delay_spec)  # validate now: a bad spec fails at make, not at reset
+        self.gains = _gains(gains)
+        self.theta_hat = theta_hat
+        self.compensation = compensation
+        self.controller_spec = controller
+        self.master_params = _params("master_params", master_params)
+        self.slave_params = _params("slave_params", slave_params)
+        self.wall = self.scenario.contact if wall is None else bool(wall)
+        self.wall_distance = (
+            self.scenario.wall_x
+            if wall_distance is None
+            else _finite("wall_distance", wall_distance)
+        )
+        self.wall_stiffness = _positive("wall_stiffness", wall_stiffness)
+        self.wall_damping = _nonnegative("wall_damping", wall_damping)
+        self.scales = {
+            "residual": _scale("max_residual", max_residual),
+            "operator": _scale("max_tau_op", max_tau_op),
+            "controller": _scale("max_torque", max_torque),
+        }[role]
+        self.weights = dict(DEFAULT_WEIGHTS)
+        if reward_weights is not None:
+            unknown = sorted(set(reward_weights) - set(DEFAULT_WEIGHTS))
+            if unknown:
+                raise ValueError(
+                    f"unknown reward weight(s) {unknown}, expected some of {list(DEFAULT_WEIGHTS)}"
+                )
+            for key, value in reward_weights.items():
+                self.weights[key] = _nonnegative(f"reward_weights[{key!r}]", value)
+        self.operator_noise = _nonnegative("operator_noise", operator_noise)
+        self.stability_bound = _positive("stability_bound", stability_bound)
+        self.target = self.scenario.target
+
+        self.system = self._build_system()
+        self._controller_layout()
+        n = len(self.obs_layout)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self._last_obs = np.zeros(n, dtype=np.float32)
+        self._ready = False
+
+    # ------------------------------------------------------------------------ building
+
+    def _build_system(self) -> TeleopSystem:
+        channel = make_channel(self.delay_spec)
+        rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
+        spec = self.controller_spec
+        if callable(spec) and not isinstance(spec, (str, Controller)):
+            spec = spec()
+            if not isinstance(spec, Controller):
+                raise ValueError(f"controller factory must return a Controller, got {spec!r}")
+        ctrl = make_controller(
+            spec,
+            gains=self.gains,
+            theta_hat=self.theta_hat,
+            compensation=self.compensation,
+            rate_max=rate,
+        )
+        plant = make_plant(
+            self.backend,
+            master_params=self.master_params,
+            slave_params=self.slave_params,
+            wall=self.wall,
+            wall_distance=self.wall_distance,
+            wall_stiffness=self.wall_stiffness,
+            wall_damping=self.wall_damping,
+            **({"gui": True} if self.render_mode == "human" and self.backend == "pybullet" else {}),
+        )
+        return TeleopSystem(plant, channel, ctrl, operator=None)
+
+    def _controller_layout(self) -> None:
+        ctrl = self.system.controller
+        if self.role == "operator":
+            half = ctrl.master
+            self.obs_layout = (
+                ["q_m1", "q_m2", "dq_m1", "dq_m2"]
+                + [f"rx_{f}" for f in half.packet_fields]
+                + ["rx_age", "target1", "target2", "x_m1", "x_m2"]
+            )
+        else:
+            half = ctrl.half(self.side)
+            self.obs_layout = (
+                ["q1", "q2", "dq1", "dq2", "tau_ext1", "tau_ext2"]
+                + [f"rx_{f}" for f in half.packet_fields]
+                + ["rx_age"]
+                + list(half.state_fields)
+            )
+
+    def _make_operator(self):
+        params = self.master_params if self.master_params is not None else ArmParams()
+        return self.scenario.make_operator(
+            params, target=self.target, noise_std=self.operator_noise
+        )
+
+    # ------------------------------------------------------------------------ gym API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"target"})
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {unknown}, expected some of ['target']")
+        sc = self.scenario
+        if "target" in options:
+            self.target = options["target"]
+        elif sc.target_sampler is not None:
+            self.target = sc.sample_target(self.np_random)
+        operator = self._make_operator()
+        self.system.operator = operator
+        system_rng = self.np_random.spawn(1)[0]
+        self.system.reset(system_rng, sc.q0_master, sc.q0_slave)
+        self._step_count = 0
+        self._sum_coord_sq = 0.0
+        self._n_ticks = 0
+        self._ready = True
+        obs = self._observe(None)
+        return obs, self._info(None, {}, None)
+
+    def step(self, action):
+        if not self._ready:
+            raise RuntimeError("call reset() before step(), and again after an episode ends")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got shape {a.shape}: {action!r}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        if np.any(np.abs(a) > 1.0 + 1e-6):
+            raise ValueError(f"action must lie in [-1, 1], got {action!r}")
+        torque = a * self.scales
+        terms = {"coordination": 0.0, "force": 0.0, "task": 0.0, "action": 0.0}
+        reason = None
+        tick = None
+        system = self.system
+        self._n_in_step = 0
+        for _ in range(self.n_sub):
+            tick = self._tick(system, torque)
+            self._accumulate(tick, terms)
+            reason = self._check(tick)
+            if reason is not None:
+                break
+        n = max(1, self._n_in_step)
+        terms = {k: v / n for k, v in terms.items()}
+        terms["action"] = -self.weights["action"] * float(a @ a)
+        reward = float(sum(terms.values()))
+        self._step_count += 1
+        terminated = reason is not None
+        truncated = not terminated and system.k >= self.n_steps * self.n_sub
+        if terminated or truncated:
+            self._ready = False
+        obs = self._observe(tick) if not terminated else self._last_obs.copy()
+        return obs, reward, terminated, truncated, self._info(tick, terms, reason)
+
+    def _tick(self, system: TeleopSystem, torque: np.ndarray):
+        if self.role == "operator":
+            return system.tick(tau_op=torque)
+        if self.role == "residual":
+            if self.side == "master":
+                return system.tick(residual_master=torque)
+            return system.tick(residual_slave=torque)
+        if self.side == "master":
+            return system.tick(tau_master=torque)
+        return system.tick(tau_slave=torque)
+
+    def _accumulate(self, tick, terms) -> None:
+        w = self.weights
+        coord = math.hypot(*(tick.q_m - tick.q_s))
+        if math.isfinite(coord):
+            self._sum_coord_sq += coord * coord
+        self._n_ticks += 1
+        self._n_in_step += 1
+        terms["coordination"] -= w["coordination"] * coord
+        if self.wall and np.abs(tick.tau_env).max() > metrics.CONTACT_THRESHOLD:
+            terms["force"] -= w["force"] * math.hypot(*(tick.tau_op - tick.tau_env))
+        if self.role == "operator" and self.target is not None:
+            terms["task"] -= w["task"] * self._task_error(tick)
+
+    def _task_error(self, tick) -> float:
+        if self.scenario.name == "press":
+            force = float(np.linalg.norm(self.system.plant.contact_force()))
+            return abs(force - float(self.target)) / float(self.target)
+        x = forward_kinematics(self.slave_params or ArmParams(), tick.q_s)
+        return float(np.linalg.norm(x - np.asarray(self.target, dtype=float)))
+
+    def _check(self, tick) -> str | None:
+        x = np.concatenate([tick.dq_m, tick.dq_s, tick.q_m - tick.q_s])
+        q_m, dq_m, q_s, dq_s = self.system.plant.state()
+        after = np.concatenate([q_m, dq_m, q_s, dq_s])
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(after))):
+            return f"unstable: non-finite state at t = {tick.t:.3f} s"
+        norm = float(np.linalg.norm(x))
+        if norm >= self.stability_bound:
+            return f"unstable: |X| = {norm:.3g} >= {self.stability_bound} at t = {tick.t:.3f} s"
+        return None
+
+    # ------------------------------------------------------------------------ views
+
+    def _observe(self, tick) -> np.ndarray:
+        system = self.system
+        ctrl = system.controller
+        q_m, dq_m, q_s, dq_s = system.plant.state()
+        if self.role == "operator":
+            half = ctrl.master
+            packet = None if tick is None else tick.packet_m
+            target = self._target_vector()
+            x_m = forward_kinematics(self.master_params or ArmParams(), q_m)
+            parts = [q_m, dq_m, *self._packet_part(half, packet, system), target, x_m]
+        else:
+            half = ctrl.half(self.side)
+            if self.side == "master":
+                q, dq = q_m, dq_m
+                tau_ext = np.zeros(2) if tick is None else tick.tau_op
+                packet = None if tick is None else tick.packet_m
+            else:
+                q, dq = q_s, dq_s
+                tau_ext = system.plant.tau_env()
+                packet = None if tick is None else tick.packet_s
+            parts = [q, dq, tau_ext, *self._packet_part(half, packet, system), half.state()]
+        obs = np.concatenate(parts)
+        obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        self._last_obs = obs
+        return obs
+
+    def _packet_part(self, half, packet, system):
+        if packet is None:
+            return np.zeros(half.packet_size), np.array([-1.0])  # age -1: nothing received yet
+        return np.asarray(packet.payload, dtype=float), np.array([system.t - packet.time])
+
+    def _target_vector(self) -> np.ndarray:
+        if self.target is None:
+            return np.zeros(2)
+        target = np.atleast_1d(np.asarray(self.target, dtype=float))
+        return np.concatenate([target, np.zeros(2 - target.size)])[:2]
+
+    def _info(self, tick, terms, reason) -> dict:
+        system = self.system
+        k = system.k
+        info: dict[str, Any] = {
+            "t": system.t,
+            "phase": system.operator.phase(system.t) if system.operator is not None else "",
+            "reward_terms": dict(terms),
+            "delay_forward": system.channel.forward.delay(k),
+            "delay_backward": system.channel.backward.delay(k),
+            "rms_coordination_error": math.sqrt(self._sum_coord_sq / self._n_ticks)
+            if self._n_ticks
+            else 0.0,
+        }
+        if tick is not None:
+            info["coordination_error"] = float(np.linalg.norm(tick.q_m - tick.q_s))
+            info["tau_m_ref"] = tick.tau_m_ref.copy()
+            info["tau_s_ref"] = tick.tau_s_ref.copy()
+            info["tau_op"] = tick.tau_op.copy()
+            info["tau_env"] = tick.tau_env.copy()
+            info["packet_age_master"] = (
+                system.t - tick.packet_m.time if tick.packet_m is not None else -1.0
+            )
+            info["packet_age_slave"] = (
+                system.t - tick.packet_s.time if tick.packet_s is not None else -1.0
+            )
+        if reason is not None:
+            info["termination_reason"] = reason
+        return info
+
+    # ------------------------------------------------------------------------ render, close
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        plant = self.system.plant
+        if self.backend == "pybullet":
+            if self.render_mode == "human":
+                return None  # the PyBullet GUI window shows the world live
+            targets = None
+            if self.target is not None and self.scenario.name == "reach":
+                targets = [plant.slave_base + np.append(np.asarray(self.target, float), 0.0)]
+            return plant.render_rgb(targets=targets)
+        return _render_numpy(self.system, self.target if self.scenario.name == "reach" else None)
+
+    def close(self) -> None:
+        if getattr(self, "system", None) is not None:
+            self.system.close()
+            self.system = None
+        super().close()
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _locals_for_pickle(values: dict) -> dict:
+    values = dict(values)
+    values.pop("__class__", None)
+    return values
+
+
+def _ticks_per_step(agent_dt: float) -> int:
+    if not (isinstance(agent_dt, (int, float)) and math.isfinite(agent_dt) and agent_dt > 0):
+        raise ValueError(f"agent_dt must be a positive number of seconds, got {agent_dt!r}")
+    n = round(agent_dt / CONTROL_DT)
+    if n < 1 or abs(n * CONTROL_DT - agent_dt) > 1e-9:
+        raise ValueError(
+            f"agent_dt must be a multiple of the {CONTROL_DT} s control tick, got {agent_dt!r}"
+        )
+    return int(n)
+
+
+def _finite(name: str, value) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(name: str, value) -> float:
+    value = _finite(name, value)
+    if value <= 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return value
+
+
+def _nonnegative(name: str, value) -> float:
+    value = _finite(name, value)
+    if value < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return value
+
+
+def _scale(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ValueError(f"{name} must be 2 positive torques (N m), got {value!r}")
+    return arr
+
+
+def _gains(gains) -> Gains:
+    if gains is None:
+        return Gains()
+    if isinstance(gains, Gains):
+        return gains
+    if isinstance(gains, dict):
+        fields = {f.name for f in dataclasses.fields(Gains)}
+        unknown = sorted(set(gains) - fields)
+        if unknown:
+            raise ValueError(f"unknown gain(s) {unknown}, expected some of {sorted(fields)}")
+        return Gains(**gains)
+    raise ValueError(f"gains must be a Gains, a dict or None, got {gains!r}")
+
+
+def _params(name: str, value) -> ArmParams | None:
+    if value is None or isinstance(value, ArmParams):
+        return value
+    if isinstance(value, dict):
+        fields = {f.name for f in dataclasses.fields(ArmParams)}
+        unknown = sorted(set(value) - fields)
+        if unknown:
+            raise ValueError(
+                f"unknown {name} field(s) {unknown}, expected some of {sorted(fields)}"
+            )
+        return ArmParams(**value)
+    raise ValueError(f"{name} must be an ArmParams, a dict of its fields or None, got {value!r}")
+
+
+def _render_numpy(system: TeleopSystem, target) -> np.ndarray:
+    """Top view of both arms and the wall drawn with matplotlib (numpy backend)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    plant = system.plant
+    fig = Figure(figsize=(6.4, 3.6), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    q_m, _, q_s, _ = plant.state()
+    for q, params, base, colour in (
+        (q_m, plant.master_params, -1.0, "tab:blue"),
+        (q_s, plant.slave_params, 1.0, "tab:orange"),
+    ):
+        elbow = np.array([params.l1 * math.cos(q[0]), params.l1 * math.sin(q[0])])
+        tip = forward_kinematics(params, q)
+        pts = np.array([[0.0, 0.0], elbow, tip]) + [base, 0.0]
+        ax.plot(pts[:, 0], pts[:, 1], "-o", color=colour, lw=3)
+    if plant.wall_enabled:
+        x = 1.0 + plant.wall_distance
+        ax.fill_between([x, x + 0.04], -0.4, 0.4, color="0.2")
+    if target is not None:
+        ax.plot(1.0 + target[0], target[1], "r*", ms=12)
+    ax.set_xlim(-1.7, 1.7)
+    ax.set_ylim(-0.7, 0.7)
+    ax.set_aspect("equal")
+    ax.set_title(f"t = {system.t:.2f} s (master left, slave right)")
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+
+SCENARIO_NAMES = tuple(SCENARIOS)
