@@ -116,7 +116,7 @@ def test_case11_coordination_after_release():
 def test_reward_terms_sum_to_reward():
     env = gym.make("PredPDTeleopContact-v0", duration=8.0)
     env.reset(seed=0)
-    for i in range(700):
+    for _ in range(700):
         _, r, term, trunc, info = env.step(np.array([0.3, -0.2], dtype=np.float32))
         assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
         if term or trunc:
