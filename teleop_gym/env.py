@@ -264,7 +264,6 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.system.operator = operator
         system_rng = self.np_random.spawn(1)[0]
         self.system.reset(system_rng, sc.q0_master, sc.q0_slave)
-        self._step_count = 0
         self._sum_coord_sq = 0.0
         self._n_ticks = 0
         self._ready = True
@@ -282,52 +281,73 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         if np.any(np.abs(a) > 1.0 + 1e-6):
             raise ValueError(f"action must lie in [-1, 1], got {action!r}")
         torque = a * self.scales
-        terms = {"coordination": 0.0, "force": 0.0, "task": 0.0, "action": 0.0}
+        tick_fn = self._tick_fn(self.system)
+        sums = [0.0, 0.0, 0.0]  # coordination (rad), force error (N m), task error
         reason = None
-        tick = None
-        system = self.system
-        self._n_in_step = 0
+        n = 0
         for _ in range(self.n_sub):
-            tick = self._tick(system, torque)
-            self._accumulate(tick, terms)
-            reason = self._check(tick)
+            tick = tick_fn(torque)
+            n += 1
+            reason = self._accumulate(tick, sums)
             if reason is not None:
                 break
-        n = max(1, self._n_in_step)
-        terms = {k: v / n for k, v in terms.items()}
-        terms["action"] = -self.weights["action"] * float(a @ a)
+        if reason is None:
+            reason = self._check_state(tick.t + CONTROL_DT)
+        w = self.weights
+        terms = {
+            "coordination": -w["coordination"] * sums[0] / n,
+            "force": -w["force"] * sums[1] / n,
+            "task": -w["task"] * sums[2] / n,
+            "action": -w["action"] * float(a @ a),
+        }
         reward = float(sum(terms.values()))
-        self._step_count += 1
         terminated = reason is not None
-        truncated = not terminated and system.k >= self.n_steps * self.n_sub
+        truncated = not terminated and self.system.k >= self.n_steps * self.n_sub
         if terminated or truncated:
             self._ready = False
         obs = self._observe(tick) if not terminated else self._last_obs.copy()
         return obs, reward, terminated, truncated, self._info(tick, terms, reason)
 
-    def _tick(self, system: TeleopSystem, torque: np.ndarray):
-        if self.role == "operator":
-            return system.tick(tau_op=torque)
-        if self.role == "residual":
-            if self.side == "master":
-                return system.tick(residual_master=torque)
-            return system.tick(residual_slave=torque)
-        if self.side == "master":
-            return system.tick(tau_master=torque)
-        return system.tick(tau_slave=torque)
+    def _tick_fn(self, system: TeleopSystem):
+        """The system call for this role: the agent's torque goes where the role says."""
+        keyword = {
+            ("operator", "master"): "tau_op",
+            ("operator", "slave"): "tau_op",
+            ("residual", "master"): "residual_master",
+            ("residual", "slave"): "residual_slave",
+            ("controller", "master"): "tau_master",
+            ("controller", "slave"): "tau_slave",
+        }[self.role, self.side]
+        return lambda torque: system.tick(**{keyword: torque})
 
-    def _accumulate(self, tick, terms) -> None:
-        w = self.weights
-        coord = math.hypot(*(tick.q_m - tick.q_s))
-        if math.isfinite(coord):
-            self._sum_coord_sq += coord * coord
+    def _accumulate(self, tick, sums: list) -> str | None:
+        """Add this tick's reward terms; a reason string when the state is unstable."""
+        qm1, qm2 = tick.q_m.tolist()
+        qs1, qs2 = tick.q_s.tolist()
+        vm1, vm2 = tick.dq_m.tolist()
+        vs1, vs2 = tick.dq_s.tolist()
+        e1, e2 = qm1 - qs1, qm2 - qs2
+        e_sq = e1 * e1 + e2 * e2
+        norm_sq = e_sq + vm1 * vm1 + vm2 * vm2 + vs1 * vs1 + vs2 * vs2  # |X|^2, eq (31)
+        if not math.isfinite(norm_sq):
+            return f"unstable: non-finite state at t = {tick.t:.3f} s"
+        if norm_sq >= self.stability_bound**2:
+            return (
+                f"unstable: |X| = {math.sqrt(norm_sq):.3g} >= {self.stability_bound} "
+                f"at t = {tick.t:.3f} s"
+            )
+        coord = math.sqrt(e_sq)
+        self._sum_coord_sq += e_sq
         self._n_ticks += 1
-        self._n_in_step += 1
-        terms["coordination"] -= w["coordination"] * coord
-        if self.wall and np.abs(tick.tau_env).max() > metrics.CONTACT_THRESHOLD:
-            terms["force"] -= w["force"] * math.hypot(*(tick.tau_op - tick.tau_env))
+        sums[0] += coord
+        if self.wall:
+            f1, f2 = tick.tau_env.tolist()
+            if max(abs(f1), abs(f2)) > metrics.CONTACT_THRESHOLD:
+                o1, o2 = tick.tau_op.tolist()
+                sums[1] += math.hypot(o1 - f1, o2 - f2)
         if self.role == "operator" and self.target is not None:
-            terms["task"] -= w["task"] * self._task_error(tick)
+            sums[2] += self._task_error(tick)
+        return None
 
     def _task_error(self, tick) -> float:
         if self.scenario.name == "press":
@@ -336,15 +356,15 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         x = forward_kinematics(self.slave_params or ArmParams(), tick.q_s)
         return float(np.linalg.norm(x - np.asarray(self.target, dtype=float)))
 
-    def _check(self, tick) -> str | None:
-        x = np.concatenate([tick.dq_m, tick.dq_s, tick.q_m - tick.q_s])
+    def _check_state(self, t: float) -> str | None:
+        """The plant state after the step's last tick must be finite and within the bound."""
         q_m, dq_m, q_s, dq_s = self.system.plant.state()
-        after = np.concatenate([q_m, dq_m, q_s, dq_s])
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(after))):
-            return f"unstable: non-finite state at t = {tick.t:.3f} s"
+        x = np.concatenate([dq_m, dq_s, q_m - q_s])
+        if not np.all(np.isfinite(x)):
+            return f"unstable: non-finite state at t = {t:.3f} s"
         norm = float(np.linalg.norm(x))
         if norm >= self.stability_bound:
-            return f"unstable: |X| = {norm:.3g} >= {self.stability_bound} at t = {tick.t:.3f} s"
+            return f"unstable: |X| = {norm:.3g} >= {self.stability_bound} at t = {t:.3f} s"
         return None
 
     # ------------------------------------------------------------------------ views

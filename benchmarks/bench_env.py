@@ -1,0 +1,126 @@
+"""Cost of one full closed-loop 1 ms tick (physics, both controller halves, channel, operator).
+
+Printed beside the raw PyBullet plant tick of ``bench_plant.py`` measured in the same run,
+with a profile of where the time goes.
+
+    python benchmarks/bench_env.py [--ticks 20000] [--profile] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import pstats
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_plant import measure_plant_tick  # noqa: E402
+
+from teleop_gym.channel import make_channel  # noqa: E402
+from teleop_gym.control import make_controller  # noqa: E402
+from teleop_gym.scenarios import get_scenario  # noqa: E402
+from teleop_gym.system import TeleopSystem, make_plant  # noqa: E402
+
+
+def build_system(controller: str = "predictive_pd", backend: str = "pybullet") -> TeleopSystem:
+    """case 1.1 with the paper's delay: what ``gym.make("PredPDTeleop-v0")`` runs each tick."""
+    sc = get_scenario("case1.1")
+    channel = make_channel(sc.delay)
+    ctrl = make_controller(controller, rate_max=channel.forward.profile.rate_max)
+    plant = make_plant(backend, wall=sc.contact, wall_distance=sc.wall_x)
+    system = TeleopSystem(plant, channel, ctrl, sc.make_operator())
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    return system
+
+
+def measure_loop_tick(ticks: int, controller: str = "predictive_pd", backend="pybullet") -> float:
+    """Seconds per closed-loop tick (after a 1000-tick warm-up)."""
+    system = build_system(controller, backend)
+    try:
+        for _ in range(1000):
+            system.tick()
+        start = time.perf_counter()
+        for _ in range(ticks):
+            system.tick()
+        return (time.perf_counter() - start) / ticks
+    finally:
+        system.close()
+
+
+def measure_env_tick(ticks: int) -> float:
+    """Seconds per control tick through ``gym.make`` (agent step 10 ms, zero residual)."""
+    import gymnasium as gym
+
+    import teleop_gym  # noqa: F401
+
+    env = gym.make("PredPDTeleop-v0")
+    env.reset(seed=0)
+    zero = np.zeros(2, dtype=np.float32)
+    steps = max(1, ticks // 10)
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(zero)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return elapsed / (steps * 10)
+
+
+def profile_loop(ticks: int) -> str:
+    system = build_system()
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for _ in range(ticks):
+        system.tick()
+    profiler.disable()
+    system.close()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(15)
+    return out.getvalue()
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=20000)
+    parser.add_argument("--profile", action="store_true", help="print a cProfile of the loop")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    if args.ticks < 100:
+        parser.error(f"--ticks must be >= 100, got {args.ticks}")
+    plant = measure_plant_tick(args.ticks)
+    loop = measure_loop_tick(args.ticks)
+    loop_numpy = measure_loop_tick(args.ticks, backend="numpy")
+    env = measure_env_tick(args.ticks)
+    result = {
+        "plant_tick_us": plant * 1e6,
+        "loop_tick_us": loop * 1e6,
+        "loop_tick_numpy_backend_us": loop_numpy * 1e6,
+        "env_tick_us": env * 1e6,
+        "loop_over_plant": loop / plant,
+        "env_real_time_factor": 1e-3 / env,
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"raw PyBullet plant tick:                    {plant * 1e6:7.1f} us")
+        print(
+            f"closed-loop tick (predictive PD, case 1):  {loop * 1e6:7.1f} us "
+            f"({loop / plant:.1f}x the plant, {1e-3 / loop:.0f}x real time)"
+        )
+        print(f"closed-loop tick, numpy plant:             {loop_numpy * 1e6:7.1f} us")
+        print(
+            f"through gym.make (10 ticks per step):      {env * 1e6:7.1f} us/tick "
+            f"({1e-3 / env:.0f}x real time)"
+        )
+    if args.profile:
+        print(profile_loop(min(args.ticks, 5000)))
+    return result
+
+
+if __name__ == "__main__":
+    main()
