@@ -124,13 +124,15 @@ class Sinusoid:
         if not np.all(self.period > 0):
             raise ValueError(f"period must be > 0 s, actual value: {period!r}")
         self._omega = 2.0 * math.pi / self.period
-        np.broadcast_shapes(self.center.shape, self.amplitude.shape, self._omega.shape)
+        shape = np.broadcast_shapes(
+            self.center.shape, self.amplitude.shape, self._omega.shape, self.phase.shape
+        )
+        self._rate_gain = np.broadcast_to(self.amplitude * self._omega, shape).copy()
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
         angle = self._omega * t + self.phase
         value = self.center + self.amplitude * np.sin(angle)
-        rate = np.zeros_like(value) + self.amplitude * self._omega * np.cos(angle)
-        return value, rate
+        return value, self._rate_gain * np.cos(angle)
 
 
 class MinJerk:
@@ -371,6 +373,10 @@ class ImpedanceOperator:
         self._noise_omega: FloatArray | None = None
         self._noise_phase: FloatArray | None = None
         self._noise_gain = self.noise_std * math.sqrt(2.0 / self.n_noise)
+        self._noise_on = bool(np.any(self.noise_std > 0))
+        self._K = self.K.ravel().tolist()  # scalar copies for the per-tick arithmetic
+        self._B = self.B.ravel().tolist()
+        self._tau_max = self.tau_max.tolist()
         self._reset_counters()
 
     def _reset_counters(self) -> None:
@@ -396,7 +402,7 @@ class ImpedanceOperator:
 
     def noise(self, t: float) -> FloatArray:
         """The operator's torque noise at ``t`` (N m); zeros when ``noise_std`` is 0."""
-        if not np.any(self.noise_std > 0):
+        if not self._noise_on:
             return np.zeros(2)
         if self._noise_omega is None:
             raise RuntimeError("operator noise is on: call reset(rng) before torque()")
@@ -411,18 +417,30 @@ class ImpedanceOperator:
         dq_m = np.asarray(dq_m, dtype=float)
         value, rate = self.reference_fn(t)
         if self.space == "joint":
-            tau = self.K @ (value - q_m) + self.B @ (rate - dq_m)
+            e = (value - q_m).tolist()
+            de = (rate - dq_m).tolist()
         else:
             J = jacobian(self.params, q_m)
-            x_m = forward_kinematics(self.params, q_m)
-            force = self.K @ (value - x_m) + self.B @ (rate - J @ dq_m)
-            tau = J.T @ force
-        tau = tau + self.noise(t)
-        clipped = np.clip(tau, -self.tau_max, self.tau_max)
-        self.last_saturated = bool(np.any(clipped != tau))
+            e = (value - forward_kinematics(self.params, q_m)).tolist()
+            de = (rate - J @ dq_m).tolist()
+        k11, k12, k21, k22 = self._K
+        b11, b12, b21, b22 = self._B
+        u1 = k11 * e[0] + k12 * e[1] + b11 * de[0] + b12 * de[1]
+        u2 = k21 * e[0] + k22 * e[1] + b21 * de[0] + b22 * de[1]
+        if self.space == "task":
+            (j11, j12), (j21, j22) = J.tolist()
+            u1, u2 = j11 * u1 + j21 * u2, j12 * u1 + j22 * u2  # J^T force
+        if self._noise_on:
+            n1, n2 = self.noise(t).tolist()
+            u1 += n1
+            u2 += n2
+        m1, m2 = self._tau_max
+        c1 = min(max(u1, -m1), m1)
+        c2 = min(max(u2, -m2), m2)
+        self.last_saturated = c1 != u1 or c2 != u2
         self.n_active += 1
         self.n_saturated += self.last_saturated
-        return clipped
+        return np.array((c1, c2))
 
     def info(self) -> dict[str, float | int | bool]:
         """Saturation report: last call, counts and fraction of the non-released calls."""

@@ -100,8 +100,8 @@ class AnalyticPlant:
         """Force the wall exerts on the slave tip (N, world-aligned frame), as in TeleopSim."""
         return self._force.copy()
 
-    def tau_env(self) -> np.ndarray:
-        """``J_s(q_s)^T F`` (N m)."""
+    def tau_env(self, q_s: np.ndarray | None = None) -> np.ndarray:
+        """``J_s(q_s)^T F`` (N m); ``q_s`` is accepted for symmetry with TeleopSim."""
         return self._tau_env.copy()
 
     def close(self) -> None:

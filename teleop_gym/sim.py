@@ -390,8 +390,11 @@ class TeleopSim:
         """
         return self._contact()[0].copy()
 
-    def tau_env(self) -> np.ndarray:
+    def tau_env(self, q_s: np.ndarray | None = None) -> np.ndarray:
         """Joint torque (N m) of the force the slave applies to the environment.
+
+        ``q_s``: the slave's current joint angles if the caller has just read them (saves
+        one joint-state query per tick); read from PyBullet when None.
 
         ``tau_env = J_s(q_s)^T F_env + m_env [1, 1]`` with ``F_env = -contact_force()[:2]``
         (the slave base is world-aligned) and the analytic Jacobian of the slave's
@@ -402,7 +405,10 @@ class TeleopSim:
         With it, ``M ddq_s + C dq_s = tau_s - tau_env``.
         """
         force, moment = self._contact()
-        q_s, _ = self.slave_state()
+        if not force.any():
+            return np.zeros(2)
+        if q_s is None:
+            q_s, _ = self.slave_state()
         return jacobian(self.slave_params, q_s).T @ -force[:2] - moment
 
     # ----------------------------------------------------------------------------- helpers

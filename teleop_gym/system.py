@@ -104,7 +104,7 @@ class TeleopSystem:
         k = self.k
         t = k * self.dt
         q_m, dq_m, q_s, dq_s = self.plant.state()
-        tau_env = self.plant.tau_env()
+        tau_env = self.plant.tau_env(q_s)
         if tau_op is None:
             tau_op = (
                 self.operator.torque(t, q_m, dq_m) if self.operator is not None else np.zeros(2)
