@@ -163,6 +163,7 @@ def test_bad_actions_raise_and_env_stays_usable():
         ({"duration": float("nan")}, "duration"),
     ],
 )
+@pytest.mark.filterwarnings("ignore:.*render_mode")  # gym.make warns before the env refuses
 def test_bad_keywords_raise_value_error(kwargs, match):
     with pytest.raises(ValueError, match=match):
         gym.make("PredPDTeleop-v0", **kwargs)
