@@ -3,8 +3,11 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -16,6 +19,7 @@ from . import metrics
 from .arm import ArmParams, forward_kinematics
 from .channel import make_channel
 from .control import Controller, Gains, make_controller
+from .faults import make_faults
 from .scenarios import SCENARIOS, Scenario, get_scenario
 from .system import BACKENDS, TeleopSystem, make_plant
 
@@ -24,6 +28,7 @@ __all__ = ["ROLES", "PredPDTeleopEnv"]
 ROLES = ("residual", "operator", "controller")
 SIDES = ("master", "slave")
 CONTROL_DT = 1e-3  # s, the control tick
+MAX_DELAY_BOUND = 60.0  # s, largest declared T*: the halves keep T* / 1 ms ticks of history
 OBS_BOUND = 1e4  # |observation| bound of the Box; unstable states terminate long before
 DEFAULT_WEIGHTS = {"coordination": 1.0, "force": 0.5, "task": 1.0, "action": 0.01}
 
@@ -97,6 +102,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     | `reward_weights` | dict | see Rewards | |
     | `operator_noise` | float | 0.0 | std of the scripted operator's torque noise, N m |
     | `stability_bound` | float | 100 | `|X|` bound for termination |
+    | `faults` | list of dicts or Faults | None | `teleop_gym.faults.make_faults` spec: delay spikes, outages, loss bursts, sensor noise, plant mismatch |
     | `render_mode` | str or None | None | `rgb_array` or `human` |
 
     ## Version History
@@ -131,6 +137,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         operator_noise: float = 0.0,
         stability_bound: float = metrics.STABILITY_BOUND,
         render_mode: str | None = None,
+        faults: Any = None,
     ) -> None:
         EzPickle.__init__(**_locals_for_pickle(locals()))
         self.scenario = get_scenario(scenario)
@@ -153,13 +160,21 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         )
         self.n_steps = int(math.ceil(self.duration / self.agent_dt - 1e-9))
         self.delay_spec = self.scenario.delay if delay is None else delay
-        make_channel(self.delay_spec)  # validate now: a bad spec fails at make, not at reset
+        t_max = make_channel(copy.deepcopy(self.delay_spec)).t_max  # a bad spec fails at make
+        if t_max > MAX_DELAY_BOUND:
+            raise ValueError(
+                f"delay bound T* must be <= {MAX_DELAY_BOUND} s (each half keeps T* / 1 ms "
+                f"ticks of history), actual value: {t_max!r}"
+            )
+        self.faults = make_faults(faults)
         self.gains = _gains(gains)
         self.theta_hat = theta_hat
         self.compensation = compensation
         self.controller_spec = controller
         self.master_params = _params("master_params", master_params)
         self.slave_params = _params("slave_params", slave_params)
+        if wall is not None and not isinstance(wall, (bool, np.bool_)):
+            raise ValueError(f"wall must be True, False or None, got {wall!r}")
         self.wall = self.scenario.contact if wall is None else bool(wall)
         self.wall_distance = (
             self.scenario.wall_x
@@ -175,6 +190,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         }[role]
         self.weights = dict(DEFAULT_WEIGHTS)
         if reward_weights is not None:
+            if not isinstance(reward_weights, Mapping):
+                raise ValueError(f"reward_weights must be a dict or None, got {reward_weights!r}")
             unknown = sorted(set(reward_weights) - set(DEFAULT_WEIGHTS))
             if unknown:
                 raise ValueError(
@@ -197,10 +214,13 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     # ------------------------------------------------------------------------ building
 
     def _build_system(self) -> TeleopSystem:
-        channel = make_channel(self.delay_spec)
+        # Copies: one spec object (Channel, Controller) may serve several envs, e.g. a vector env.
+        channel = make_channel(copy.deepcopy(self.delay_spec))
         rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
         spec = self.controller_spec
-        if callable(spec) and not isinstance(spec, (str, Controller)):
+        if isinstance(spec, Controller):
+            spec = copy.deepcopy(spec)
+        elif callable(spec) and not isinstance(spec, str):
             spec = spec()
             if not isinstance(spec, Controller):
                 raise ValueError(f"controller factory must return a Controller, got {spec!r}")
@@ -211,17 +231,20 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             compensation=self.compensation,
             rate_max=rate,
         )
-        plant = make_plant(
-            self.backend,
-            master_params=self.master_params,
-            slave_params=self.slave_params,
-            wall=self.wall,
-            wall_distance=self.wall_distance,
-            wall_stiffness=self.wall_stiffness,
-            wall_damping=self.wall_damping,
-            **({"gui": True} if self.render_mode == "human" and self.backend == "pybullet" else {}),
+        plant_kwargs = self.faults.plant_kwargs(
+            dict(
+                master_params=self.master_params,
+                slave_params=self.slave_params,
+                wall=self.wall,
+                wall_distance=self.wall_distance,
+                wall_stiffness=self.wall_stiffness,
+                wall_damping=self.wall_damping,
+            )
         )
-        return TeleopSystem(plant, channel, ctrl, operator=None)
+        if self.render_mode == "human" and self.backend == "pybullet":
+            plant_kwargs["gui"] = True
+        plant = make_plant(self.backend, **plant_kwargs)
+        return TeleopSystem(plant, channel, ctrl, operator=None, faults=self.faults)
 
     def _controller_layout(self) -> None:
         ctrl = self.system.controller
@@ -273,7 +296,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     def step(self, action):
         if not self._ready:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        a = np.asarray(action, dtype=np.float64)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be 2 numbers in [-1, 1], got {action!r}") from None
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,), got shape {a.shape}: {action!r}")
         if not np.all(np.isfinite(a)):
@@ -431,6 +457,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             info["packet_age_slave"] = (
                 system.t - tick.packet_s.time if tick.packet_s is not None else -1.0
             )
+        if system.faults:
+            info["fault_counts"] = system.faults.counts()
         if reason is not None:
             info["termination_reason"] = reason
         return info
@@ -467,8 +495,12 @@ def _locals_for_pickle(values: dict) -> dict:
     return values
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
 def _ticks_per_step(agent_dt: float) -> int:
-    if not (isinstance(agent_dt, (int, float)) and math.isfinite(agent_dt) and agent_dt > 0):
+    if not (_is_number(agent_dt) and math.isfinite(agent_dt) and agent_dt > 0):
         raise ValueError(f"agent_dt must be a positive number of seconds, got {agent_dt!r}")
     n = round(agent_dt / CONTROL_DT)
     if n < 1 or abs(n * CONTROL_DT - agent_dt) > 1e-9:
@@ -479,7 +511,7 @@ def _ticks_per_step(agent_dt: float) -> int:
 
 
 def _finite(name: str, value) -> float:
-    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+    if not (_is_number(value) and math.isfinite(value)):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     return float(value)
 

@@ -11,6 +11,11 @@
 4. each half computes its torque from local signals and that packet only;
 5. physics steps with ``tau_m + tau_op`` on the master and ``tau_s`` on the slave.
 
+Faults (:mod:`teleop_gym.faults`) act at fixed places: sensor faults on the values of
+step 1 that the halves see (physics and the returned :class:`Tick` keep the true ones),
+channel faults around the links' send and receive in step 3. Plant faults change the plant
+itself, so whoever builds the plant applies them (``faults.plant_kwargs``, as the env does).
+
 The plant is :class:`teleop_gym.sim.TeleopSim` (PyBullet) or
 :class:`teleop_gym.plant.AnalyticPlant` (numpy); both have ``reset``, ``step``, ``state``,
 ``tau_env`` and ``close``. The Gymnasium env and the benchmark runner both drive this class.
@@ -24,6 +29,7 @@ import numpy as np
 
 from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
+from .faults import make_faults
 
 __all__ = ["BACKENDS", "TeleopSystem", "Tick", "make_plant"]
 
@@ -53,13 +59,17 @@ class Tick:
 class TeleopSystem:
     """Plant + channel + controller halves + operator, stepped one tick at a time."""
 
-    def __init__(self, plant, channel, controller: Controller, operator=None, dt: float = 1e-3):
+    def __init__(
+        self, plant, channel, controller: Controller, operator=None, dt: float = 1e-3, faults=None
+    ):
         if not isinstance(controller, Controller):
             raise ValueError(f"controller must be a Controller, got {controller!r}")
         self.plant = plant
         self.controller = controller
         self.channel: Channel = make_channel(0.0 if controller.zero_delay else channel, dt=dt)
         self.operator = operator
+        self.faults = make_faults(faults)  # a fresh copy: FaultSet, Fault, dict or list of them
+        self.forward, self.backward = self.faults.wrap(self.channel)
         self.dt = float(dt)
         self.k = 0
 
@@ -75,6 +85,8 @@ class TeleopSystem:
         self.channel.reset(channel_rng)
         if self.operator is not None:
             self.operator.reset(operator_rng)
+        if self.faults:
+            self.faults.reset(rng.spawn(1)[0])  # a third child: fault-free streams stay the same
         self.handshake = Handshake(
             dt=self.dt,
             t_max=self.channel.t_max,
@@ -109,13 +121,20 @@ class TeleopSystem:
             tau_op = (
                 self.operator.torque(t, q_m, dq_m) if self.operator is not None else np.zeros(2)
             )
-        view_m = SideView(k, t, q_m, dq_m, tau_op)
-        view_s = SideView(k, t, q_s, dq_s, tau_env)
+        if self.faults.sensors:
+            m = self.faults.measure(
+                t, q_m=q_m, dq_m=dq_m, tau_op=tau_op, q_s=q_s, dq_s=dq_s, tau_env=tau_env
+            )
+            view_m = SideView(k, t, m["q_m"], m["dq_m"], m["tau_op"])
+            view_s = SideView(k, t, m["q_s"], m["dq_s"], m["tau_env"])
+        else:
+            view_m = SideView(k, t, q_m, dq_m, tau_op)
+            view_s = SideView(k, t, q_s, dq_s, tau_env)
         master, slave = self.controller.master, self.controller.slave
-        self.channel.forward.send(k, master.emit(view_m))
-        self.channel.backward.send(k, slave.emit(view_s))
-        packet_s = self.channel.forward.receive(k)
-        packet_m = self.channel.backward.receive(k)
+        self.forward.send(k, master.emit(view_m))
+        self.backward.send(k, slave.emit(view_s))
+        packet_s = self.forward.receive(k)
+        packet_m = self.backward.receive(k)
         tau_m_ref = master.act(view_m, packet_m)
         tau_s_ref = slave.act(view_s, packet_s)
         tau_m = tau_m_ref if tau_master is None else tau_master
