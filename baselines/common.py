@@ -1,0 +1,226 @@
+# Shared pieces of the baselines: config loading, env construction, reward wrappers, rollouts.
+"""Config, environments and rollouts shared by :mod:`baselines.train`, :mod:`baselines.evaluate`
+and :mod:`baselines.policies`.
+
+Rollouts sample the plant once per agent step (``agent_dt``, 50 ms for the shipped models) and
+feed :mod:`teleop_gym.metrics` through the same summary as :func:`teleop_gym.runner.run_scenario`,
+so the columns match the benchmark's; the 1 kHz runner samples more finely, so compare learned
+rows with the zero-residual rows computed here, not with the runner's numbers.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import platform
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import teleop_gym
+from teleop_gym.arm import ArmParams, forward_kinematics
+from teleop_gym.runner import _summarize  # the benchmark's own windows and metric choice
+
+HERE = Path(__file__).resolve().parent
+HYPERPARAMS = HERE / "hyperparams"
+MODELS = HERE / "models"
+RESULTS = HERE / "results"
+ALGOS = ("ppo", "sac")
+RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval")
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def load_config(algo: str, env_id: str, key: str, path: str | Path | None = None) -> dict:
+    """The hyperparameters of ``algo`` for ``env_id`` and config ``key`` (a role, maybe
+    ``role_variant``) from ``hyperparams/<algo>.yml`` (or ``path``)."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    path = HYPERPARAMS / f"{algo}.yml" if path is None else Path(path)
+    with open(path) as fh:
+        table = yaml.safe_load(fh)
+    if env_id not in table:
+        raise ValueError(f"{path} has no entry for env id {env_id!r}; it has {sorted(table)}")
+    if key not in table[env_id]:
+        raise ValueError(
+            f"{path}[{env_id!r}] has no config {key!r}; it has {sorted(table[env_id])}"
+        )
+    return copy.deepcopy(table[env_id][key])
+
+
+def role_of(key: str) -> str:
+    """``"residual_pd" -> "residual"``: the config key's role."""
+    return key.split("_")[0]
+
+
+class DelayFreeDeviationReward(gym.Wrapper):
+    """Adds ``-w |[q_m - q_m^free; q_s - q_s^free]|`` (rad) per step to the reward.
+
+    The delay-free twin (same scenario, controller, operator and seed, ``T = 0``, zero action;
+    DESIGN.md section 4) is played once per reset and cached: without operator noise or targets
+    it is the same every episode, so it costs one episode in all.
+    """
+
+    def __init__(self, env: gym.Env, make_twin: Callable[[], gym.Env], weight: float = 1.0):
+        super().__init__(env)
+        self.make_twin, self.weight = make_twin, float(weight)
+        self._cache: dict[Any, np.ndarray] = {}
+        self._free = np.zeros((0, 4))
+        self._k = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        base = self.env.unwrapped
+        key = None
+        if base.operator_noise > 0 or base.target is not None:
+            key = (seed, None if base.target is None else tuple(np.ravel(base.target)))
+        if key not in self._cache:
+            self._cache[key] = free_trajectory(self.make_twin, seed, base.target)
+        self._free, self._k = self._cache[key], 0
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        q_m, _, q_s, _ = self.env.unwrapped.system.plant.state()
+        free = self._free[min(self._k, len(self._free) - 1)]
+        dev = float(np.linalg.norm(np.concatenate([q_m, q_s]) - free))
+        self._k += 1
+        term = -self.weight * dev if math.isfinite(dev) else 0.0
+        info["reward_terms"] = {**info.get("reward_terms", {}), "delay_free": term}
+        return obs, reward + term, terminated, truncated, info
+
+
+class TerminationPenalty(gym.Wrapper):
+    """On termination (instability) subtracts ``penalty`` per step left in the episode, so that
+    blowing up never pays better than the worst per-step reward of finishing."""
+
+    def __init__(self, env: gym.Env, penalty: float = 1.0):
+        super().__init__(env)
+        self.penalty = float(penalty)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated:
+            base = self.env.unwrapped
+            left = max(0, base.n_steps - base._step_count)
+            reward -= self.penalty * (left + 1)
+            info["reward_terms"] = {**info.get("reward_terms", {}), "termination": -self.penalty}
+        return obs, reward, terminated, truncated, info
+
+
+def free_trajectory(make_twin: Callable[[], gym.Env], seed: int | None, target: Any) -> np.ndarray:
+    """``[q_m, q_s]`` (rad) after every step of the delay-free twin with zero action."""
+    twin = make_twin()
+    try:
+        options = None if target is None else {"target": target}
+        twin.reset(seed=seed, options=options)
+        rows = []
+        zero = np.zeros(twin.action_space.shape, dtype=np.float32)
+        while True:
+            _, _, terminated, truncated, _ = twin.step(zero)
+            q_m, _, q_s, _ = twin.unwrapped.system.plant.state()
+            rows.append(np.concatenate([q_m, q_s]))
+            if terminated or truncated:
+                return np.array(rows)
+    finally:
+        twin.close()
+
+
+def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = None) -> gym.Env:
+    """``gym.make(env_id, **env_kwargs)`` with the reward wrappers of ``reward``
+    (``delay_free_weight``, ``termination_penalty``)."""
+    env_kwargs = dict(env_kwargs or {})
+    reward = dict(reward or {})
+    unknown = sorted(set(reward) - {"delay_free_weight", "termination_penalty"})
+    if unknown:
+        raise ValueError(f"unknown reward option(s) {unknown}")
+    env = gym.make(env_id, **env_kwargs)
+    if reward.get("delay_free_weight"):
+        twin_kwargs = {**env_kwargs, "delay": 0.0}
+        if role_of(env_kwargs.get("role", env.unwrapped.role)) == "operator":
+            twin_kwargs["role"] = "residual"  # the scripted operator drives the twin
+        env = DelayFreeDeviationReward(
+            env, lambda: gym.make(env_id, **twin_kwargs), reward["delay_free_weight"]
+        )
+    if reward.get("termination_penalty"):
+        env = TerminationPenalty(env, reward["termination_penalty"])
+    return env
+
+
+def zero_policy(obs: np.ndarray) -> np.ndarray:
+    """The zero residual (the reference controller alone)."""
+    return np.zeros(2, dtype=np.float32)
+
+
+def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None) -> dict:
+    """Play one episode; per-step series of the plant, torques, predictions and task signals."""
+    obs, info = env.reset(seed=seed, options=options)
+    base = env.unwrapped
+    ctrl = base.system.controller
+    predictive = hasattr(ctrl.master, "zhat")
+    params = base.slave_params or ArmParams()
+    rows: dict[str, list] = {k: [] for k in ("t", "q_m", "dq_m", "q_s", "dq_s", "tau_op",
+                                            "tau_env", "x_s", "force", "action")}  # fmt: skip
+    if predictive:
+        rows["zhat"], rows["z_md"], rows["z_sd"] = [], [], []
+    terminated = False
+    while True:
+        action = np.asarray(policy(obs), dtype=np.float32).reshape(2)
+        action = np.clip(action, -1.0, 1.0)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated:
+            break
+        q_m, dq_m, q_s, dq_s = base.system.plant.state()
+        rows["t"].append(info["t"])
+        for name, value in (("q_m", q_m), ("dq_m", dq_m), ("q_s", q_s), ("dq_s", dq_s)):
+            rows[name].append(np.array(value, dtype=float))
+        rows["tau_op"].append(info["tau_op"])
+        rows["tau_env"].append(info["tau_env"])
+        rows["x_s"].append(forward_kinematics(params, q_s))
+        rows["force"].append(float(np.linalg.norm(base.system.plant.contact_force())))
+        rows["action"].append(action)
+        if predictive:
+            rows["zhat"].append(np.array(ctrl.master.zhat, dtype=float))
+            rows["z_md"].append(np.array(ctrl.master.layer.z_d, dtype=float))
+            rows["z_sd"].append(np.array(ctrl.slave.layer.z_d, dtype=float))
+        if truncated:
+            break
+    series = {k: np.array(v, dtype=float) for k, v in rows.items()}
+    series["terminated"] = bool(terminated)
+    series["target"] = base.target
+    return series
+
+
+def summarize_rollout(scenario, series: dict, free: dict | None, duration: float) -> dict:
+    """The benchmark's metrics (:data:`teleop_gym.metrics.SUMMARY_KEYS`) of a rollout;
+    ``free`` is the delay-free twin's rollout (same seed, zero residual) or None."""
+    keys = ("t", "q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "zhat", "z_md", "z_sd")
+    n = len(series["t"])
+    if free is not None:
+        n = min(n, len(free["t"]))
+    if n < 2:
+        return {"stable": False}
+    s = {k: series[k][:n] for k in keys if k in series}
+    twin = None if free is None else {"q_m": free["q_m"][:n], "q_s": free["q_s"][:n]}
+    summary = _summarize(scenario, s, twin, duration)
+    summary["stable"] = bool(summary["stable"]) and not series["terminated"]
+    return summary
+
+
+def versions() -> dict[str, str]:
+    """Versions of everything a shipped model depends on."""
+    import stable_baselines3
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "teleop_gym": teleop_gym.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gym.__version__,
+        "numpy": np.__version__,
+    }

@@ -1,0 +1,116 @@
+"""SB3 baselines: smoke training of PPO and SAC, reload, evaluation rows, shipped models."""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))  # baselines/ is a top-level folder, not an installed package
+
+pytest.importorskip("stable_baselines3")
+
+from baselines import evaluate, policies, train  # noqa: E402
+from baselines.common import load_config  # noqa: E402
+
+ENV_ID = "PredPDTeleop-Case2.1-v0"
+SHORT = {"duration": 2.0}
+
+TINY = {
+    "ppo": {"n_steps": 64, "batch_size": 32, "n_epochs": 2},
+    "sac": {"learning_starts": 50, "batch_size": 32, "buffer_size": 1000},
+}
+
+
+def _tiny_yaml(tmp_path: Path, algo: str) -> Path:
+    cfg = load_config(algo, ENV_ID, "residual")
+    cfg.update(TINY[algo], n_timesteps=200)
+    cfg["env_kwargs"].update(SHORT)
+    path = tmp_path / f"{algo}.yml"
+    path.write_text(yaml.safe_dump({ENV_ID: {"residual": cfg}}))
+    return path
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_train_save_reload_evaluate(tmp_path, algo):
+    card = train.main(
+        ["--algo", algo, "--env", ENV_ID, "--config", "residual", "--seed", "3",
+         "--hyperparams", str(_tiny_yaml(tmp_path, algo)), "--eval-freq", "100",
+         "--checkpoint-freq", "100", "--log-dir", str(tmp_path), "--name", "run",
+         "--no-progress"]
+    )  # fmt: skip
+    run = tmp_path / "run"
+    for name in ("model.zip", "model.json", "monitor.csv", "evaluations.npz", "learning_curve.png"):
+        assert (run / name).exists(), name
+    assert list((run / "checkpoints").glob("*.zip"))
+    assert card["seed"] == 3 and card["n_timesteps"] == 200 and card["training_time_s"] >= 0
+    assert set(card["versions"]) >= {"stable_baselines3", "torch", "teleop_gym", "gymnasium"}
+
+    rows = policies.evaluate_policy_rows(run / "model", seeds=[5], duration=2.0)
+    assert [tuple(r) for r in rows] == [policies.COLUMNS]
+    assert rows[0]["controller"] == f"predictive_pd+residual_{algo}"
+    assert rows[0]["stable"] is True
+    assert math.isfinite(rows[0]["rms_coordination_error"])
+    assert math.isfinite(rows[0]["rms_delay_free_deviation"])
+
+
+def test_zero_residual_rows_and_evaluate_cli(tmp_path):
+    out = evaluate.main(
+        ["--residual", "--operator", "--seeds", "1", "--duration", "2", "--out-dir", str(tmp_path)]
+    )
+    assert out == {"residual": [], "operator": []}
+    assert (tmp_path / "learned.md").exists()
+    rows = policies.evaluate_policy_rows(None, controller="pd", seeds=[0, 1], duration=2.0)
+    assert [r["controller"] for r in rows] == ["pd", "pd"]
+    assert all(math.isnan(r["rms_prediction_error"]) for r in rows)
+
+
+def test_scripted_operator_rows():
+    rows = policies.evaluate_operator_rows(None, task="reach", seeds=[0], duration=3.0)
+    assert tuple(rows[0]) == policies.OPERATOR_COLUMNS
+    assert rows[0]["operator"] == "scripted" and rows[0]["stable"]
+    assert 0.0 <= rows[0]["task_error"] < 0.5
+
+
+SHIPPED = policies.list_models()
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_model_runs_one_short_episode(name):
+    card = policies.load_card(name)
+    assert (policies.MODELS / f"{name}.zip").stat().st_size < 400_000
+    for key in ("command", "seed", "versions", "training_time_s", "env_kwargs"):
+        assert key in card
+    policy = policies.load_policy(name)
+    kwargs = {k: v for k, v in card["env_kwargs"].items() if k != "duration"}
+    env = gym.make(card["env_id"], **kwargs, duration=2.0)
+    obs, _ = env.reset(seed=123)
+    while True:
+        action = policy(obs)
+        assert action.shape == (2,) and np.all(np.isfinite(action))
+        assert np.all(np.abs(action) <= 1.0)
+        obs, _, terminated, truncated, info = env.step(action)
+        assert not terminated, info.get("termination_reason")
+        if truncated:
+            break
+    env.close()
+
+
+def test_shipped_results_are_stable():
+    path = ROOT / "baselines" / "results" / "learned.csv"
+    if not path.exists():
+        pytest.skip("no baselines/results/learned.csv yet")
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == policies.COLUMNS
+    learned = [r for r in rows if "+" in r["controller"]]
+    assert learned, "the table holds no learned policy"
+    assert all(r["stable"] == "True" for r in rows)
