@@ -22,7 +22,7 @@ from .control import Controller, PredictivePDHalf, make_controller
 from .scenarios import Scenario, get_scenario
 from .system import TeleopSystem, make_plant
 
-__all__ = ["RunResult", "run_scenario"]
+__all__ = ["RunResult", "delay_free_deviation", "run_scenario"]
 
 SERIES_2 = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
 
@@ -89,6 +89,31 @@ def run_scenario(
             free, _ = _play(sc, controller, seed, 0.0, **kwargs)
     summary = _summarize(sc, series, free, duration)
     return RunResult(sc.name, name, int(seed), series, summary, info)
+
+
+def delay_free_deviation(
+    scenario: str | Scenario, series: dict[str, np.ndarray], free: dict[str, np.ndarray]
+) -> float:
+    """``rms_delay_free_deviation`` (rad) of a run from its ``T = 0`` partner's series.
+
+    The same number :func:`run_scenario` reports with ``delay_free_partner=True``, for callers
+    that run the partner once and pair it with several delayed runs (e.g. a delay sweep).
+    ``series`` and ``free`` need ``t``, ``q_m`` and ``q_s`` on the same tick grid; ticks after a
+    run stopped early (NaN) are left out, the driven window is the scenario's.
+    """
+    sc = get_scenario(scenario)
+    n = len(series["t"])
+    if len(free["t"]) != n:
+        raise ValueError(f"series and free must have equal lengths, got {n} and {len(free['t'])}")
+    keep = np.isfinite(series["q_s"]).all(axis=1)
+    t = series["t"][keep]
+    if t.size == 0:
+        return math.nan
+    driven = metrics.window_mask(t, sc.driven_window[0], min(sc.driven_window[1], t[-1]))
+    q_m, q_s = series["q_m"][keep], series["q_s"][keep]
+    return metrics.delay_free_deviation(
+        q_m, q_s, free["q_m"][keep], free["q_s"][keep], driven
+    ).combined
 
 
 def _play(sc: Scenario, controller, seed, delay, *, backend, gains, theta_hat, master_params,

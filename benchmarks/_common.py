@@ -1,0 +1,306 @@
+# Shared by the benchmark stages: run specs, the process pool, delay-free pairing, figures.
+"""What :mod:`paper`, :mod:`sweep` and :mod:`scaling` share.
+
+A :class:`Play` is one simulation (scenario, controller, seed, delay, impedance scale, backend,
+duration, operator noise). Stages *plan* the plays they need; :func:`run_plays` runs the union
+once, in parallel processes, so a play two stages need (the paper's case 2.1 at scale factor 1,
+a ``T = 0`` partner shared by cases 1.1 and 2.1) is simulated once. Each delayed play is paired
+afterwards with its ``T = 0`` twin (:func:`twin`) for the delay-free deviation, which
+:func:`teleop_gym.runner.delay_free_deviation` computes exactly as ``run_scenario`` does.
+
+Two identities keep the number of plays down, both true by construction of the runner:
+
+* at ``T = 0`` the two free-motion cases (1.1, 2.1) are the same experiment, and so are the two
+  contact cases (1.2, 2.2): the scenarios differ only in their delay;
+* the ``delay_free`` oracle is predictive PD on a channel forced to ``T = 0``, so it *is*
+  predictive PD's ``T = 0`` twin (``tests/test_benchmarks.py`` checks it tick by tick).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+# The benchmark measures the checkout it lives in, whatever else is installed.
+_REPO = str(Path(__file__).resolve().parent.parent)
+if _REPO not in sys.path:
+    sys.path.insert(0, _REPO)
+
+from teleop_gym.control import Gains  # noqa: E402
+from teleop_gym.metrics import SUMMARY_KEYS  # noqa: E402
+from teleop_gym.runner import delay_free_deviation, run_scenario  # noqa: E402
+from teleop_gym.scenarios import get_scenario  # noqa: E402
+
+__all__ = [
+    "NOISE_STD",
+    "Play",
+    "canonical",
+    "default_workers",
+    "deviation",
+    "play",
+    "run_plays",
+    "sweep_delay",
+    "twin",
+]
+
+# N m, std of the scripted operator's torque noise for seeds > 0; seed 0 is the paper's
+# noiseless operator (the paper's experiments have one human run per case; we have one
+# deterministic script, so variation over seeds comes from this noise alone).
+NOISE_STD = 0.02
+
+# The T = 0 twin of a scenario: the scenario whose dynamics at T = 0 are the same.
+_FAMILY = {"case1.1": "case1.1", "case2.1": "case1.1", "case1.2": "case1.2", "case2.2": "case1.2"}
+
+_DECIMATE = 10  # plot every 10th tick (10 ms): smooth at the figures' size, 10x smaller
+
+
+@dataclass(frozen=True)
+class Play:
+    """One simulation. ``delay``: None (the scenario's), a constant (s), or
+    ``(mean, amplitude)`` (s) of ``T(t) = mean + amplitude sin t``. ``impedance``: the factor
+    on Mbar, Bbar of eq (40). ``noise_std`` (N m): the operator's torque noise."""
+
+    scenario: str
+    controller: str
+    seed: int
+    delay: Any = None
+    impedance: float = 1.0
+    backend: str = "pybullet"
+    duration: float | None = None
+    noise_std: float = 0.0
+
+    def delay_spec(self) -> Any:
+        if isinstance(self.delay, tuple):
+            mean, amplitude = self.delay
+            if amplitude == 0:
+                return float(mean)
+            return {"type": "sinusoid", "mean": mean, "amplitude": amplitude}
+        return self.delay
+
+    def is_delay_free(self) -> bool:
+        return self.controller == "delay_free" or self.delay_spec() == 0.0
+
+
+def noise_for_seed(seed: int) -> float:
+    """Operator torque noise (N m) used with ``seed``: 0 for seed 0, :data:`NOISE_STD` after."""
+    return 0.0 if seed == 0 else NOISE_STD
+
+
+def canonical(p: Play) -> Play:
+    """The play actually simulated for ``p`` (same result, shared with other specs)."""
+    if not p.is_delay_free():
+        return p
+    controller = "delay_free" if p.controller in ("predictive_pd", "delay_free") else p.controller
+    return dataclasses.replace(
+        p, scenario=_FAMILY.get(p.scenario, p.scenario), controller=controller, delay=0.0
+    )
+
+
+def twin(p: Play) -> Play:
+    """The canonical ``T = 0`` partner of ``p`` (same scenario, controller, seed, settings)."""
+    return canonical(dataclasses.replace(p, delay=0.0))
+
+
+def sweep_delay(mean: float, ratio: float, cap: float) -> tuple[float, float]:
+    """``(mean, amplitude)`` (s) of a sweep point: amplitude ``ratio * mean``, at most ``cap``
+    (with ``T(t) = mean + a sin t`` the rate bound is ``T+ = a``, which must stay < 1)."""
+    return float(mean), float(min(ratio * mean, cap))
+
+
+def default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
+    """Simulate ``p``; return its metrics and the joint series needed for pairing.
+
+    ``figures``: ``(path, shown)`` pairs; a case figure (paper Figs. 3-7 style) titled after
+    the play ``shown`` (one that :func:`canonical` maps to ``p``) is written to each path.
+    """
+    start, cpu = time.perf_counter(), time.process_time()
+    gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
+    res = run_scenario(
+        p.scenario,
+        p.controller,
+        p.seed,
+        delay=p.delay_spec(),
+        backend=p.backend,
+        gains=gains,
+        duration=p.duration,
+        delay_free_partner=False,
+        operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
+    )
+    for path, shown in figures:
+        case_figure(path, shown, res.series)
+    keep = {k: res.series[k] for k in ("t", "q_m", "q_s")}
+    return {
+        "metrics": {k: res.metrics[k] for k in SUMMARY_KEYS},
+        "simulated_s": float(res.metrics["simulated_s"]),
+        "series": keep,
+        "wall_s": time.perf_counter() - start,
+        "cpu_s": time.process_time() - cpu,
+    }
+
+
+def deviation(p: Play, results: dict[Play, dict]) -> float:
+    """``rms_delay_free_deviation`` (rad) of ``p`` against its ``T = 0`` twin; 0 for a twin."""
+    own, free = canonical(p), twin(p)
+    if own == free:
+        return 0.0
+    return delay_free_deviation(p.scenario, results[own]["series"], results[free]["series"])
+
+
+def _context():
+    methods = multiprocessing.get_all_start_methods()
+    # fork is cheap and safe here: the parent never connects to PyBullet.
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def run_plays(
+    plays: Iterable[Play],
+    workers: int,
+    figures: Iterable[tuple[Play, str]] = (),
+    side_work=None,
+    progress: bool = True,
+) -> tuple[dict[Play, dict], Any]:
+    """Run every distinct canonical play of ``plays``; returns ``{canonical play: result}``.
+
+    ``workers`` processes (1: in this process, in order). ``figures``: ``(play, path)`` pairs,
+    each PNG written by the process that runs the play. ``side_work()`` (e.g. the cvxpy
+    certificates) runs in a thread of this process while the pool works; its return value is
+    returned second. Longest plays are submitted first, so the pool's tail stays short;
+    results do not depend on ``workers``.
+    """
+    drawings: dict[Play, list[tuple[str, Play]]] = {}
+    for shown, path in figures:
+        drawings.setdefault(canonical(shown), []).append((path, shown))
+    todo = sorted({canonical(p) for p in plays}, key=lambda p: (-_cost(p), repr(p)))
+    results: dict[Play, dict] = {}
+    bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, smoothing=0)
+    side = None
+    if workers <= 1:
+        side = side_work() if side_work else None
+        for p in todo:
+            results[p] = play(p, drawings.get(p, ()))
+            bar.update()
+    else:
+        with (
+            ProcessPoolExecutor(max_workers=workers, mp_context=_context()) as pool,
+            ThreadPoolExecutor(max_workers=1) as thread,
+        ):
+            pending = {pool.submit(play, p, drawings.get(p, ())): p for p in todo}
+            side_future = thread.submit(side_work) if side_work else None
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    results[pending.pop(future)] = future.result()
+                    bar.update()
+            side = side_future.result() if side_future else None
+    bar.close()
+    return results, side
+
+
+def play_duration(p: Play) -> float:
+    """Simulated length (s) of ``p``."""
+    return float(get_scenario(p.scenario).duration if p.duration is None else p.duration)
+
+
+def _cost(p: Play) -> float:
+    return play_duration(p) * (1.0 if p.backend == "pybullet" else 0.8)
+
+
+def metric_row(p: Play, results: dict[Play, dict], paired: bool = True) -> dict[str, Any]:
+    """The metrics of ``p`` (SUMMARY_KEYS), with the delay-free deviation if ``paired``
+    (its twin must then be among ``results``; NaN otherwise)."""
+    row = dict(results[canonical(p)]["metrics"])
+    row["rms_delay_free_deviation"] = deviation(p, results) if paired else float("nan")
+    return row
+
+
+def simulated_seconds(results: dict[Play, dict]) -> float:
+    return float(sum(r["simulated_s"] for r in results.values()))
+
+
+# --- figures ---------------------------------------------------------------------------------
+
+
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (imported late: workers that draw
+    nothing never pay for it)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+FIG_DPI = 80
+
+_SHADES = {"push": ("tab:orange", "contact (push)"), "release": ("tab:green", "released")}
+
+
+def shade_phases(ax, scenario: str, t_end: float, label: bool = False) -> None:
+    """Shade the contact (push) and release phases of ``scenario`` on ``ax``."""
+    for phase in get_scenario(scenario).phases:
+        if phase.kind in _SHADES and phase.t_start < t_end:
+            color, name = _SHADES[phase.kind]
+            ax.axvspan(phase.t_start, min(phase.t_end, t_end), color=color, alpha=0.12,
+                       lw=0, label=name if label else None)  # fmt: skip
+
+
+def case_figure(path: str, p: Play, series: dict[str, np.ndarray]) -> None:
+    """Paper Figs. 3-7 style: 2nd joint angles, 2nd joint torques, predicted vs desired."""
+    plt = pyplot()
+    keep = np.isfinite(series["q_s"]).all(axis=1)
+    idx = np.flatnonzero(keep)[::_DECIMATE]
+    t = series["t"][idx]
+    t_end = float(series["t"][keep][-1]) if keep.any() else 0.0
+    fig, axes = plt.subplots(3, 1, figsize=(7.5, 6.4), sharex=True, constrained_layout=True)
+    ax = axes[0]
+    ax.plot(t, series["q_m"][idx, 1], label="$q_{m2}$ (master)", lw=1.2)
+    ax.plot(t, series["q_s"][idx, 1], "--", label="$q_{s2}$ (slave)", lw=1.2)
+    ax.set_ylabel("angle (rad)")
+    ax = axes[1]
+    ax.plot(t, series["tau_op"][idx, 1], label=r"$\tau_{op,2}$", lw=1.2)
+    ax.plot(t, series["tau_env"][idx, 1], "--", label=r"$\tau_{env,2}$", lw=1.2)
+    ax.set_ylabel("torque (N m)")
+    ax = axes[2]
+    if "zhat" in series:
+        ax.plot(t, series["z_sd"][idx, 1], label="$q_{sd2}$ (slave, actual)", lw=1.2)
+        ax.plot(t, series["zhat"][idx, 5], "--", label=r"$\hat q_{sd2}$ (predicted at master)",
+                lw=1.2)  # fmt: skip
+        ax.plot(t, series["z_md"][idx, 1], label="$q_{md2}$ (master, actual)", lw=1.0)
+        ax.plot(t, series["zhat"][idx, 1], ":", label=r"$\hat q_{md2}$ (predicted)", lw=1.2)
+        ax.set_ylabel("desired (rad)")
+    else:
+        # No predictor: what the master couples to is the slave's delayed desired state.
+        age = np.nan_to_num(series["age_m"], nan=0.0)
+        k = np.arange(len(age))
+        lag = np.clip(k - np.round(age / 1e-3).astype(int), 0, None)
+        ax.plot(t, series["z_sd"][idx, 1], label="$q_{sd2}(t)$ (actual)", lw=1.2)
+        ax.plot(t, series["z_sd"][lag[idx], 1], "--", label="$q_{sd2}(t - T)$ (received)",
+                lw=1.2)  # fmt: skip
+        ax.set_ylabel("desired (rad)")
+        ax.text(0.01, 0.04, "no predictor: delayed value shown", transform=ax.transAxes,
+                fontsize=8, color="0.3")  # fmt: skip
+    ax.set_xlabel("time (s)")
+    for i, ax in enumerate(axes):
+        shade_phases(ax, p.scenario, t_end, label=i == 0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right", ncol=2)
+    noise = f", operator noise {p.noise_std:g} N m" if p.noise_std else ""
+    fig.suptitle(f"{p.scenario} — {p.controller} (seed {p.seed}, {p.backend}{noise})")
+    fig.savefig(path, dpi=FIG_DPI)
+    plt.close(fig)

@@ -1,0 +1,504 @@
+# The benchmark: the paper's four cases, its claims, a delay sweep and the Mbar, Bbar scaling.
+"""Reproduce section 5 of "Predictive PD Control for Teleoperation with Communication Time Delay".
+
+Usage::
+
+    python benchmarks/paper.py [--quick] [--workers N] [--seeds K] [--out benchmarks/results]
+
+One command, four stages run in one process pool (every distinct simulation once):
+
+1. paper cases 1.1, 1.2, 2.1, 2.2 x {predictive_pd, pd, wave, delay_free} x seeds, PyBullet:
+   ``paper_cases.csv`` / ``.json``, one figure per case and controller (seed 0,
+   ``fig_<case>_<controller>.png``), ``summary.md`` (mean ± std over seeds);
+2. the paper's claims, with verdicts computed from ``paper_cases.csv`` and ``scaling.csv``
+   against the thresholds in :data:`THRESHOLDS`: ``claims.md`` / ``.json``;
+3. the delay sweep (:mod:`sweep`): ``delay_sweep.csv`` / ``.json`` / ``.png``;
+4. the Mbar, Bbar scaling (:mod:`scaling`): ``scaling.csv`` / ``.md`` / ``.png``.
+
+Seeds: seed 0 is the paper's noiseless scripted operator; seeds 1.. add band-limited torque
+noise of std :data:`_common.NOISE_STD` N m to the operator (the only source of variation: the
+plant and channel are deterministic). ``--quick`` is a smoke run (about a minute: numpy
+plant, 6 s runs, one seed, three sweep points): same files and columns, numbers not
+meaningful (no release, no static contact). Timings go to ``timing.json`` only, so two runs
+write identical CSVs; rows are sorted, so they do not depend on ``--workers`` either.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import scaling  # noqa: E402
+import sweep  # noqa: E402
+from _common import (  # noqa: E402
+    NOISE_STD,
+    Play,
+    default_workers,
+    metric_row,
+    noise_for_seed,
+    play_duration,
+    run_plays,
+    simulated_seconds,
+    twin,
+)
+
+from teleop_gym import report  # noqa: E402
+from teleop_gym.control import CONTROLLERS  # noqa: E402
+from teleop_gym.metrics import SUMMARY_KEYS, UNITS  # noqa: E402
+
+__all__ = ["COLUMNS", "THRESHOLDS", "Config", "claims", "main", "table_from_csv"]
+
+CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
+RESULTS = Path(__file__).resolve().parent / "results"
+STAGES = ("paper", "sweep", "scaling")
+
+COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
+           *SUMMARY_KEYS)  # fmt: skip
+
+# Thresholds of the claim verdicts, fixed before the results were looked at.
+THRESHOLDS = {
+    "final_coordination_error_rad": 1e-3,  # coordination after release
+    "static_force_reflection_error": 0.05,  # "achieved": below 5 % of |tau_env|
+}
+
+table_from_csv = report.table_from_csv
+
+
+@dataclass(frozen=True)
+class Config:
+    seeds: int = 3
+    backend: str = "pybullet"
+    duration: float | None = None
+    sweep: sweep.SweepConfig = field(default_factory=sweep.SweepConfig)
+    scaling: scaling.ScalingConfig = field(default_factory=scaling.ScalingConfig)
+    quick: bool = False
+
+
+def config(quick: bool, seeds: int | None) -> Config:
+    if quick:
+        return Config(1 if seeds is None else seeds, "numpy", 6.0, sweep.QUICK, scaling.QUICK,
+                      True)  # fmt: skip
+    return Config() if seeds is None else Config(seeds=seeds)
+
+
+# --- stage 1: paper cases ------------------------------------------------------------------
+
+
+def _paper_play(cfg: Config, case: str, controller: str, seed: int) -> Play:
+    return Play(case, controller, seed, None, 1.0, cfg.backend, cfg.duration, noise_for_seed(seed))
+
+
+def paper_plan(cfg: Config) -> list[Play]:
+    plays = []
+    for case in CASES:
+        for c in CONTROLLERS:
+            for seed in range(cfg.seeds):
+                p = _paper_play(cfg, case, c, seed)
+                plays += [p, twin(p)]
+    return plays
+
+
+def paper_figures(cfg: Config, out: Path) -> list[tuple[Play, str]]:
+    return [(_paper_play(cfg, case, c, 0), str(out / f"fig_{case}_{c}.png"))
+            for case in CASES for c in CONTROLLERS]  # fmt: skip
+
+
+def paper_rows(cfg: Config, results: dict) -> list[dict[str, Any]]:
+    rows = []
+    for case in CASES:
+        for c in CONTROLLERS:
+            for seed in range(cfg.seeds):
+                p = _paper_play(cfg, case, c, seed)
+                rows.append({
+                    "scenario": case,
+                    "controller": c,
+                    "seed": seed,
+                    "operator_noise_std": p.noise_std,
+                    "backend": p.backend,
+                    "duration_s": play_duration(p),
+                    **metric_row(p, results),
+                })  # fmt: skip
+    return rows
+
+
+# --- stage 2: claims -------------------------------------------------------------------------
+
+
+def _values(rows, key: str, **match) -> list[float]:
+    return [float(r[key]) for r in rows if all(r[k] == v for k, v in match.items())]
+
+
+def _fmt(values: Sequence[float]) -> str:
+    return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
+
+
+def _verdict(ok: list[bool], some: str = "holds for some seeds") -> str:
+    """Checks (per seed, or per part) -> verdict; NaN compares False, so a missing number fails."""
+    if not ok:
+        return "not measured"
+    return "holds" if all(ok) else ("does not hold" if not any(ok) else some)
+
+
+def claims(paper: Sequence[dict[str, Any]], scale: Sequence[dict[str, Any]]) -> list[dict]:
+    """The paper's claims, each with what was measured, the threshold and the verdict.
+
+    Per-seed claims must hold for every seed ("holds for some seeds" otherwise).
+    """
+    out = []
+    fin = THRESHOLDS["final_coordination_error_rad"]
+    per_case = {case: _values(paper, "final_coordination_error", scenario=case,
+                              controller="predictive_pd") for case in CASES}  # fmt: skip
+    ok = [v < fin for vs in per_case.values() for v in vs]
+    out.append({
+        "id": "coordination_after_release",
+        "claim": "Position coordination is achieved after the operator releases the master "
+                 "(tau_op = 0, tau_env = 0), in all four cases (Figs. 3-7).",
+        "test": f"predictive_pd: final_coordination_error < {fin:g} rad in every case and seed",
+        "measured": {case: vs for case, vs in per_case.items()},
+        "verdict": _verdict(ok),
+    })  # fmt: skip
+
+    pred = _values(paper, "rms_coordination_error", scenario="case1.1", controller="predictive_pd")
+    pd = _values(paper, "rms_coordination_error", scenario="case1.1", controller="pd")
+    out.append({
+        "id": "prediction_reduces_coordination_error",
+        "claim": "In case 1.1 the position error caused by the delay is reduced by the "
+                 "prediction, compared with PD without prediction (Figs. 3, 4).",
+        "test": "case1.1: rms_coordination_error(predictive_pd) < rms_coordination_error(pd), "
+                "per seed",
+        "measured": {"predictive_pd": pred, "pd": pd},
+        "verdict": _verdict([a < b for a, b in zip(pred, pd, strict=True)]),
+    })  # fmt: skip
+
+    lim = THRESHOLDS["static_force_reflection_error"]
+    f12 = _values(paper, "static_force_reflection_error", scenario="case1.2",
+                  controller="predictive_pd")  # fmt: skip
+    out.append({
+        "id": "static_force_reflection_case1.2",
+        "claim": "In case 1.2, in static contact, the environment force is accurately "
+                 "transmitted to the operator (Proposition 1, Fig. 5).",
+        "test": f"case1.2, predictive_pd: static_force_reflection_error < {lim:g}, per seed",
+        "measured": {"predictive_pd": f12},
+        "verdict": _verdict([v < lim for v in f12]),
+    })  # fmt: skip
+
+    f22 = _values(paper, "static_force_reflection_error", scenario="case2.2",
+                  controller="predictive_pd")  # fmt: skip
+    p12 = _values(paper, "rms_prediction_error", scenario="case1.2", controller="predictive_pd")
+    p22 = _values(paper, "rms_prediction_error", scenario="case2.2", controller="predictive_pd")
+    out.append({
+        "id": "force_reflection_inaccurate_case2.2",
+        "claim": "In case 2.2 the force reflection is not accurate, because the large delay "
+                 "increases the prediction error (Fig. 7).",
+        "test": "predictive_pd: static_force_reflection_error(case2.2) > (case1.2), per seed; "
+                f"also reported: whether case2.2 exceeds {lim:g}, and the prediction errors",
+        "measured": {"case1.2": f12, "case2.2": f22, "case2.2_above_threshold":
+                     [v > lim for v in f22], "rms_prediction_error_case1.2": p12,
+                     "rms_prediction_error_case2.2": p22},
+        "verdict": _verdict([b > a for a, b in zip(f12, f22, strict=True)]),
+    })  # fmt: skip
+
+    factors = sorted({r["impedance_factor"] for r in scale})
+    lo, hi = (factors[0], factors[-1]) if factors else (math.nan, math.nan)
+
+    def at(case: str, factor: float, key: str) -> float:
+        vs = [r[key] for r in scale if r["scenario"] == case and r["impedance_factor"] == factor]
+        return float(vs[0]) if vs else math.nan
+
+    force = [at("case2.2", f, "static_force_reflection_error") for f in factors]
+    coord = [at("case2.1", f, "rms_coordination_error") for f in factors]
+    dev = [at("case2.1", f, "rms_delay_free_deviation") for f in factors]
+    parts = {
+        "force_error_lower": at("case2.2", hi, "static_force_reflection_error")
+        < at("case2.2", lo, "static_force_reflection_error"),
+        "prediction_error_lower": at("case2.2", hi, "rms_prediction_error")
+        < at("case2.2", lo, "rms_prediction_error"),
+        "free_motion_coordination_error_higher": at("case2.1", hi, "rms_coordination_error")
+        > at("case2.1", lo, "rms_coordination_error"),
+        "free_motion_delay_free_deviation_higher": at("case2.1", hi, "rms_delay_free_deviation")
+        > at("case2.1", lo, "rms_delay_free_deviation"),
+    }
+    out.append({
+        "id": "larger_impedance_improves_case2.2_costs_free_motion",
+        "claim": "Increasing Mbar, Bbar decreases the prediction error and achieves force "
+                 "reflection in case 2.2, but degrades free-motion performance.",
+        "test": f"seed 0, factor {hi:g} vs {lo:g}: case2.2 force error and prediction error "
+                "lower, case2.1 rms coordination error and delay-free deviation higher (all "
+                "four parts)",
+        "measured": {"factors": factors, "case2.2_static_force_reflection_error": force,
+                     "case2.1_rms_coordination_error": coord,
+                     "case2.1_rms_delay_free_deviation": dev, "parts": parts},
+        "verdict": _verdict([bool(v) for v in parts.values()], "partly holds")
+        if factors
+        else "not measured",
+    })  # fmt: skip
+    return out
+
+
+def _measured_md(measured: dict[str, Any]) -> str:
+    items = []
+    for k, v in measured.items():
+        if isinstance(v, dict):
+            items.append(f"{k}: " + ", ".join(f"{a} {b}" for a, b in v.items()))
+        elif isinstance(v, list) and v and isinstance(v[0], bool):
+            items.append(f"{k}: {v}")
+        elif isinstance(v, list):
+            items.append(f"{k}: {_fmt(v)}")
+        else:
+            items.append(f"{k}: {v}")
+    return "; ".join(items)
+
+
+def claims_md(found: Sequence[dict[str, Any]], notes: dict[str, str], seeds: int) -> str:
+    lines = [
+        "# The paper's claims, checked in simulation",
+        "",
+        f"Verdicts computed from `paper_cases.csv` ({seeds} seed(s) per cell; per-seed claims "
+        "must hold for every seed) and `scaling.csv` (seed 0), with the thresholds stated in "
+        "each test. Generated by `benchmarks/paper.py`; never tuned into agreement.",
+        "",
+        "| claim | test | verdict |",
+        "|---|---|---|",
+    ]
+    for c in found:
+        lines.append(f"| {c['claim']} | {c['test']} | **{c['verdict']}** |")
+    lines += ["", "## Measured values", ""]
+    for c in found:
+        lines.append(f"- `{c['id']}` ({c['verdict']}): {_measured_md(c['measured'])}")
+        if c["id"] in notes:
+            lines.append(f"  - Why: {notes[c['id']]}")
+    return "\n".join(lines) + "\n"
+
+
+# Explanations for claims that do not hold, keyed by claim id: written after reading the
+# numbers, they explain, they do not change a verdict.
+NOTES: dict[str, str] = {}
+
+
+# --- outputs ---------------------------------------------------------------------------------
+
+
+def _units() -> dict[str, str]:
+    return {
+        "scenario": "",
+        "controller": "",
+        "seed": "",
+        "operator_noise_std": "N m",
+        "backend": "",
+        "duration_s": "s",
+        **UNITS,
+    }
+
+
+def write_paper(out: Path, cfg: Config, rows: list[dict[str, Any]]) -> None:
+    report.write_csv(out / "paper_cases.csv", rows, COLUMNS)
+    report.write_json(out / "paper_cases.json", {"units": _units(), "seeds": cfg.seeds,
+                                                  "noise_std_seeds_above_0": NOISE_STD,
+                                                  "rows": rows})  # fmt: skip
+
+
+def summary_md(out: Path, cfg: Config, found: Sequence[dict[str, Any]]) -> str:
+    lines = [
+        "# Benchmark summary",
+        "",
+        f"Paper cases on the {cfg.backend} plant; seed 0: noiseless scripted operator, seeds "
+        f"1..{cfg.seeds - 1}: operator torque noise std {NOISE_STD} N m."
+        if cfg.seeds > 1
+        else f"Paper cases on the {cfg.backend} plant; seed 0 only.",
+        "",
+        table_from_csv(out / "paper_cases.csv"),
+        "## Claims",
+        "",
+        "| claim | verdict |",
+        "|---|---|",
+        *[f"| `{c['id']}` | {c['verdict']} |" for c in found],
+        "",
+        "Details: `claims.md`; delay sweep: `delay_sweep.csv` / `.png`; Mbar, Bbar scaling: "
+        "`scaling.md`.",
+    ]
+    if cfg.quick:
+        lines[2:2] = ["**Quick (smoke) run: short runs on the numpy plant; numbers not "
+                      "meaningful.**", ""]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+_METRIC_MEANING = {
+    "rms_coordination_error": "RMS of |q_m - q_s| over the driven window (before release)",
+    "final_coordination_error": "mean |q_m - q_s| over the last 1 s (>= 5 s after release)",
+    "rms_delay_free_deviation": "RMS of |[q_m - q_m^free; q_s - q_s^free]| over the driven "
+    "window, against the same scenario, controller, seed at T = 0",
+    "static_force_reflection_error": "mean|tau_op - tau_env| / mean|tau_env| in static contact "
+    "(|dq| < 0.02 rad/s, |tau_env| > 0.05 N m, >= 0.5 s) inside the contact window",
+    "rms_prediction_error": "RMS of |zhat - z| of the master's predictor copy (both sides' "
+    "desired states, rad and rad/s in one norm)",
+    "stable": "all states finite and |X| < 100 (X = [dq_m; dq_s; q_m - q_s], eq 31)",
+    "max_abs_X": "largest |X| over the run",
+}
+
+_EXTRA_UNITS = {
+    "operator_noise_std": ("N m", "std of the scripted operator's torque noise"),
+    "duration_s": ("s", "simulated length of the run"),
+    "mean_delay_s": ("s", "sweep: mean of T(t) = mean + a sin t (both directions)"),
+    "amplitude_s": ("s", "sweep: a = min(0.6 mean, 0.9)"),
+    "t_max_s": ("s", "sweep: T* = mean + a"),
+    "t_rate": ("1", "sweep: T+ = a (bound of dT/dt)"),
+    "degraded": (
+        "bool",
+        "sweep: unstable, or final coordination error > 1e-2 rad, or RMS "
+        "delay-free deviation > 0.1 rad",
+    ),
+    "lemma2_feasible": ("bool", "sweep: Lemma 2 (corrected) holds for some gamma at (T*, T+)"),
+    "lemma2_min_gamma": ("1", "sweep: smallest gamma of Lemma 2 with the +I term (NaN: none)"),
+    "lemma2_max_t_max_s": ("s", "sweep: largest T* certified by Lemma 2 at this T+ (+-0.01 s)"),
+    "impedance_factor": ("1", "scaling: factor on Mbar, Bbar of eq (40), both sides"),
+}
+
+
+def results_readme(cfg: Config) -> str:
+    lines = [
+        "# Benchmark results",
+        "",
+        "Generated by `python benchmarks/paper.py"
+        + (" --quick" if cfg.quick else "")
+        + f" --seeds {cfg.seeds}`; do not edit by hand. The CSVs are deterministic "
+        "(same numbers, same bytes, whatever `--workers`); timings are in `timing.json`.",
+        "",
+        f"- Paper cases: {cfg.backend} plant, seeds 0..{cfg.seeds - 1}; seed 0 is the noiseless "
+        f"scripted operator, seeds > 0 add band-limited operator torque noise "
+        f"(std {NOISE_STD} N m per joint, <= 2 Hz).",
+        f"- Delay sweep: {cfg.sweep.backend} plant, seed {cfg.sweep.seed}, free motion "
+        f"(`{sweep.SCENARIO}` with the delay overridden), mean delays {list(cfg.sweep.means)} s.",
+        f"- Scaling: {cfg.scaling.backend} plant, seed {cfg.scaling.seed}, factors "
+        f"{list(cfg.scaling.factors)} on Mbar, Bbar.",
+        "- The `T = 0` partner of a run: predictive PD's is the `delay_free` run itself (the "
+        "oracle is predictive PD over a zero-delay channel); cases 1.1 and 2.1 (1.2 and 2.2) "
+        "share their partners, since they differ only in the delay.",
+        "",
+        "## Files",
+        "",
+        "| file | content |",
+        "|---|---|",
+        "| `paper_cases.csv`, `.json` | one row per (scenario, controller, seed) |",
+        "| `fig_<case>_<controller>.png` | seed 0: 2nd joint angles, 2nd joint torques, "
+        "predicted vs actual desired 2nd joint angles (paper Figs. 3-7); contact and release "
+        "phases shaded |",
+        "| `claims.md`, `.json` | the paper's claims, thresholds, measured values, verdicts |",
+        "| `summary.md` | mean ± std table over seeds, claim verdicts |",
+        "| `delay_sweep.csv`, `.json`, `.png` | metrics, stability, Lemma 2 vs mean delay |",
+        "| `scaling.csv`, `.md`, `.png` | Mbar, Bbar scaling on cases 2.1, 2.2 |",
+        "| `timing.json` | wall time, simulated seconds per wall second |",
+        "",
+        "## Columns and units",
+        "",
+        "| column | unit | meaning |",
+        "|---|---|---|",
+        "| `scenario`, `controller`, `seed`, `backend` | | the run |",
+    ]
+    for key, meaning in _METRIC_MEANING.items():
+        lines.append(f"| `{key}` | {UNITS[key]} | {meaning} |")
+    for key, (unit, meaning) in _EXTRA_UNITS.items():
+        lines.append(f"| `{key}` | {unit} | {meaning} |")
+    lines += [
+        "",
+        "NaN (CSV) / null (JSON): the metric does not apply (no prediction, no static contact, "
+        "no release within the run), never a stand-in for 0.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+# --- main ------------------------------------------------------------------------------------
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smoke run (about a minute)")
+    parser.add_argument("--workers", type=int, default=default_workers(),
+                        help="parallel processes (default: all cores)")  # fmt: skip
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds per paper case (default 3; quick: 1)")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=RESULTS, help="output folder")
+    parser.add_argument("--only", choices=STAGES, action="append",
+                        help="run only these stages (repeatable; default: all)")  # fmt: skip
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, actual value: {args.workers}")
+    if args.seeds is not None and args.seeds < 1:
+        parser.error(f"--seeds must be >= 1, actual value: {args.seeds}")
+    cfg = config(args.quick, args.seeds)
+    stages = tuple(args.only or STAGES)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    start = time.perf_counter()
+    plays: list[Play] = []
+    figures: list[tuple[Play, str]] = []
+    if "paper" in stages:
+        plays += paper_plan(cfg)
+        figures += paper_figures(cfg, out)
+    if "sweep" in stages:
+        plays += sweep.plan(cfg.sweep)
+    if "scaling" in stages:
+        plays += scaling.plan(cfg.scaling)
+
+    def side_work():
+        t0 = time.perf_counter()
+        certs = sweep.certificates(cfg.sweep) if "sweep" in stages else None
+        return certs, time.perf_counter() - t0
+
+    results, (certs, cert_s) = run_plays(plays, args.workers, figures, side_work,
+                                         progress=not args.no_progress)  # fmt: skip
+    sim_wall = time.perf_counter() - start
+
+    if "paper" in stages:
+        write_paper(out, cfg, paper_rows(cfg, results))
+    if "sweep" in stages:
+        sweep.write(out, sweep.assemble(cfg.sweep, results, certs), certs, cfg.sweep)
+    if "scaling" in stages:
+        scaling.write(out, scaling.assemble(cfg.scaling, results))
+    if "paper" in stages and "scaling" in stages:
+        paper = report.read_csv(out / "paper_cases.csv")
+        scale = report.read_csv(out / "scaling.csv")
+        found = claims(paper, scale)
+        report.write_json(out / "claims.json", {"thresholds": THRESHOLDS, "claims": found})
+        (out / "claims.md").write_text(claims_md(found, NOTES, cfg.seeds))
+        (out / "summary.md").write_text(summary_md(out, cfg, found))
+
+    (out / "README.md").write_text(results_readme(cfg))
+    wall = time.perf_counter() - start
+    simulated = simulated_seconds(results)
+    timing = {
+        "wall_s": wall,
+        "simulation_wall_s": sim_wall,
+        "lemma2_certificates_s": cert_s,
+        "simulated_s": simulated,
+        "simulated_s_per_wall_s": simulated / wall,
+        "runs": len(results),
+        "workers": args.workers,
+        "stages": list(stages),
+        "quick": cfg.quick,
+        "seeds": cfg.seeds,
+        "run_wall_s_sum": sum(r["wall_s"] for r in results.values()),
+        # CPU time of the runs: wall time on an idle machine is about this over the workers
+        "run_cpu_s_sum": sum(r["cpu_s"] for r in results.values()),
+        "cpu_count": os.cpu_count(),
+    }
+    report.write_json(out / "timing.json", timing)
+    print(
+        f"{len(results)} runs, {simulated:.0f} s simulated in {wall:.1f} s wall "
+        f"({simulated / wall:.1f} simulated s per wall s, {args.workers} workers) -> {out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

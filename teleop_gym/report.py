@@ -1,0 +1,173 @@
+# Benchmark tables: deterministic CSV/JSON rows and the markdown table of mean ± std over seeds.
+"""Write and read the benchmark's row files, and render them as markdown.
+
+Rows are plain dicts of str / int / float / bool. :func:`write_csv` writes floats with
+``repr`` (shortest round-trip form, ``nan`` for "does not apply"), so two runs that compute
+the same numbers write byte-identical files. :func:`table_from_csv` turns
+``benchmarks/results/paper_cases.csv`` into the table the README shows.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from .metrics import UNITS
+
+__all__ = [
+    "MAIN_METRICS",
+    "format_value",
+    "mean_std",
+    "read_csv",
+    "table_from_csv",
+    "table_from_rows",
+    "write_csv",
+    "write_json",
+]
+
+# Metrics of the summary table, in column order (units: teleop_gym.metrics.UNITS).
+MAIN_METRICS = (
+    "rms_coordination_error",
+    "final_coordination_error",
+    "rms_delay_free_deviation",
+    "static_force_reflection_error",
+    "rms_prediction_error",
+)
+
+_SHORT = {
+    "rms_coordination_error": "RMS coord. err",
+    "final_coordination_error": "final coord. err",
+    "rms_delay_free_deviation": "RMS delay-free dev.",
+    "static_force_reflection_error": "static force refl. err",
+    "rms_prediction_error": "RMS pred. err",
+}
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "True" if value else "False"
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return str(value)
+
+
+def write_csv(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]):
+    """Write ``rows`` (dicts holding at least ``columns``) as CSV, one header line."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([_cell(row[c]) for c in columns])
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, Mapping):
+        return {str(k): _json_value(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    return value
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as indented JSON; NaN and infinities become ``null`` (valid JSON)."""
+    with open(path, "w") as f:
+        json.dump(_json_value(obj), f, indent=1, sort_keys=False)
+        f.write("\n")
+
+
+def _parse(text: str) -> Any:
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of a CSV written by :func:`write_csv`, with ints, floats and bools parsed back."""
+    with open(path, newline="") as f:
+        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def mean_std(values: Iterable[float]) -> tuple[float, float, int]:
+    """Mean, sample std (ddof=1; 0 for one value) and count of the finite ``values``."""
+    x = np.array([float(v) for v in values], dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan, 0
+    std = float(np.std(x, ddof=1)) if x.size > 1 else 0.0
+    return float(np.mean(x)), std, int(x.size)
+
+
+def format_value(mean: float, std: float, n: int) -> str:
+    """``"1.23e-02 ± 4.5e-04"``; ``"–"`` when no finite value exists (metric does not apply)."""
+    if n == 0:
+        return "–"
+    if n == 1:
+        return f"{mean:.3g}"
+    return f"{mean:.3g} ± {std:.2g}"
+
+
+def table_from_rows(
+    rows: Sequence[Mapping[str, Any]],
+    metrics: Sequence[str] = MAIN_METRICS,
+    group: Sequence[str] = ("scenario", "controller"),
+) -> str:
+    """Markdown table of mean ± std over seeds per ``group`` key, for each of ``metrics``.
+
+    Groups keep the order of their first row. A last column counts the stable runs. The
+    caption line says how many seeds each cell rests on.
+    """
+    groups: dict[tuple, list[Mapping[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row[g] for g in group), []).append(row)
+    seeds = sorted({int(r["seed"]) for r in rows}) if rows and "seed" in rows[0] else []
+    header = [*group] + [f"{_SHORT.get(m, m)} ({UNITS.get(m, '')})" for m in metrics]
+    header.append("stable runs")
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join(["---"] * len(group) + ["---:"] * (len(metrics) + 1)) + "|",
+    ]
+    for key, members in groups.items():
+        cells = [str(k) for k in key]
+        for m in metrics:
+            cells.append(format_value(*mean_std(r[m] for r in members)))
+        stable = sum(bool(r.get("stable", True)) for r in members)
+        cells.append(f"{stable}/{len(members)}")
+        lines.append("| " + " | ".join(cells) + " |")
+    n_seeds = len(seeds)
+    caption = (
+        f"Mean ± sample std over {n_seeds} seed{'s' if n_seeds != 1 else ''} "
+        f"({', '.join(map(str, seeds))}) per row; '–': the metric does not apply. "
+        "A handful of seeds of one scripted operator is a smoke-level benchmark, not a "
+        "statistical study."
+    )
+    return "\n".join(lines) + "\n\n" + caption + "\n"
+
+
+def table_from_csv(
+    path: str | os.PathLike,
+    metrics: Sequence[str] = MAIN_METRICS,
+    group: Sequence[str] = ("scenario", "controller"),
+) -> str:
+    """Markdown benchmark table (mean ± std over seeds) from a ``paper_cases.csv`` file."""
+    return table_from_rows(read_csv(path), metrics, group)

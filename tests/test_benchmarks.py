@@ -1,0 +1,187 @@
+# The benchmark suite: quick mode end to end, output schemas, determinism, pairing identities.
+from __future__ import annotations
+
+import csv
+import importlib
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleop_gym import report
+from teleop_gym.control import CONTROLLERS
+from teleop_gym.metrics import SUMMARY_KEYS
+from teleop_gym.runner import delay_free_deviation, run_scenario
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+paper = importlib.import_module("paper")
+sweep = importlib.import_module("sweep")
+scaling = importlib.import_module("scaling")
+common = importlib.import_module("_common")
+
+CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
+PAPER_COLUMNS = {
+    "scenario",
+    "controller",
+    "seed",
+    "rms_coordination_error",
+    "final_coordination_error",
+    "rms_delay_free_deviation",
+    "static_force_reflection_error",
+    "rms_prediction_error",
+    "stable",
+}
+
+
+def _header(path: Path) -> list[str]:
+    with open(path, newline="") as f:
+        return next(csv.reader(f))
+
+
+@pytest.fixture(scope="module")
+def quick_out(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("bench_quick")
+    assert paper.main(["--quick", "--workers", "2", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_paper_cases_schema(quick_out: Path) -> None:
+    rows = report.read_csv(quick_out / "paper_cases.csv")
+    assert PAPER_COLUMNS <= set(_header(quick_out / "paper_cases.csv"))
+    assert {(r["scenario"], r["controller"]) for r in rows} == {
+        (s, c) for s in CASES for c in CONTROLLERS
+    }
+    assert all(r["seed"] == 0 for r in rows)
+    assert all(isinstance(r["stable"], bool) for r in rows)
+    data = json.loads((quick_out / "paper_cases.json").read_text())
+    assert set(data["units"]) >= PAPER_COLUMNS
+    assert len(data["rows"]) == len(rows)
+    assert set(data["rows"][0]) == set(_header(quick_out / "paper_cases.csv"))
+    for r in rows:  # the oracle is its own partner; predictive PD has a prediction error
+        if r["controller"] == "delay_free":
+            assert r["rms_delay_free_deviation"] == 0.0
+        if r["controller"] in ("pd", "wave"):
+            assert math.isnan(r["rms_prediction_error"])
+        if r["controller"] == "predictive_pd":
+            assert r["rms_prediction_error"] > 0
+
+
+def test_figures_non_empty(quick_out: Path) -> None:
+    names = [f"fig_{s}_{c}.png" for s in CASES for c in CONTROLLERS]
+    names += ["delay_sweep.png", "scaling.png"]
+    for name in names:
+        data = (quick_out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert 5_000 < len(data) < 200_000, (name, len(data))
+
+
+def test_claims_schema(quick_out: Path) -> None:
+    data = json.loads((quick_out / "claims.json").read_text())
+    assert set(data["thresholds"]) == set(paper.THRESHOLDS)
+    ids = [c["id"] for c in data["claims"]]
+    assert len(ids) == 5 and len(set(ids)) == 5
+    for c in data["claims"]:
+        assert {"id", "claim", "test", "measured", "verdict"} <= set(c)
+        assert c["verdict"] in {
+            "holds", "does not hold", "holds for some seeds", "partly holds", "not measured"
+        }  # fmt: skip
+    text = (quick_out / "claims.md").read_text()
+    assert all(i in text for i in ids)
+
+
+def test_sweep_schema(quick_out: Path) -> None:
+    assert tuple(_header(quick_out / "delay_sweep.csv")) == sweep.COLUMNS
+    rows = report.read_csv(quick_out / "delay_sweep.csv")
+    assert len(rows) == len(sweep.QUICK.means) * len(CONTROLLERS)
+    assert {r["backend"] for r in rows} == {"numpy"}
+    for r in rows:
+        assert r["t_max_s"] == pytest.approx(r["mean_delay_s"] + r["amplitude_s"])
+        assert r["amplitude_s"] == pytest.approx(min(0.6 * r["mean_delay_s"], 0.9))
+        assert isinstance(r["lemma2_feasible"], bool) and isinstance(r["degraded"], bool)
+    by_mean = {r["mean_delay_s"]: r["lemma2_feasible"] for r in rows}
+    assert by_mean[0.0] is True  # no delay: A + E Hurwitz
+    data = json.loads((quick_out / "delay_sweep.json").read_text())
+    assert 0 < data["lemma2_boundary_mean_s"] < 2
+    assert set(data["first_degraded_mean_s"]) == set(CONTROLLERS)
+
+
+def test_scaling_summary_timing(quick_out: Path) -> None:
+    assert tuple(_header(quick_out / "scaling.csv")) == scaling.COLUMNS
+    rows = report.read_csv(quick_out / "scaling.csv")
+    assert {(r["scenario"], r["impedance_factor"]) for r in rows} == {
+        (s, f) for s in scaling.SCENARIOS for f in scaling.QUICK.factors
+    }
+    assert "| Mbar, Bbar factor |" in (quick_out / "scaling.md").read_text()
+    summary = (quick_out / "summary.md").read_text()
+    assert paper.table_from_csv(quick_out / "paper_cases.csv") in summary
+    assert "1 seed (0)" in summary
+    timing = json.loads((quick_out / "timing.json").read_text())
+    assert timing["wall_s"] > 0 and timing["simulated_s_per_wall_s"] > 0
+    assert timing["runs"] > 0
+
+
+def test_csv_independent_of_workers(quick_out: Path, tmp_path: Path) -> None:
+    """One worker, scaling stage only: the same bytes as the two-worker full quick run."""
+    assert paper.main(["--quick", "--workers", "1", "--out", str(tmp_path), "--only",
+                       "scaling", "--no-progress"]) == 0  # fmt: skip
+    assert (tmp_path / "scaling.csv").read_bytes() == (quick_out / "scaling.csv").read_bytes()
+
+
+def test_table_from_csv(tmp_path: Path) -> None:
+    rows = [
+        {"scenario": "case1.1", "controller": "pd", "seed": s, "stable": True,
+         **{k: float(s + 1) for k in report.MAIN_METRICS}}
+        for s in range(3)
+    ]  # fmt: skip
+    rows[0]["rms_prediction_error"] = math.nan
+    cols = ["scenario", "controller", "seed", "stable", *report.MAIN_METRICS]
+    report.write_csv(tmp_path / "t.csv", rows, cols)
+    table = report.table_from_csv(tmp_path / "t.csv")
+    lines = table.splitlines()
+    assert lines[2].startswith("| case1.1 | pd | 2 ± 1 |")
+    assert "2.5 ± 0.71" in lines[2]  # NaN left out: mean of (2, 3)
+    assert lines[2].endswith("| 3/3 |")
+    assert "3 seeds (0, 1, 2)" in table
+
+
+def test_write_csv_round_trip(tmp_path: Path) -> None:
+    rows = [{"a": 0.1 + 0.2, "b": math.nan, "c": True, "d": "x", "e": 3}]
+    report.write_csv(tmp_path / "r.csv", rows, list(rows[0]))
+    back = report.read_csv(tmp_path / "r.csv")[0]
+    assert back["a"] == 0.1 + 0.2 and math.isnan(back["b"])
+    assert back["c"] is True and back["d"] == "x" and back["e"] == 3
+
+
+def test_delay_free_is_predictive_pd_at_zero_delay() -> None:
+    """The identity the benchmark's run sharing rests on (see benchmarks/_common.py)."""
+    kw = dict(backend="numpy", duration=1.5, delay_free_partner=False)
+    a = run_scenario("case1.2", "predictive_pd", 1, delay=0.0, **kw, operator_kwargs={
+        "noise_std": 0.02})  # fmt: skip
+    b = run_scenario("case2.2", "delay_free", 1, **kw, operator_kwargs={"noise_std": 0.02})
+    for key in ("q_m", "q_s", "tau_op", "tau_env", "zhat"):
+        np.testing.assert_array_equal(a.series[key], b.series[key])
+
+
+def test_paired_deviation_matches_runner() -> None:
+    kw = dict(backend="numpy", duration=2.0)
+    own = run_scenario("case2.1", "pd", 0, **kw)
+    delayed = run_scenario("case2.1", "pd", 0, **kw, delay_free_partner=False)
+    free = run_scenario("case1.1", "pd", 0, delay=0.0, **kw, delay_free_partner=False)
+    value = delay_free_deviation("case2.1", delayed.series, free.series)
+    assert value == own.metrics["rms_delay_free_deviation"]
+    assert value > 0
+
+
+def test_canonical_sharing() -> None:
+    Play = common.Play
+    p = Play("case2.1", "predictive_pd", 0)
+    assert common.twin(p) == common.canonical(Play("case1.1", "delay_free", 0))
+    assert common.twin(Play("case2.2", "wave", 1)) == Play("case1.2", "wave", 1, 0.0)
+    assert common.canonical(p) == p
+    assert common.canonical(Play("case1.1", "pd", 0, (0.0, 0.0))) == Play("case1.1", "pd", 0, 0.0)
+    assert set(SUMMARY_KEYS) <= set(paper.COLUMNS)
