@@ -30,7 +30,13 @@ SIDES = ("master", "slave")
 CONTROL_DT = 1e-3  # s, the control tick
 MAX_DELAY_BOUND = 60.0  # s, largest declared T*: the halves keep T* / 1 ms ticks of history
 OBS_BOUND = 1e4  # |observation| bound of the Box; unstable states terminate long before
-DEFAULT_WEIGHTS = {"coordination": 1.0, "force": 0.5, "task": 1.0, "action": 0.01}
+DEFAULT_WEIGHTS = {
+    "coordination": 1.0,
+    "force": 0.5,
+    "task": 1.0,
+    "action": 0.01,
+    "delay_free": 0.0,
+}
 
 
 class PredPDTeleopEnv(gym.Env, EzPickle):
@@ -67,9 +73,12 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     ``reward = sum(info["reward_terms"].values())``, each term averaged over the ticks of
     the step: ``coordination = -w |q_m - q_s|`` (rad), ``force = -w |tau_op - tau_env|``
     while in contact (N m), ``task`` (operator role: ``-w |x_tip - target|`` in m for
-    reach, ``-w |F - target| / target`` for press), ``action = -w |a|^2``. Weights:
-    ``reward_weights`` (defaults ``{"coordination": 1, "force": 0.5, "task": 1,
-    "action": 0.01}``).
+    reach, ``-w |F - target| / target`` for press), ``action = -w |a|^2``, and
+    ``delay_free = -w (|q_m - q_m^free|^2 + |q_s - q_s^free|^2)^(1/2)`` (rad, objective 4).
+    The last is off by default: with a weight > 0 the env runs a twin of the system at
+    ``T = 0`` with the same controller, operator and seed (twice the cost per step); only
+    the reward sees the twin. Weights: ``reward_weights`` (defaults ``{"coordination": 1,
+    "force": 0.5, "task": 1, "action": 0.01, "delay_free": 0}``).
 
     ## Starting State
     Both arms at the scenario's ``q0`` at rest; all halves, channel and operator reset from
@@ -204,6 +213,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.target = self.scenario.target
 
         self.system = self._build_system()
+        # the delay-free twin (objective 4): same controller, operator and seed at T = 0;
+        # only the reward sees it, never the observation
+        self.twin = self._build_system(delay=0.0) if self.weights["delay_free"] > 0 else None
         self._controller_layout()
         n = len(self.obs_layout)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
@@ -213,9 +225,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------------ building
 
-    def _build_system(self) -> TeleopSystem:
+    def _build_system(self, delay: Any = None) -> TeleopSystem:
         # Copies: one spec object (Channel, Controller) may serve several envs, e.g. a vector env.
-        channel = make_channel(copy.deepcopy(self.delay_spec))
+        channel = make_channel(copy.deepcopy(self.delay_spec if delay is None else delay))
         rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
         spec = self.controller_spec
         if isinstance(spec, Controller):
@@ -286,6 +298,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         operator = self._make_operator()
         self.system.operator = operator
         system_rng = self.np_random.spawn(1)[0]
+        if self.twin is not None:
+            self.twin.operator = self._make_operator()
+            self.twin.reset(copy.deepcopy(system_rng), sc.q0_master, sc.q0_slave)
         self.system.reset(system_rng, sc.q0_master, sc.q0_slave)
         self._sum_coord_sq = 0.0
         self._n_ticks = 0
@@ -308,11 +323,16 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             raise ValueError(f"action must lie in [-1, 1], got {action!r}")
         torque = a * self.scales
         tick_fn = self._tick_fn(self.system)
-        sums = [0.0, 0.0, 0.0]  # coordination (rad), force error (N m), task error
+        sums = [0.0, 0.0, 0.0, 0.0]  # coordination (rad), force (N m), task, delay-free (rad)
         reason = None
         n = 0
         for _ in range(self.n_sub):
             tick = tick_fn(torque)
+            if self.twin is not None:
+                free = self.twin.tick()
+                sums[3] += math.sqrt(
+                    float(np.sum((tick.q_s - free.q_s) ** 2 + (tick.q_m - free.q_m) ** 2))
+                )
             n += 1
             reason = self._accumulate(tick, sums)
             if reason is not None:
@@ -324,6 +344,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             "coordination": -w["coordination"] * sums[0] / n,
             "force": -w["force"] * sums[1] / n,
             "task": -w["task"] * sums[2] / n,
+            "delay_free": -w["delay_free"] * sums[3] / n,
             "action": -w["action"] * float(a @ a),
         }
         reward = float(sum(terms.values()))
@@ -480,9 +501,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         return _render_numpy(self.system, self.target if self.scenario.name == "reach" else None)
 
     def close(self) -> None:
-        if getattr(self, "system", None) is not None:
-            self.system.close()
-            self.system = None
+        for name in ("system", "twin"):
+            if getattr(self, name, None) is not None:
+                getattr(self, name).close()
+                setattr(self, name, None)
         super().close()
 
 

@@ -268,3 +268,27 @@ def test_close_twice():
     env.reset(seed=0)
     env.close()
     env.close()
+
+
+def test_delay_free_reward_term_uses_a_twin_at_zero_delay():
+    env = gym.make("PredPDTeleop-v0", reward_weights={"delay_free": 1.0}, duration=3.0)
+    env.reset(seed=0)
+    for _ in range(200):
+        _, r, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+        assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+    assert info["reward_terms"]["delay_free"] < -1e-3  # the delayed system deviates
+    twin = env.unwrapped.twin
+    assert twin.channel.t_max == 0.0
+    env.close()
+    free = gym.make("PredPDTeleop-v0", controller="delay_free", duration=3.0)
+    free.reset(seed=0)
+    for _ in range(200):
+        free.step(np.zeros(2, dtype=np.float32))
+    q_free = free.unwrapped.system.plant.state().q_s
+    env2 = gym.make("PredPDTeleop-v0", reward_weights={"delay_free": 1.0}, duration=3.0)
+    env2.reset(seed=0)
+    for _ in range(200):
+        env2.step(np.zeros(2, dtype=np.float32))
+    np.testing.assert_array_equal(env2.unwrapped.twin.plant.state().q_s, q_free)
+    free.close()
+    env2.close()
