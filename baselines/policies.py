@@ -174,7 +174,8 @@ def evaluate_policy_rows(
     name = label or _label(card, env_kwargs["controller"])
     env = gym.make("PredPDTeleop-v0", **env_kwargs)
     base = env.unwrapped
-    column = scenario if delay is None else f"{scenario}@{_delay_label(delay)}"
+    same = delay is None or delay == base.scenario.delay
+    column = scenario if same else f"{scenario}@{_delay_label(delay)}"
     rows = []
     try:
         for seed in seeds:

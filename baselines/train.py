@@ -16,6 +16,7 @@ card ``model.json`` (command, seed, versions, training time). TensorBoard logs g
 from __future__ import annotations
 
 import argparse
+import csv
 import importlib.util
 import json
 import shlex
@@ -164,16 +165,11 @@ def plot_learning_curve(run_dir: Path, title: str) -> Path | None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from stable_baselines3.common.monitor import load_results
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    try:
-        df = load_results(str(run_dir))
-    except Exception:  # no finished episode yet
-        df = None
-    if df is not None and len(df):
-        steps = np.cumsum(df["l"].to_numpy())
-        ax.plot(steps, df["r"].to_numpy(), ".", alpha=0.4, label="training episodes")
+    returns, lengths = _monitor_episodes(run_dir / "monitor.csv")
+    if returns.size:
+        ax.plot(np.cumsum(lengths), returns, ".", alpha=0.4, label="training episodes")
     evals = run_dir / "evaluations.npz"
     if evals.exists():
         data = np.load(evals)
@@ -188,6 +184,16 @@ def plot_learning_curve(run_dir: Path, title: str) -> Path | None:
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
+
+
+def _monitor_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Episode returns and lengths of an SB3 Monitor file (without pandas)."""
+    if not path.exists():
+        return np.zeros(0), np.zeros(0)
+    with open(path) as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    returns = np.array([float(r["r"]) for r in rows])
+    return returns, np.array([int(r["l"]) for r in rows])
 
 
 if __name__ == "__main__":

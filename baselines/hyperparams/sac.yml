@@ -42,11 +42,13 @@ PredPDTeleop-Case2.1-v0:
     batch_size: 256
     gamma: 0.98
     tau: 0.01
+    train_freq: 2
+    gradient_steps: 1
     policy_kwargs: {net_arch: [64, 64]}
 
 PredPDTeleopReach-v0:
   operator:
-    n_timesteps: 30000
+    n_timesteps: 20000
     policy: MlpPolicy
     env_kwargs:
       backend: numpy
@@ -60,11 +62,13 @@ PredPDTeleopReach-v0:
     batch_size: 256
     gamma: 0.98
     tau: 0.01
+    train_freq: 2
+    gradient_steps: 1
     policy_kwargs: {net_arch: [64, 64]}
 
 PredPDTeleopPress-v0:
   operator:
-    n_timesteps: 30000
+    n_timesteps: 20000
     policy: MlpPolicy
     env_kwargs:
       backend: numpy
@@ -78,4 +82,6 @@ PredPDTeleopPress-v0:
     batch_size: 256
     gamma: 0.98
     tau: 0.01
+    train_freq: 2
+    gradient_steps: 1
     policy_kwargs: {net_arch: [64, 64]}
