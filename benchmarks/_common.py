@@ -248,7 +248,7 @@ def pyplot():
 
 FIG_DPI = 80
 
-_SHADES = {"push": ("tab:orange", "contact (push)"), "release": ("tab:green", "released")}
+_SHADES = {"push": ("tab:orange", "push (contact) phase"), "release": ("tab:green", "released")}
 
 
 def shade_phases(ax, scenario: str, t_end: float, label: bool = False) -> None:

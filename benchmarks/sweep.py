@@ -64,7 +64,8 @@ COLUMNS = (
 class SweepConfig:
     means: tuple[float, ...] = (0.0, 0.15, 0.3, 0.5, 0.7, 0.85, 1.0, 1.2)
     backend: str = "numpy"
-    duration: float | None = 30.0  # s: 25 s driven, release at 25 s, 5 s to settle
+    # s: driven to 25 s, released at 25 s; the final error needs >= 5 s after release
+    duration: float | None = 31.0
     seed: int = 0
     controllers: tuple[str, ...] = CONTROLLERS
 

@@ -164,24 +164,34 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
     if predictive:
         out["zhat"] = np.empty((n, 8))  # the master's predictor copy, at the start of each tick
     fwd, bwd = system.channel.forward, system.channel.backward
+    t_out, age_m, age_s = out["t"], out["age_m"], out["age_s"]
+    z_md_out, z_sd_out = out["z_md"], out["z_sd"]
+    d_fwd, d_bwd = out["delay_forward"], out["delay_backward"]
+    rows = [(out[name], name) for name in SERIES_2]
+    zhat_out = out["zhat"] if predictive else None
+    layer_m, layer_s = ctrl.master.layer, ctrl.slave.layer
+    isfinite = math.isfinite
     stable = True
     for k in range(n):
-        z_md, z_sd = ctrl.master.layer.z_d, ctrl.slave.layer.z_d
-        if predictive:
-            out["zhat"][k] = ctrl.master.zhat
+        z_md, z_sd = layer_m.z_d, layer_s.z_d
+        if zhat_out is not None:
+            zhat_out[k] = ctrl.master.zhat
         tick = system.tick()
-        out["t"][k] = tick.t
-        for name in SERIES_2:
-            out[name][k] = getattr(tick, name)
-        out["z_md"][k] = z_md
-        out["z_sd"][k] = z_sd
+        t = tick.t
+        t_out[k] = t
+        for arr, name in rows:
+            arr[k] = getattr(tick, name)
+        z_md_out[k] = z_md
+        z_sd_out[k] = z_sd
         if tick.packet_m is not None:
-            out["age_m"][k] = tick.t - tick.packet_m.time
+            age_m[k] = t - tick.packet_m.time
         if tick.packet_s is not None:
-            out["age_s"][k] = tick.t - tick.packet_s.time
-        out["delay_forward"][k] = fwd.delay(k)
-        out["delay_backward"][k] = bwd.delay(k)
-        if not np.all(np.isfinite(tick.q_s)) or np.abs(tick.dq_s).max() > 1e3:
+            age_s[k] = t - tick.packet_s.time
+        d_fwd[k] = fwd.delay(k)
+        d_bwd[k] = bwd.delay(k)
+        q_s, dq_s = tick.q_s, tick.dq_s
+        # scalar checks: this runs every tick, and numpy reductions on 2-vectors are slow
+        if not (isfinite(q_s[0]) and isfinite(q_s[1])) or max(abs(dq_s[0]), abs(dq_s[1])) > 1e3:
             stable = False
             for arr in out.values():
                 arr[k + 1 :] = np.nan

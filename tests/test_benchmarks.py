@@ -86,7 +86,7 @@ def test_claims_schema(quick_out: Path) -> None:
     ids = [c["id"] for c in data["claims"]]
     assert len(ids) == 5 and len(set(ids)) == 5
     for c in data["claims"]:
-        assert {"id", "claim", "test", "measured", "verdict"} <= set(c)
+        assert {"id", "claim", "test", "measured", "verdict", "verdict_seed0"} <= set(c)
         assert c["verdict"] in {
             "holds", "does not hold", "holds for some seeds", "partly holds", "not measured"
         }  # fmt: skip
