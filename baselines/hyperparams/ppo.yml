@@ -46,7 +46,7 @@ PredPDTeleop-Case2.1-v0:
 
 PredPDTeleopReach-v0:
   operator:
-    n_timesteps: 50000
+    n_timesteps: 30000
     policy: MlpPolicy
     env_kwargs:
       backend: numpy
