@@ -201,16 +201,30 @@ def test_faults_never_raise_nor_give_nan(spec, controller, compensation):
 
 @pytest.mark.parametrize("compensation", ["measured", "max"])
 def test_predictive_pd_counts_stale_packets_past_declared_bound(compensation):
-    spike = {"type": "delay_spike", "t_start": 0.5, "duration": 1.0, "extra_delay": 1.5}
+    # beyond T* plus the halves' history margin (HISTORY_MARGIN = 3 s)
+    spike = {"type": "delay_spike", "t_start": 0.5, "duration": 5.0, "extra_delay": 5.0}
     sc = get_scenario("case1.1")
     ctrl = make_controller("predictive_pd", compensation=compensation)
     system = TeleopSystem(make_plant("numpy", wall=False), "case1", ctrl, sc.make_operator(),
                           faults=[spike])  # fmt: skip
     system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
-    for _ in range(2500):
+    for _ in range(7000):
         tick = system.tick()
     assert np.all(np.isfinite(tick.q_s))
     assert ctrl.master.stale_packets > 0 and ctrl.slave.stale_packets > 0
+
+
+def test_predictor_copies_stay_consistent_through_a_spike_within_the_margin():
+    spike = {"type": "delay_spike", "t_start": 0.5, "duration": 1.0, "extra_delay": 1.5}
+    sc = get_scenario("case1.1")
+    ctrl = make_controller("predictive_pd")
+    system = TeleopSystem(make_plant("numpy", wall=False), "case1", ctrl, sc.make_operator(),
+                          faults=[spike])  # fmt: skip
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    for _ in range(2500):
+        system.tick()
+        np.testing.assert_allclose(ctrl.master.zhat, ctrl.slave.zhat, atol=1e-12, rtol=0)
+    assert ctrl.master.stale_packets == 0
 
 
 def test_env_reports_fault_counts_and_same_seed_same_faults():
@@ -428,7 +442,7 @@ def _traced_growth(run, warm: int, settle: int, measure: int) -> int:
 
 
 def test_memory_flat_over_simulated_time_with_faults():
-    """tracemalloc over 12 simulated s (after 8 s) of the numpy harness with periodic faults:
+    """tracemalloc over 12 simulated s (after 9 s) of the numpy harness with periodic faults:
     a leak of 8 bytes a tick would show as 96 kB. The benchmark's long run covers 20 min."""
     spec = [
         {"type": "loss_burst", "t_start": 1.0, "duration": 0.5, "period": 3.0},
@@ -437,8 +451,9 @@ def test_memory_flat_over_simulated_time_with_faults():
         {"type": "sensor_noise", "signal": "tau_env", "std": 0.01},
     ]
     system = _system("predictive_pd", faults=spec, scenario="case1.1")
-    # 8 s and 20 s: the same phase of every fault period (3, 4 s; 5 s spike is idle at both)
-    growth = _traced_growth(system.tick, warm=5000, settle=3000, measure=12000)
+    # the settle part outlasts the halves' history (T* + HISTORY_MARGIN = 3.35 s); 9 s and
+    # 21 s: the same phase of every fault period (3, 4 s; the 5 s spike is idle at both)
+    growth = _traced_growth(system.tick, warm=5000, settle=4000, measure=12000)
     assert growth < 60_000, f"{growth} bytes held after 12000 ticks"
 
 

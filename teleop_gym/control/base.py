@@ -43,6 +43,7 @@ import numpy as np
 __all__ = ["Controller", "Half", "Handshake", "SideView"]
 
 SIDES = ("master", "slave")
+HISTORY_MARGIN = 3.0  # s of history kept beyond the declared delay bound T*
 
 
 @dataclass
@@ -85,8 +86,12 @@ class Handshake:
 
     @property
     def history_ticks(self) -> int:
-        """Ticks of history a side needs to look back over the longest delay."""
-        return int(math.ceil(self.t_max / self.dt - 1e-9)) + 2
+        """Ticks of history a side keeps: the longest delay plus :data:`HISTORY_MARGIN`.
+
+        The margin lets both predictor copies stay consistent through delay spikes and
+        outages of up to that many seconds beyond the declared bound.
+        """
+        return int(math.ceil((self.t_max + HISTORY_MARGIN) / self.dt - 1e-9)) + 2
 
 
 class Half(ABC):

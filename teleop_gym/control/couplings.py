@@ -31,13 +31,13 @@ COMPENSATION_MODES = ("measured", "max")
 class _History:
     """Ring buffer of per-tick vectors, indexed by tick; ticks < 0 read the initial value.
 
-    It stores references: callers put arrays they never mutate afterwards.
+    Rows are copied into preallocated storage, so memory is fixed at reset.
     """
 
     def __init__(self, length: int, initial: np.ndarray) -> None:
         self.length = length
         self.initial = np.array(initial, dtype=float)
-        self.data: list = [self.initial] * length
+        self.data = np.empty((length, self.initial.size))
         self.newest = -1
 
     def put(self, tick: int, value: np.ndarray) -> None:
