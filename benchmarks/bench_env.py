@@ -3,7 +3,7 @@
 Printed beside the raw PyBullet plant tick of ``bench_plant.py`` measured in the same run,
 with a profile of where the time goes.
 
-    python benchmarks/bench_env.py [--ticks 20000] [--profile] [--json]
+    python benchmarks/bench_env.py [--ticks 20000] [--repeat 3] [--profile] [--json]
 """
 
 from __future__ import annotations
@@ -87,15 +87,20 @@ def profile_loop(ticks: int) -> str:
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=20000)
+    parser.add_argument("--repeat", type=int, default=3, help="report the best of N runs")
     parser.add_argument("--profile", action="store_true", help="print a cProfile of the loop")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.ticks < 100:
         parser.error(f"--ticks must be >= 100, got {args.ticks}")
-    plant = measure_plant_tick(args.ticks)
-    loop = measure_loop_tick(args.ticks)
-    loop_numpy = measure_loop_tick(args.ticks, backend="numpy")
-    env = measure_env_tick(args.ticks)
+    if args.repeat < 1:
+        parser.error(f"--repeat must be >= 1, got {args.repeat}")
+    # best of --repeat: the least disturbed measurement on a shared machine
+    best = lambda f, *a, **k: min(f(*a, **k) for _ in range(args.repeat))  # noqa: E731
+    plant = best(measure_plant_tick, args.ticks)
+    loop = best(measure_loop_tick, args.ticks)
+    loop_numpy = best(measure_loop_tick, args.ticks, backend="numpy")
+    env = best(measure_env_tick, args.ticks)
     result = {
         "plant_tick_us": plant * 1e6,
         "loop_tick_us": loop * 1e6,
