@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import time
 from collections import defaultdict
@@ -63,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--operator-noise", type=float, default=0.1, help="scripted operator, N m")
     p.add_argument("--duration", type=float, default=None, help="shorter episodes (s), for tests")
     p.add_argument("--out-dir", default=str(RESULTS))
+    p.add_argument(
+        "--report-only", action="store_true", help="rebuild learned.md from learned_rows.json"
+    )
     return p
 
 
@@ -70,6 +74,11 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict]]:
     """Run the evaluation; returns ``{"residual": rows, "operator": rows}``."""
     args = _parser().parse_args(argv)
     seeds = list(range(args.seed_start, args.seed_start + args.seeds))
+    out_dir = Path(args.out_dir)
+    if args.report_only:
+        saved = json.loads((out_dir / "learned_rows.json").read_text())
+        (out_dir / "learned.md").write_text(_markdown(saved["rows"], args, seeds, saved["seconds"]))
+        return saved["rows"]
     residual = list_models("residual") if args.residual is None else args.residual
     operator = list_models("operator") if args.operator is None else args.operator
     start = time.perf_counter()
@@ -104,11 +113,12 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict]]:
             row["model"] = name or "reference"
         out[kind] += rows
 
-    out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     _write_csv(out_dir / "learned.csv", out["residual"], COLUMNS)
     _write_csv(out_dir / "learned_operator.csv", out["operator"], OPERATOR_COLUMNS)
     seconds = time.perf_counter() - start
+    saved = {"rows": out, "seconds": seconds}
+    (out_dir / "learned_rows.json").write_text(json.dumps(saved, indent=1, default=_fmt) + "\n")
     (out_dir / "learned.md").write_text(_markdown(out, args, seeds, seconds))
     print(f"wrote {out_dir}/learned.csv, learned_operator.csv, learned.md in {seconds:.0f} s")
     return out
@@ -184,11 +194,12 @@ def _markdown(out: dict, args, seeds: list[int], seconds: float) -> str:
         lines += [
             "",
             "Paired effect of the residual (policy minus zero residual, same controller, delay"
-            " profile and seed; negative is better):",
+            " profile and seed; mean ± std over episodes; negative is better; % of the"
+            " reference mean):",
             "",
             "| scenario / delay | policy | model | Δ rms coordination (rad) | Δ rms delay-free"
-            " deviation (rad) | verdict |",
-            "|---|---|---|---|---|---|",
+            " deviation (rad) | Δ final coordination (rad) | verdict |",
+            "|---|---|---|---|---|---|---|",
         ]
         ref = {
             (r["scenario"], r["controller"], r["seed"]): r for r in res if r["model"] == "reference"
@@ -198,13 +209,19 @@ def _markdown(out: dict, args, seeds: list[int], seconds: float) -> str:
                 continue
             base = ctrl.split("+")[0]
             pairs = [(r, ref[(sc, base, r["seed"])]) for r in rows if (sc, base, r["seed"]) in ref]
-            d_coord = [r["rms_coordination_error"] - z["rms_coordination_error"] for r, z in pairs]
-            d_free = [
-                r["rms_delay_free_deviation"] - z["rms_delay_free_deviation"] for r, z in pairs
-            ]
+            cells, deltas = [], {}
+            for key in ("rms_coordination_error", "rms_delay_free_deviation",
+                        "final_coordination_error"):  # fmt: skip
+                d = np.array([r[key] - z[key] for r, z in pairs], dtype=float)
+                ref_values = np.array([z[key] for _, z in pairs], dtype=float)
+                ref_values = ref_values[np.isfinite(ref_values)]
+                level = float(ref_values.mean()) if ref_values.size else math.nan
+                deltas[key] = (d, level)
+                cells.append(_delta(d, level))
             lines.append(
-                f"| {sc} | {ctrl} | {model} | {_ms(d_coord)} | {_ms(d_free)} | "
-                f"{_verdict(d_coord, d_free, rows)} |"
+                f"| {sc} | {ctrl} | {model} | "
+                + " | ".join(cells)
+                + f" | {_verdict(deltas, rows)} |"
             )
         lines.append("")
     ops = out["operator"]
@@ -236,22 +253,38 @@ def _markdown(out: dict, args, seeds: list[int], seconds: float) -> str:
     return "\n".join(lines)
 
 
-def _verdict(d_coord, d_free, rows) -> str:
+def _delta(d: np.ndarray, level: float) -> str:
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return "n/a"
+    std = d.std(ddof=1) if d.size > 1 else 0.0
+    rel = f" ({100 * d.mean() / level:+.1f} %)" if level > 1e-3 else ""
+    return f"{d.mean():+.5f} ± {std:.5f}{rel}"
+
+
+def _verdict(deltas: dict, rows) -> str:
+    """Better/worse where the mean paired change exceeds 2 standard errors and 1 % of the
+    reference (final coordination: 1 mrad); otherwise no clear or a negligible change."""
     if not all(bool(r["stable"]) for r in rows):
         return "**unstable in some episodes**"
+    names = {
+        "rms_coordination_error": "coordination",
+        "rms_delay_free_deviation": "delay-free deviation",
+        "final_coordination_error": "final coordination",
+    }
     parts = []
-    for name, d in (("coordination", d_coord), ("delay-free deviation", d_free)):
-        a = np.asarray(d, dtype=float)
-        a = a[np.isfinite(a)]
-        if a.size < 2:
+    for key, (d, level) in deltas.items():
+        d = d[np.isfinite(d)]
+        if d.size < 2:
             continue
-        sem = a.std(ddof=1) / math.sqrt(a.size)
-        if a.mean() < -2 * sem:
-            parts.append(f"better {name}")
-        elif a.mean() > 2 * sem:
-            parts.append(f"worse {name}")
+        sem = d.std(ddof=1) / math.sqrt(d.size)
+        floor = 1e-3 if key == "final_coordination_error" else 0.01 * level
+        if abs(d.mean()) <= 2 * sem:
+            parts.append(f"no clear change in {names[key]}")
+        elif abs(d.mean()) < floor:
+            parts.append(f"negligible change in {names[key]}")
         else:
-            parts.append(f"no clear change in {name}")
+            parts.append(f"{'better' if d.mean() < 0 else '**worse**'} {names[key]}")
     return "; ".join(parts) or "n/a"
 
 

@@ -68,6 +68,7 @@ def test_zero_residual_rows_and_evaluate_cli(tmp_path):
     )
     assert out == {"residual": [], "operator": []}
     assert (tmp_path / "learned.md").exists()
+    evaluate.main(["--report-only", "--out-dir", str(tmp_path)])
     rows = policies.evaluate_policy_rows(None, controller="pd", seeds=[0, 1], duration=2.0)
     assert [r["controller"] for r in rows] == ["pd", "pd"]
     assert all(math.isnan(r["rms_prediction_error"]) for r in rows)
