@@ -23,7 +23,7 @@ import yaml
 
 import teleop_gym
 from teleop_gym.arm import ArmParams, forward_kinematics
-from teleop_gym.runner import _summarize  # the benchmark's own windows and metric choice
+from teleop_gym.runner import summarize_series  # the benchmark's windows and metrics
 
 HERE = Path(__file__).resolve().parent
 HYPERPARAMS = HERE / "hyperparams"
@@ -206,7 +206,7 @@ def summarize_rollout(scenario, series: dict, free: dict | None, duration: float
         return {"stable": False}
     s = {k: series[k][:n] for k in keys if k in series}
     twin = None if free is None else {"q_m": free["q_m"][:n], "q_s": free["q_s"][:n]}
-    summary = _summarize(scenario, s, twin, duration)
+    summary = summarize_series(scenario, s, twin, duration)
     summary["stable"] = bool(summary["stable"]) and not series["terminated"]
     return summary
 

@@ -35,6 +35,7 @@ __all__ = [
     "load_operator",
     "load_policy",
     "load_residual",
+    "residual_controller",
 ]
 
 COLUMNS = (
@@ -105,6 +106,28 @@ def load_residual(name: str | Path) -> Policy:
     if card["role"] != "residual":
         raise ValueError(f"model {name!r} has role {card['role']!r}, not 'residual'")
     return load_policy(name)
+
+
+def residual_controller(name: str | Path, label: str | None = None):
+    """The shipped residual ``name`` as a :class:`~teleop_gym.control.Controller`: its card's
+    reference controller with the policy on its side, acting every ``agent_dt`` at the card's
+    ``max_residual`` scale, as in training; it runs in ``run_scenario`` and the benchmarks."""
+    from teleop_gym.control import make_controller, with_residual
+
+    card = load_card(name)
+    if card["role"] != "residual":
+        raise ValueError(f"model {name!r} has role {card['role']!r}, not 'residual'")
+    kwargs = card["env_kwargs"]
+    base = kwargs.get("controller", "predictive_pd")
+    ticks = int(round(float(kwargs.get("agent_dt", 0.01)) / 1e-3))
+    return with_residual(
+        make_controller(base, rate_max=0.3),
+        load_policy(name),
+        side=kwargs.get("side", "slave"),
+        scale=kwargs.get("max_residual", (1.0, 0.5)),
+        ticks_per_action=ticks,
+        name=label or f"{base}+residual_{card['algo']}",
+    )
 
 
 def load_operator(name: str | Path) -> Policy:

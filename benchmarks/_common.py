@@ -43,7 +43,9 @@ from teleop_gym.runner import delay_free_deviation, run_scenario  # noqa: E402
 from teleop_gym.scenarios import get_scenario  # noqa: E402
 
 __all__ = [
+    "LEARNED",
     "NOISE_STD",
+    "learned_available",
     "Play",
     "canonical",
     "default_workers",
@@ -92,6 +94,39 @@ class Play:
         return self.controller == "delay_free" or self.delay_spec() == 0.0
 
 
+# Learned residuals shipped in baselines/models (seed 0 of each): benchmark label -> model.
+LEARNED = {
+    "predictive_pd+residual_sac": "residual_sac_seed0",
+    "predictive_pd+residual_ppo": "residual_ppo_seed0",
+    "pd+residual_sac": "residual_pd_sac_seed0",
+}
+
+
+def learned_available() -> str | None:
+    """None when the shipped residuals can run here, else the reason they cannot."""
+    try:
+        import stable_baselines3  # noqa: F401
+
+        from baselines.policies import load_card
+    except ImportError as err:
+        return f"stable-baselines3 or baselines/ not importable ({err})"
+    try:
+        for model in LEARNED.values():
+            load_card(model)
+    except FileNotFoundError as err:
+        return str(err)
+    return None
+
+
+def _controller(name: str):
+    """A controller name, or the Controller of a learned residual (:data:`LEARNED`)."""
+    if name not in LEARNED:
+        return name
+    from baselines.policies import residual_controller
+
+    return residual_controller(LEARNED[name], label=name)
+
+
 def noise_for_seed(seed: int) -> float:
     """Operator torque noise (N m) used with ``seed``: 0 for seed 0, :data:`NOISE_STD` after."""
     return 0.0 if seed == 0 else NOISE_STD
@@ -108,8 +143,13 @@ def canonical(p: Play) -> Play:
 
 
 def twin(p: Play) -> Play:
-    """The canonical ``T = 0`` partner of ``p`` (same scenario, controller, seed, settings)."""
-    return canonical(dataclasses.replace(p, delay=0.0))
+    """The canonical ``T = 0`` partner of ``p`` (same scenario, controller, seed, settings).
+
+    A learned residual's partner is its reference controller at ``T = 0``: the delay-free
+    dynamics the residual is meant to bring the delayed system towards (objective 4).
+    """
+    base = p.controller.split("+")[0]
+    return canonical(dataclasses.replace(p, controller=base, delay=0.0))
 
 
 def sweep_delay(mean: float, ratio: float, cap: float) -> tuple[float, float]:
@@ -132,7 +172,7 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
     gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
     res = run_scenario(
         p.scenario,
-        p.controller,
+        _controller(p.controller),
         p.seed,
         delay=p.delay_spec(),
         backend=p.backend,

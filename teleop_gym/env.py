@@ -18,7 +18,7 @@ from gymnasium.utils import EzPickle
 from . import metrics
 from .arm import ArmParams, forward_kinematics
 from .channel import make_channel
-from .control import Controller, Gains, make_controller
+from .control import OBS_BOUND, Controller, Gains, make_controller, side_observation
 from .faults import make_faults
 from .scenarios import SCENARIOS, Scenario, get_scenario
 from .system import BACKENDS, TeleopSystem, make_plant
@@ -29,7 +29,6 @@ ROLES = ("residual", "operator", "controller")
 SIDES = ("master", "slave")
 CONTROL_DT = 1e-3  # s, the control tick
 MAX_DELAY_BOUND = 60.0  # s, largest declared T*: the halves keep T* / 1 ms ticks of history
-OBS_BOUND = 1e4  # |observation| bound of the Box; unstable states terminate long before
 DEFAULT_WEIGHTS = {
     "coordination": 1.0,
     "force": 0.5,
@@ -426,6 +425,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             target = self._target_vector()
             x_m = forward_kinematics(self.master_params or ArmParams(), q_m)
             parts = [q_m, dq_m, *self._packet_part(half, packet, system), target, x_m]
+            obs = np.concatenate(parts)
+            obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
         else:
             half = ctrl.half(self.side)
             if self.side == "master":
@@ -434,11 +435,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 packet = None if tick is None else tick.packet_m
             else:
                 q, dq = q_s, dq_s
-                tau_ext = system.plant.tau_env()
+                tau_ext = system.plant.tau_env(q_s)
                 packet = None if tick is None else tick.packet_s
-            parts = [q, dq, tau_ext, *self._packet_part(half, packet, system), half.state()]
-        obs = np.concatenate(parts)
-        obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+            obs = side_observation(q, dq, tau_ext, packet, system.t, half)
         self._last_obs = obs
         return obs
 

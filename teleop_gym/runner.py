@@ -22,7 +22,7 @@ from .control import Controller, PredictivePDHalf, make_controller
 from .scenarios import Scenario, get_scenario
 from .system import TeleopSystem, make_plant
 
-__all__ = ["RunResult", "delay_free_deviation", "run_scenario"]
+__all__ = ["RunResult", "delay_free_deviation", "run_scenario", "summarize_series"]
 
 SERIES_2 = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
 
@@ -87,7 +87,7 @@ def run_scenario(
             free = series
         else:
             free, _ = _play(sc, controller, seed, 0.0, **kwargs)
-    summary = _summarize(sc, series, free, duration)
+    summary = summarize_series(sc, series, free, duration)
     return RunResult(sc.name, name, int(seed), series, summary, info)
 
 
@@ -169,11 +169,14 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
     d_fwd, d_bwd = out["delay_forward"], out["delay_backward"]
     rows = [(out[name], name) for name in SERIES_2]
     zhat_out = out["zhat"] if predictive else None
-    layer_m, layer_s = ctrl.master.layer, ctrl.slave.layer
+    # desired trajectories of halves built on the impedance layer; NaN for other halves
+    nan4 = np.full(4, np.nan)
+    layer_m, layer_s = getattr(ctrl.master, "layer", None), getattr(ctrl.slave, "layer", None)
     isfinite = math.isfinite
     stable = True
     for k in range(n):
-        z_md, z_sd = layer_m.z_d, layer_s.z_d
+        z_md = layer_m.z_d if layer_m is not None else nan4
+        z_sd = layer_s.z_d if layer_s is not None else nan4
         if zhat_out is not None:
             zhat_out[k] = ctrl.master.zhat
         tick = system.tick()
@@ -205,7 +208,10 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
     return out, info
 
 
-def _summarize(sc: Scenario, series, free, duration: float) -> dict[str, Any]:
+def summarize_series(sc: str | Scenario, series, free, duration: float) -> dict[str, Any]:
+    """The metrics of one run's ``series`` (and its ``T = 0`` partner ``free``, or None) with
+    the scenario's windows: the row :func:`run_scenario` reports, for other recorders."""
+    sc = get_scenario(sc)
     s = dict(series)
     end = series["t"][-1]
     keep = np.isfinite(s["q_s"]).all(axis=1)

@@ -53,9 +53,14 @@ def quick_out(tmp_path_factory) -> Path:
 def test_paper_cases_schema(quick_out: Path) -> None:
     rows = report.read_csv(quick_out / "paper_cases.csv")
     assert PAPER_COLUMNS <= set(_header(quick_out / "paper_cases.csv"))
+    # the shipped learned residuals add rows on case 2.1 (stable-baselines3 is a test extra)
+    learned = {(s, c) for s in paper.LEARNED_CASES for c in paper.LEARNED}
     assert {(r["scenario"], r["controller"]) for r in rows} == {
         (s, c) for s in CASES for c in CONTROLLERS
-    }
+    } | learned
+    for r in rows:
+        if (r["scenario"], r["controller"]) in learned:
+            assert r["stable"] and r["rms_delay_free_deviation"] > 0
     assert all(r["seed"] == 0 for r in rows)
     assert all(isinstance(r["stable"], bool) for r in rows)
     data = json.loads((quick_out / "paper_cases.json").read_text())

@@ -218,3 +218,41 @@ def test_paper_matrices():
     np.testing.assert_allclose(g.E_m[2], [0.2635, 0, -0.3031, 0])
     # A_e (2,3) block is +Mbar_s^-1 Kp (erratum)
     np.testing.assert_allclose(g.A_e()[2:4, 4:6], np.linalg.inv(g.Mbar_s) @ g.Kp)
+
+
+def test_residual_half_reproduces_the_env_residual_role():
+    """A policy in gym.make(role="residual") and the same policy as a ResidualHalf agree."""
+    import gymnasium as gym
+
+    import teleop_gym  # noqa: F401
+    from teleop_gym.control import with_residual
+
+    w = np.random.default_rng(3).standard_normal((2, 28)) * 0.05
+
+    def policy(obs):
+        return np.tanh(w @ obs.astype(float))
+
+    for side in ("slave", "master"):
+        env = gym.make(
+            "PredPDTeleop-v0", backend="numpy", side=side, agent_dt=0.02, duration=2.0,
+            max_residual=(0.5, 0.25),
+        )  # fmt: skip
+        obs, _ = env.reset(seed=0)
+        q_env = []
+        for _ in range(100):
+            obs, *_ = env.step(policy(obs).astype(np.float32))
+            q_env.append(env.unwrapped.system.plant.state()[2].copy())
+        env.close()
+        sc = teleop_gym.scenarios.get_scenario("case1.1")
+        ctrl = with_residual(
+            make_controller("predictive_pd", rate_max=0.1), policy, side, (0.5, 0.25), 20
+        )
+        system = TeleopSystem(AnalyticPlant(wall=False), "case1", ctrl, sc.make_operator())
+        system.reset(np.random.default_rng(0).spawn(1)[0], sc.q0_master, sc.q0_slave)
+        q_sys = []
+        for k in range(2000):
+            system.tick()
+            if k % 20 == 19:
+                q_sys.append(system.plant.state()[2].copy())
+        np.testing.assert_allclose(np.array(q_env), np.array(q_sys), atol=1e-6, rtol=0)
+        assert np.abs(np.array(q_env) - np.array(q_env)[0]).max() > 1e-3

@@ -8,13 +8,18 @@ from typing import Any
 import numpy as np
 
 from ..arm import ArmParams
-from .base import Controller, Half, Handshake, SideView
+from .base import OBS_BOUND, Controller, Half, Handshake, SideView, side_observation
 from .couplings import PDHalf, PredictivePDHalf, WaveHalf
 from .gains import PAPER_E, Gains
 from .impedance import ImpedanceLayer
+from .residual import ResidualHalf, with_residual
 
 __all__ = [
     "CONTROLLERS",
+    "OBS_BOUND",
+    "ResidualHalf",
+    "side_observation",
+    "with_residual",
     "PAPER_E",
     "Controller",
     "Gains",

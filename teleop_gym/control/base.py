@@ -40,10 +40,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Controller", "Half", "Handshake", "SideView"]
+__all__ = ["OBS_BOUND", "Controller", "Half", "Handshake", "SideView", "side_observation"]
 
 SIDES = ("master", "slave")
 HISTORY_MARGIN = 3.0  # s of history kept beyond the declared delay bound T*
+OBS_BOUND = 1e4  # |entry| bound of observation vectors; unstable runs stop long before
 
 
 @dataclass
@@ -164,3 +165,18 @@ def _check_side(side: str) -> str:
     if side not in SIDES:
         raise ValueError(f"side must be one of {SIDES}, got {side!r}")
     return side
+
+
+def side_observation(q, dq, tau_ext, packet, t: float, half: Half) -> np.ndarray:
+    """One side's view as a flat float32 vector: what a learned residual or half may see.
+
+    Layout: ``q (2), dq (2), tau_ext (2)``, the newest received packet's payload (zeros
+    before the first one), its age in s (-1 before the first one) and ``half.state()``.
+    NaN entries become 0 and entries are bounded by :data:`OBS_BOUND`.
+    """
+    if packet is None:
+        rx, age = np.zeros(half.packet_size), -1.0
+    else:
+        rx, age = packet.payload, t - packet.time
+    obs = np.concatenate([q, dq, tau_ext, rx, (age,), half.state()])
+    return np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)

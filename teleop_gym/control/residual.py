@@ -1,0 +1,102 @@
+# A learned residual as a controller half: the reference half plus policy(obs) every agent step.
+"""Run a residual policy inside a controller, so it plays in any runner at 1 kHz.
+
+:class:`ResidualHalf` wraps a reference half and adds ``scale * policy(obs)`` to its torque,
+with ``obs`` built exactly as the env's ``residual`` role builds it
+(:func:`~teleop_gym.control.base.side_observation`) and a new action every
+``ticks_per_action`` ticks. A policy trained in ``gym.make(..., role="residual")`` therefore
+runs unchanged in :func:`teleop_gym.runner.run_scenario` and the benchmarks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .base import Controller, Half, Handshake, SideView, side_observation
+
+__all__ = ["ResidualHalf", "with_residual"]
+
+
+class ResidualHalf(Half):
+    """``base`` half plus a learned residual torque (N m) on the same side."""
+
+    def __init__(
+        self,
+        base: Half,
+        policy: Callable[[np.ndarray], np.ndarray],
+        scale,
+        ticks_per_action: int,
+    ) -> None:
+        super().__init__(base.side)
+        scale = np.asarray(scale, dtype=float)
+        if scale.shape != (2,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ValueError(f"residual scale must be 2 positive torques (N m), got {scale!r}")
+        if not (isinstance(ticks_per_action, int) and ticks_per_action >= 1):
+            raise ValueError(f"ticks_per_action must be an int >= 1, got {ticks_per_action!r}")
+        if not callable(policy):
+            raise ValueError(f"policy must be callable obs -> action, got {policy!r}")
+        self.base = base
+        self.policy = policy
+        self.scale = scale
+        self.ticks_per_action = ticks_per_action
+        self.packet_fields = base.packet_fields
+        self.state_fields = base.state_fields
+
+    def reset(self, handshake: Handshake) -> None:
+        self.base.reset(handshake)
+        self._packet = None  # the newest packet as of the previous tick (the env's view)
+        self._tau_ext_prev = np.zeros(2)
+        self._residual = np.zeros(2)
+
+    def emit(self, view: SideView) -> np.ndarray:
+        return self.base.emit(view)
+
+    def act(self, view: SideView, packet) -> np.ndarray:
+        if view.tick % self.ticks_per_action == 0:
+            # the env observes after the previous step: the slave's tau_env is already the
+            # current one, the master's tau_op the one measured in the step's last tick
+            tau_ext = view.tau_ext if self.side == "slave" else self._tau_ext_prev
+            obs = side_observation(view.q, view.dq, tau_ext, self._packet, view.t, self.base)
+            action = np.asarray(self.policy(obs), dtype=float).reshape(-1)
+            if action.shape != (2,) or not np.all(np.isfinite(action)):
+                raise ValueError(f"policy must return 2 finite numbers, got {action!r}")
+            self._residual = np.clip(action, -1.0, 1.0) * self.scale
+        tau = self.base.act(view, packet) + self._residual
+        self._packet = packet
+        self._tau_ext_prev = view.tau_ext
+        return tau
+
+    def __getattr__(self, name: str):
+        # the wrapped half's attributes (impedance layer, predictions, ...) read through
+        if name == "base":
+            raise AttributeError(name)
+        return getattr(self.base, name)
+
+    def state(self) -> np.ndarray:
+        return self.base.state()
+
+    def info(self) -> dict[str, float]:
+        return self.base.info()
+
+
+def with_residual(
+    controller: Controller,
+    policy: Callable[[np.ndarray], np.ndarray],
+    side: str = "slave",
+    scale=(1.0, 0.5),
+    ticks_per_action: int = 10,
+    name: str | None = None,
+) -> Controller:
+    """``controller`` with a learned residual on ``side`` (``scale``: N m per unit action)."""
+    halves = {"master": controller.master, "slave": controller.slave}
+    if side not in halves:
+        raise ValueError(f"side must be 'master' or 'slave', got {side!r}")
+    halves[side] = ResidualHalf(halves[side], policy, scale, ticks_per_action)
+    return Controller(
+        halves["master"],
+        halves["slave"],
+        name or f"{controller.name}+residual",
+        zero_delay=controller.zero_delay,
+    )
