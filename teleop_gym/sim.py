@@ -354,8 +354,18 @@ class TeleopSim:
         return self._arm_state(self._slave)
 
     def state(self) -> PlantState:
-        """Joint states of both arms."""
-        return PlantState(*self.master_state(), *self.slave_state())
+        """Joint states of both arms (one call per tick: kept to two PyBullet queries)."""
+        self._live()
+        (m1, m2), (s1, s2) = (
+            self._joint_states(self._master, _JOINTS),
+            self._joint_states(self._slave, _JOINTS),
+        )
+        return PlantState(
+            np.array((m1[0], m2[0])),
+            np.array((m1[1], m2[1])),
+            np.array((s1[0], s2[0])),
+            np.array((s1[1], s2[1])),
+        )
 
     def _contact(self) -> tuple[np.ndarray, float]:
         """Total wall force on the slave tip (world, N) and its moment about the tip centre.

@@ -36,7 +36,7 @@ __all__ = ["BACKENDS", "TeleopSystem", "Tick", "make_plant"]
 BACKENDS = ("pybullet", "numpy")
 
 
-@dataclass
+@dataclass(slots=True)
 class Tick:
     """Signals of one tick (all at the start of the tick, torques applied during it)."""
 

@@ -47,7 +47,7 @@ HISTORY_MARGIN = 3.0  # s of history kept beyond the declared delay bound T*
 OBS_BOUND = 1e4  # |entry| bound of observation vectors; unstable runs stop long before
 
 
-@dataclass
+@dataclass(slots=True)
 class SideView:
     """What one side measures at the start of tick ``tick``.
 

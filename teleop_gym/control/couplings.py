@@ -171,14 +171,14 @@ class PredictivePDHalf(_CouplingHalf):
 
     def _delayed(self, tick: int, packet) -> tuple[int, np.ndarray]:
         """The stamp ``j`` the predictors are fed with and the remote payload at ``j``."""
-        if packet is not None and packet.stamp > self.received.newest:
-            self.received.put(packet.stamp, packet.payload)
-            self.received_stamps[packet.stamp % self.received.length] = packet.stamp
         if self.compensation == "measured":
             if packet is None:
                 return -1, self.received.initial
             j, remote = packet.stamp, packet.payload
-        else:
+        else:  # "max": keep what arrived, use the packet sent exactly T* ago
+            if packet is not None and packet.stamp > self.received.newest:
+                self.received.put(packet.stamp, packet.payload)
+                self.received_stamps[packet.stamp % self.received.length] = packet.stamp
             j = tick - self.k_max
             remote = self._received_at(j)
         if j < self.own.oldest():
