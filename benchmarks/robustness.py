@@ -349,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS, help="output folder")
     args = parser.parse_args(argv)
     mode = "quick" if args.quick else "full"
-    seconds = args.long_run_s if args.long_run_s is not None else (120.0 if args.quick else 1200.0)
+    seconds = args.long_run_s if args.long_run_s is not None else (120.0 if args.quick else 3600.0)
     if not (math.isfinite(seconds) and seconds >= 10):
         parser.error(f"--long-run-s must be >= 10 simulated s, actual value: {seconds!r}")
     if args.jobs < 1:
