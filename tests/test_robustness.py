@@ -443,7 +443,7 @@ def _traced_growth(run, warm: int, settle: int, measure: int) -> int:
 
 def test_memory_flat_over_simulated_time_with_faults():
     """tracemalloc over 12 simulated s (after 9 s) of the numpy harness with periodic faults:
-    a leak of 8 bytes a tick would show as 96 kB. The benchmark's long run covers a simulated hour."""
+    a leak of 8 bytes a tick would show as 96 kB. The benchmark's long run covers an hour."""
     spec = [
         {"type": "loss_burst", "t_start": 1.0, "duration": 0.5, "period": 3.0},
         {"type": "delay_spike", "t_start": 2.0, "duration": 1.0, "extra_delay": 0.7, "period": 5},
