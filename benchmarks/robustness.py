@@ -10,8 +10,8 @@ what was lost (stale packets counted by the halves, packets lost on the links). 
 steps one env (``gym.make``, numpy backend, predictive PD, periodic faults) for
 ``--long-run-s`` simulated seconds over repeated episodes and samples its resident memory.
 
-    python benchmarks/robustness.py            # full report, about 3 min on 2 idle cores
-    python benchmarks/robustness.py --long-run-s 3600   # the long run over a simulated hour
+    python benchmarks/robustness.py            # full report with a simulated hour, ~5 min
+    python benchmarks/robustness.py --long-run-s 1200   # a shorter long run
     python benchmarks/robustness.py --quick    # fewer faults, shorter runs (CI smoke)
 """
 
