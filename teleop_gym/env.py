@@ -20,7 +20,7 @@ from .arm import ArmParams, forward_kinematics
 from .channel import make_channel
 from .control import OBS_BOUND, Controller, Gains, make_controller, side_observation
 from .faults import make_faults
-from .scenarios import SCENARIOS, Scenario, get_scenario
+from .scenarios import Scenario, get_scenario
 from .system import BACKENDS, TeleopSystem, make_plant
 
 __all__ = ["ROLES", "PredPDTeleopEnv"]
@@ -615,6 +615,3 @@ def _render_numpy(system: TeleopSystem, target) -> np.ndarray:
     ax.set_title(f"t = {system.t:.2f} s (master left, slave right)")
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
-
-
-SCENARIO_NAMES = tuple(SCENARIOS)

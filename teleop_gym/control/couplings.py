@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .base import Controller, Half, Handshake, SideView
+from .base import Half, Handshake, SideView
 from .gains import Gains
 from .impedance import ImpedanceLayer, zoh
 
@@ -322,7 +322,3 @@ class WaveHalf(_CouplingHalf):
 
     def info(self) -> dict[str, float]:
         return {**super().info(), "wave_energy_in": self.energy_in}
-
-
-def _pair(cls, name: str, zero_delay: bool = False, **kwargs) -> Controller:
-    return Controller(cls("master", **kwargs), cls("slave", **kwargs), name, zero_delay)
