@@ -23,6 +23,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from teleop_gym.metrics import SUMMARY_KEYS
+
 from .common import MODELS, Policy, rollout, summarize_rollout, zero_policy
 
 __all__ = [
@@ -38,17 +40,8 @@ __all__ = [
     "residual_controller",
 ]
 
-COLUMNS = (
-    "scenario",
-    "controller",
-    "seed",
-    "rms_coordination_error",
-    "final_coordination_error",
-    "rms_delay_free_deviation",
-    "static_force_reflection_error",
-    "rms_prediction_error",
-    "stable",
-)
+# the benchmark's paper_cases.csv columns: the run's keys and every summary metric but max |X|
+COLUMNS = ("scenario", "controller", "seed", *(k for k in SUMMARY_KEYS if k != "max_abs_X"))
 OPERATOR_COLUMNS = (
     "task", "operator", "seed", "target", "task_error", "final_task_error",
     "rms_coordination_error", "stable",
