@@ -496,6 +496,8 @@ def _faulty_env_fn():
     return gym.make("PredPDTeleop-v0", backend="numpy")
 
 
+# the worker's error is wanted here; gymnasium reports it as warnings before raising it
+@pytest.mark.filterwarnings("ignore:.*ERROR:")
 def test_async_vector_env_leaves_no_process_even_after_a_worker_raised():
     ctx = "fork" if "fork" in multiprocessing.get_all_start_methods() else None
     vec = gym.vector.AsyncVectorEnv([_faulty_env_fn] * 2, context=ctx)
