@@ -208,6 +208,8 @@ class SinusoidalDelay(DelayProfile):
         self.amplitude = _finite("amplitude", amplitude)
         self.omega = _finite("omega", omega)
         self.phase = _finite("phase", phase)
+        if not isinstance(random_phase, (bool, np.bool_)):
+            raise ValueError(f"random_phase must be True or False, actual value: {random_phase!r}")
         self.random_phase = bool(random_phase)
         if self.mean - abs(self.amplitude) < 0:
             raise ValueError(
@@ -328,8 +330,13 @@ class TraceDelay(DelayProfile):
         t_max: float | None = None,
         rate_max: float | None = None,
     ) -> None:
-        times_arr = np.asarray(times, dtype=float)
-        delays_arr = np.asarray(delays, dtype=float)
+        try:
+            times_arr = np.asarray(times, dtype=float)
+            delays_arr = np.asarray(delays, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"trace times and delays must be numbers (s), actual values: {times!r}, {delays!r}"
+            ) from None
         if times_arr.ndim != 1 or delays_arr.shape != times_arr.shape or times_arr.size < 1:
             raise ValueError(
                 f"trace times and delays must be 1-D of the same length >= 1, actual shapes: "
@@ -375,6 +382,8 @@ class TraceDelay(DelayProfile):
     def from_csv(cls, path: str | os.PathLike, **bounds: float | None) -> TraceDelay:
         """Read a CSV file with a header naming columns ``time`` and ``delay`` (seconds)."""
         path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"delay trace file {str(path)!r} does not exist")
         with path.open(newline="") as handle:
             reader = csv.reader(handle)
             header = next(reader, None)
@@ -502,11 +511,20 @@ def make_profile(spec: Any) -> DelayProfile:
                 f"actual keys: {sorted(spec)}"
             )
         kind = spec["type"]
+        if not isinstance(kind, str):
+            raise ValueError(
+                f"delay 'type' must be one of {sorted(_PROFILE_TYPES)}, actual value: {kind!r}"
+            )
         params = {k: v for k, v in spec.items() if k != "type"}
         if kind == "preset":
             if set(params) != {"name"}:
                 raise ValueError(
                     f"a 'preset' delay takes only 'name', actual keys: {sorted(params)}"
+                )
+            if params["name"] not in PRESETS:
+                raise ValueError(
+                    f"preset name must be one of {sorted(PRESETS)}, actual value: "
+                    f"{params['name']!r}"
                 )
             return make_profile(params["name"])
         if kind == "trace" and "path" in params:
@@ -639,7 +657,7 @@ def make_loss(spec: Any) -> LossModel | None:
     if isinstance(spec, Mapping):
         kind = spec.get("type")
         params = {k: v for k, v in spec.items() if k != "type"}
-        if kind not in _LOSS_TYPES:
+        if not isinstance(kind, str) or kind not in _LOSS_TYPES:
             raise ValueError(f"unknown loss type {kind!r}, expected one of {sorted(_LOSS_TYPES)}")
         if _LOSS_TYPES[kind] is GilbertElliottLoss and ("rate" in params or "burst" in params):
             return _build(kind, GilbertElliottLoss.from_rate, params)

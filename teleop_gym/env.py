@@ -291,7 +291,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             raise ValueError(f"unknown reset option(s) {unknown}, expected some of ['target']")
         sc = self.scenario
         if "target" in options:
-            self.target = options["target"]
+            self.target = self._check_target(options["target"])
         elif sc.target_sampler is not None:
             self.target = sc.sample_target(self.np_random)
         operator = self._make_operator()
@@ -394,6 +394,32 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         if self.role == "operator" and self.target is not None:
             sums[2] += self._task_error(tick)
         return None
+
+    def _check_target(self, target):
+        """A reach target is a tip position (m) the slave can reach; a press target a force (N)."""
+        name = self.scenario.name
+        if name == "press":
+            if not (isinstance(target, (int, float, np.number)) and 0 < float(target) < 1e3):
+                raise ValueError(f"press target must be a force in (0, 1000) N, got {target!r}")
+            return float(target)
+        if name == "reach":
+            try:
+                x = np.asarray(target, dtype=float)
+            except (TypeError, ValueError):
+                x = np.full(0, np.nan)
+            params = self.slave_params or ArmParams()
+            reach = (abs(params.l1 - params.l2), params.l1 + params.l2)
+            if x.shape != (2,) or not np.all(np.isfinite(x)):
+                raise ValueError(f"reach target must be a tip position (x, y) in m, got {target!r}")
+            if not reach[0] < float(np.linalg.norm(x)) < reach[1]:
+                raise ValueError(
+                    f"reach target {target!r} is out of the arm's reach: its distance from the "
+                    f"base must lie in ({reach[0]:.3g}, {reach[1]:.3g}) m"
+                )
+            return x
+        raise ValueError(
+            f"scenario {name!r} has no target; reset option 'target' is for reach/press"
+        )
 
     def _task_error(self, tick) -> float:
         if self.scenario.name == "press":

@@ -576,3 +576,50 @@ def test_report_smoke(tmp_path):
         robustness.main(["--jobs", "0"])
     with pytest.raises(SystemExit):
         robustness.main(["--long-run-s", "nan"])
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ({"type": ["x"]}, "type"),
+        ({"type": "preset", "name": 3}, "preset name"),
+        ({"type": "sinusoid", "mean": 0.5, "amplitude": 0.1, "random_phase": "no"}, "random_phase"),
+        ("/nonexistent/trace.csv", "does not exist"),
+        ({"type": "trace", "times": "ab", "delays": [0.1, 0.2]}, "numbers"),
+    ],
+)
+def test_channel_specs_found_by_the_robustness_pass_raise_value_error(spec, match):
+    from teleop_gym.channel import make_profile
+
+    with pytest.raises(ValueError, match=match):
+        make_profile(spec)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"gains": {"Kp": "a"}}, "gain Kp"),
+        ({"theta_hat": "abc"}, "theta_hat0"),
+        ({"theta_hat": [-1.0, 0.1, 0.1]}, "th1 > 0"),
+    ],
+)
+def test_controller_keywords_name_the_value(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("PredPDTeleop-v0", duration=1.0, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "env_id, target, match",
+    [
+        ("PredPDTeleopReach-v0", [1000, 1000], "out of the arm's reach"),
+        ("PredPDTeleopReach-v0", "x", "tip position"),
+        ("PredPDTeleopPress-v0", -2.0, "force"),
+        ("PredPDTeleop-v0", [0.3, 0.2], "no target"),
+    ],
+)
+def test_reset_target_is_checked(env_id, target, match):
+    env = gym.make(env_id, duration=1.0)
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options={"target": target})
+    env.reset(seed=0)  # still usable
+    env.close()

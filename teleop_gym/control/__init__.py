@@ -99,6 +99,5 @@ def _theta_per_side(theta_hat: Any) -> dict[str, np.ndarray]:
         if unknown:
             raise ValueError(f"theta_hat keys must be 'master'/'slave', got {sorted(unknown)}")
         nominal = ArmParams().theta
-        return {s: np.asarray(theta_hat.get(s, nominal), dtype=float) for s in ("master", "slave")}
-    value = np.asarray(theta_hat, dtype=float)
-    return {"master": value, "slave": value}
+        return {s: theta_hat.get(s, nominal) for s in ("master", "slave")}
+    return {"master": theta_hat, "slave": theta_hat}  # checked by each ImpedanceLayer

@@ -55,7 +55,12 @@ class Gains:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             size = self._SQUARE.get(f.name, N)
-            value = np.array(getattr(self, f.name), dtype=float)
+            try:
+                value = np.array(getattr(self, f.name), dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"gain {f.name} must be a matrix of numbers, got {getattr(self, f.name)!r}"
+                ) from None
             if value.ndim == 1 and f.name not in self._NOT_PD:
                 value = np.diag(value)
             if value.shape != (size, size):

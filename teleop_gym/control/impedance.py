@@ -40,9 +40,18 @@ class ImpedanceLayer:
     """
 
     def __init__(self, side: str, gains: Gains, theta_hat0: np.ndarray, dt: float) -> None:
-        theta_hat0 = np.asarray(theta_hat0, dtype=float)
-        if theta_hat0.shape != (3,) or not np.all(np.isfinite(theta_hat0)):
-            raise ValueError(f"theta_hat0 must be 3 finite numbers, got {theta_hat0!r}")
+        try:
+            theta = np.asarray(theta_hat0, dtype=float)
+        except (TypeError, ValueError):
+            theta = np.full(0, np.nan)
+        if theta.shape != (3,) or not np.all(np.isfinite(theta)):
+            raise ValueError(f"theta_hat0 must be 3 finite numbers (kg m^2), got {theta_hat0!r}")
+        if theta[0] <= 0 or theta[2] <= 0:
+            raise ValueError(
+                f"theta_hat0 = [th1, th2, th3] needs inertias th1 > 0 and th3 > 0 (kg m^2), "
+                f"got {theta_hat0!r}"
+            )
+        theta_hat0 = theta
         s = "m" if side == "master" else "s"
         self.sign = 1.0 if s == "m" else -1.0
         self.Phi, self.Gam_u = zoh(gains.Mbar(s), gains.Bbar(s), dt)
