@@ -25,6 +25,8 @@ Frames and conventions
 from __future__ import annotations
 
 import math
+import os
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -202,6 +204,12 @@ class TeleopSim:
         self.wall_damping = _positive("wall_damping", wall_damping, allow_zero=True)
         self.wall_friction = _positive("wall_friction", wall_friction, allow_zero=True)
 
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # PyBullet's GUI ends the whole process when it finds no X server: refuse first
+            raise RuntimeError(
+                "gui=True (render_mode='human') needs a display, but DISPLAY is not set; "
+                "use render_mode='rgb_array' on a headless machine"
+            )
         self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
         c = self._client
         c.setGravity(0.0, 0.0, _GRAVITY)

@@ -451,3 +451,13 @@ def test_bench_plant_smoke(capsys):
     }
     assert "real-time factor" in capsys.readouterr().out
     assert 0 < bench.measure_plant_tick(20) < 0.01
+
+
+def test_gui_without_a_display_is_refused_not_fatal(monkeypatch):
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the DISPLAY check applies to Linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="needs a display"):
+        TeleopSim(gui=True)
