@@ -111,7 +111,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     | `operator_noise` | float | 0.0 | std of the scripted operator's torque noise, N m |
     | `stability_bound` | float | 100 | `|X|` bound for termination |
     | `faults` | list of dicts or Faults | None | `teleop_gym.faults.make_faults` spec: delay spikes, outages, loss bursts, sensor noise, plant mismatch |
-    | `render_mode` | str or None | None | `rgb_array` or `human` |
+    | `render_mode` | str or None | None | `rgb_array` (headless) or `human` (PyBullet GUI, needs a display) |
 
     ## Version History
     * v0: initial release.
