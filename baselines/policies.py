@@ -105,6 +105,7 @@ def residual_controller(name: str | Path, label: str | None = None):
     """The shipped residual ``name`` as a :class:`~teleop_gym.control.Controller`: its card's
     reference controller with the policy on its side, acting every ``agent_dt`` at the card's
     ``max_residual`` scale, as in training; it runs in ``run_scenario`` and the benchmarks."""
+    from teleop_gym.channel import make_channel
     from teleop_gym.control import make_controller, with_residual
 
     card = load_card(name)
@@ -113,8 +114,10 @@ def residual_controller(name: str | Path, label: str | None = None):
     kwargs = card["env_kwargs"]
     base = kwargs.get("controller", "predictive_pd")
     ticks = int(round(float(kwargs.get("agent_dt", 0.01)) / 1e-3))
+    channel = make_channel(kwargs.get("delay", "case1"))  # the training delay's T+ (wave only)
+    rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
     return with_residual(
-        make_controller(base, rate_max=0.3),
+        make_controller(base, rate_max=rate),
         load_policy(name),
         side=kwargs.get("side", "slave"),
         scale=kwargs.get("max_residual", (1.0, 0.5)),

@@ -207,6 +207,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 )
             for key, value in reward_weights.items():
                 self.weights[key] = _nonnegative(f"reward_weights[{key!r}]", value)
+        if self.weights["delay_free"] > 0 and role == "operator":
+            raise ValueError(
+                "reward_weights['delay_free'] needs the scripted operator (the twin runs the "
+                "same operator at T = 0); it is not available in the 'operator' role"
+            )
         self.operator_noise = _nonnegative("operator_noise", operator_noise)
         self.stability_bound = _positive("stability_bound", stability_bound)
         self.target = self.scenario.target
@@ -442,9 +447,14 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     # ------------------------------------------------------------------------ views
 
     def _observe(self, tick) -> np.ndarray:
+        """The agent's view at the start of the next tick: measured signals only (with sensor
+        faults, what the halves will measure), the newest packet, the half's own state."""
         system = self.system
         ctrl = system.controller
-        q_m, dq_m, q_s, dq_s = system.plant.state()
+        true, measured = system.sense()
+        if measured is not None:
+            true = tuple(measured[k] for k in ("q_m", "dq_m", "q_s", "dq_s", "tau_env"))
+        q_m, dq_m, q_s, dq_s, tau_env = true
         if self.role == "operator":
             half = ctrl.master
             packet = None if tick is None else tick.packet_m
@@ -453,17 +463,14 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             parts = [q_m, dq_m, *self._packet_part(half, packet, system), target, x_m]
             obs = np.concatenate(parts)
             obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        elif self.side == "master":
+            # tau_op of the next tick does not exist yet: the one measured in the last tick
+            tau_op = np.zeros(2) if tick is None else tick.view_m.tau_ext
+            packet = None if tick is None else tick.packet_m
+            obs = side_observation(q_m, dq_m, tau_op, packet, system.t, ctrl.master)
         else:
-            half = ctrl.half(self.side)
-            if self.side == "master":
-                q, dq = q_m, dq_m
-                tau_ext = np.zeros(2) if tick is None else tick.tau_op
-                packet = None if tick is None else tick.packet_m
-            else:
-                q, dq = q_s, dq_s
-                tau_ext = system.plant.tau_env(q_s)
-                packet = None if tick is None else tick.packet_s
-            obs = side_observation(q, dq, tau_ext, packet, system.t, half)
+            packet = None if tick is None else tick.packet_s
+            obs = side_observation(q_s, dq_s, tau_env, packet, system.t, ctrl.slave)
         self._last_obs = obs
         return obs
 

@@ -54,6 +54,8 @@ class Tick:
     tau_s_ref: np.ndarray
     packet_m: object  # newest packet received at the master (from the slave), or None
     packet_s: object  # newest packet received at the slave (from the master), or None
+    view_m: SideView  # what the master half measured (sensor faults included)
+    view_s: SideView  # what the slave half measured
 
 
 class TeleopSystem:
@@ -72,6 +74,7 @@ class TeleopSystem:
         self.forward, self.backward = self.faults.wrap(self.channel)
         self.dt = float(dt)
         self.k = 0
+        self._sensed = None
 
     def reset(self, rng: np.random.Generator, q0_master, q0_slave, dq0_master=None, dq0_slave=None):
         """Place the arms, reset channel, halves and operator from child generators of ``rng``."""
@@ -97,6 +100,7 @@ class TeleopSystem:
         )
         self.controller.reset(self.handshake)
         self.k = 0
+        self._sensed = None
 
     def tick(
         self,
@@ -115,17 +119,14 @@ class TeleopSystem:
         """
         k = self.k
         t = k * self.dt
-        q_m, dq_m, q_s, dq_s = self.plant.state()
-        tau_env = self.plant.tau_env(q_s)
+        (q_m, dq_m, q_s, dq_s, tau_env), m = self.sense()
         if tau_op is None:
             tau_op = (
                 self.operator.torque(t, q_m, dq_m) if self.operator is not None else np.zeros(2)
             )
         if self.faults.sensors:
-            m = self.faults.measure(
-                t, q_m=q_m, dq_m=dq_m, tau_op=tau_op, q_s=q_s, dq_s=dq_s, tau_env=tau_env
-            )
-            view_m = SideView(k, t, m["q_m"], m["dq_m"], m["tau_op"])
+            tau_op_measured = self.faults.measure(t, tau_op=tau_op)["tau_op"]
+            view_m = SideView(k, t, m["q_m"], m["dq_m"], tau_op_measured)
             view_s = SideView(k, t, m["q_s"], m["dq_s"], m["tau_env"])
         else:
             view_m = SideView(k, t, q_m, dq_m, tau_op)
@@ -147,8 +148,27 @@ class TeleopSystem:
         self.k = k + 1
         return Tick(
             k, t, q_m, dq_m, q_s, dq_s, tau_op, tau_env, tau_m, tau_s,
-            tau_m_ref, tau_s_ref, packet_m, packet_s,
+            tau_m_ref, tau_s_ref, packet_m, packet_s, view_m, view_s,
         )  # fmt: skip
+
+    def sense(self):
+        """This tick's plant signals, true and as measured: ``((q_m, dq_m, q_s, dq_s,
+        tau_env), measured)`` with ``measured`` a dict of the same names after sensor faults.
+
+        Computed once per tick, so an observer (the env, before the agent acts) and the halves
+        see the same measurement; ``tau_op`` is measured in :meth:`tick`, once it exists.
+        """
+        if self._sensed is not None and self._sensed[0] == self.k:
+            return self._sensed[1]
+        q_m, dq_m, q_s, dq_s = self.plant.state()
+        true = (q_m, dq_m, q_s, dq_s, self.plant.tau_env(q_s))
+        if self.faults.sensors:
+            names = ("q_m", "dq_m", "q_s", "dq_s", "tau_env")
+            measured = self.faults.measure(self.k * self.dt, **dict(zip(names, true, strict=True)))
+        else:
+            measured = None
+        self._sensed = (self.k, (true, measured))
+        return self._sensed[1]
 
     @property
     def t(self) -> float:

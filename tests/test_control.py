@@ -256,3 +256,14 @@ def test_residual_half_reproduces_the_env_residual_role():
                 q_sys.append(system.plant.state()[2].copy())
         np.testing.assert_allclose(np.array(q_env), np.array(q_sys), atol=1e-6, rtol=0)
         assert np.abs(np.array(q_env) - np.array(q_env)[0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("delay", ["case1", 0.3504])
+def test_max_mode_copies_agree_from_the_first_tick(delay):
+    """Remark 1 mode: before T* both copies read the initial values; T* off the tick grid."""
+    op = ScriptedTorque(const=(1.0, 0.5))
+    system = build("predictive_pd", delay=delay, operator=op, compensation="max")
+    diff = run(system, 1.5, lambda s, t: s.controller.master.zhat - s.controller.slave.zhat)
+    assert np.abs(np.array(diff)).max() < 1e-12
+    assert system.controller.master.stale_packets == 0
+    assert system.controller.slave.stale_packets == 0

@@ -292,3 +292,8 @@ def test_delay_free_reward_term_uses_a_twin_at_zero_delay():
     np.testing.assert_array_equal(env2.unwrapped.twin.plant.state().q_s, q_free)
     free.close()
     env2.close()
+
+
+def test_delay_free_reward_refused_for_the_operator_role():
+    with pytest.raises(ValueError, match="delay_free"):
+        gym.make("PredPDTeleopReach-v0", reward_weights={"delay_free": 1.0})

@@ -623,3 +623,15 @@ def test_reset_target_is_checked(env_id, target, match):
         env.reset(seed=0, options={"target": target})
     env.reset(seed=0)  # still usable
     env.close()
+
+
+def test_observation_shows_measured_not_true_signals_under_sensor_faults():
+    """With a sensor bias the agent sees what the halves see, not the true q_s."""
+    bias = {"type": "sensor_noise", "signal": "q_s", "std": 0.0, "bias": 0.1}
+    env = gym.make("PredPDTeleop-v0", backend="numpy", duration=1.0, faults=[bias])
+    obs, _ = env.reset(seed=0)
+    for _ in range(10):
+        obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    true_q_s = env.unwrapped.system.plant.state()[2]
+    np.testing.assert_allclose(obs[:2], true_q_s + 0.1, atol=1e-6)
+    env.close()

@@ -155,7 +155,8 @@ class PredictivePDHalf(_CouplingHalf):
         z_s0 = np.concatenate([handshake.q0_slave, handshake.dq0_slave])
         self.zhat = np.concatenate([z_m0, z_s0])
         h = handshake.history_ticks
-        self.k_max = int(round(handshake.t_max / self.dt))
+        # "max" mode uses the packet sent T* ago; a whole number of ticks, never less than T*
+        self.k_max = int(math.ceil(handshake.t_max / self.dt - 1e-9))
         own_z0 = z_m0 if self.master else z_s0
         remote_z0 = z_s0 if self.master else z_m0
         self.own = _History(h, np.concatenate([own_z0, np.zeros(2)]))  # [z_d, tau_ext]
@@ -181,7 +182,7 @@ class PredictivePDHalf(_CouplingHalf):
                 self.received_stamps[packet.stamp % self.received.length] = packet.stamp
             j = tick - self.k_max
             remote = self._received_at(j)
-        if j < self.own.oldest():
+        if 0 <= j < self.own.oldest():  # j < 0: before t = 0, the initial values
             self.stale_packets += 1
             j = self.own.oldest()
         return j, remote
