@@ -435,7 +435,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
 
     def _check_state(self, t: float) -> str | None:
         """The plant state after the step's last tick must be finite and within the bound."""
-        q_m, dq_m, q_s, dq_s = self.system.plant.state()
+        (q_m, dq_m, q_s, dq_s, _), _ = self.system.sense()  # read once, reused by _observe
         x = np.concatenate([dq_m, dq_s, q_m - q_s])
         if not np.all(np.isfinite(x)):
             return f"unstable: non-finite state at t = {t:.3f} s"
