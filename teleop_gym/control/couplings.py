@@ -26,6 +26,9 @@ from .impedance import ImpedanceLayer, zoh
 __all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf", "predictor_map"]
 
 COMPENSATION_MODES = ("measured", "max")
+# the impedance layer's part of every half's state (and of most packets): z_d, theta_hat
+_Z_D = ("q_d1", "q_d2", "dq_d1", "dq_d2")
+_THETA_HAT = ("theta_hat1", "theta_hat2", "theta_hat3")
 
 
 class _History:
@@ -124,12 +127,12 @@ class PredictivePDHalf(_CouplingHalf):
     measured external torque at the send tick.
     """
 
-    packet_fields = ("q_d1", "q_d2", "dq_d1", "dq_d2", "tau_ext1", "tau_ext2")
+    packet_fields = (*_Z_D, "tau_ext1", "tau_ext2")
     state_fields = (
-        "q_d1", "q_d2", "dq_d1", "dq_d2",
+        *_Z_D,
         "qhat_md1", "qhat_md2", "dqhat_md1", "dqhat_md2",
         "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2",
-        "theta_hat1", "theta_hat2", "theta_hat3",
+        *_THETA_HAT,
     )  # fmt: skip
 
     def __init__(
@@ -223,12 +226,8 @@ class PredictivePDHalf(_CouplingHalf):
 class PDHalf(_CouplingHalf):
     """PD without prediction (Kawada et al. 2008): the received, delayed remote ``z_d``."""
 
-    packet_fields = ("q_d1", "q_d2", "dq_d1", "dq_d2")
-    state_fields = (
-        "q_d1", "q_d2", "dq_d1", "dq_d2",
-        "q_rd1", "q_rd2", "dq_rd1", "dq_rd2",
-        "theta_hat1", "theta_hat2", "theta_hat3",
-    )  # fmt: skip
+    packet_fields = _Z_D
+    state_fields = (*_Z_D, "q_rd1", "q_rd2", "dq_rd1", "dq_rd2", *_THETA_HAT)
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = 1e-3):
         super().__init__(side, gains, theta_hat0, dt)
@@ -265,11 +264,7 @@ class WaveHalf(_CouplingHalf):
     """
 
     packet_fields = ("wave1", "wave2", "q_d1", "q_d2")
-    state_fields = (
-        "q_d1", "q_d2", "dq_d1", "dq_d2",
-        "wave_in1", "wave_in2", "q_rd1", "q_rd2",
-        "theta_hat1", "theta_hat2", "theta_hat3",
-    )  # fmt: skip
+    state_fields = (*_Z_D, "wave_in1", "wave_in2", "q_rd1", "q_rd2", *_THETA_HAT)
 
     def __init__(
         self,
