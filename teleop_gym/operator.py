@@ -128,8 +128,23 @@ class Sinusoid:
             self.center.shape, self.amplitude.shape, self._omega.shape, self.phase.shape
         )
         self._rate_gain = np.broadcast_to(self.amplitude * self._omega, shape).copy()
+        # the same arithmetic on Python floats for the per-tick case of two components
+        self._scalars = None
+        if shape == (2,):
+            b = lambda x: np.broadcast_to(x, shape).tolist()  # noqa: E731
+            self._scalars = tuple(
+                zip(b(self.center), b(self.amplitude), b(self._omega), b(self.phase),
+                    b(self._rate_gain), strict=True)
+            )  # fmt: skip
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        if self._scalars is not None:
+            (c1, a1, w1, p1, r1), (c2, a2, w2, p2, r2) = self._scalars
+            angle1, angle2 = w1 * t + p1, w2 * t + p2
+            return (
+                np.array((c1 + a1 * math.sin(angle1), c2 + a2 * math.sin(angle2))),
+                np.array((r1 * math.cos(angle1), r2 * math.cos(angle2))),
+            )
         angle = self._omega * t + self.phase
         value = self.center + self.amplitude * np.sin(angle)
         return value, self._rate_gain * np.cos(angle)
@@ -277,6 +292,14 @@ def inverse_kinematics(params: ArmParams, x, elbow: float = 1.0) -> FloatArray:
     return np.array([math.remainder(q1, 2.0 * math.pi), q2])
 
 
+def _difference(a, b: FloatArray) -> list[float]:
+    """``a - b`` as a list of floats, for a reference value ``a`` and a measured (2,) ``b``."""
+    if type(a) is np.ndarray and a.shape == (2,):
+        (a1, a2), (b1, b2) = a.tolist(), b.tolist()
+        return [a1 - b1, a2 - b2]  # the per-tick case: the same subtraction on floats
+    return (np.asarray(a, dtype=float) - b).tolist()
+
+
 def _pair(value, name: str) -> FloatArray:
     array = _vector(value, name) * np.ones(2)
     if array.shape != (2,):
@@ -417,8 +440,8 @@ class ImpedanceOperator:
         dq_m = np.asarray(dq_m, dtype=float)
         value, rate = self.reference_fn(t)
         if self.space == "joint":
-            e = (value - q_m).tolist()
-            de = (rate - dq_m).tolist()
+            e = _difference(value, q_m)
+            de = _difference(rate, dq_m)
         else:
             J = jacobian(self.params, q_m)
             e = (value - forward_kinematics(self.params, q_m)).tolist()

@@ -45,6 +45,11 @@ _WALL_HALF_THICKNESS = 0.02  # m, half the x size of wall.urdf's box
 _JOINTS = (0, 1)  # the two revolute joints; link 2 (fixed joint) is the tip
 _TIP_LINK = 2
 _GRAVITY = -9.81  # m/s^2 along z
+# the per-tick PyBullet calls, called with an explicit physicsClientId
+_set_torques = pybullet.setJointMotorControlArray
+_step_simulation = pybullet.stepSimulation
+_joint_states = pybullet.getJointStates
+_TORQUE_CONTROL = pybullet.TORQUE_CONTROL
 _MARKER_PARK = (0.0, 0.0, -10.0)  # where unused target markers wait, out of the camera's view
 DEFAULT_DT = 1e-3  # s, the paper's 1 kHz control rate
 HOME_Q = (0.0, math.pi / 2)  # rad, joint angles of both arms after construction (off the wall)
@@ -125,13 +130,16 @@ def _vector(name: str, value, size: int = 2) -> np.ndarray:
 
 def _torque(name: str, value) -> tuple[float, float]:
     """Fast check of a 2-vector of joint torques (N m): this runs twice per tick."""
-    if isinstance(value, np.ndarray) and value.shape != (2,):
-        raise ValueError(f"{name} must have shape (2,), actual value: {value!r}")
-    try:
-        first, second = value
-        first, second = float(first), float(second)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must have shape (2,), actual value: {value!r}") from None
+    if type(value) is np.ndarray and value.shape == (2,) and value.dtype == np.float64:
+        first, second = value.tolist()  # the per-tick case, without the generic checks
+    else:
+        if isinstance(value, np.ndarray) and value.shape != (2,):
+            raise ValueError(f"{name} must have shape (2,), actual value: {value!r}")
+        try:
+            first, second = value
+            first, second = float(first), float(second)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must have shape (2,), actual value: {value!r}") from None
     if not (math.isfinite(first) and math.isfinite(second)):
         raise ValueError(f"{name} must be finite, actual value: {value!r}")
     return first, second
@@ -220,10 +228,10 @@ class TeleopSim:
         self._exclude_contacts()
         self._markers: list[int] = []
 
-        # Bind the per-tick calls once: BulletClient.__getattr__ builds a partial on every call.
-        self._set_torques = c.setJointMotorControlArray
-        self._step_simulation = c.stepSimulation
-        self._joint_states = c.getJointStates
+        # The per-tick calls go to pybullet with the client id (BulletClient.__getattr__ builds
+        # a partial on every call); each first checks that this instance is still open, since
+        # a closed client's id may be handed to the next one.
+        self._cid: int = c._client
         self._contact_points = c.getContactPoints
         self._contact_cache: tuple[np.ndarray, float] | None = None
         self.reset(HOME_Q, HOME_Q)
@@ -343,14 +351,15 @@ class TeleopSim:
             raise RuntimeError("TeleopSim is closed")
         tau_m = _torque("tau_master", tau_master)
         tau_s = _torque("tau_slave", tau_slave)
-        self._set_torques(self._master, _JOINTS, pybullet.TORQUE_CONTROL, forces=tau_m)
-        self._set_torques(self._slave, _JOINTS, pybullet.TORQUE_CONTROL, forces=tau_s)
-        self._step_simulation()
+        cid = self._cid
+        _set_torques(self._master, _JOINTS, _TORQUE_CONTROL, forces=tau_m, physicsClientId=cid)
+        _set_torques(self._slave, _JOINTS, _TORQUE_CONTROL, forces=tau_s, physicsClientId=cid)
+        _step_simulation(cid)
         self._contact_cache = None
 
     def _arm_state(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         self._live()
-        j1, j2 = self._joint_states(body, _JOINTS)
+        j1, j2 = _joint_states(body, _JOINTS, self._cid)
         return np.array((j1[0], j2[0])), np.array((j1[1], j2[1]))
 
     def master_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -364,9 +373,10 @@ class TeleopSim:
     def state(self) -> PlantState:
         """Joint states of both arms (one call per tick: kept to two PyBullet queries)."""
         self._live()
+        cid = self._cid
         (m1, m2), (s1, s2) = (
-            self._joint_states(self._master, _JOINTS),
-            self._joint_states(self._slave, _JOINTS),
+            _joint_states(self._master, _JOINTS, cid),
+            _joint_states(self._slave, _JOINTS, cid),
         )
         return PlantState(
             np.array((m1[0], m2[0])),

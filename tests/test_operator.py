@@ -62,6 +62,28 @@ def test_sinusoid_values():
         Sinusoid(0.0, 1.0, 0.0)
 
 
+@pytest.mark.parametrize("period", [3.0, [4.0, 2.0]])
+def test_sinusoid_scalar_path_matches_array_formula(period):
+    """Two components run on Python floats; other shapes (and the formula) on numpy."""
+    args = dict(center=[1.0, -0.5], amplitude=[0.2, 0.4], period=period, phase=[0.3, 0.5])
+    ref = Sinusoid(**args)
+    period3 = np.append(np.broadcast_to(period, 2), 1.0)
+    wide = Sinusoid([1.0, -0.5, 0.0], [0.2, 0.4, 0.1], period3, [0.3, 0.5, 0.0])
+    assert ref._scalars is not None and wide._scalars is None
+    omega = 2 * np.pi / np.asarray(period, dtype=float)
+    for t in np.linspace(0.0, 50.0, 101):
+        angle = omega * t + np.array(args["phase"])
+        value, rate = ref(t)
+        np.testing.assert_allclose(
+            value, args["center"] + np.array(args["amplitude"]) * np.sin(angle), rtol=1e-15
+        )
+        np.testing.assert_allclose(
+            rate, np.array(args["amplitude"]) * omega * np.cos(angle), rtol=1e-15, atol=1e-16
+        )
+        np.testing.assert_allclose(wide(t)[0][:2], value, rtol=1e-15)
+        np.testing.assert_allclose(wide(t)[1][:2], rate, rtol=1e-15, atol=1e-16)
+
+
 def test_hold_and_piecewise_switch_by_time():
     ref = Piecewise([(0.0, Hold([1.0, 2.0])), (2.0, MinJerk([1.0, 2.0], [0.0, 0.0], 2.0, 1.0))])
     np.testing.assert_array_equal(ref(1.999)[0], [1.0, 2.0])

@@ -79,8 +79,10 @@ def test_params_must_be_arm_params():
         TeleopSim(slave_params=(1, 2, 3))
 
 
+@pytest.mark.parametrize("as_array", [False, True])  # arrays take the per-tick fast path
 @pytest.mark.parametrize("bad", [[1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, math.inf]])
-def test_step_rejects_bad_torques_naming_them(sim, bad):
+def test_step_rejects_bad_torques_naming_them(sim, bad, as_array):
+    bad = np.array(bad) if as_array else bad
     with pytest.raises(ValueError, match="tau_slave"):
         sim.step([0.0, 0.0], bad)
     with pytest.raises(ValueError, match="tau_master"):
