@@ -432,8 +432,12 @@ class TeleopSim:
         frictionless contact, where ``tau_env = J^T F_env`` exactly).
         With it, ``M ddq_s + C dq_s = tau_s - tau_env``.
         """
+        if self._wall is None:
+            self._live()
+            return np.zeros(2)
         force, moment = self._contact()
-        if not force.any():
+        f1, f2, f3 = force.tolist()
+        if not (f1 or f2 or f3):  # force.any(), several times faster on three floats
             return np.zeros(2)
         if q_s is None:
             q_s, _ = self.slave_state()

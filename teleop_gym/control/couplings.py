@@ -149,6 +149,7 @@ class PredictivePDHalf(_CouplingHalf):
                 f"compensation must be one of {COMPENSATION_MODES}, got {compensation!r}"
             )
         self.compensation = compensation
+        self.measured = compensation == "measured"
         self.L = predictor_map(self.gains, self.dt)
         self.master = self.side == "master"
 
@@ -175,7 +176,7 @@ class PredictivePDHalf(_CouplingHalf):
 
     def _delayed(self, tick: int, packet) -> tuple[int, np.ndarray]:
         """The stamp ``j`` the predictors are fed with and the remote payload at ``j``."""
-        if self.compensation == "measured":
+        if self.measured:
             if packet is None:
                 return -1, self.received.initial
             j, remote = packet.stamp, packet.payload
@@ -185,9 +186,10 @@ class PredictivePDHalf(_CouplingHalf):
                 self.received_stamps[packet.stamp % self.received.length] = packet.stamp
             j = tick - self.k_max
             remote = self._received_at(j)
-        if 0 <= j < self.own.oldest():  # j < 0: before t = 0, the initial values
+        own = self.own
+        if 0 <= j <= own.newest - own.length:  # older than the history (j < 0: before t = 0)
             self.stale_packets += 1
-            j = self.own.oldest()
+            j = own.oldest()
         return j, remote
 
     def _received_at(self, j: int) -> np.ndarray:
@@ -212,10 +214,10 @@ class PredictivePDHalf(_CouplingHalf):
         zhat = self.zhat
         if self.master:
             v = np.concatenate((zhat, own, remote, self.zhat_hist.get(j)))
-            zr = zhat[4:].tolist()  # the predicted slave state zhat_sd, used in (16)
+            zr = zhat.tolist()[4:]  # the predicted slave state zhat_sd, used in (16)
         else:
             v = np.concatenate((zhat, remote, own, self.zhat_hist.get(j)))
-            zr = zhat[:4].tolist()  # zhat_md, used in (17)
+            zr = zhat.tolist()[:4]  # zhat_md, used in (17)
         self.zhat = self.L @ v  # predictors (22)/(23), one tick
         return self.layer.torque(view.q, view.dq, view.tau_ext, self._pd(zr))
 

@@ -119,8 +119,11 @@ class ImpedanceLayer:
             th2 + G[3] * g1 + G[4] * g2 + G[5] * g3,
             th3 + G[6] * g1 + G[7] * g2 + G[8] * g3,
         ]
+        p, r, s, w = self._PhiG  # z_d+ = [Phi | Gam_u] [z_d; u], written out
         self._zd = [
-            p[0] * qd1 + p[1] * qd2 + p[2] * vd1 + p[3] * vd2 + p[4] * u1 + p[5] * u2
-            for p in self._PhiG
+            p[0] * qd1 + p[1] * qd2 + p[2] * vd1 + p[3] * vd2 + p[4] * u1 + p[5] * u2,
+            r[0] * qd1 + r[1] * qd2 + r[2] * vd1 + r[3] * vd2 + r[4] * u1 + r[5] * u2,
+            s[0] * qd1 + s[1] * qd2 + s[2] * vd1 + s[3] * vd2 + s[4] * u1 + s[5] * u2,
+            w[0] * qd1 + w[1] * qd2 + w[2] * vd1 + w[3] * vd2 + w[4] * u1 + w[5] * u2,
         ]
         return np.array((tau1, tau2))
