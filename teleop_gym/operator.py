@@ -378,6 +378,7 @@ class ImpedanceOperator:
         self.K = _gain_matrix(default_k if stiffness is None else stiffness, "stiffness")
         self.B = _gain_matrix(default_b if damping is None else damping, "damping")
         self.phases = (Phase("free", 0.0, math.inf, "free"),) if not phases else tuple(phases)
+        self._phase_window = (math.inf, -math.inf, self.phases[0])  # (start, end, phase): empty
         tau_max = np.array(tau_max, dtype=float) * np.ones(2)
         if tau_max.shape != (2,) or not np.all(tau_max > 0):
             raise ValueError(f"tau_max must be > 0 N m per joint, actual value: {tau_max}")
@@ -417,7 +418,16 @@ class ImpedanceOperator:
 
     def phase_at(self, t: float) -> Phase:
         """The :class:`Phase` that holds at ``t`` s."""
-        return phase_at(self.phases, t)
+        start, end, phase = self._phase_window
+        if start <= t < end:  # called every tick: keep the interval where the answer holds
+            return phase
+        phases = self.phases
+        i = max((j for j, p in enumerate(phases) if t >= p.t_start), default=None)
+        start = -math.inf if i is None else phases[i].t_start  # None: before every start
+        i = 0 if i is None else i
+        end = min((p.t_start for p in phases[i + 1 :]), default=math.inf)
+        self._phase_window = (start, end, phases[i])  # phase_at(phases, t) on [start, end)
+        return phases[i]
 
     def phase(self, t: float) -> str:
         """The kind of the phase at ``t`` s (one of PHASE_KINDS)."""

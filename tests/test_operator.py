@@ -16,6 +16,7 @@ from teleop_gym.operator import (
     Sinusoid,
     SmoothRandom,
     inverse_kinematics,
+    phase_at,
 )
 from teleop_gym.scenarios import (
     JOINT_LIMITS,
@@ -314,3 +315,17 @@ def test_phase_validation():
             phases=(Phase("a", 0.0, 10.0, "free"), Phase("b", 11.0, 40.0, "release")),
             t_release=11.0,
         )
+
+
+@pytest.mark.parametrize(
+    "starts", [(0.0, 2.0, 5.0), (1.0, 2.0, 5.0), (0.0, 5.0, 2.0), (3.0, 1.0, 1.0)]
+)
+def test_operator_phase_matches_phase_at_in_any_call_order(starts):
+    """The operator keeps the interval where its last answer holds; it must agree with
+    :func:`phase_at` for sorted, unsorted and repeated starts, forwards and backwards in t."""
+    phases = [Phase(f"p{i}", t0, t0 + 1.0, "free") for i, t0 in enumerate(starts)]
+    op = ImpedanceOperator(Hold([0.0, 0.0]), phases=phases)
+    times = np.concatenate([np.linspace(-1, 7, 161), np.linspace(7, -1, 161)])
+    rng = np.random.default_rng(0)
+    for t in [*times, *rng.uniform(-1, 7, 200)]:
+        assert op.phase_at(float(t)) is phase_at(phases, float(t))
