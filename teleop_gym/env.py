@@ -18,7 +18,14 @@ from gymnasium.utils import EzPickle
 from . import metrics
 from .arm import ArmParams, forward_kinematics
 from .channel import make_channel
-from .control import OBS_BOUND, Controller, Gains, make_controller, side_observation
+from .control import (
+    OBS_BOUND,
+    Controller,
+    Gains,
+    bounded_observation,
+    make_controller,
+    side_observation,
+)
 from .faults import make_faults
 from .scenarios import Scenario, get_scenario
 from .system import BACKENDS, TeleopSystem, make_plant
@@ -436,10 +443,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     def _check_state(self, t: float) -> str | None:
         """The plant state after the step's last tick must be finite and within the bound."""
         (q_m, dq_m, q_s, dq_s, _), _ = self.system.sense()  # read once, reused by _observe
-        x = np.concatenate([dq_m, dq_s, q_m - q_s])
-        if not np.all(np.isfinite(x)):
+        x = [*dq_m.tolist(), *dq_s.tolist(), *(q_m - q_s).tolist()]
+        if not all(map(math.isfinite, x)):
             return f"unstable: non-finite state at t = {t:.3f} s"
-        norm = float(np.linalg.norm(x))
+        norm = math.sqrt(sum(v * v for v in x))  # inf if the squares overflow
         if norm >= self.stability_bound:
             return f"unstable: |X| = {norm:.3g} >= {self.stability_bound} at t = {t:.3f} s"
         return None
@@ -462,7 +469,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             x_m = forward_kinematics(self.master_params or ArmParams(), q_m)
             parts = [q_m, dq_m, *self._packet_part(half, packet, system), target, x_m]
             obs = np.concatenate(parts)
-            obs = np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+            obs = bounded_observation(obs)
         elif self.side == "master":
             # tau_op of the next tick does not exist yet: the one measured in the last tick
             tau_op = np.zeros(2) if tick is None else tick.view_m.tau_ext
@@ -499,7 +506,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             else 0.0,
         }
         if tick is not None:
-            info["coordination_error"] = float(np.linalg.norm(tick.q_m - tick.q_s))
+            info["coordination_error"] = math.hypot(*(tick.q_m - tick.q_s).tolist())
             info["tau_m_ref"] = tick.tau_m_ref.copy()
             info["tau_s_ref"] = tick.tau_s_ref.copy()
             info["tau_op"] = tick.tau_op.copy()

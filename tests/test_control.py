@@ -267,3 +267,18 @@ def test_max_mode_copies_agree_from_the_first_tick(delay):
     assert np.abs(np.array(diff)).max() < 1e-12
     assert system.controller.master.stale_packets == 0
     assert system.controller.slave.stale_packets == 0
+
+
+def test_bounded_observation_matches_nan_to_num_then_clip():
+    """The observation bound: NaN -> 0, +-inf and large entries -> +-OBS_BOUND, float32;
+    byte for byte the value of the plain numpy formula it replaces."""
+    from teleop_gym.control import OBS_BOUND, bounded_observation
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(0.0, 3e4, 200)
+    x[:6] = [np.nan, np.inf, -np.inf, 2 * OBS_BOUND, -0.0, -2 * OBS_BOUND]
+    reference = np.clip(np.nan_to_num(x, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+    out = bounded_observation(x)
+    assert out.dtype == np.float32 and out.tobytes() == reference.tobytes()
+    np.testing.assert_array_equal(out[:6], [0.0, OBS_BOUND, -OBS_BOUND, OBS_BOUND, 0.0, -OBS_BOUND])
+    assert np.isnan(x[0])  # the input is left as it was

@@ -8,7 +8,15 @@ from typing import Any
 import numpy as np
 
 from ..arm import ArmParams
-from .base import OBS_BOUND, Controller, Half, Handshake, SideView, side_observation
+from .base import (
+    OBS_BOUND,
+    Controller,
+    Half,
+    Handshake,
+    SideView,
+    bounded_observation,
+    side_observation,
+)
 from .couplings import PDHalf, PredictivePDHalf, WaveHalf
 from .gains import PAPER_E, Gains
 from .impedance import ImpedanceLayer
@@ -18,6 +26,7 @@ __all__ = [
     "CONTROLLERS",
     "OBS_BOUND",
     "ResidualHalf",
+    "bounded_observation",
     "side_observation",
     "with_residual",
     "PAPER_E",
