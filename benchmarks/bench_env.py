@@ -71,6 +71,65 @@ def measure_env_tick(ticks: int) -> float:
     return elapsed / (steps * 10)
 
 
+TARGET_US = 50.0  # the env issue's target for one full closed-loop tick
+
+STAGES = (
+    ("sense (joint states, tau_env)", "plant", ("state", "tau_env")),
+    ("operator", "operator", ("torque",)),
+    ("master half (emit + act)", "master", ("emit", "act")),
+    ("slave half (emit + act)", "slave", ("emit", "act")),
+    ("channel (send + receive, both ways)", "links", ("send", "receive")),
+    ("physics step (torques in, stepSimulation)", "plant", ("step",)),
+)
+
+
+def stage_breakdown(ticks: int) -> dict[str, float]:
+    """Microseconds per tick in each part of the loop, timed by wrapping the parts' methods.
+
+    The timers add about 0.1 us per wrapped call to the part they wrap; "tick loop" is the
+    rest of ``TeleopSystem.tick`` (views, the tick record, torque sums).
+    """
+    system = build_system()
+    owners = {
+        "plant": [system.plant],
+        "operator": [system.operator],
+        "master": [system.controller.master],
+        "slave": [system.controller.slave],
+        "links": [system.forward, system.backward],
+    }
+    spent = dict.fromkeys([name for name, _, _ in STAGES], 0)
+    clock = time.perf_counter_ns
+
+    def timed(name, method):
+        def wrapper(*args, **kwargs):
+            start = clock()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                spent[name] += clock() - start
+
+        return wrapper
+
+    for name, owner, methods in STAGES:
+        for obj in owners[owner]:
+            for method in methods:
+                setattr(obj, method, timed(name, getattr(obj, method)))
+    try:
+        for _ in range(1000):
+            system.tick()
+        spent.update(dict.fromkeys(spent, 0))
+        start = clock()
+        for _ in range(ticks):
+            system.tick()
+        total = clock() - start
+    finally:
+        system.close()
+    out = {name: ns / ticks / 1e3 for name, ns in spent.items()}
+    out["tick loop (the rest)"] = total / ticks / 1e3 - sum(out.values())
+    out["total (with timers)"] = total / ticks / 1e3
+    return out
+
+
 def profile_loop(ticks: int) -> str:
     system = build_system()
     profiler = cProfile.Profile()
@@ -95,12 +154,23 @@ def main(argv=None) -> dict:
         parser.error(f"--ticks must be >= 100, got {args.ticks}")
     if args.repeat < 1:
         parser.error(f"--repeat must be >= 1, got {args.repeat}")
-    # best of --repeat: the least disturbed measurement on a shared machine
-    best = lambda f, *a, **k: min(f(*a, **k) for _ in range(args.repeat))  # noqa: E731
-    plant = best(measure_plant_tick, args.ticks)
-    loop = best(measure_loop_tick, args.ticks)
-    loop_numpy = best(measure_loop_tick, args.ticks, backend="numpy")
-    env = best(measure_env_tick, args.ticks)
+    # best of --repeat rounds, each round measuring everything once: a burst of load from a
+    # neighbour on this shared machine spoils one round of every figure, not all of one
+    rounds = []
+    for _ in range(args.repeat):
+        rounds.append(
+            {
+                "plant": measure_plant_tick(args.ticks),
+                "loop": measure_loop_tick(args.ticks),
+                "loop_numpy": measure_loop_tick(args.ticks, backend="numpy"),
+                "env": measure_env_tick(args.ticks),
+                "stages": stage_breakdown(args.ticks),
+            }
+        )
+    plant, loop, loop_numpy, env = (
+        min(r[key] for r in rounds) for key in ("plant", "loop", "loop_numpy", "env")
+    )
+    stages = min((r["stages"] for r in rounds), key=lambda r: r["total (with timers)"])
     result = {
         "plant_tick_us": plant * 1e6,
         "loop_tick_us": loop * 1e6,
@@ -108,6 +178,9 @@ def main(argv=None) -> dict:
         "env_tick_us": env * 1e6,
         "loop_over_plant": loop / plant,
         "env_real_time_factor": 1e-3 / env,
+        "stages_us": stages,
+        "target_loop_tick_us": TARGET_US,
+        "target_met": loop * 1e6 <= TARGET_US,
     }
     if args.json:
         print(json.dumps(result, indent=2))
@@ -117,11 +190,16 @@ def main(argv=None) -> dict:
             f"closed-loop tick (predictive PD, case 1):  {loop * 1e6:7.1f} us "
             f"({loop / plant:.1f}x the plant, {1e-3 / loop:.0f}x real time)"
         )
+        verdict = "met" if result["target_met"] else "NOT met"
+        print(f"target: closed-loop tick <= {TARGET_US:.0f} us (20x real time): {verdict}")
         print(f"closed-loop tick, numpy plant:             {loop_numpy * 1e6:7.1f} us")
         print(
             f"through gym.make (10 ticks per step):      {env * 1e6:7.1f} us/tick "
             f"({1e-3 / env:.0f}x real time)"
         )
+        print("where a closed-loop tick goes (us, best of --repeat, timers on each part):")
+        for name, us in stages.items():
+            print(f"  {name:43s} {us:6.1f}")
     if args.profile:
         print(profile_loop(min(args.ticks, 5000)))
     return result
