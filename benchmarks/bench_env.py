@@ -1,9 +1,12 @@
 """Cost of one full closed-loop 1 ms tick (physics, both controller halves, channel, operator).
 
 Printed beside the raw PyBullet plant tick of ``bench_plant.py`` measured in the same run,
-with a profile of where the time goes.
+with the target's verdict (at most 50 us per tick, 20x real time), a breakdown of the tick
+into its parts and, with ``--profile``, a cProfile of the loop.
 
-    python benchmarks/bench_env.py [--ticks 20000] [--repeat 3] [--profile] [--json]
+    python benchmarks/bench_env.py [--ticks 20000] [--repeat 5] [--profile] [--json]
+
+Each of the ``--repeat`` rounds measures every figure once; each figure is the best round.
 """
 
 from __future__ import annotations
@@ -146,7 +149,7 @@ def profile_loop(ticks: int) -> str:
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=20000)
-    parser.add_argument("--repeat", type=int, default=3, help="report the best of N runs")
+    parser.add_argument("--repeat", type=int, default=5, help="report the best of N rounds")
     parser.add_argument("--profile", action="store_true", help="print a cProfile of the loop")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)

@@ -190,3 +190,23 @@ def test_canonical_sharing() -> None:
     assert common.canonical(p) == p
     assert common.canonical(Play("case1.1", "pd", 0, (0.0, 0.0))) == Play("case1.1", "pd", 0, 0.0)
     assert set(SUMMARY_KEYS) <= set(paper.COLUMNS)
+
+
+def test_bench_env_runs_and_breaks_the_tick_into_its_parts(capsys) -> None:
+    """The speed benchmark's figures exist and are consistent (their values are machine
+    dependent: the script prints them, no test times anything)."""
+    bench_env = importlib.import_module("bench_env")
+    result = bench_env.main(["--ticks", "200", "--repeat", "1", "--json"])
+    out = capsys.readouterr().out
+    printed = json.loads(out[out.index("{") :])
+    stages = result["stages_us"]
+    assert set(stages) == {name for name, _, _ in bench_env.STAGES} | {
+        "tick loop (the rest)",
+        "total (with timers)",
+    }
+    parts = [v for k, v in stages.items() if k != "total (with timers)"]
+    assert all(v > 0 for v in parts[:-1])
+    assert math.isclose(sum(parts), stages["total (with timers)"], rel_tol=1e-9)
+    assert result["target_met"] == (result["loop_tick_us"] <= bench_env.TARGET_US)
+    assert result["plant_tick_us"] > 0 and result["loop_over_plant"] > 1
+    assert printed["loop_tick_us"] == result["loop_tick_us"]
