@@ -177,6 +177,40 @@ def test_wave_channel_energy_never_negative():
     assert energy.min() >= -1e-12
 
 
+@pytest.mark.parametrize("delay", ["case1", "case2", 0.25])
+def test_wave_ports_passive_without_drift_correction(delay):
+    """Port passivity: with K_w = 0 the channel delivers no net energy to the two sides.
+
+    Power at each port is the coupling torque a half feeds its impedance layer times the
+    desired velocity it acts on during the tick (mid-point of the zero-order-hold step);
+    the energy delivered, summed from t = 0, stays <= 0 at every tick (1e-4 of the energy
+    that flowed through the ports allows for the discretisation), and it matches minus the
+    channel's stored wave energy (sent minus received) to 1e-3 of that flow.
+    """
+    system = build(
+        "wave", delay=delay, operator=ScriptedTorque(t_release=12.0), wave={"K_w": (0.0, 0.0)}
+    )
+    powers: dict[str, list[float]] = {"master": [], "slave": []}
+    for half in (system.controller.master, system.controller.slave):
+        layer, torque = half.layer, half.layer.torque
+
+        def recorded(q, dq, tau_ext, tau_c, layer=layer, torque=torque, out=powers[half.side]):
+            v0 = layer.z_d[2:]
+            tau = torque(q, dq, tau_ext, tau_c)
+            out.append(float(np.dot(tau_c, 0.5 * (v0 + layer.z_d[2:]))))
+            return tau
+
+        layer.torque = recorded
+    run(system, 20.0)
+    p_m, p_s = np.array(powers["master"]), np.array(powers["slave"])
+    delivered = np.cumsum(p_m + p_s) * system.dt
+    flowed = np.sum(np.abs(p_m) + np.abs(p_s)) * system.dt
+    assert flowed > 0.1  # the operator drove energy through the ports
+    assert delivered.max() <= 1e-4 * flowed
+    stored = system.controller.master.energy_in + system.controller.slave.energy_in
+    assert abs(delivered[-1] + stored) <= 1e-3 * flowed  # two discretisations of one energy
+
+
 def test_wave_coordination_with_drift_correction():
     system = build("wave", delay="case1", operator=ScriptedTorque(t_release=10.0))
     err = np.array(run(system, 30.0, lambda s, t: np.linalg.norm(t.q_m - t.q_s)))
