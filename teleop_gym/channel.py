@@ -24,7 +24,6 @@ from __future__ import annotations
 import bisect
 import copy
 import csv
-import inspect
 import math
 import os
 from collections import deque
@@ -34,6 +33,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ._spec import build
 
 __all__ = [
     "DT",
@@ -468,17 +469,6 @@ _PROFILE_TYPES: dict[str, type[DelayProfile]] = {
 }
 
 
-def _build(kind: str, cls: Any, params: Mapping[str, Any]) -> Any:
-    allowed = list(inspect.signature(cls).parameters)
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown key(s) {unknown} for {kind!r}, expected some of {allowed}")
-    try:
-        return cls(**params)
-    except TypeError as err:
-        raise ValueError(f"invalid parameters for {kind!r}: {err}") from None
-
-
 def make_profile(spec: Any) -> DelayProfile:
     """A :class:`DelayProfile` from a spec.
 
@@ -537,7 +527,7 @@ def make_profile(spec: Any) -> DelayProfile:
             raise ValueError(
                 f"unknown delay type {kind!r}, expected one of {sorted(_PROFILE_TYPES)}"
             )
-        return _build(kind, _PROFILE_TYPES[kind], params)
+        return build(kind, _PROFILE_TYPES[kind], params)
     raise ValueError(
         f"cannot build a delay profile from {spec!r}: expected a number (s), a name "
         f"{sorted(PRESETS)}, a dict with 'type', or a DelayProfile"
@@ -660,8 +650,8 @@ def make_loss(spec: Any) -> LossModel | None:
         if not isinstance(kind, str) or kind not in _LOSS_TYPES:
             raise ValueError(f"unknown loss type {kind!r}, expected one of {sorted(_LOSS_TYPES)}")
         if _LOSS_TYPES[kind] is GilbertElliottLoss and ("rate" in params or "burst" in params):
-            return _build(kind, GilbertElliottLoss.from_rate, params)
-        return _build(kind, _LOSS_TYPES[kind], params)
+            return build(kind, GilbertElliottLoss.from_rate, params)
+        return build(kind, _LOSS_TYPES[kind], params)
     raise ValueError(
         f"cannot build a loss model from {spec!r}: expected None, a probability in [0, 1), "
         f"a dict with 'type' among {sorted(_LOSS_TYPES)}, or a LossModel"

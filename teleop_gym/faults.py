@@ -38,7 +38,6 @@ plant while the controllers keep their estimate (``theta_hat``, the nominal arm 
 from __future__ import annotations
 
 import copy
-import inspect
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -46,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from ._spec import build
 from .arm import ArmParams
 
 __all__ = [
@@ -551,26 +551,8 @@ def _build(spec: Mapping[str, Any], index: int) -> Fault:
         raise ValueError(
             f"faults[{index}]: unknown fault type {kind!r}, expected one of {sorted(FAULT_TYPES)}"
         )
-    cls = FAULT_TYPES[kind]
     params = {k: v for k, v in spec.items() if k != "type"}
-    signature = inspect.signature(cls)
-    allowed = list(signature.parameters)
-    unknown = sorted(set(params) - set(allowed), key=str)
-    if unknown:
-        raise ValueError(
-            f"faults[{index}]: unknown key(s) {unknown} for {kind!r}, expected some of {allowed}"
-        )
-    missing = [
-        name
-        for name, p in signature.parameters.items()
-        if p.default is inspect.Parameter.empty and name not in params
-    ]
-    if missing:
-        raise ValueError(f"faults[{index}]: {kind!r} needs key(s) {missing}")
-    try:
-        return cls(**params)
-    except ValueError as err:
-        raise ValueError(f"faults[{index}] ({kind!r}): {err}") from None
+    return build(kind, FAULT_TYPES[kind], params, context=f"faults[{index}]")
 
 
 def make_faults(spec: Any) -> FaultSet:

@@ -443,7 +443,7 @@ def test_runtime_check_of_custom_profiles(profile):
         ({"mean": 0.1}, "needs a 'type'"),
         ({"type": "wave"}, "unknown delay type"),
         ({"type": "constant", "delay": 0.1, "typo": 1}, "unknown key"),
-        ({"type": "constant"}, "invalid parameters"),
+        ({"type": "constant"}, r"needs key\(s\) \[.delay.\]"),
         ({"type": "sinusoid", "mean": 0.1, "amplitude": 0.2}, "delay must be >= 0"),
         ({"type": "sinusoid", "mean": 0.5, "amplitude": 0.5, "omega": 2.0}, "Assumption 1"),
         ({"type": "sinusoid", "mean": 0.5, "amplitude": 0.3, "t_max": 0.7}, "t_max=0.7"),
