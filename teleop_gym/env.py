@@ -443,10 +443,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     def _check_state(self, t: float) -> str | None:
         """The plant state after the step's last tick must be finite and within the bound."""
         (q_m, dq_m, q_s, dq_s, _), _ = self.system.sense()  # read once, reused by _observe
-        x = [*dq_m.tolist(), *dq_s.tolist(), *(q_m - q_s).tolist()]
-        if not all(map(math.isfinite, x)):
+        x = np.concatenate([dq_m, dq_s, q_m - q_s])
+        if not np.all(np.isfinite(x)):
             return f"unstable: non-finite state at t = {t:.3f} s"
-        norm = math.sqrt(sum(v * v for v in x))  # inf if the squares overflow
+        norm = float(np.linalg.norm(x))
         if norm >= self.stability_bound:
             return f"unstable: |X| = {norm:.3g} >= {self.stability_bound} at t = {t:.3f} s"
         return None
@@ -506,7 +506,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             else 0.0,
         }
         if tick is not None:
-            info["coordination_error"] = math.hypot(*(tick.q_m - tick.q_s).tolist())
+            info["coordination_error"] = float(np.linalg.norm(tick.q_m - tick.q_s))
             info["tau_m_ref"] = tick.tau_m_ref.copy()
             info["tau_s_ref"] = tick.tau_s_ref.copy()
             info["tau_op"] = tick.tau_op.copy()

@@ -138,7 +138,7 @@ class Sinusoid:
             )  # fmt: skip
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
-        if self._scalars is not None:
+        if self._scalars is not None and type(t) is float and math.isfinite(t):
             (c1, a1, w1, p1, r1), (c2, a2, w2, p2, r2) = self._scalars
             angle1, angle2 = w1 * t + p1, w2 * t + p2
             return (
@@ -294,7 +294,7 @@ def inverse_kinematics(params: ArmParams, x, elbow: float = 1.0) -> FloatArray:
 
 def _difference(a, b: FloatArray) -> list[float]:
     """``a - b`` as a list of floats, for a reference value ``a`` and a measured (2,) ``b``."""
-    if type(a) is np.ndarray and a.shape == (2,):
+    if type(a) is np.ndarray and a.shape == (2,) and b.shape == (2,):
         (a1, a2), (b1, b2) = a.tolist(), b.tolist()
         return [a1 - b1, a2 - b2]  # the per-tick case: the same subtraction on floats
     return (np.asarray(a, dtype=float) - b).tolist()
@@ -378,7 +378,6 @@ class ImpedanceOperator:
         self.K = _gain_matrix(default_k if stiffness is None else stiffness, "stiffness")
         self.B = _gain_matrix(default_b if damping is None else damping, "damping")
         self.phases = (Phase("free", 0.0, math.inf, "free"),) if not phases else tuple(phases)
-        self._phase_window = (math.inf, -math.inf, self.phases[0])  # (start, end, phase): empty
         tau_max = np.array(tau_max, dtype=float) * np.ones(2)
         if tau_max.shape != (2,) or not np.all(tau_max > 0):
             raise ValueError(f"tau_max must be > 0 N m per joint, actual value: {tau_max}")
@@ -415,6 +414,19 @@ class ImpedanceOperator:
         self._noise_phase = rng.uniform(0.0, 2.0 * math.pi, shape)
         _reset_child(self.reference_fn, rng)
         self._reset_counters()
+
+    @property
+    def phases(self) -> tuple[Phase, ...]:
+        """The scenario's phases (assigning new ones drops the cached phase interval)."""
+        return self._phases
+
+    @phases.setter
+    def phases(self, phases: Sequence[Phase]) -> None:
+        phases = tuple(phases)
+        if not phases:
+            raise ValueError("phases must hold at least one Phase")
+        self._phases = phases
+        self._phase_window = (math.inf, -math.inf, phases[0])  # (start, end, phase): empty
 
     def phase_at(self, t: float) -> Phase:
         """The :class:`Phase` that holds at ``t`` s."""

@@ -228,6 +228,16 @@ def test_controller_names_and_bad_configs():
         make_controller("wave", wave={"b": (-1.0, 1.0)})
 
 
+def test_compensation_mode_can_be_changed_and_is_checked():
+    half = make_controller("predictive_pd").master
+    assert half.compensation == "measured" and half.measured
+    half.compensation = "max"
+    assert not half.measured
+    with pytest.raises(ValueError, match="compensation must be one of"):
+        half.compensation = "guess"
+    assert half.compensation == "max"
+
+
 def test_gains_validation():
     with pytest.raises(ValueError, match="Kp must be positive definite"):
         Gains(Kp=np.diag([1.0, -1.0]))
@@ -316,3 +326,7 @@ def test_bounded_observation_matches_nan_to_num_then_clip():
     assert out.dtype == np.float32 and out.tobytes() == reference.tobytes()
     np.testing.assert_array_equal(out[:6], [0.0, OBS_BOUND, -OBS_BOUND, OBS_BOUND, 0.0, -OBS_BOUND])
     assert np.isnan(x[0])  # the input is left as it was
+    for other in (np.float32(np.nan), np.array(np.inf), -3e9, x.astype(np.float32), [1, -20000]):
+        want = np.clip(np.nan_to_num(other, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        got = bounded_observation(other)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()

@@ -65,24 +65,41 @@ def test_sinusoid_values():
 
 @pytest.mark.parametrize("period", [3.0, [4.0, 2.0]])
 def test_sinusoid_scalar_path_matches_array_formula(period):
-    """Two components run on Python floats; other shapes (and the formula) on numpy."""
-    args = dict(center=[1.0, -0.5], amplitude=[0.2, 0.4], period=period, phase=[0.3, 0.5])
-    ref = Sinusoid(**args)
+    """Two components at a finite float ``t`` run on Python floats; anything else (more
+    components, numpy or float32 times, inf) on numpy. Both give the formula's values, bit
+    for bit where this platform's np.sin/np.cos agree with math.sin/math.cos."""
+    center, amplitude, phase = np.array([1.0, -0.5]), np.array([0.2, 0.4]), np.array([0.3, 0.5])
+    ref = Sinusoid(center, amplitude, period, phase)
     period3 = np.append(np.broadcast_to(period, 2), 1.0)
     wide = Sinusoid([1.0, -0.5, 0.0], [0.2, 0.4, 0.1], period3, [0.3, 0.5, 0.0])
     assert ref._scalars is not None and wide._scalars is None
     omega = 2 * np.pi / np.asarray(period, dtype=float)
-    for t in np.linspace(0.0, 50.0, 101):
-        angle = omega * t + np.array(args["phase"])
+    for t in [*np.linspace(0.0, 50.0, 101).tolist(), 1234.5678]:
+        angle = omega * t + phase
+        expected = (center + amplitude * np.sin(angle), amplitude * omega * np.cos(angle))
         value, rate = ref(t)
-        np.testing.assert_allclose(
-            value, args["center"] + np.array(args["amplitude"]) * np.sin(angle), rtol=1e-15
+        same_libm = all(
+            np.sin(a) == math.sin(a) and np.cos(a) == math.cos(a) for a in angle.tolist()
         )
-        np.testing.assert_allclose(
-            rate, np.array(args["amplitude"]) * omega * np.cos(angle), rtol=1e-15, atol=1e-16
-        )
+        for got, want in zip((value, rate), expected, strict=True):
+            if same_libm:
+                assert got.tobytes() == want.tobytes()
+            np.testing.assert_allclose(got, want, rtol=1e-15, atol=1e-16)
         np.testing.assert_allclose(wide(t)[0][:2], value, rtol=1e-15)
         np.testing.assert_allclose(wide(t)[1][:2], rate, rtol=1e-15, atol=1e-16)
+    # times the float path does not take: float32 keeps numpy's promotion, inf gives NaN
+    t32 = np.float32(1000.3)
+    angle32 = omega * t32 + phase
+    np.testing.assert_array_equal(ref(t32)[0], center + amplitude * np.sin(angle32))
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(ref(math.inf)[0]).all() and np.isnan(ref(math.inf)[1]).all()
+
+
+def test_joint_operator_broadcasts_scalar_measurements():
+    """The float fast path only takes (2,) arrays; a scalar q_m broadcasts as numpy does."""
+    op = ImpedanceOperator(Hold([0.3, -0.2]), stiffness=(10.0, 6.0), damping=(1.0, 1.0))
+    np.testing.assert_allclose(op.torque(0.5, 0.1, 0.0), [10.0 * 0.2, 6.0 * -0.3])
+    np.testing.assert_array_equal(op.torque(0.5, 0.1, 0.0), op.torque(0.5, [0.1, 0.1], [0, 0]))
 
 
 def test_hold_and_piecewise_switch_by_time():
@@ -329,3 +346,9 @@ def test_operator_phase_matches_phase_at_in_any_call_order(starts):
     rng = np.random.default_rng(0)
     for t in [*times, *rng.uniform(-1, 7, 200)]:
         assert op.phase_at(float(t)) is phase_at(phases, float(t))
+    # new phases drop the cached interval: a release assigned later takes effect at once
+    op.phases = [Phase("let go", -5.0, 50.0, "release")]
+    assert op.phase(3.0) == "release"
+    np.testing.assert_array_equal(op.torque(3.0, [1.0, 1.0], [0.0, 0.0]), [0.0, 0.0])
+    with pytest.raises(ValueError, match="at least one"):
+        op.phases = []

@@ -196,6 +196,6 @@ def bounded_observation(obs: np.ndarray) -> np.ndarray:
     The same values as ``np.clip(np.nan_to_num(obs, nan=0.0), -B, B)``, about 4x faster:
     maximum/minimum keep NaN (and send +-inf to the bounds), then NaN becomes 0.
     """
-    out = np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND)
+    out = np.asarray(np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND))  # 0-d: an array
     np.copyto(out, 0.0, where=np.isnan(out))
     return out.astype(np.float32)

@@ -144,14 +144,21 @@ class PredictivePDHalf(_CouplingHalf):
         compensation: str = "measured",
     ) -> None:
         super().__init__(side, gains, theta_hat0, dt)
-        if compensation not in COMPENSATION_MODES:
-            raise ValueError(
-                f"compensation must be one of {COMPENSATION_MODES}, got {compensation!r}"
-            )
         self.compensation = compensation
-        self.measured = compensation == "measured"
         self.L = predictor_map(self.gains, self.dt)
         self.master = self.side == "master"
+
+    @property
+    def compensation(self) -> str:
+        """``"measured"`` (the packet's own delay) or ``"max"`` (everything delayed to T*)."""
+        return self._compensation
+
+    @compensation.setter
+    def compensation(self, mode: str) -> None:
+        if mode not in COMPENSATION_MODES:
+            raise ValueError(f"compensation must be one of {COMPENSATION_MODES}, got {mode!r}")
+        self._compensation = mode
+        self.measured = mode == "measured"
 
     def reset(self, handshake: Handshake) -> None:
         self._reset_layer(handshake)
