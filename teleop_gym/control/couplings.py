@@ -174,6 +174,7 @@ class PredictivePDHalf(_CouplingHalf):
         self.zhat_hist = _History(h, self.zhat)
         self.received = _History(h, np.concatenate([remote_z0, np.zeros(2)]))
         self.received_stamps = np.full(h, -1, dtype=np.int64)
+        self._v = np.empty(self.L.shape[1])  # the predictor's input, rebuilt every tick
 
     def emit(self, view: SideView) -> np.ndarray:
         payload = np.array(self.layer._zd + view.tau_ext.tolist())
@@ -220,12 +221,12 @@ class PredictivePDHalf(_CouplingHalf):
         own = self.own.get(j)
         zhat = self.zhat
         if self.master:
-            v = np.concatenate((zhat, own, remote, self.zhat_hist.get(j)))
+            v = np.concatenate((zhat, own, remote, self.zhat_hist.get(j)), out=self._v)
             zr = zhat.tolist()[4:]  # the predicted slave state zhat_sd, used in (16)
         else:
-            v = np.concatenate((zhat, remote, own, self.zhat_hist.get(j)))
+            v = np.concatenate((zhat, remote, own, self.zhat_hist.get(j)), out=self._v)
             zr = zhat.tolist()[:4]  # zhat_md, used in (17)
-        self.zhat = self.L @ v  # predictors (22)/(23), one tick
+        self.zhat = np.dot(self.L, v)  # predictors (22)/(23), one tick (dot: less overhead)
         return self.layer.torque(view.q, view.dq, view.tau_ext, self._pd(zr))
 
     def state(self) -> np.ndarray:
