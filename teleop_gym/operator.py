@@ -113,7 +113,8 @@ class Sinusoid:
     """``center + amplitude * sin(2 pi t / period + phase)``, per component.
 
     ``period`` in s (> 0), ``phase`` in rad; all four broadcast against each other, so one
-    period may serve both joints or each joint may have its own.
+    period may serve both joints or each joint may have its own. They are fixed at
+    construction (the per-tick arithmetic is prepared from them): build a new one to change.
     """
 
     def __init__(self, center, amplitude, period, phase=0.0) -> None:
