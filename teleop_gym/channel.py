@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from ._spec import build
+from ._spec import build, finite_number
 
 __all__ = [
     "DT",
@@ -64,17 +64,8 @@ _BLOCK = 1024  # uniform variates drawn from the generator at a time
 # --- validation helpers -------------------------------------------------------------------
 
 
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
-    return value
-
-
 def _nonnegative(name: str, value: Any, unit: str = "s") -> float:
-    value = _finite(name, value)
+    value = finite_number(name, value)
     if value < 0:
         raise ValueError(f"{name} must be >= 0 {unit}, actual value: {value!r}")
     return value
@@ -94,7 +85,7 @@ def _declared(name: str, declared: Any, actual: float) -> float:
     """The declared bound if given (it must not be below the profile's own), else ``actual``."""
     if declared is None:
         return actual
-    declared = _finite(name, declared)
+    declared = finite_number(name, declared)
     if declared < actual - _TOL:
         raise ValueError(
             f"declared bound {name}={declared!r} is below the profile's own bound {actual!r}"
@@ -103,7 +94,7 @@ def _declared(name: str, declared: Any, actual: float) -> float:
 
 
 def _probability(name: str, value: Any, upper_closed: bool = False) -> float:
-    value = _finite(name, value)
+    value = finite_number(name, value)
     ok = 0 <= value <= 1 if upper_closed else 0 <= value < 1
     if not ok:
         interval = "[0, 1]" if upper_closed else "[0, 1)"
@@ -112,7 +103,7 @@ def _probability(name: str, value: Any, upper_closed: bool = False) -> float:
 
 
 def _check_dt(dt: Any) -> float:
-    dt = _finite("dt", dt)
+    dt = finite_number("dt", dt)
     if dt <= 0:
         raise ValueError(f"dt must be > 0 s, actual value: {dt!r}")
     return dt
@@ -205,10 +196,10 @@ class SinusoidalDelay(DelayProfile):
         rate_max: float | None = None,
         random_phase: bool = False,
     ) -> None:
-        self.mean = _finite("mean", mean)
-        self.amplitude = _finite("amplitude", amplitude)
-        self.omega = _finite("omega", omega)
-        self.phase = _finite("phase", phase)
+        self.mean = finite_number("mean", mean)
+        self.amplitude = finite_number("amplitude", amplitude)
+        self.omega = finite_number("omega", omega)
+        self.phase = finite_number("phase", phase)
         if not isinstance(random_phase, (bool, np.bool_)):
             raise ValueError(f"random_phase must be True or False, actual value: {random_phase!r}")
         self.random_phase = bool(random_phase)
@@ -279,8 +270,8 @@ class RandomSmoothDelay(DelayProfile):
         if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
             raise ValueError(f"n_terms must be an integer >= 1, actual value: {n_terms!r}")
         self.n_terms = int(n_terms)
-        self.omega_min = _finite("omega_min", omega_min)
-        self.omega_max = _finite("omega_max", omega_max)
+        self.omega_min = finite_number("omega_min", omega_min)
+        self.omega_max = finite_number("omega_max", omega_max)
         if not 0 < self.omega_min <= self.omega_max:
             raise ValueError(
                 f"need 0 < omega_min <= omega_max (rad/s), actual values: "
@@ -598,7 +589,7 @@ class GilbertElliottLoss(LossModel):
     def from_rate(cls, rate: float, burst: float) -> GilbertElliottLoss:
         """Gilbert model with long-run loss ``rate`` in [0, 1) and mean burst ``burst`` >= 1."""
         rate = _probability("loss rate", rate)
-        burst = _finite("burst", burst)
+        burst = finite_number("burst", burst)
         if burst < 1:
             raise ValueError(f"mean burst length must be >= 1 packet, actual value: {burst!r}")
         p_bg = 1.0 / burst

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from ._spec import build
+from ._spec import build, finite_number
 from .arm import ArmParams
 
 __all__ = [
@@ -78,17 +78,8 @@ _TOL = 1e-9  # s, as the channel's arrival tolerance
 # --- validation -------------------------------------------------------------------------
 
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
-    return value
-
-
 def _at_least(name: str, value: Any, low: float, unit: str, strict: bool = False) -> float:
-    value = _number(name, value)
+    value = finite_number(name, value)
     if value < low or (strict and value == low):
         op = ">" if strict else ">="
         raise ValueError(f"{name} must be {op} {low} {unit}, actual value: {value!r}")
@@ -260,7 +251,7 @@ class LossBurst(ChannelFault):
         period: Any = None,
     ) -> None:
         super().__init__(t_start, duration, direction, period)
-        self.p = _number("p", p)
+        self.p = finite_number("p", p)
         if not 0 < self.p <= 1:
             raise ValueError(f"p must be in (0, 1], actual value: {p!r}")
         self.reset(np.random.default_rng(0))
