@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = [
+    "JOINT_LIMITS",
     "ArmParams",
     "asset_path",
     "coriolis",
@@ -33,6 +34,12 @@ __all__ = [
     "regressor",
     "regressor_entries",
 ]
+
+
+# rad, (lower, upper) of joint 1 and joint 2: the hard stops of planar_2link.urdf, of the URDFs
+# that teleop_gym.sim writes for other ArmParams, and of the numpy plant (tests/test_arm.py
+# checks the shipped URDF against these).
+JOINT_LIMITS = ((-2.7, 2.7), (-2.6, 2.6))
 
 
 def asset_path(name: str) -> Path:

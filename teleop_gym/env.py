@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from . import metrics
-from .arm import ArmParams, forward_kinematics
+from .arm import JOINT_LIMITS, ArmParams, forward_kinematics
 from .channel import make_channel
 from .control import (
     OBS_BOUND,
@@ -315,6 +315,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.system.reset(system_rng, sc.q0_master, sc.q0_slave)
         self._sum_coord_sq = 0.0
         self._n_ticks = 0
+        self._stop_ticks = [0, 0]  # ticks with a joint of the master / slave on a stop
         self._ready = True
         obs = self._observe(None)
         return obs, self._info(None, {}, None)
@@ -394,6 +395,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 f"unstable: |X| = {math.sqrt(norm_sq):.3g} >= {self.stability_bound} "
                 f"at t = {tick.t:.3f} s"
             )
+        (lo1, hi1), (lo2, hi2) = _STOP_BANDS
+        if not (lo1 < qm1 < hi1 and lo2 < qm2 < hi2):
+            self._stop_ticks[0] += 1
+        if not (lo1 < qs1 < hi1 and lo2 < qs2 < hi2):
+            self._stop_ticks[1] += 1
         coord = math.sqrt(e_sq)
         self._sum_coord_sq += e_sq
         self._n_ticks += 1
@@ -504,6 +510,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             "rms_coordination_error": math.sqrt(self._sum_coord_sq / self._n_ticks)
             if self._n_ticks
             else 0.0,
+            # time (s) with a joint within metrics.STOP_TOLERANCE of a stop (or past it)
+            "time_on_stop": {
+                "master": self._stop_ticks[0] * CONTROL_DT,
+                "slave": self._stop_ticks[1] * CONTROL_DT,
+            },
         }
         if tick is not None:
             info["coordination_error"] = float(np.linalg.norm(tick.q_m - tick.q_s))
@@ -548,6 +559,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
 
 
 # ---------------------------------------------------------------------------- helpers
+
+# joint angles strictly inside these bands are off the stops (metrics.time_on_stop's rule)
+_STOP_BANDS = tuple(
+    (lo + metrics.STOP_TOLERANCE, hi - metrics.STOP_TOLERANCE) for lo, hi in JOINT_LIMITS
+)
 
 
 def _locals_for_pickle(values: dict) -> dict:

@@ -21,6 +21,8 @@ quantity                           unit         meaning
 ``rms_prediction_error``           mixed        RMS of ``|zhat - z|`` (rad and rad/s summed)
 ``stable``                         bool         all finite and ``|X| < bound`` (eq 31)
 ``max_abs_X``                      mixed        ``max_k |X_k|``, ``X = [dq_m; dq_s; q_m - q_s]``
+``time_on_stop_master`` / ``_slave`` s            time with a joint within ``STOP_TOLERANCE`` of a stop
+``min_stop_margin``                rad          smallest distance of any joint of either arm to its stop
 operator power                     W            ``tau_op . dq_m``
 energy                             J            trapezoidal integral of a power
 =================================  ===========  ===============================================
@@ -38,9 +40,12 @@ from typing import Any
 
 import numpy as np
 
+from .arm import JOINT_LIMITS
+
 __all__ = [
     "CONTACT_THRESHOLD",
     "STABILITY_BOUND",
+    "STOP_TOLERANCE",
     "SUMMARY_KEYS",
     "UNITS",
     "DelayFreeDeviation",
@@ -56,7 +61,9 @@ __all__ = [
     "stability",
     "static_force_reflection_error",
     "static_windows",
+    "stop_margin",
     "summarize",
+    "time_on_stop",
     "window_mask",
 ]
 
@@ -67,6 +74,10 @@ CONTACT_THRESHOLD = 0.05
 # |X| (rad, rad/s) that no working teleoperator reaches: a blow-up detector, not a tolerance.
 STABILITY_BOUND = 100.0
 
+# rad: a joint this close to (or past) a stop of JOINT_LIMITS counts as on the stop. PyBullet's
+# stop lets a joint that hit it sit up to a few 1e-5 rad inside or outside the limit.
+STOP_TOLERANCE = 1e-3
+
 SUMMARY_KEYS = (
     "rms_coordination_error",
     "final_coordination_error",
@@ -75,6 +86,9 @@ SUMMARY_KEYS = (
     "rms_prediction_error",
     "stable",
     "max_abs_X",
+    "time_on_stop_master",
+    "time_on_stop_slave",
+    "min_stop_margin",
 )
 
 UNITS = {
@@ -85,6 +99,9 @@ UNITS = {
     "rms_prediction_error": "rad, rad/s",
     "stable": "bool",
     "max_abs_X": "rad, rad/s",
+    "time_on_stop_master": "s",
+    "time_on_stop_slave": "s",
+    "min_stop_margin": "rad",
 }
 
 # Slack when comparing times built as k * dt, so that 40.000000000000004 - 35 counts as 5.
@@ -394,6 +411,39 @@ def energy(t: Any, power: Any) -> np.ndarray:
     return np.concatenate(([0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))))
 
 
+def _on_stop(q: Any, limits, tolerance: float) -> np.ndarray:
+    q = _series("q", q, ncols=(2,))
+    on = np.zeros(q.shape[0], dtype=bool)
+    for j, (lo, hi) in enumerate(limits):
+        on |= (q[:, j] >= hi - tolerance) | (q[:, j] <= lo + tolerance)
+    return on
+
+
+def time_on_stop(
+    t: Any, q: Any, limits=JOINT_LIMITS, tolerance: float = STOP_TOLERANCE
+) -> float:
+    """Time (s) during which a joint of one arm is on a stop: within ``tolerance`` (rad) of a
+    limit of ``limits`` (``((lo1, hi1), (lo2, hi2))``, rad) or past it.
+
+    Each sample counts for the sampling interval that follows it (the last for the median
+    interval), so a run at 1 kHz counts 1 ms per sample on the stop.
+    """
+    t = _time(t)
+    on = _on_stop(q, limits, tolerance)
+    _same_length(t=t, q=on)
+    if t.size == 1:
+        return 0.0
+    widths = np.append(np.diff(t), np.median(np.diff(t)))
+    return float(np.sum(widths[on]))
+
+
+def stop_margin(q: Any, limits=JOINT_LIMITS) -> float:
+    """Smallest distance (rad) of any joint angle in ``q`` (N, 2) to its stops; < 0 past one."""
+    q = _series("q", q, ncols=(2,))
+    margins = [np.minimum(q[:, j] - lo, hi - q[:, j]) for j, (lo, hi) in enumerate(limits)]
+    return float(np.min(margins)) if q.shape[0] else math.nan
+
+
 def summarize(
     series: Mapping[str, Any],
     *,
@@ -464,4 +514,7 @@ def summarize(
         "rms_prediction_error": pred,
         "stable": bool(stab["stable"]),
         "max_abs_X": stab["max_abs_X"],
+        "time_on_stop_master": time_on_stop(t, q_m),
+        "time_on_stop_slave": time_on_stop(t, q_s),
+        "min_stop_margin": min(stop_margin(q_m), stop_margin(q_s)),
     }

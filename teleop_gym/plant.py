@@ -1,29 +1,62 @@
-# Pure-numpy plant: the two arms of arm.py and a penalty-contact wall, a PyBullet-free backend.
-"""A fast, PyBullet-free twin of :class:`teleop_gym.sim.TeleopSim`.
+# Pure-numpy plant: the two arms of arm.py, their joint stops and the slave's wall, as PyBullet.
+"""A PyBullet-free twin of :class:`teleop_gym.sim.TeleopSim`: the same world in numpy.
 
-Both arms follow the analytic model ``M(q) ddq + C(q, dq) dq = tau`` (semi-implicit Euler at
-``dt``, the scheme PyBullet uses). The wall is the plane ``n . x = wall_distance`` of the
-slave's base frame, ``n = (cos wall_angle, sin wall_angle)`` pointing into the wall, as in
-:class:`~teleop_gym.sim.TeleopSim`; with the tip sphere of radius ``tip_radius`` the
-penetration is ``p = n . x_tip + r - wall_distance`` and the normal force is
-``max(0, k p + c dp/dt)`` for ``p > 0`` (no adhesion, no friction).
-``tau_env = J_s(q_s)^T F`` with ``F`` the force the tip applies to the wall, so the slave
-obeys ``M ddq + C dq = tau_s - tau_env`` (eq 1).
+Both arms follow the analytic model ``M(q) ddq + C(q, dq) dq = tau + G^T P / dt`` where the
+last term collects the constraint impulses ``P`` of the tick. A tick is what one PyBullet
+``stepSimulation`` does with a fixed-base multibody (measured against PyBullet tick by tick in
+``tests/test_fidelity.py``; the design document, section "Plant", states the model):
+
+1. **Free step.** ``v = dq + dt M^-1 (tau - C dq)`` (the torques act first).
+2. **Constraint rows** from the state at the start of the tick, each a generalised direction
+   ``g`` (a row of ``G``), a velocity target and a compliance:
+
+   * a **joint stop** on joint ``i`` is active when ``q_i`` is at or past a limit of
+     :data:`~teleop_gym.arm.JOINT_LIMITS` (PyBullet's ``btMultiBodyJointLimitConstraint``):
+     it may only push back (``P >= 0``) and asks that the joint move back inside at the rate
+     ``erp * depth / dt`` with :data:`STOP_ERP` ``= 0.2`` (Bullet's default ``erp``), no
+     compliance. A joint that runs into a stop therefore loses its velocity into the stop
+     in one tick (an inelastic stop), and sits there while pushed;
+   * the **wall** (slave only) is active when the tip sphere penetrates it by ``p > 0``:
+     the normal row is Bullet's soft contact with ``contactStiffness`` ``k`` and
+     ``contactDamping`` ``c``: ``erp = k dt / (k dt + c)``, compliance
+     ``cfm = 1 / ((k dt + c) dt)``, so that at convergence the normal force is
+     ``F = k p' + c dp'/dt`` with ``p'`` the penetration at the *end* of the tick (an implicit
+     spring-damper, ``F = k p`` at rest; ``P >= 0``: no adhesion); the friction row acts on
+     the velocity of the tip's surface point in contact, along the wall
+     (``t . J dq + r (dq1 + dq2)`` with ``t`` the in-plane tangent and ``r`` the tip radius),
+     asks for zero slip and is bounded by Coulomb's ``|P_t| <= mu P_n``.
+3. **Solve** the rows exactly (a linear complementarity problem of at most four rows, solved
+   by enumerating which rows are active and whether friction sticks or slips). PyBullet runs
+   projected Gauss-Seidel on the same rows (50 iterations), which converges to this solution;
+   the cross-backend table (``benchmarks/cross_backend.py``) measures what is left.
+4. **Integrate** ``dq' = v + M^-1 G^T P``, ``q' = q + dt dq'`` (semi-implicit Euler, as PyBullet).
+
+``contact_force()`` is the force of the last tick on the tip (world frame), ``tau_env()`` its
+joint torque ``J_s(q_s)^T F_env`` at the current ``q_s`` plus the friction moment about the
+tip centre, exactly as :meth:`teleop_gym.sim.TeleopSim.tau_env` computes it from PyBullet's
+contact points. What is approximated: Bullet's speculative contact rows (a tip approaching
+the wall within one tick of the surface) are not modelled, so the first tick of an impact can
+differ; and Gauss-Seidel's residual after 50 iterations.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
-from .arm import ArmParams, forward_kinematics, jacobian
+from .arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
 
-__all__ = ["AnalyticPlant"]
+__all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
+
+STOP_ERP = 0.2  # Bullet's default error reduction of joint-limit rows (btContactSolverInfo)
+CONTACT_MARGIN = 0.02  # m, Bullet's contact breaking threshold: gaps below it make a row
+_FREE, _STICK, _SLIP_POS, _SLIP_NEG = 0, 1, 2, 3
 
 
 class AnalyticPlant:
-    """Master and slave arms and the slave's wall, integrated in numpy."""
+    """Master and slave arms, their joint stops and the slave's wall, integrated in numpy."""
 
     def __init__(
         self,
@@ -35,16 +68,21 @@ class AnalyticPlant:
         wall_angle: float = 0.0,
         wall_stiffness: float = 5000.0,
         wall_damping: float = 50.0,
+        wall_friction: float = 0.8,
         tip_radius: float = 0.02,
+        joint_limits=JOINT_LIMITS,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        for name, value in (("wall_stiffness", wall_stiffness), ("wall_damping", wall_damping)):
+        if not (math.isfinite(wall_stiffness) and wall_stiffness > 0):
+            raise ValueError(f"wall_stiffness must be a finite number > 0, got {wall_stiffness!r}")
+        for name, value in (("wall_damping", wall_damping), ("wall_friction", wall_friction)):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         for name, value in (("wall_distance", wall_distance), ("wall_angle", wall_angle)):
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value!r}")
+        self.joint_limits = _limits(joint_limits)
         self.master_params = master_params or ArmParams()
         self.slave_params = slave_params or ArmParams()
         self.theta_m = self.master_params.theta
@@ -55,76 +93,199 @@ class AnalyticPlant:
         self.wall_normal = np.array([math.cos(wall_angle), math.sin(wall_angle)])
         self.k = float(wall_stiffness)
         self.c = float(wall_damping)
+        self.mu = float(wall_friction)
         self.tip_radius = float(tip_radius)
+        # Bullet's soft contact: error reduction and compliance (per impulse) of the normal row
+        kdt = self.k * self.dt
+        self._erp = kdt / (kdt + self.c)
+        self._cfm = 1.0 / ((kdt + self.c) * self.dt)
         self.reset(np.zeros(2), np.zeros(2))
 
     def reset(self, q_master, q_slave, dq_master=None, dq_slave=None) -> None:
+        """Place both arms (rad, rad/s); no contact force until the next step."""
         self.q_m = np.array(q_master, dtype=float)
         self.q_s = np.array(q_slave, dtype=float)
         self.dq_m = np.zeros(2) if dq_master is None else np.array(dq_master, dtype=float)
         self.dq_s = np.zeros(2) if dq_slave is None else np.array(dq_slave, dtype=float)
-        self._update_contact()
-
-    def _update_contact(self) -> None:
-        if not self.wall_enabled:
-            self._force = np.zeros(3)
-            self._tau_env = np.zeros(2)
-            return
-        p = self.slave_params
-        q, dq = self.q_s, self.dq_s
-        n = self.wall_normal
-        pen = n @ forward_kinematics(p, q) + self.tip_radius - self.wall_distance
-        if pen <= 0.0:
-            self._force = np.zeros(3)
-            self._tau_env = np.zeros(2)
-            return
-        J = jacobian(p, q)
-        pen_rate = n @ (J @ dq)
-        fn = max(0.0, self.k * pen + self.c * pen_rate)
-        on_wall = fn * n  # force of the tip on the wall
-        self._force = np.array([-on_wall[0], -on_wall[1], 0.0])
-        self._tau_env = J.T @ on_wall
+        self._force = np.zeros(3)
+        self._moment = 0.0
 
     def step(self, tau_master, tau_slave) -> None:
         tau_m = _torque(tau_master, "tau_master")
-        tau_s = _torque(tau_slave, "tau_slave") - self._tau_env
-        self.q_m, self.dq_m = _euler(self.theta_m, self.q_m, self.dq_m, tau_m, self.dt)
-        self.q_s, self.dq_s = _euler(self.theta_s, self.q_s, self.dq_s, tau_s, self.dt)
-        self._update_contact()
+        tau_s = _torque(tau_slave, "tau_slave")
+        self.q_m, self.dq_m, _ = self._step_arm(self.theta_m, self.q_m, self.dq_m, tau_m, None)
+        wall = self.slave_params if self.wall_enabled else None
+        self.q_s, self.dq_s, (pn, pt) = self._step_arm(
+            self.theta_s, self.q_s, self.dq_s, tau_s, wall
+        )
+        if pn or pt:
+            n1, n2 = self.wall_normal.tolist()
+            f1 = (-n1 * pn - n2 * pt) / self.dt  # -n Pn + t Pt, t = (-n2, n1)
+            f2 = (-n2 * pn + n1 * pt) / self.dt
+            self._force = np.array([f1, f2, 0.0])
+            self._moment = self.tip_radius * pt / self.dt  # r (n x f), about the tip centre
+        else:
+            self._force = np.zeros(3)
+            self._moment = 0.0
+
+    def _step_arm(self, theta, q, dq, tau, wall_params):
+        """One tick of one arm; returns ``q', dq'`` and the wall impulses ``(P_n, P_t)``."""
+        dt = self.dt
+        th1, th2, th3 = theta.tolist()
+        q1, q2 = q.tolist()
+        w1, w2 = dq.tolist()
+        c2, s2 = math.cos(q2), math.sin(q2)
+        m11 = th1 + 2.0 * th2 * c2
+        m12 = th3 + th2 * c2
+        h = th2 * s2  # C dq = h [-(2 w1 w2 + w2^2), w1^2]
+        b1 = tau[0] + h * (2.0 * w1 * w2 + w2 * w2)
+        b2 = tau[1] - h * w1 * w1
+        det = m11 * th3 - m12 * m12
+        v1 = w1 + dt * (th3 * b1 - m12 * b2) / det
+        v2 = w2 + dt * (m11 * b2 - m12 * b1) / det
+        rows = []  # (g1, g2, target, cfm, kind)
+        for i, (value, (lo, hi)) in enumerate(zip((q1, q2), self.joint_limits, strict=True)):
+            if value >= hi:
+                rows.append((*_unit(i, -1.0), STOP_ERP * (value - hi) / dt, 0.0, "stop"))
+            elif value <= lo:
+                rows.append((*_unit(i, 1.0), STOP_ERP * (lo - value) / dt, 0.0, "stop"))
+        if wall_params is not None:
+            rows += self._wall_rows(wall_params, q)
+        if not rows:
+            return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (0.0, 0.0)
+        minv = np.array([[th3, -m12], [-m12, m11]]) / det
+        G = np.array([r[:2] for r in rows])
+        impulses = _solve(
+            G @ minv @ G.T,
+            np.array([r[2] for r in rows]) - G @ np.array((v1, v2)),
+            np.array([r[3] for r in rows]),
+            [r[4] for r in rows],
+            self.mu,
+        )
+        v1, v2 = (np.array((v1, v2)) + minv @ (G.T @ impulses)).tolist()
+        kinds = [r[4] for r in rows]
+        pn = float(impulses[kinds.index("normal")]) if "normal" in kinds else 0.0
+        pt = float(impulses[kinds.index("friction")]) if "friction" in kinds else 0.0
+        return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (pn, pt)
+
+    def _wall_rows(self, params: ArmParams, q: np.ndarray) -> list:
+        n = self.wall_normal
+        pen = float(n @ forward_kinematics(params, q)) + self.tip_radius - self.wall_distance
+        if pen <= -CONTACT_MARGIN:
+            return []
+        # penetrating: push out at erp * depth per tick; within the margin: a speculative row
+        # that lets the tip close the gap in this tick but not pass the surface (Bullet's)
+        target = self._erp * pen / self.dt if pen >= 0.0 else pen / self.dt
+        J = jacobian(params, q)
+        gn = -(n @ J)  # separating velocity of the tip centre along -n
+        t = np.array([-n[1], n[0]])
+        gt = t @ J + self.tip_radius  # slip of the surface point in contact, along t
+        return [
+            (float(gn[0]), float(gn[1]), target, self._cfm, "normal"),
+            (float(gt[0]), float(gt[1]), 0.0, 0.0, "friction"),
+        ]
 
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(q_m, dq_m, q_s, dq_s)`` in rad and rad/s."""
         return self.q_m.copy(), self.dq_m.copy(), self.q_s.copy(), self.dq_s.copy()
 
     def contact_force(self) -> np.ndarray:
-        """Force the wall exerts on the slave tip (N, world-aligned frame), as in TeleopSim."""
+        """Force the wall exerted on the slave tip in the last step (N, world frame, (3,))."""
         return self._force.copy()
 
     def tau_env(self, q_s: np.ndarray | None = None) -> np.ndarray:
-        """``J_s(q_s)^T F`` (N m); ``q_s`` is accepted for symmetry with TeleopSim."""
-        return self._tau_env.copy()
+        """``J_s(q_s)^T F_env`` plus the friction moment (N m), as ``TeleopSim.tau_env``.
+
+        ``F_env = -contact_force()[:2]`` acted over the last step; ``J_s`` is taken at the
+        current ``q_s`` (an O(dt |dq_s|) lag, like PyBullet's contact report and a sensor).
+        """
+        f1, f2, _ = self._force.tolist()
+        if not (f1 or f2):
+            return np.zeros(2)
+        q = self.q_s if q_s is None else np.asarray(q_s, dtype=float)
+        return jacobian(self.slave_params, q).T @ np.array((-f1, -f2)) - self._moment
 
     def close(self) -> None:
         """Nothing to release; present for symmetry with the PyBullet plant."""
 
 
-def _euler(theta, q, dq, tau, dt):
-    """One semi-implicit Euler step of ``M ddq + C dq = tau``, in scalar arithmetic."""
-    th1, th2, th3 = theta.tolist()
-    q1, q2 = q.tolist()
-    w1, w2 = dq.tolist()
-    c2, s2 = math.cos(q2), math.sin(q2)
-    m11 = th1 + 2.0 * th2 * c2
-    m12 = th3 + th2 * c2
-    h = th2 * s2  # C dq = h [-(2 w1 w2 + w2^2), w1^2]
-    b1 = tau[0] + h * (2.0 * w1 * w2 + w2 * w2)
-    b2 = tau[1] - h * w1 * w1
-    det = m11 * th3 - m12 * m12
-    a1 = (th3 * b1 - m12 * b2) / det
-    a2 = (m11 * b2 - m12 * b1) / det
-    w1 += dt * a1
-    w2 += dt * a2
-    return np.array((q1 + dt * w1, q2 + dt * w2)), np.array((w1, w2))
+def _unit(i: int, sign: float) -> tuple[float, float]:
+    return (sign, 0.0) if i == 0 else (0.0, sign)
+
+
+def _solve(A, b, cfm, kinds, mu) -> np.ndarray:
+    """Impulses ``P`` of the constraint rows: ``w = (A + diag(cfm)) P - b``.
+
+    Stops and the normal are unilateral (``P >= 0``, ``w >= 0``, ``P w = 0``); friction
+    (``kinds`` ``"friction"``, right after ``"normal"``) sticks (``w = 0``, ``|P| <= mu P_n``)
+    or slips (``P = +-mu P_n``, ``w`` of the opposite sign). Every combination of active rows
+    is tried, fewest first; the first consistent one is the solution (unique here: the
+    matrix is positive definite and friction enters only through its cone).
+    """
+    m = len(kinds)
+    K = A + np.diag(cfm)
+    uni = [i for i, k in enumerate(kinds) if k != "friction"]
+    fric = kinds.index("friction") if "friction" in kinds else None
+    normal = kinds.index("normal") if "normal" in kinds else None
+    tol = 1e-12 * (1.0 + float(np.max(np.abs(b))))
+    best = None
+    for n_active in range(len(uni), -1, -1):  # most rows active first: contact usually holds
+        for active in itertools.combinations(uni, n_active):
+            modes = [_FREE]
+            if fric is not None and normal in active:
+                modes = [_STICK, _SLIP_POS, _SLIP_NEG]
+            for mode in modes:
+                P = _try(K, b, active, fric, normal, mode, mu)
+                if P is None:
+                    continue
+                w = K @ P - b
+                ok = all(P[i] >= -tol for i in active) and all(
+                    w[i] >= -tol for i in uni if i not in active
+                )
+                if mode == _STICK:
+                    ok = ok and abs(P[fric]) <= mu * P[normal] + tol
+                elif mode in (_SLIP_POS, _SLIP_NEG):
+                    sigma = 1.0 if mode == _SLIP_POS else -1.0
+                    ok = ok and sigma * w[fric] <= tol
+                if ok:
+                    return P
+                best = P if best is None else best
+    return np.zeros(m) if best is None else best  # not reached for a positive-definite K
+
+
+def _try(K, b, active, fric, normal, mode, mu) -> np.ndarray | None:
+    """Solve the rows ``active`` (plus friction by ``mode``) as equalities; others at 0."""
+    m = K.shape[0]
+    P = np.zeros(m)
+    unknowns = list(active) + ([fric] if mode == _STICK else [])
+    if not unknowns:
+        return P
+    cols = K[:, unknowns].copy()
+    if mode in (_SLIP_POS, _SLIP_NEG):
+        sigma = 1.0 if mode == _SLIP_POS else -1.0
+        cols[:, unknowns.index(normal)] += sigma * mu * K[:, fric]
+    try:
+        x = np.linalg.solve(cols[unknowns], b[unknowns])
+    except np.linalg.LinAlgError:
+        return None
+    P[unknowns] = x
+    if mode in (_SLIP_POS, _SLIP_NEG):
+        P[fric] = (1.0 if mode == _SLIP_POS else -1.0) * mu * P[normal]
+    return P
+
+
+def _limits(value) -> tuple[tuple[float, float], tuple[float, float]]:
+    try:
+        (lo1, hi1), (lo2, hi2) = value
+        pairs = ((float(lo1), float(hi1)), (float(lo2), float(hi2)))
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"joint_limits must be ((lower1, upper1), (lower2, upper2)) in rad, got {value!r}"
+        ) from None
+    for lo, hi in pairs:
+        if not (lo < hi) or math.isnan(lo) or math.isnan(hi):
+            raise ValueError(f"joint_limits need lower < upper (rad), got {value!r}")
+    return pairs
 
 
 def _torque(value, name: str) -> np.ndarray:

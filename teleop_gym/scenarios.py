@@ -14,8 +14,12 @@ Cases x.2: approach 0-5 s, push 5-32 s, retract 32-34 s, release 34-42 s; static
 is measured in ``contact_window = (8, 31)`` s.
 
 The free-motion reference starts at ``q0`` with zero rate: ``q_ref = q0 + A (1 - cos(2 pi t / P))``
-with ``A = (0.15, 0.4)`` rad and ``P = (9, 6)`` s; it folds the arm away from the wall, so the
-tip stays at ``x < 0.32`` m even if the wall were present. The contact reference is a task-space
+with ``A = (0.15, -0.4)`` rad and ``P = (9, 6)`` s: joint 2 opens the elbow from 1.6 to 0.8 rad,
+away from its stop at 2.6 rad (the reference keeps 1 rad from every stop), so that the largest
+excursion of the reference controllers (predictive PD under case 2: joint 2 between 0.39 and
+1.76 rad) stays clear of every joint stop by more than 0.8 rad (``min_stop_margin`` in the
+results). There is no wall in free motion (the extended arm would
+reach past it). The contact reference is a task-space
 minimum-jerk move of the hand towards the point that, in static equilibrium, makes the slave
 press the wall with ``push_force`` N (:func:`push_reference`); the operator does not see the
 wall, it pushes its hand forward and feels the reflected force.
@@ -64,9 +68,10 @@ WALL_STIFFNESS = 5000.0  # N/m, the sim's default contact stiffness (penetration
 COUPLING_KP = (6.0, 2.0)  # N m/rad, Kp of eq (40): sets how far the master must pass the wall
 DELAY_CASES = {"case1": "0.25 + 0.1 sin t", "case2": "0.5 + 0.3 sin t"}  # s
 
-FREE_AMPLITUDE = (0.15, 0.4)  # rad
+FREE_AMPLITUDE = (0.15, -0.4)  # rad: joint 2 opens the elbow, away from its stop at 2.6
 FREE_PERIOD = (9.0, 6.0)  # s
 PUSH_FORCE = 2.0  # N, normal force of cases x.2 (the hand force is about 2.3 N)
+APPROACH_STANDOFF = 0.03  # m, the hand's last approach starts this far from the contact point
 
 OperatorFactory = Callable[..., ImpedanceOperator]
 
@@ -254,13 +259,26 @@ def _push_operator(
         force, x0[1], scenario.wall_x, params, k_x=_task_gain(kwargs), elbow=elbow
     )
     t_approach, t_push = scenario.phase_span("approach")
-    segments: list = [(0.0, MinJerk(x0, x_push, t_approach + 0.5, t_push - t_approach - 1.0))]
+    # Approach along the line through the designed contact point and x_push, so that the
+    # slave, which follows the master's path, first touches the wall at the designed point:
+    # friction then holds it there and the static force is the designed one.
+    contact = np.array([scenario.wall_x - TIP_RADIUS, x0[1]])
+    pre = contact + APPROACH_STANDOFF * _unit(contact - x_push)
+    t_mid = t_approach + 0.5 * (t_push - t_approach)
+    segments: list = [
+        (0.0, MinJerk(x0, pre, t_approach + 0.5, t_mid - t_approach - 0.5)),
+        (t_mid, MinJerk(pre, x_push, t_mid, t_push - t_mid - 0.5)),
+    ]
     if any(p.kind == "retract" for p in scenario.phases):
         t_retract, t_retracted = scenario.phase_span("retract")
         segments.append((t_retract, MinJerk(x_push, x0, t_retract, t_retracted - t_retract)))
     return ImpedanceOperator(
         Piecewise(segments), "task", phases=scenario.phases, params=params, elbow=elbow, **kwargs
     )
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / float(np.linalg.norm(v))
 
 
 def _contact_operator(

@@ -36,7 +36,7 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from teleop_gym.arm import ArmParams, asset_path, forward_kinematics, jacobian
+from teleop_gym.arm import JOINT_LIMITS, ArmParams, asset_path, forward_kinematics, jacobian
 
 __all__ = ["DEFAULT_DT", "HOME_Q", "TIP_RADIUS", "PlantState", "TeleopSim", "arm_urdf"]
 
@@ -90,6 +90,7 @@ def arm_urdf(params: ArmParams) -> str:
         )
 
     sphere = f'<geometry><sphere radius="{TIP_RADIUS!r}"/></geometry>'
+    (lo1, hi1), (lo2, hi2) = JOINT_LIMITS
     return f"""<?xml version="1.0"?>
 <robot name="planar_2link_from_params">
   <link name="base">
@@ -97,13 +98,13 @@ def arm_urdf(params: ArmParams) -> str:
   </link>
   <joint name="joint1" type="revolute">
     <parent link="base"/><child link="link1"/><origin xyz="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-2.7" upper="2.7" effort="40" velocity="10"/>
+    <limit lower="{lo1!r}" upper="{hi1!r}" effort="40" velocity="10"/>
     <dynamics damping="0" friction="0"/>
   </joint>
   <link name="link1">{inertial(p.m1, p.lc1, p.I1)}{box(p.l1, 0.04, "0.2 0.4 0.8 1")}</link>
   <joint name="joint2" type="revolute">
     <parent link="link1"/><child link="link2"/><origin xyz="{p.l1!r} 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-2.6" upper="2.6" effort="20" velocity="10"/>
+    <limit lower="{lo2!r}" upper="{hi2!r}" effort="20" velocity="10"/>
     <dynamics damping="0" friction="0"/>
   </joint>
   <link name="link2">{inertial(p.m2, p.lc2, p.I2)}{box(p.l2, 0.03, "0.9 0.5 0.1 1")}</link>
@@ -340,7 +341,8 @@ class TeleopSim:
             dq = np.zeros(2) if dq is None else _vector(dq_name, dq)
             for joint in _JOINTS:
                 c.resetJointState(body, joint, float(q[joint]), float(dq[joint]))
-        self._contact_cache = None
+        # PyBullet keeps the last step's contact points across a reset: no step, no force
+        self._contact_cache = (np.zeros(3), 0.0)
 
     def step(self, tau_master: Sequence[float], tau_slave: Sequence[float]) -> None:
         """Apply joint torques (N m, shape (2,)) for one time step and advance the physics.

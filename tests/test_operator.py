@@ -266,7 +266,10 @@ def test_scenario_is_self_consistent(name):
     if sc.contact:
         assert tips[:, 0].max() > sc.wall_x  # the hand pushes past the wall face
     else:
-        assert tips[:, 0].max() < sc.wall_x - TIP_RADIUS  # free motion stays clear anyway
+        # free motion keeps well clear of the joint stops (the tip may pass the wall's x:
+        # free-motion scenarios have no wall)
+        margin = np.min(np.array(JOINT_LIMITS) - np.abs(q_refs), axis=0)
+        assert np.all(margin > (0.99 if sc.name.startswith("case") else 0.0)), margin
     if sc.t_release is not None:
         assert op.phase(sc.t_release) == "release"
         assert np.array_equal(op.torque(sc.t_release + 1.0, [0.0, 0.0], [1.0, 1.0]), [0.0, 0.0])
