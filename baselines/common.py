@@ -95,20 +95,47 @@ class DelayFreeDeviationReward(gym.Wrapper):
 
 
 class TerminationPenalty(gym.Wrapper):
-    """On termination (instability) subtracts ``penalty`` per step left in the episode, so that
-    blowing up never pays better than the worst per-step reward of finishing."""
+    """On termination (instability) subtracts ``penalty`` for the terminating step and for
+    every step the episode would still have had, so that blowing up never pays better than
+    finishing with a reward of ``-penalty`` per step.
+
+    The wrapper counts its own steps since :meth:`reset`: terminating at the ``k``-th step
+    (1-based) subtracts ``penalty * (horizon - k + 1)``, where ``horizon`` is the episode
+    length in steps (the env's ``n_steps``, capped by the registration's
+    ``max_episode_steps``). ``info["reward_terms"]["termination"]`` holds the amount
+    subtracted (<= 0), so the reward stays the sum of its terms. Truncation and ordinary steps
+    pass through unchanged.
+    """
 
     def __init__(self, env: gym.Env, penalty: float = 1.0):
         super().__init__(env)
         self.penalty = float(penalty)
+        if not (math.isfinite(self.penalty) and self.penalty >= 0):
+            raise ValueError(f"penalty must be a finite number >= 0, got {penalty!r}")
+        limits = [getattr(env.unwrapped, "n_steps", None)]
+        if env.spec is not None:
+            limits.append(env.spec.max_episode_steps)
+        limits = [int(n) for n in limits if n is not None]
+        if not limits:
+            raise ValueError(
+                "TerminationPenalty needs the episode length: an env with n_steps or a "
+                "registration with max_episode_steps"
+            )
+        self.horizon = min(limits)
+        self._steps = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._steps = 0
+        return self.env.reset(seed=seed, options=options)
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self._steps += 1
         if terminated:
-            base = self.env.unwrapped
-            left = max(0, base.n_steps - base._step_count)
-            reward -= self.penalty * (left + 1)
-            info["reward_terms"] = {**info.get("reward_terms", {}), "termination": -self.penalty}
+            left = max(0, self.horizon - self._steps)  # steps the episode no longer plays
+            term = -self.penalty * (left + 1)
+            reward += term
+            info["reward_terms"] = {**info.get("reward_terms", {}), "termination": term}
         return obs, reward, terminated, truncated, info
 
 

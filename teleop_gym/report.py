@@ -118,13 +118,18 @@ def mean_std(values: Iterable[float]) -> tuple[float, float, int]:
     return float(np.mean(x)), std, int(x.size)
 
 
-def format_value(mean: float, std: float, n: int) -> str:
-    """``"1.23e-02 ± 4.5e-04"``; ``"–"`` when no finite value exists (metric does not apply)."""
+def format_value(mean: float, std: float, n: int, of: int | None = None) -> str:
+    """``"0.0123 ± 0.00045"``; ``"–"`` when no finite value exists (metric does not apply).
+
+    ``of``: how many values there were, finite or not (the row's seeds). When the ``n`` finite
+    values are fewer, the cell says so: ``"1.02 (1/2)"``, ``"2.5 ± 0.71 (2/3)"``.
+    """
     if n == 0:
         return "–"
-    if n == 1:
-        return f"{mean:.3g}"
-    return f"{mean:.3g} ± {std:.2g}"
+    text = f"{mean:.3g}" if n == 1 else f"{mean:.3g} ± {std:.2g}"
+    if of is not None and n < of:
+        text += f" ({n}/{of})"
+    return text
 
 
 def table_from_rows(
@@ -135,7 +140,8 @@ def table_from_rows(
     """Markdown table of mean ± std over seeds per ``group`` key, for each of ``metrics``.
 
     Groups keep the order of their first row. A last column counts the stable runs. The
-    caption line says how many seeds each cell rests on.
+    caption line says how many seeds each cell rests on; a cell whose metric is finite for
+    only some of its row's runs shows the count, ``"1.02 (1/2)"``, and the caption explains it.
     """
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
     for row in rows:
@@ -147,10 +153,13 @@ def table_from_rows(
         "| " + " | ".join(header) + " |",
         "|" + "|".join(["---"] * len(group) + ["---:"] * (len(metrics) + 1)) + "|",
     ]
+    partial = False  # some cell rests on fewer runs than its row has
     for key, members in groups.items():
         cells = [str(k) for k in key]
         for m in metrics:
-            cells.append(format_value(*mean_std(r[m] for r in members)))
+            mean, std, n = mean_std(r[m] for r in members)
+            partial |= 0 < n < len(members)
+            cells.append(format_value(mean, std, n, len(members)))
         stable = sum(bool(r.get("stable", True)) for r in members)
         cells.append(f"{stable}/{len(members)}")
         lines.append("| " + " | ".join(cells) + " |")
@@ -161,6 +170,11 @@ def table_from_rows(
         "A handful of seeds of one scripted operator is a smoke-level benchmark, not a "
         "statistical study."
     )
+    if partial:
+        caption += (
+            " '(k/n)': the cell's mean is over the k of the row's n runs where the metric "
+            "applies (the others have no value: NaN in the CSV)."
+        )
     return "\n".join(lines) + "\n\n" + caption + "\n"
 
 

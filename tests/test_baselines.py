@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import sys
 from pathlib import Path
@@ -19,7 +20,7 @@ if str(ROOT) not in sys.path:
 pytest.importorskip("stable_baselines3")
 
 from baselines import evaluate, policies, train  # noqa: E402
-from baselines.common import load_config  # noqa: E402
+from baselines.common import TerminationPenalty, load_config, make_env  # noqa: E402
 
 ENV_ID = "PredPDTeleop-Case2.1-v0"
 SHORT = {"duration": 2.0}
@@ -51,7 +52,10 @@ def test_train_save_reload_evaluate(tmp_path, algo):
     for name in ("model.zip", "model.json", "monitor.csv", "evaluations.npz", "learning_curve.png"):
         assert (run / name).exists(), name
     assert list((run / "checkpoints").glob("*.zip"))
-    assert card["seed"] == 3 and card["n_timesteps"] == 200 and card["training_time_s"] >= 0
+    assert card["seed"] == 3 and card["n_timesteps"] == 200
+    # the card on disk is the one returned; its training time is recorded, never judged
+    assert json.loads((run / "model.json").read_text()) == card
+    assert isinstance(card["training_time_s"], float) and math.isfinite(card["training_time_s"])
     assert set(card["versions"]) >= {"stable_baselines3", "torch", "teleop_gym", "gymnasium"}
 
     rows = policies.evaluate_policy_rows(run / "model", seeds=[5], duration=2.0)
@@ -79,6 +83,58 @@ def test_scripted_operator_rows():
     assert tuple(rows[0]) == policies.OPERATOR_COLUMNS
     assert rows[0]["operator"] == "scripted" and rows[0]["stable"]
     assert 0.0 <= rows[0]["task_error"] < 0.5
+
+
+def _episode(env, seed):
+    """Zero residual until the episode ends: (rewards, last info, terminated)."""
+    env.reset(seed=seed)
+    zero = np.zeros(2, dtype=np.float32)
+    rewards = []
+    while True:
+        _, reward, terminated, truncated, info = env.step(zero)
+        rewards.append(reward)
+        if terminated or truncated:
+            return rewards, info, terminated
+
+
+def test_termination_penalty_charges_every_step_left():
+    """A shipped config (delay-free reward + termination penalty) with a tiny stability bound:
+    the episode terminates early and the wrapper subtracts ``penalty`` for the terminating
+    step and each step the episode no longer plays; every other step passes unchanged."""
+    cfg = load_config("ppo", ENV_ID, "residual")
+    assert cfg["reward"]["termination_penalty"] > 0  # the configs trained with it
+    kwargs = {**cfg["env_kwargs"], "duration": 2.0, "stability_bound": 0.01}
+    reward = {**cfg["reward"], "termination_penalty": 0.5}
+    env = make_env(ENV_ID, kwargs, reward)
+    plain = make_env(ENV_ID, kwargs, {"delay_free_weight": reward["delay_free_weight"]})
+    horizon = round(2.0 / cfg["env_kwargs"]["agent_dt"])  # 40 steps of 50 ms
+    assert isinstance(env, TerminationPenalty)
+    expected, _, plain_terminated = _episode(plain, seed=0)
+    assert plain_terminated and len(expected) < horizon  # the bound does force a termination
+    k = len(expected)
+    for _ in range(2):  # the count restarts at reset: the second episode pays the same
+        got, info, terminated = _episode(env, seed=0)
+        assert terminated and info["termination_reason"].startswith("unstable")
+        assert got[:-1] == expected[:-1]
+        penalty = -0.5 * (horizon - k + 1)
+        assert info["reward_terms"]["termination"] == penalty < 0
+        assert got[-1] == pytest.approx(expected[-1] + penalty, rel=1e-12)
+    assert env.horizon == horizon
+    env.close()
+    plain.close()
+
+
+def test_termination_penalty_leaves_truncation_alone_and_uses_the_time_limit():
+    kwargs = {"backend": "numpy", "agent_dt": 0.05, "duration": 1.0}
+    envs = [gym.make(ENV_ID, **kwargs), make_env(ENV_ID, kwargs, {"termination_penalty": 3.0})]
+    (plain, _, _), (got, info, terminated) = (_episode(e, seed=1) for e in envs)
+    assert not terminated and got == plain and "termination" not in info["reward_terms"]
+    envs.append(TerminationPenalty(gym.make(ENV_ID, **kwargs, max_episode_steps=7)))
+    assert envs[-1].horizon == 7  # the shorter of n_steps (20) and the time limit
+    for env in envs:
+        env.close()
+    with pytest.raises(ValueError, match="penalty"):
+        TerminationPenalty(gym.make(ENV_ID, **kwargs), penalty=-1.0)
 
 
 SHIPPED = policies.list_models()

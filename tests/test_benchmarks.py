@@ -3,9 +3,11 @@ from __future__ import annotations
 
 import csv
 import importlib
+import itertools
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -125,9 +127,15 @@ def test_scaling_summary_timing(quick_out: Path) -> None:
     summary = (quick_out / "summary.md").read_text()
     assert paper.table_from_csv(quick_out / "paper_cases.csv") in summary
     assert "1 seed (0)" in summary
+    # timing.json records the wall time, never judged; what is checked is what ran: every
+    # distinct simulation of the three stages' plans once, for its full length
     timing = json.loads((quick_out / "timing.json").read_text())
-    assert timing["wall_s"] > 0 and timing["simulated_s_per_wall_s"] > 0
-    assert timing["runs"] > 0
+    assert {"wall_s", "simulated_s_per_wall_s", "run_cpu_s_sum"} <= set(timing)
+    cfg = paper.config(True, None, learned=common.learned_available() is None)
+    plays = paper.paper_plan(cfg) + sweep.plan(cfg.sweep) + scaling.plan(cfg.scaling)
+    distinct = {common.canonical(p) for p in plays}
+    assert timing["runs"] == len(distinct) > len(CASES) * len(CONTROLLERS)
+    assert timing["simulated_s"] == pytest.approx(sum(common.play_duration(p) for p in distinct))
 
 
 def test_csv_independent_of_workers(quick_out: Path, tmp_path: Path) -> None:
@@ -192,21 +200,76 @@ def test_canonical_sharing() -> None:
     assert set(SUMMARY_KEYS) <= set(paper.COLUMNS)
 
 
-def test_bench_env_runs_and_breaks_the_tick_into_its_parts(capsys) -> None:
-    """The speed benchmark's figures exist and are consistent (their values are machine
-    dependent: the script prints them, no test times anything)."""
+def _fake_clock(step: float):
+    """A clock that advances by ``step`` at every read: a measurement between two reads
+    spans exactly ``step``, whatever the machine."""
+    reads = itertools.count()
+    return lambda: next(reads) * step
+
+
+@pytest.mark.parametrize(("step_s", "met"), [(0.002, True), (0.02, False)])
+def test_bench_env_figures_are_per_tick_and_the_verdict_follows_them(
+    capsys, monkeypatch, step_s, met
+) -> None:
+    """With a fake clock, each figure is the known span over its ticks (10 or 100 us per
+    tick), and the target's verdict follows the loop figure. No test times anything: the
+    real figures are machine dependent and only the benchmark prints them."""
     bench_env = importlib.import_module("bench_env")
+    monkeypatch.setattr(time, "perf_counter", _fake_clock(step_s))  # bench_plant's too
     result = bench_env.main(["--ticks", "200", "--repeat", "1", "--json"])
     out = capsys.readouterr().out
-    printed = json.loads(out[out.index("{") :])
-    stages = result["stages_us"]
-    assert set(stages) == {name for name, _, _ in bench_env.STAGES} | {
-        "tick loop (the rest)",
-        "total (with timers)",
-    }
-    parts = [v for k, v in stages.items() if k != "total (with timers)"]
-    assert all(v > 0 for v in parts[:-1])
-    assert math.isclose(sum(parts), stages["total (with timers)"], rel_tol=1e-9)
-    assert result["target_met"] == (result["loop_tick_us"] <= bench_env.TARGET_US)
-    assert result["plant_tick_us"] > 0 and result["loop_over_plant"] > 1
-    assert printed["loop_tick_us"] == result["loop_tick_us"]
+    assert json.loads(out[out.index("{") :]) == result
+    per_tick_us = step_s / 200 * 1e6  # 200 ticks; the env: 20 steps of 10 ticks
+    for key in ("plant_tick_us", "loop_tick_us", "loop_tick_numpy_backend_us", "env_tick_us"):
+        assert result[key] == pytest.approx(per_tick_us, rel=1e-9), key
+    assert result["loop_over_plant"] == pytest.approx(1.0)
+    assert result["target_met"] is met  # 10 us <= 50 us; 100 us is not
+
+
+def test_bench_env_breakdown_charges_each_part_its_own_calls(monkeypatch) -> None:
+    """The breakdown against an independent count of the calls to each part: with a clock
+    that advances 1 us per read, a part's figure (us per tick) is its calls per measured tick,
+    and the rest is what the timers' own reads leave; the warm-up must not count."""
+    bench_env = importlib.import_module("bench_env")
+    build = bench_env.build_system
+    calls: dict[str, int] = dict.fromkeys([name for name, _, _ in bench_env.STAGES], 0)
+    warm = {}
+
+    def counted_system(*args, **kwargs):
+        system = build(*args, **kwargs)
+        owners = {"plant": [system.plant], "operator": [system.operator],
+                  "master": [system.controller.master], "slave": [system.controller.slave],
+                  "links": [system.forward, system.backward]}  # fmt: skip
+
+        def counter(name, method):
+            def wrapper(*a, **kw):
+                calls[name] += 1
+                return method(*a, **kw)
+
+            return wrapper
+
+        for name, owner, methods in bench_env.STAGES:
+            for obj in owners[owner]:
+                for method in methods:
+                    setattr(obj, method, counter(name, getattr(obj, method)))
+        tick = system.tick
+
+        def counted_tick(*a, **kw):
+            if system.k == 1000:  # the first measured tick: after the 1000-tick warm-up
+                warm.update(calls)
+            return tick(*a, **kw)
+
+        system.tick = counted_tick
+        return system
+
+    monkeypatch.setattr(bench_env, "build_system", counted_system)
+    monkeypatch.setattr(time, "perf_counter_ns", _fake_clock(1000))
+    ticks = 300
+    stages = bench_env.stage_breakdown(ticks)
+    measured = {name: calls[name] - warm[name] for name in calls}
+    assert all(n >= ticks for n in measured.values())  # every part runs at least once a tick
+    for name, n in measured.items():
+        assert stages[name] == pytest.approx(n / ticks, rel=1e-12), name
+    total = sum(measured.values())  # two reads per timed call, and the loop's own two
+    assert stages["total (with timers)"] == pytest.approx((2 * total + 1) / ticks, rel=1e-12)
+    assert stages["tick loop (the rest)"] == pytest.approx((total + 1) / ticks, rel=1e-9)

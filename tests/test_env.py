@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import teleop_gym
 from teleop_gym.control import Controller, Half
+from teleop_gym.metrics import CONTACT_THRESHOLD
 from teleop_gym.runner import run_scenario
 
 FAST = {"duration": 1.0}
@@ -113,15 +114,68 @@ def test_case11_coordination_after_release():
     env.close()
 
 
-def test_reward_terms_sum_to_reward():
-    env = gym.make("PredPDTeleopContact-v0", duration=8.0)
+def _spy_ticks(env) -> list[tuple[np.ndarray, ...]]:
+    """Record ``(q_m, q_s, tau_op, tau_env)`` of every control tick: the joint angles and
+    ``tau_env`` read from the plant before the tick, and the operator's torque it applied."""
+    system = env.unwrapped.system
+    rows: list[tuple[np.ndarray, ...]] = []
+    tick = system.tick
+
+    def spied(**kwargs):
+        q_m, _, q_s, _ = system.plant.state()
+        tau_env = np.array(system.plant.tau_env(), dtype=float)
+        record = tick(**kwargs)
+        rows.append((np.array(q_m), np.array(q_s), np.array(record.tau_op), tau_env))
+        return record
+
+    system.tick = spied
+    return rows
+
+
+def _terms_from_ticks(rows, action, weights, free_rows=None) -> dict[str, float]:
+    """The reward terms of one step, recomputed from the ticks of the step (DESIGN.md, the
+    env's docstring): per-tick errors averaged over the ticks, the action term from the
+    action; ``free_rows``: the same ticks of a delay-free run (the delay-free term)."""
+    q_m, q_s, tau_op, tau_env = (np.array(x) for x in zip(*rows, strict=True))
+    contact = np.abs(tau_env).max(axis=1) > CONTACT_THRESHOLD
+    terms = {
+        "coordination": -weights.get("coordination", 1.0)
+        * np.linalg.norm(q_m - q_s, axis=1).mean(),
+        "force": -weights.get("force", 0.5)
+        * np.where(contact, np.linalg.norm(tau_op - tau_env, axis=1), 0.0).mean(),
+        "action": -weights.get("action", 0.01) * float(np.sum(np.square(action, dtype=float))),
+    }
+    if free_rows is not None:
+        q_m_free, q_s_free = (np.array(x) for x in list(zip(*free_rows, strict=True))[:2])
+        gap = np.hstack([q_m - q_m_free, q_s - q_s_free])
+        terms["delay_free"] = -weights["delay_free"] * np.linalg.norm(gap, axis=1).mean()
+    return terms
+
+
+def test_reward_terms_recomputed_from_the_ticks():
+    """Each term against its definition, evaluated on the plant's own states and torques of
+    the ticks of the step (not the env's accumulators); the reward is their sum."""
+    weights = {"coordination": 2.0, "force": 0.3, "action": 0.1}
+    env = gym.make("PredPDTeleopContact-v0", duration=8.0, reward_weights=weights)
+    rows = _spy_ticks(env)
     env.reset(seed=0)
+    action = np.array([0.3, -0.2], dtype=np.float32)
+    in_contact = 0
     for _ in range(700):
-        _, r, term, trunc, info = env.step(np.array([0.3, -0.2], dtype=np.float32))
-        assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+        start = len(rows)
+        _, r, term, trunc, info = env.step(action)
+        assert len(rows) - start == 10  # agent_dt 10 ms: ten 1 ms ticks
+        expected = _terms_from_ticks(rows[start:], action, weights)
+        got = info["reward_terms"]
+        for key, value in expected.items():
+            assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-15), key
+        assert got["task"] == 0.0 and got["delay_free"] == 0.0  # residual role, weight 0
+        assert r == pytest.approx(sum(expected.values()), rel=1e-9, abs=1e-15)
+        in_contact += expected["force"] < 0
         if term or trunc:
             break
-    assert info["reward_terms"]["force"] < 0  # in contact by now
+    assert not term
+    assert 0 < in_contact < 700  # both free motion and contact steps were checked
     env.close()
 
 
@@ -271,27 +325,30 @@ def test_close_twice():
 
 
 def test_delay_free_reward_term_uses_a_twin_at_zero_delay():
-    env = gym.make("PredPDTeleop-v0", reward_weights={"delay_free": 1.0}, duration=3.0)
+    """The delay-free term against an independent delay-free run (the ``delay_free``
+    controller, its own env), tick by tick; the reward is the sum of the recomputed terms."""
+    weights = {"delay_free": 1.0}
+    env = gym.make("PredPDTeleop-v0", reward_weights=weights, duration=3.0)
+    free = gym.make("PredPDTeleop-v0", controller="delay_free", duration=3.0)
+    rows, free_rows = _spy_ticks(env), _spy_ticks(free)
     env.reset(seed=0)
+    free.reset(seed=0)
+    zero = np.zeros(2, dtype=np.float32)
     for _ in range(200):
-        _, r, _, _, info = env.step(np.zeros(2, dtype=np.float32))
-        assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+        start = len(rows)
+        _, r, _, _, info = env.step(zero)
+        free.step(zero)
+        expected = _terms_from_ticks(rows[start:], zero, weights, free_rows[start:])
+        assert info["reward_terms"]["delay_free"] == pytest.approx(
+            expected["delay_free"], rel=1e-9, abs=1e-15
+        )
+        assert r == pytest.approx(sum(expected.values()), rel=1e-9, abs=1e-15)
     assert info["reward_terms"]["delay_free"] < -1e-3  # the delayed system deviates
     twin = env.unwrapped.twin
     assert twin.channel.t_max == 0.0
+    np.testing.assert_array_equal(twin.plant.state().q_s, free.unwrapped.system.plant.state().q_s)
     env.close()
-    free = gym.make("PredPDTeleop-v0", controller="delay_free", duration=3.0)
-    free.reset(seed=0)
-    for _ in range(200):
-        free.step(np.zeros(2, dtype=np.float32))
-    q_free = free.unwrapped.system.plant.state().q_s
-    env2 = gym.make("PredPDTeleop-v0", reward_weights={"delay_free": 1.0}, duration=3.0)
-    env2.reset(seed=0)
-    for _ in range(200):
-        env2.step(np.zeros(2, dtype=np.float32))
-    np.testing.assert_array_equal(env2.unwrapped.twin.plant.state().q_s, q_free)
     free.close()
-    env2.close()
 
 
 def test_delay_free_reward_refused_for_the_operator_role():

@@ -1,6 +1,7 @@
 # Tests of the PyBullet plant against the analytic model: M, C, free motion, soft wall, lifecycle.
 import gc
 import importlib.util
+import itertools
 import math
 import os
 import shutil
@@ -440,11 +441,11 @@ def test_assets_ship_in_the_wheel(tmp_path):
     assert result.stdout.strip().endswith("ok")
 
 
-def test_bench_plant_smoke(capsys):
+def test_bench_plant_smoke(capsys, monkeypatch):
     spec = importlib.util.spec_from_file_location("bench_plant", REPO / "benchmarks/bench_plant.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    results = bench.main(["--ticks", "50"])
+    results = bench.main(["--ticks", "50"])  # the contact case raises if contact is lost
     assert set(results) == {
         "free_us_per_tick",
         "free_real_time_factor",
@@ -452,7 +453,15 @@ def test_bench_plant_smoke(capsys):
         "contact_real_time_factor",
     }
     assert "real-time factor" in capsys.readouterr().out
-    assert 0 < bench.measure_plant_tick(20) < 0.01
+    # The figures, not the machine's speed: with a clock that advances 50 ms at every read,
+    # a measurement (two reads) spans 50 ms, so 50 ticks cost 1 ms each, i.e. real time.
+    reads = itertools.count()
+    monkeypatch.setattr(bench.time, "perf_counter", lambda: next(reads) * 0.05)
+    assert bench.measure_plant_tick(20) == pytest.approx(0.05 / 20, rel=1e-12)
+    results = bench.main(["--ticks", "50"])
+    for case in ("free", "contact"):
+        assert results[f"{case}_us_per_tick"] == pytest.approx(1000.0, rel=1e-12)
+        assert results[f"{case}_real_time_factor"] == pytest.approx(1.0, rel=1e-12)
 
 
 def test_gui_without_a_display_is_refused_not_fatal(monkeypatch):
