@@ -5,7 +5,7 @@ Usage::
 
     python benchmarks/paper.py [--quick] [--workers N] [--seeds K] [--out benchmarks/results]
 
-One command, four stages run in one process pool (every distinct simulation once):
+One command, five stages run in one process pool (every distinct simulation once):
 
 1. paper cases 1.1, 1.2, 2.1, 2.2 x {predictive_pd, pd, wave, delay_free} x seeds, PyBullet:
    ``paper_cases.csv`` / ``.json``, one figure per case and controller (seed 0,
@@ -13,7 +13,8 @@ One command, four stages run in one process pool (every distinct simulation once
 2. the paper's claims, with verdicts computed from ``paper_cases.csv`` and ``scaling.csv``
    against the thresholds in :data:`THRESHOLDS`: ``claims.md`` / ``.json``;
 3. the delay sweep (:mod:`sweep`): ``delay_sweep.csv`` / ``.json`` / ``.png``;
-4. the Mbar, Bbar scaling (:mod:`scaling`): ``scaling.csv`` / ``.md`` / ``.png``.
+4. the Mbar, Bbar scaling (:mod:`scaling`): ``scaling.csv`` / ``.md`` / ``.png``;
+5. the paper cases on both plants (:mod:`cross_backend`): ``cross_backend.csv`` / ``.md``.
 
 Seeds: seed 0 is the paper's noiseless scripted operator; seeds 1.. add band-limited torque
 noise of std :data:`_common.NOISE_STD` N m to the operator (the only source of variation: the
@@ -37,6 +38,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import cross_backend  # noqa: E402
 import scaling  # noqa: E402
 import sweep  # noqa: E402
 from _common import (  # noqa: E402
@@ -63,7 +65,7 @@ CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 # the shipped residuals were trained on free motion under case-2-sized delays
 LEARNED_CASES = ("case2.1",)
 RESULTS = Path(__file__).resolve().parent / "results"
-STAGES = ("paper", "sweep", "scaling")
+STAGES = ("paper", "sweep", "scaling", "cross")
 
 COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
            *SUMMARY_KEYS)  # fmt: skip
@@ -86,12 +88,13 @@ class Config:
     scaling: scaling.ScalingConfig = field(default_factory=scaling.ScalingConfig)
     quick: bool = False
     learned: bool = False  # rows for the shipped learned residuals (needs stable-baselines3)
+    cross: cross_backend.CrossConfig = field(default_factory=cross_backend.CrossConfig)
 
 
 def config(quick: bool, seeds: int | None, learned: bool = False) -> Config:
     if quick:
         return Config(1 if seeds is None else seeds, "numpy", 6.0, sweep.QUICK, scaling.QUICK,
-                      True, learned)  # fmt: skip
+                      True, learned, cross_backend.QUICK)  # fmt: skip
     return Config(learned=learned) if seeds is None else Config(seeds=seeds, learned=learned)
 
 
@@ -472,6 +475,8 @@ def results_readme(cfg: Config) -> str:
         "| `summary.md` | mean ± std table over seeds, claim verdicts |",
         "| `delay_sweep.csv`, `.json`, `.png` | metrics, stability, Lemma 2 vs mean delay |",
         "| `scaling.csv`, `.md`, `.png` | Mbar, Bbar scaling on cases 2.1, 2.2 |",
+        "| `cross_backend.csv`, `.md` | every paper case and controller on the PyBullet and "
+        "the numpy plant, metric by metric, with the difference |",
         "| `timing.json` | wall time, simulated seconds per wall second |",
         "",
         "## Columns and units",
@@ -531,6 +536,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         plays += sweep.plan(cfg.sweep)
     if "scaling" in stages:
         plays += scaling.plan(cfg.scaling)
+    if "cross" in stages:
+        plays += cross_backend.plan(cfg.cross)
 
     def side_work():
         t0 = time.perf_counter()
@@ -547,6 +554,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sweep.write(out, sweep.assemble(cfg.sweep, results, certs), certs, cfg.sweep)
     if "scaling" in stages:
         scaling.write(out, scaling.assemble(cfg.scaling, results))
+    if "cross" in stages:
+        cross_backend.write(out, cross_backend.assemble(cfg.cross, results))
     if "paper" in stages and "scaling" in stages:
         paper = report.read_csv(out / "paper_cases.csv")
         scale = report.read_csv(out / "scaling.csv")

@@ -21,8 +21,9 @@ quantity                           unit         meaning
 ``rms_prediction_error``           mixed        RMS of ``|zhat - z|`` (rad and rad/s summed)
 ``stable``                         bool         all finite and ``|X| < bound`` (eq 31)
 ``max_abs_X``                      mixed        ``max_k |X_k|``, ``X = [dq_m; dq_s; q_m - q_s]``
-``time_on_stop_master`` / ``_slave`` s            time with a joint within ``STOP_TOLERANCE`` of a stop
-``min_stop_margin``                rad          smallest distance of any joint of either arm to its stop
+``time_on_stop_master``           s            time a master joint is within ``STOP_TOLERANCE``
+                                                of a joint stop (``time_on_stop_slave``: slave)
+``min_stop_margin``                rad          smallest distance of any joint to its stop
 operator power                     W            ``tau_op . dq_m``
 energy                             J            trapezoidal integral of a power
 =================================  ===========  ===============================================
@@ -419,9 +420,7 @@ def _on_stop(q: Any, limits, tolerance: float) -> np.ndarray:
     return on
 
 
-def time_on_stop(
-    t: Any, q: Any, limits=JOINT_LIMITS, tolerance: float = STOP_TOLERANCE
-) -> float:
+def time_on_stop(t: Any, q: Any, limits=JOINT_LIMITS, tolerance: float = STOP_TOLERANCE) -> float:
     """Time (s) during which a joint of one arm is on a stop: within ``tolerance`` (rad) of a
     limit of ``limits`` (``((lo1, hi1), (lo2, hi2))``, rad) or past it.
 

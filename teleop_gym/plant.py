@@ -153,7 +153,20 @@ class AnalyticPlant:
             rows += self._wall_rows(wall_params, q)
         if not rows:
             return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (0.0, 0.0)
-        minv = np.array([[th3, -m12], [-m12, m11]]) / det
+        i11, i12, i22 = th3 / det, -m12 / det, m11 / det  # M^-1
+        kinds = [r[4] for r in rows]
+        if kinds in (["stop"], ["normal", "friction"]):  # the usual cases, in scalars
+            impulses = _solve_scalar(rows, i11, i12, i22, v1, v2, self.mu)
+            pn = pt = 0.0
+            if kinds[0] == "normal":
+                pn, pt = impulses
+            (g1, g2), (h1, h2) = rows[0][:2], rows[-1][:2]
+            f1 = g1 * impulses[0] + (h1 * impulses[1] if len(rows) == 2 else 0.0)
+            f2 = g2 * impulses[0] + (h2 * impulses[1] if len(rows) == 2 else 0.0)
+            v1 += i11 * f1 + i12 * f2
+            v2 += i12 * f1 + i22 * f2
+            return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (pn, pt)
+        minv = np.array([[i11, i12], [i12, i22]])
         G = np.array([r[:2] for r in rows])
         impulses = _solve(
             G @ minv @ G.T,
@@ -163,7 +176,6 @@ class AnalyticPlant:
             self.mu,
         )
         v1, v2 = (np.array((v1, v2)) + minv @ (G.T @ impulses)).tolist()
-        kinds = [r[4] for r in rows]
         pn = float(impulses[kinds.index("normal")]) if "normal" in kinds else 0.0
         pt = float(impulses[kinds.index("friction")]) if "friction" in kinds else 0.0
         return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (pn, pt)
@@ -211,6 +223,35 @@ class AnalyticPlant:
 
 def _unit(i: int, sign: float) -> tuple[float, float]:
     return (sign, 0.0) if i == 0 else (0.0, sign)
+
+
+def _solve_scalar(rows, i11, i12, i22, v1, v2, mu) -> tuple[float, ...]:
+    """:func:`_solve` for one stop row, or for the wall's normal and friction rows, in scalars
+    (the same solution: stick if it is inside the cone, else slip on it, else no contact)."""
+
+    def a(g, h):  # g M^-1 h^T
+        return g[0] * (i11 * h[0] + i12 * h[1]) + g[1] * (i12 * h[0] + i22 * h[1])
+
+    g = rows[0][:2]
+    b_g = rows[0][2] - (g[0] * v1 + g[1] * v2)
+    k_gg = a(g, g) + rows[0][3]
+    if len(rows) == 1:
+        return (max(0.0, b_g / k_gg),)
+    h = rows[1][:2]
+    b_h = -(h[0] * v1 + h[1] * v2)
+    k_gh, k_hh = a(g, h), a(h, h)
+    det = k_gg * k_hh - k_gh * k_gh
+    pn = (k_hh * b_g - k_gh * b_h) / det  # stick: both rows as equalities
+    pt = (k_gg * b_h - k_gh * b_g) / det
+    if pn >= 0.0 and abs(pt) <= mu * pn:
+        return pn, pt
+    for sigma in (1.0, -1.0):  # slip: P_t = sigma mu P_n, slip velocity against it
+        pn = b_g / (k_gg + sigma * mu * k_gh)
+        if pn >= 0.0 and sigma * ((k_gh * pn + k_hh * sigma * mu * pn) - b_h) <= 1e-12 * (
+            1.0 + abs(b_h)
+        ):
+            return pn, sigma * mu * pn
+    return 0.0, 0.0  # separating: no impulse
 
 
 def _solve(A, b, cfm, kinds, mu) -> np.ndarray:

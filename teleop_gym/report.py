@@ -22,6 +22,7 @@ from .metrics import UNITS
 
 __all__ = [
     "MAIN_METRICS",
+    "STOP_COLUMNS",
     "format_value",
     "mean_std",
     "read_csv",
@@ -39,6 +40,9 @@ MAIN_METRICS = (
     "static_force_reflection_error",
     "rms_prediction_error",
 )
+
+# The time-on-stop columns (s) of teleop_gym.metrics.SUMMARY_KEYS: shown, and flagged, when present.
+STOP_COLUMNS = ("time_on_stop_master", "time_on_stop_slave")
 
 _SHORT = {
     "rms_coordination_error": "RMS coord. err",
@@ -148,18 +152,29 @@ def table_from_rows(
         groups.setdefault(tuple(row[g] for g in group), []).append(row)
     seeds = sorted({int(r["seed"]) for r in rows}) if rows and "seed" in rows[0] else []
     header = [*group] + [f"{_SHORT.get(m, m)} ({UNITS.get(m, '')})" for m in metrics]
+    stops = bool(rows) and all(k in rows[0] for k in STOP_COLUMNS)
+    if stops:
+        header.append("on a joint stop (s, master / slave)")
     header.append("stable runs")
     lines = [
         "| " + " | ".join(header) + " |",
-        "|" + "|".join(["---"] * len(group) + ["---:"] * (len(metrics) + 1)) + "|",
+        "|" + "|".join(["---"] * len(group) + ["---:"] * (len(header) - len(group))) + "|",
     ]
     partial = False  # some cell rests on fewer runs than its row has
+    flagged = False  # some row spends time on a joint stop
     for key, members in groups.items():
         cells = [str(k) for k in key]
         for m in metrics:
             mean, std, n = mean_std(r[m] for r in members)
             partial |= 0 < n < len(members)
             cells.append(format_value(mean, std, n, len(members)))
+        if stops:
+            m_s, s_s = (max(float(r[k]) for r in members) for k in STOP_COLUMNS)
+            cell = f"{m_s:.3g} / {s_s:.3g}"
+            if m_s > 0 or s_s > 0:
+                cell = f"**{cell}**"
+                flagged = True
+            cells.append(cell)
         stable = sum(bool(r.get("stable", True)) for r in members)
         cells.append(f"{stable}/{len(members)}")
         lines.append("| " + " | ".join(cells) + " |")
@@ -170,6 +185,16 @@ def table_from_rows(
         "A handful of seeds of one scripted operator is a smoke-level benchmark, not a "
         "statistical study."
     )
+    if stops:
+        caption += (
+            " 'On a joint stop': the longest time over the row's runs that a joint of the "
+            "master / slave spent within 1 mrad of a stop of the URDF; "
+            + (
+                "rows in **bold** hit a stop, and their numbers are shaped by it."
+                if flagged
+                else "no run touched a stop."
+            )
+        )
     if partial:
         caption += (
             " '(k/n)': the cell's mean is over the k of the row's n runs where the metric "

@@ -229,3 +229,34 @@ def test_contact_case_end_to_end(case, backend):
         # delay, where PD without prediction reflects it well
         pred = rows["predictive_pd"]["static_force_reflection_error"]
         assert not pred < 0.1, pred  # NaN (no static window) or large
+
+
+def test_scalar_contact_solver_equals_the_general_one():
+    from teleop_gym.plant import _solve, _solve_scalar
+
+    rng = np.random.default_rng(3)
+    seen = set()
+    for _ in range(2000):
+        L = rng.normal(size=(2, 2))
+        minv = L @ L.T + 0.1 * np.eye(2)
+        v = rng.normal(size=2)
+        g, h = rng.normal(size=2), rng.normal(size=2)
+        one_row = rng.random() < 0.3
+        if one_row:
+            rows = [(*g, rng.normal(), 0.0, "stop")]
+        else:
+            rows = [(*g, rng.normal(), rng.uniform(0, 20), "normal"), (*h, 0.0, 0.0, "friction")]
+        G = np.array([r[:2] for r in rows])
+        general = _solve(
+            G @ minv @ G.T,
+            np.array([r[2] for r in rows]) - G @ v,
+            np.array([r[3] for r in rows]),
+            [r[4] for r in rows],
+            MU,
+        )
+        scalar = _solve_scalar(rows, minv[0, 0], minv[0, 1], minv[1, 1], v[0], v[1], MU)
+        np.testing.assert_allclose(scalar, general, rtol=1e-9, atol=1e-12)
+        if not one_row:
+            pn, pt = scalar
+            seen.add("free" if pn == 0 else ("stick" if abs(pt) < MU * pn * 0.999 else "slip"))
+    assert seen == {"free", "stick", "slip"}

@@ -130,3 +130,20 @@ def test_all_finite_cells_are_byte_identical_to_before(tmp_path):
 )
 def test_format_value(args, expected):
     assert report.format_value(*args) == expected
+
+
+def test_rows_on_a_joint_stop_are_flagged(tmp_path):
+    rows = _rows({("case2.2", "predictive_pd"): [{}, {}], ("case2.2", "pd"): [{}, {}]})
+    for r in rows:
+        r["time_on_stop_master"] = 7.2 if r["controller"] == "predictive_pd" else 0.0
+        r["time_on_stop_slave"] = 7.0 + r["seed"] if r["controller"] == "predictive_pd" else 0.0
+    path = tmp_path / "paper_cases.csv"
+    report.write_csv(path, rows, [*COLUMNS, *report.STOP_COLUMNS])
+    table = report.table_from_csv(path)
+    flagged = [line for line in table.splitlines() if "predictive_pd" in line][0]
+    clear = [line for line in table.splitlines() if "| pd |" in line][0]
+    assert "**7.2 / 8**" in flagged  # the longest time over the row's seeds, in bold
+    assert "| 0 / 0 |" in clear
+    assert "shaped by it" in table
+    # without the columns (older CSVs) the table is as before
+    assert "joint stop" not in _table(tmp_path, rows)
