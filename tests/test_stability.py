@@ -219,5 +219,304 @@ def test_bad_arguments(gains):
         st.max_feasible_t_max(gains, 1.2)
     with pytest.raises(ValueError, match="E must be"):
         st.lemma2(gains, *CASE1, E=PAPER_E)
-    with pytest.raises(ValueError, match="t_max"):
+    with pytest.raises(SystemExit) as exc:  # a usage error now, exit status 2 (was ValueError)
         st.main(["--t-max", "-1", "--t-rate", "0.1"])
+    assert exc.value.code == 2
+
+
+# --- solver failure is not infeasibility -----------------------------------------------------
+
+
+def _failing_solve(fail_for=None):
+    """A stand-in for ``st._solve`` that fails for the solvers in ``fail_for`` (None: all)."""
+    real = st._solve
+
+    def solve(problem, solver):
+        if fail_for is None or solver in fail_for:
+            return "solver_error: injected failure", 0.0
+        return real(problem, solver)
+
+    return solve
+
+
+@pytest.fixture
+def fresh_cache():
+    st.certificate.cache_clear()
+    yield
+    st.certificate.cache_clear()
+
+
+def test_cli_scs_bound_is_not_zero(capsys):
+    # The reported case: with SCS the first probes (T* = upper, T* = tol) end inaccurate, and
+    # the old code called that infeasible: "feasible: true" together with a largest T* of 0.0.
+    argv = ["--solver", "scs", "--t-max", "0.35", "--t-rate", "0.1", "--json",
+            "--upper", "1.4", "--tol", "0.004"]  # fmt: skip
+    assert st.main(argv) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["lemma2_feasible"] is True and data["lemma2_outcome"] == "feasible"
+    assert data["lemma2_solver"] == "SCS"
+    assert data["max_feasible_t_max_status"] == "ok" and data["solver_failed"] == []
+    assert data["max_feasible_t_max_retried"] > 0  # some probes were answered by CLARABEL
+    assert data["max_feasible_t_max"] == pytest.approx(1.381, abs=0.004)
+    assert data["max_feasible_t_max"] >= data["t_max"]
+
+
+def test_scs_probe_failure_is_retried(gains):
+    # SCS is inaccurate at these tiny T*: old result 0.0 ("infeasible at tol"); CLARABEL decides.
+    value, info = st.max_feasible_t_max(gains, 0.1, solver="scs", upper=0.004, tol=0.002,
+                                        details=True)  # fmt: skip
+    assert value == 0.004 and info["status"] == "ok"
+    assert info["probes"] == [(0.004, "feasible", "CLARABEL")] and info["retried"] == 1
+
+
+def test_failed_solver_retried_with_the_other(gains, lemma2_paper, monkeypatch):
+    monkeypatch.setattr(st, "_solve", _failing_solve({"SCS"}))
+    res = st.lemma2(gains, *CASE1, solver="scs")
+    assert res.feasible and res.outcome == "feasible" and res.solver == "CLARABEL"
+    assert "SCS failed" in res.status and "retried with CLARABEL" in res.status
+    assert res.min_gamma == lemma2_paper[CASE1].min_gamma
+    t1 = st.theorem1(gains, solver="scs")
+    assert t1.feasible and t1.solver == "CLARABEL" and t1.min_gamma == pytest.approx(6.0, rel=1e-4)
+
+
+def test_all_solvers_failing_is_reported_not_infeasible(gains, monkeypatch, fresh_cache, capsys):
+    monkeypatch.setattr(st, "_solve", _failing_solve())
+    res = st.lemma2(gains, *CASE1)
+    assert not res.feasible and res.outcome == "solver_failed" and res.min_gamma is None
+    assert "injected failure" in res.status and "retried with SCS" in res.status
+    assert st.lemma2(gains, *CASE1, gamma=2.0).outcome == "solver_failed"
+    ok, margin, info = st.feasible_any_gamma(gains, *CASE1, details=True)
+    assert not ok and math.isnan(margin) and info["outcome"] == "solver_failed"
+    assert st.theorem1(gains).outcome == "solver_failed"
+    assert all(math.isnan(g) for g in st.theorem1_tradeoff(gains, [3.0, 6.0]))
+    value, info = st.max_feasible_t_max(gains, 0.1, details=True)
+    assert math.isnan(value) and info["status"] == "solver_failed"
+    assert "solver failed at probe T* = 10" in info["reason"] and "unknown" in info["reason"]
+    assert math.isnan(st.max_feasible_t_max(gains, 0.1))
+    cert = st.certificate(*CASE1)
+    assert cert["certified"] is None and cert["outcome"] == "solver_failed"
+    assert "solver failed" in cert["reason"]
+    # the CLI: no "feasible: false", no bound of 0, a warning on stderr
+    assert st.main(["--t-max", "0.35", "--t-rate", "0.1", "--json", "--tol", "0.1"]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert data["lemma2_feasible"] is None and data["lemma2_outcome"] == "solver_failed"
+    assert data["theorem1_feasible"] is None and data["max_feasible_t_max"] is None
+    assert data["max_feasible_t_max_status"] == "solver_failed"
+    assert "unknown" in data["max_feasible_t_max_note"]
+    assert set(data["solver_failed"]) == {"lemma2", "theorem1", "max_feasible_t_max"}
+    assert "solver failed" in captured.err
+    lines = []
+    st.main(["--t-max", "0.35", "--t-rate", "0.1", "--tol", "0.1"], out=lines.append)
+    assert any(line.startswith("Lemma 2 feasible") and "unknown" in line for line in lines)
+
+
+def test_bisection_stops_at_a_failed_probe(gains, monkeypatch):
+    # fail both solvers at one probe in the middle of the bisection (T* = 1.8758125)
+    real = st._any_gamma_once
+
+    def once(A, E, t_max, t_rate, solver):
+        if abs(t_max - 1.8758125) < 1e-9:
+            return st._AnyGamma(False, math.nan, "solver_failed", "solver_error: injected",
+                                solver, 0.0)  # fmt: skip
+        return real(A, E, t_max, t_rate, solver)
+
+    monkeypatch.setattr(st, "_any_gamma_once", once)
+    value, info = st.max_feasible_t_max(gains, 0.1, details=True)
+    assert math.isnan(value) and info["status"] == "solver_failed"
+    t_last, outcome, solver = info["probes"][-1]
+    assert t_last == pytest.approx(1.8758125) and (outcome, solver) == ("solver_failed", "CLARABEL")
+    assert "1.87581" in info["reason"]
+
+
+def test_inaccurate_status_is_not_infeasible_without_proof(gains, monkeypatch):
+    # Every status degraded to "optimal_inaccurate": infeasibility is then no longer read off
+    # the solver's optimum; it must come from the numpy-verified Farkas certificate.
+    real = st._solve
+
+    def inaccurate(problem, solver):
+        status, elapsed = real(problem, solver)
+        return status.replace("optimal", "optimal_inaccurate"), elapsed
+
+    monkeypatch.setattr(st, "_solve", inaccurate)
+    far = st.lemma2(gains, 50.0, 0.1, solver="scs")
+    assert far.outcome == "infeasible" and not far.feasible
+    assert "Farkas certificate" in far.status and "proof" in far.status
+    ok, _, info = st.feasible_any_gamma(gains, 2.5, 0.1, details=True)
+    assert not ok and info["outcome"] == "infeasible" and "Farkas" in info["status"]
+    near = st.lemma2(gains, *CASE1)  # a verified certificate stands, whatever the status
+    assert near.feasible and near.outcome == "feasible"
+
+
+def test_solve_exception_is_a_failure():
+    class Broken:
+        status = None
+
+        def solve(self, **_):
+            raise RuntimeError("segfault-ish")
+
+    status, elapsed = st._solve(Broken(), "CLARABEL")
+    assert status.startswith("solver_error") and "RuntimeError" in status and elapsed >= 0
+
+
+def test_farkas_certificate_is_a_proof(gains):
+    A, E = gains.A_full(), gains.E_full()
+    proved, slack, status, _ = st._farkas_3x3(A, E, 5.0, 0.1, "CLARABEL")
+    assert proved and slack > 1e-6, status
+    proved, slack, _, _ = st._farkas_3x3(A, E, *CASE1, "CLARABEL")
+    assert not proved and slack < 0  # Lemma 2 holds there: no certificate can exist
+    # the adjoint used to verify it: <Z, C1_3x3(x)> = <G, P1> + g1 r1 + g2 r2 for random data
+    rng = np.random.default_rng(0)
+    Z = rng.normal(size=(24, 24))
+    Z = Z @ Z.T
+    P = rng.normal(size=(8, 8))
+    P = P + P.T
+    G, g1, g2 = st._c3_adjoint(A, E, Z, *CASE1)
+    c3 = np.block(st._c1_blocks(A, E, P, 0.7, 1.3, None, *CASE1, 0.0, 3))
+    assert np.sum(Z * c3) == pytest.approx(np.sum(G * P) + 0.7 * g1 + 1.3 * g2, rel=1e-12)
+
+
+def test_cli_note_explains_bound_below_t_max(capsys):
+    # T* just below the boundary 1.381: Lemma 2 feasible; with tol 0.1 the bisection's lower
+    # estimate lies below T*, and the JSON says why
+    assert st.main(["--t-max", "1.37", "--t-rate", "0.1", "--json", "--tol", "0.1"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["lemma2_feasible"] is True
+    assert data["max_feasible_t_max"] < data["t_max"]
+    assert "within the bisection tolerance" in data["max_feasible_t_max_note"]
+
+
+# --- command-line values ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "expected"),
+    [
+        ("--t-rate", "1.0", "[0, 1)"),
+        ("--t-rate", "1.5", "[0, 1)"),
+        ("--t-rate", "-0.1", "[0, 1)"),
+        ("--t-rate", "nan", "[0, 1)"),
+        ("--t-rate", "inf", "[0, 1)"),
+        ("--t-rate", "fast", "[0, 1)"),
+        ("--t-max", "0", "> 0"),
+        ("--t-max", "-1", "> 0"),
+        ("--t-max", "-inf", "> 0"),
+        ("--t-max", "nan", "> 0"),
+        ("--t-max", "inf", "> 0"),
+        ("--t-max", "1e400", "> 0"),
+        ("--t-max", "abc", "> 0"),
+        ("--upper", "0", "> 0"),
+        ("--upper", "-2", "> 0"),
+        ("--upper", "nan", "> 0"),
+        ("--upper", "inf", "> 0"),
+        ("--upper", "ten", "> 0"),
+        ("--tol", "0", "> 0"),
+        ("--tol", "-0.01", "> 0"),
+        ("--tol", "nan", "> 0"),
+        ("--tol", "inf", "> 0"),
+        ("--tol", "x", "> 0"),
+        ("--tol", "20", "tol < upper"),
+        ("--solver", "mosek", "CLARABEL"),
+    ],
+)
+def test_cli_bad_values_are_usage_errors(capsys, monkeypatch, option, value, expected):
+    monkeypatch.setattr(st, "_report", lambda *a: pytest.fail("must not solve"))
+    argv = {"--t-max": "0.35", "--t-rate": "0.1"}
+    argv[option] = value
+    with pytest.raises(SystemExit) as exc:  # "--opt=value": argparse reads "-inf" as an option
+        st.main([f"{key}={item}" for key, item in argv.items()])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage:") and "Traceback" not in err
+    assert f"argument {option}" in err and value in err and expected in err
+
+
+def test_cli_bad_value_subprocess():
+    proc = subprocess.run(
+        [sys.executable, "-m", "teleop_gym.stability", "--t-max", "0.35", "--t-rate", "1.0"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert "Traceback" not in proc.stderr
+    assert "argument --t-rate: invalid value '1.0': expected T+, a number in [0, 1)" in proc.stderr
+
+
+# --- cached certificate -------------------------------------------------------------------------
+
+
+def _counting_solve(monkeypatch):
+    calls = []
+    real = st._solve
+
+    def solve(problem, solver):
+        calls.append(solver)
+        return real(problem, solver)
+
+    monkeypatch.setattr(st, "_solve", solve)
+    return calls
+
+
+def test_certificate_paper_cases(fresh_cache, lemma2_paper):
+    for case in (CASE1, CASE2):
+        cert = st.certificate(*case)
+        assert {"certified", "t_max", "rate_max", "min_gamma", "reason"} <= set(cert)
+        assert cert["certified"] is True and cert["outcome"] == "feasible"
+        assert (cert["t_max"], cert["rate_max"]) == case
+        assert cert["min_gamma"] == lemma2_paper[case].min_gamma
+        assert "Lemma 2 holds" in cert["reason"]
+    far = st.certificate(50.0, 0.1)
+    assert far["certified"] is False and far["min_gamma"] is None
+    assert "does not hold" in far["reason"]
+
+
+def test_certificate_is_cached(fresh_cache, monkeypatch):
+    calls = _counting_solve(monkeypatch)
+    first = st.certificate(*CASE1)
+    n = len(calls)
+    assert n >= 1
+    for _ in range(5):  # an env built many times, with equal but new gains objects
+        again = st.certificate(0.35, 0.1 + 1e-15, Gains.paper())
+        assert again == first
+    assert len(calls) == n
+    again["certified"] = "mutated"  # the caller's copy, not the cache
+    assert st.certificate(*CASE1)["certified"] is True
+    other = Gains.paper(Kd=np.diag([7.0, 2.0]))
+    assert st.certificate(*CASE1, gains=other)["certified"] is True
+    assert len(calls) > n  # other gains: solved anew
+    assert st.certificate.cache_info().hits >= 6
+
+
+def test_certificate_no_delay_without_solve(fresh_cache, monkeypatch):
+    monkeypatch.setattr(st, "_solve", lambda *a: pytest.fail("T* = 0 must not solve"))
+    cert = st.certificate(0.0, 0.0)
+    assert cert["certified"] is True and cert["solve_time_s"] == 0.0
+    assert "no delay" in cert["reason"]
+
+
+@pytest.mark.parametrize(
+    ("t_max", "rate_max", "word"),
+    [
+        (-0.1, 0.1, "t_max"),
+        (math.nan, 0.1, "t_max"),
+        (math.inf, 0.1, "t_max"),
+        ("soon", 0.1, "t_max"),
+        (0.35, 1.0, "rate_max"),
+        (0.35, -0.5, "rate_max"),
+        (0.35, math.nan, "rate_max"),
+    ],
+)
+def test_certificate_bad_bounds(t_max, rate_max, word):
+    with pytest.raises(ValueError, match=word):
+        st.certificate(t_max, rate_max)
+
+
+def test_certificate_bad_gains():
+    with pytest.raises(ValueError, match="gains must be"):
+        st.certificate(*CASE1, gains={"Kp": 6.0})
+
+
+def test_import_does_not_load_cvxpy():
+    code = "import sys, teleop_gym.stability; print('cvxpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=60).stdout  # fmt: skip
+    assert out.strip() == "False"
