@@ -185,7 +185,7 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
         case_figure(path, shown, res.series)
     keep = {k: res.series[k] for k in ("t", "q_m", "q_s")}
     return {
-        "metrics": {k: res.metrics[k] for k in SUMMARY_KEYS},
+        "metrics": {k: res.metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
         "simulated_s": float(res.metrics["simulated_s"]),
         "series": keep,
         "wall_s": time.perf_counter() - start,

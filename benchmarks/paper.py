@@ -68,7 +68,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 STAGES = ("paper", "sweep", "scaling", "cross")
 
 COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
-           *SUMMARY_KEYS)  # fmt: skip
+           *SUMMARY_KEYS, "lemma2_certified")  # fmt: skip
 
 # Thresholds of the claim verdicts, fixed before the results were looked at.
 THRESHOLDS = {
@@ -350,6 +350,7 @@ def _units() -> dict[str, str]:
         "backend": "",
         "duration_s": "s",
         **UNITS,
+        "lemma2_certified": "bool",
     }
 
 
@@ -396,6 +397,11 @@ _METRIC_MEANING = {
     "desired states, rad and rad/s in one norm)",
     "stable": "all states finite and |X| < 100 (X = [dq_m; dq_s; q_m - q_s], eq 31)",
     "max_abs_X": "largest |X| over the run",
+    "time_on_stop_master": "time a master joint spent within 1 mrad of (or past) a joint stop "
+    "of the URDF (metrics.STOP_TOLERANCE)",
+    "time_on_stop_slave": "the same for the slave",
+    "min_stop_margin": "smallest distance of any joint of either arm to its stop over the run "
+    "(negative: past it)",
 }
 
 _EXTRA_UNITS = {
@@ -487,6 +493,11 @@ def results_readme(cfg: Config) -> str:
     ]
     for key, meaning in _METRIC_MEANING.items():
         lines.append(f"| `{key}` | {UNITS[key]} | {meaning} |")
+    lines.append(
+        "| `lemma2_certified` | bool | the run's declared delay bounds (T*, T+) lie where Lemma 2 "
+        "(corrected) certifies predictive PD's prediction error, for the run's gains (None: the "
+        "solvers failed) |"
+    )
     for key, (unit, meaning) in _EXTRA_UNITS.items():
         lines.append(f"| `{key}` | {unit} | {meaning} |")
     lines += [

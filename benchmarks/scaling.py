@@ -31,7 +31,7 @@ SCENARIOS = ("case2.1", "case2.2")
 CONTROLLER = "predictive_pd"
 
 COLUMNS = ("impedance_factor", "scenario", "controller", "seed", "backend", "duration_s",
-           *SUMMARY_KEYS)  # fmt: skip
+           *SUMMARY_KEYS, "lemma2_certified")  # fmt: skip
 
 
 @dataclass(frozen=True)

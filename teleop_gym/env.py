@@ -233,6 +233,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self._last_obs = np.zeros(n, dtype=np.float32)
         self._ready = False
+        self._lemma2: dict | None = None  # Lemma 2 at the channel's declared bounds, at reset
 
     # ------------------------------------------------------------------------ building
 
@@ -313,6 +314,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             self.twin.operator = self._make_operator()
             self.twin.reset(copy.deepcopy(system_rng), sc.q0_master, sc.q0_slave)
         self.system.reset(system_rng, sc.q0_master, sc.q0_slave)
+        if self._lemma2 is None:  # one cvxpy solve per process and bounds (cached)
+            from .stability import channel_certificate
+
+            gains = getattr(self.system.controller.master, "gains", None)
+            self._lemma2 = channel_certificate(self.system.channel, gains)
         self._sum_coord_sq = 0.0
         self._n_ticks = 0
         self._stop_ticks = [0, 0]  # ticks with a joint of the master / slave on a stop
@@ -510,6 +516,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             "rms_coordination_error": math.sqrt(self._sum_coord_sq / self._n_ticks)
             if self._n_ticks
             else 0.0,
+            # whether the declared delay bounds (T*, T+) lie where Lemma 2 certifies predictive
+            # PD's prediction error (None: the solvers failed; "lemma2" holds the reason)
+            "lemma2_certified": self._lemma2["certified"] if self._lemma2 else None,
             # time (s) with a joint within metrics.STOP_TOLERANCE of a stop (or past it)
             "time_on_stop": {
                 "master": self._stop_ticks[0] * CONTROL_DT,
@@ -528,6 +537,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             info["packet_age_slave"] = (
                 system.t - tick.packet_s.time if tick.packet_s is not None else -1.0
             )
+        if tick is None and self._lemma2 is not None:
+            info["lemma2"] = dict(self._lemma2)  # at reset: bounds, gamma and the reason
         if system.faults:
             info["fault_counts"] = system.faults.counts()
         if reason is not None:

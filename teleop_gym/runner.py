@@ -88,6 +88,9 @@ def run_scenario(
         else:
             free, _ = _play(sc, controller, seed, 0.0, **kwargs)
     summary = summarize_series(sc, series, free, duration)
+    # whether the run's declared delay bounds (T*, T+) lie where Lemma 2 certifies predictive
+    # PD's prediction error (None: the solvers failed); info["lemma2"] says why
+    summary["lemma2_certified"] = info["lemma2"]["certified"]
     return RunResult(sc.name, name, int(seed), series, summary, info)
 
 
@@ -145,9 +148,18 @@ def _play(sc: Scenario, controller, seed, delay, *, backend, gains, theta_hat, m
     system = TeleopSystem(plant, channel, ctrl, operator)
     try:
         system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
-        return _record(system, int(round(duration / system.dt)))
+        series, info = _record(system, int(round(duration / system.dt)))
     finally:
         system.close()
+    info["lemma2"] = _lemma2(system)
+    return series, info
+
+
+def _lemma2(system: TeleopSystem) -> dict[str, Any]:
+    """Lemma 2 at the bounds the run's channel declares, with the controller's gains."""
+    from .stability import channel_certificate  # cvxpy on first use
+
+    return channel_certificate(system.channel, getattr(system.controller.master, "gains", None))
 
 
 def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

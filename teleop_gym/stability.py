@@ -82,6 +82,7 @@ __all__ = [
     "Lemma2Result",
     "Theorem1Result",
     "certificate",
+    "channel_certificate",
     "design_E",
     "eigenvalues",
     "feasible_any_gamma",
@@ -1068,6 +1069,15 @@ def certificate(t_max: float, rate_max: float, gains: Gains | None = None) -> di
         raise ValueError(f"rate_max (T+) must satisfy 0 <= rate_max < 1, actual value: {rate_max}")
     key = (_key_float(t_max), _key_float(rate_max), _GainsKey(gains))
     return dict(_certificate_cached(*key))
+
+
+def channel_certificate(channel, gains: Gains | None = None) -> dict:
+    """:func:`certificate` of the bounds a :class:`~teleop_gym.channel.Channel` declares:
+    ``T*`` its ``t_max`` (jitter included) and ``T+`` the larger ``rate_max`` of its two
+    directions. What a run reports as ``lemma2_certified``: whether its delays stay inside
+    the region where Lemma 2 bounds predictive PD's prediction error."""
+    rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
+    return certificate(channel.t_max, rate, gains)
 
 
 certificate.cache_clear = _certificate_cached.cache_clear  # type: ignore[attr-defined]
