@@ -174,6 +174,34 @@ def claims(paper: Sequence[dict[str, Any]], scale: Sequence[dict[str, Any]]) -> 
         c["verdict_seed0"] = c0["verdict"]
         if c["verdict"] != "holds" and c["id"] in NOTES:
             c["note"] = NOTES[c["id"]]
+        c["joint_stops"] = _on_stops(paper if c["id"] in CLAIM_RUNS else scale, c["id"])
+    return found
+
+
+# The runs each claim reads: (scenarios, controllers) of paper_cases.csv; the last claim reads
+# scaling.csv (predictive PD on cases 2.1 and 2.2, every factor).
+CLAIM_RUNS = {
+    "coordination_after_release": (CASES, ("predictive_pd",)),
+    "prediction_reduces_coordination_error": (("case1.1",), ("predictive_pd", "pd")),
+    "static_force_reflection_case1.2": (("case1.2",), ("predictive_pd",)),
+    "force_reflection_inaccurate_case2.2": (("case1.2", "case2.2"), ("predictive_pd",)),
+}
+
+
+def _on_stops(rows: Sequence[dict[str, Any]], claim: str) -> list[str]:
+    """The runs a claim reads that had a joint on a stop: its numbers are shaped by the stop."""
+    scenarios, controllers = CLAIM_RUNS.get(claim, (("case2.1", "case2.2"), ("predictive_pd",)))
+    found = []
+    for r in rows:
+        if r["scenario"] not in scenarios or r["controller"] not in controllers:
+            continue
+        m, s = float(r.get("time_on_stop_master", 0.0)), float(r.get("time_on_stop_slave", 0.0))
+        if m > 0 or s > 0:
+            where = f"factor {r['impedance_factor']:g}" if "impedance_factor" in r else ""
+            found.append(
+                f"{r['scenario']} {r['controller']} seed {r['seed']}{' ' + where if where else ''}"
+                f": master {m:.3g} s, slave {s:.3g} s on a stop"
+            )
     return found
 
 
@@ -299,12 +327,18 @@ def claims_md(found: Sequence[dict[str, Any]], seeds: int) -> str:
         "|---|---|---|---|",
     ]
     for c in found:
-        lines.append(f"| {c['claim']} | {c['test']} | **{c['verdict']}** | {c['verdict_seed0']} |")
+        verdict = c["verdict"] + (" (runs on a joint stop, see below)" if c["joint_stops"] else "")
+        lines.append(f"| {c['claim']} | {c['test']} | **{verdict}** | {c['verdict_seed0']} |")
     lines += ["", "## Measured values", ""]
     for c in found:
         lines.append(f"- `{c['id']}` ({c['verdict']}): {_measured_md(c['measured'])}")
         if "note" in c:
             lines.append(f"  - Why: {c['note']}")
+        if c["joint_stops"]:
+            lines.append(
+                "  - Shaped by joint stops (the controller's own excursion reaches a stop of "
+                "the URDF; the numbers include the stop's effect): " + "; ".join(c["joint_stops"])
+            )
     return "\n".join(lines) + "\n"
 
 

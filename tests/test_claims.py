@@ -338,3 +338,16 @@ def test_impedance_claim_without_scaling_rows_is_not_measured():
 
 def _row(rows: list[dict], scenario: str, factor: float) -> dict:
     return next(r for r in rows if r["scenario"] == scenario and r["impedance_factor"] == factor)
+
+
+def test_claims_name_the_runs_that_sat_on_a_joint_stop():
+    rows = change(paper_rows(), "time_on_stop_slave", 4.5, scenario="case2.2",
+                  controller="predictive_pd")  # fmt: skip
+    found = {c["id"]: c for c in paper.claims(rows, scaling_rows())}
+    assert any(
+        "case2.2 predictive_pd" in s for s in found["coordination_after_release"]["joint_stops"]
+    )
+    assert found["prediction_reduces_coordination_error"]["joint_stops"] == []  # reads case 1.1
+    assert "joint stop" in paper.claims_md(list(found.values()), 2)
+    clean = {c["id"]: c for c in paper.claims(paper_rows(), scaling_rows())}
+    assert all(c["joint_stops"] == [] for c in clean.values())
