@@ -5,12 +5,33 @@ A :class:`DelayProfile` gives the delay ``T(t)`` (seconds) experienced by a pack
 received at time ``t``; it declares its bounds ``T*`` (``t_max``) and ``T+`` (``rate_max``)
 of the paper's Assumption 1, eq (3): ``0 <= T(t) <= T*`` and ``|dT/dt| <= T+ < 1``.
 
+What ``rate_max`` means, per profile (a declared bound is never below the realised rate; the
+realised rate is the largest ``|dT/dt|`` the profile actually produces):
+
+| profile | ``rate_max`` (T+) | realised peak ``|dT/dt|`` |
+|---|---|---|
+| :class:`ConstantDelay` | 0 | 0 |
+| :class:`SinusoidalDelay` | ``|amplitude omega|`` unless declared larger | ``|amplitude omega|`` |
+| :class:`RandomSmoothDelay` | an upper bound by construction | below it, often far below |
+| :class:`TraceDelay` | the steepest segment unless declared larger | the steepest segment |
+| :class:`TriangleDelay` | the slope | the slope: exactly ``rate_max`` |
+
+:class:`RandomSmoothDelay` only ever *slows* its sum of sines down to meet ``rate_max``, never
+speeds it up, and its phases rarely align: with the default frequencies a spec with
+``t_max=0.6, rate_max=0.95`` realises 0.18 to 0.33. To stress Assumption 1 at a given ``T+`` use
+:class:`TriangleDelay` (spec ``{"type": "triangle", "t_min": ..., "t_max": ..., "rate_max":
+...}``), whose slope is ``+-rate_max`` everywhere but at its corners. The declared ``T+`` is
+what the controllers use (the wave scheme's ``sqrt(1 - T+)``); a :class:`Link` checks the
+realised values at run time (``t - T(t)`` must never go back), whatever is declared.
+
 A :class:`Link` carries packets in one direction. Within tick ``n`` the sender calls
 ``send(n, payload)``, then the receiver calls ``receive(n)``. A packet sent at tick ``j`` has
 arrived at tick ``n`` iff ``j dt + jitter_j <= n dt - T(n dt)`` (to within ``1e-9`` s, so that a
 constant delay of ``k dt`` yields exactly the packet of tick ``n - k``). The receiver holds the
 newest arrived packet by send stamp until a newer one arrives, so it never goes back in time;
 each packet carries its send stamp, from which the receiver measures the delay (Assumption 2).
+``receive(n)`` returns the held packet; :attr:`Link.arrivals` lists *every* packet that arrived
+at tick ``n``, in stamp order (while ``T(t)`` shrinks, two or more arrive in one tick).
 
 A :class:`Channel` is two links, ``forward`` (master -> slave) and ``backward``
 (slave -> master). :func:`make_channel` builds one from a compact spec, e.g. ``0.1``,
@@ -50,6 +71,7 @@ __all__ = [
     "RandomSmoothDelay",
     "SinusoidalDelay",
     "TraceDelay",
+    "TriangleDelay",
     "make_channel",
     "make_loss",
     "make_profile",
@@ -251,6 +273,12 @@ class RandomSmoothDelay(DelayProfile):
     ``rate_max`` all frequencies are scaled down by the same factor (the signal is slowed), so
     both bounds hold by construction. Until the first reset it behaves as if reset with
     ``numpy.random.default_rng(0)``.
+
+    ``rate_max`` is a declared bound, not a target: the frequencies are never scaled *up*, and
+    the terms' peaks rarely coincide, so the realised ``max |dT/dt|`` is usually well below it
+    (about ``(t_max - t_min) / 2`` times a typical frequency: 0.18 to 0.33 over five seeds for
+    ``t_max=0.6`` and any ``rate_max`` from 0.6 up). Use :class:`TriangleDelay` to realise a
+    given ``T+``.
     """
 
     def __init__(
@@ -302,6 +330,67 @@ class RandomSmoothDelay(DelayProfile):
         return (
             f"RandomSmoothDelay(t_max={self.t_max!r}, rate_max={self.rate_max!r}, "
             f"t_min={self.t_min!r}, n_terms={self.n_terms!r})"
+        )
+
+
+class TriangleDelay(DelayProfile):
+    """A triangle wave between ``t_min`` and ``t_max`` (s) with slope ``+-rate_max`` (s/s).
+
+    ``T(t)`` rises from ``t_min`` at slope ``rate_max`` to ``t_max``, falls back at the same
+    slope, and repeats with period ``2 (t_max - t_min) / rate_max`` s. Its realised peak
+    ``|dT/dt|`` *is* the declared ``T+``, so it stresses Assumption 1 at exactly that rate
+    (with ``rate_max`` near 1 the arrival horizon ``t - T(t)`` nearly stops while ``T`` rises,
+    and about two packets arrive per tick while it falls). ``phase`` (s) shifts the wave:
+    ``T(t) = tri(t + phase)``; with ``random_phase=True`` each :meth:`reset` draws it uniformly
+    over one period.
+    """
+
+    def __init__(
+        self,
+        t_max: float,
+        rate_max: float,
+        t_min: float = 0.0,
+        phase: float = 0.0,
+        random_phase: bool = False,
+    ) -> None:
+        self.t_max = _nonnegative("t_max", t_max)
+        self.t_min = _nonnegative("t_min", t_min)
+        if not self.t_min < self.t_max:
+            raise ValueError(
+                f"t_min must be < t_max={self.t_max!r} s (a triangle needs a range), "
+                f"actual value: {t_min!r}"
+            )
+        self.rate_max = _rate_bound("rate_max", rate_max)
+        if self.rate_max == 0:
+            raise ValueError(
+                f"rate_max (the triangle's slope) must be in (0, 1) s/s, actual value: {rate_max!r}"
+            )
+        self.phase = finite_number("phase", phase)
+        if not isinstance(random_phase, (bool, np.bool_)):
+            raise ValueError(f"random_phase must be True or False, actual value: {random_phase!r}")
+        self.random_phase = bool(random_phase)
+        self._range = self.t_max - self.t_min
+        self.period = 2.0 * self._range / self.rate_max
+
+    def reset(self, rng: np.random.Generator) -> None:
+        if self.random_phase:
+            self.phase = float(rng.uniform(0.0, self.period))
+
+    def __call__(self, t: float) -> float:
+        rise = (self.rate_max * (t + self.phase)) % (2.0 * self._range)  # in [0, 2 range)
+        if rise > self._range:
+            rise = 2.0 * self._range - rise
+        return self.t_min + rise
+
+    def _identity(self) -> tuple | None:
+        if self.random_phase:
+            return None
+        return ("triangle", self.t_min, self.t_max, self.rate_max, self.phase)
+
+    def __repr__(self) -> str:
+        return (
+            f"TriangleDelay(t_max={self.t_max!r}, rate_max={self.rate_max!r}, "
+            f"t_min={self.t_min!r}, phase={self.phase!r})"
         )
 
 
@@ -457,6 +546,7 @@ _PROFILE_TYPES: dict[str, type[DelayProfile]] = {
     "random": RandomSmoothDelay,
     "random_smooth": RandomSmoothDelay,
     "trace": TraceDelay,
+    "triangle": TriangleDelay,
 }
 
 
@@ -469,8 +559,9 @@ def make_profile(spec: Any) -> DelayProfile:
     - a dict with ``"type"`` one of ``constant`` (``delay``), ``sinusoid`` (``mean``,
       ``amplitude``, ``omega``, ``phase``, ``t_max``, ``rate_max``, ``random_phase``),
       ``random`` (``t_max``, ``rate_max``, ``t_min``, ``n_terms``, ``omega_min``,
-      ``omega_max``) or ``trace`` (``path``, or ``times`` and ``delays``; ``t_max``,
-      ``rate_max``); a ``preset`` type takes ``name``;
+      ``omega_max``), ``triangle`` (``t_max``, ``rate_max``, ``t_min``, ``phase``,
+      ``random_phase``: slope exactly ``+-rate_max``) or ``trace`` (``path``, or ``times``
+      and ``delays``; ``t_max``, ``rate_max``); a ``preset`` type takes ``name``;
     - a :class:`DelayProfile`, returned as is.
     """
     if isinstance(spec, DelayProfile):
@@ -670,6 +761,11 @@ class Link:
     one can never be the newest arrived, so it is dropped at once): at most
     ``max_buffer = ceil(t_max / dt) + 2`` packets, O(1) amortised work per tick.
     ``n_sent`` and ``n_lost`` count packets since the last reset.
+
+    :attr:`arrivals` is the list of every packet that arrived at the tick of the latest
+    :meth:`receive` (stamp order, the last one is the held packet; empty when none arrived).
+    The list object is reused from tick to tick: read it before the next ``receive``, copy it
+    to keep it. Call ``receive`` every tick to see every arrival.
     """
 
     def __init__(self, profile: Any, dt: float = DT, loss: Any = None, jitter: float = 0.0) -> None:
@@ -687,6 +783,7 @@ class Link:
     def _clear(self) -> None:
         self._buffer: deque[tuple[float, int, np.ndarray]] = deque()
         self._held: Packet | None = None
+        self.arrivals: list[Packet] = []
         self._last_sent = -math.inf
         self._last_tick = -math.inf
         self._horizon = -math.inf
@@ -732,21 +829,31 @@ class Link:
         buffer.append((key, tick, data))
 
     def receive(self, tick: int) -> Packet | None:
-        """The newest packet arrived by ``tick`` (held until a newer one arrives), or None."""
+        """The newest packet arrived by ``tick`` (held until a newer one arrives), or None.
+
+        Every packet that arrived at ``tick`` is in :attr:`arrivals`, in stamp order.
+        """
+        arrivals = self.arrivals
         if tick != self._last_tick:
-            self._advance(tick)
+            horizon = self._advance(tick)
+            arrivals.clear()
+        else:
+            horizon = self._horizon
         buffer = self._buffer
-        horizon = self._horizon
         if buffer and buffer[0][0] <= horizon:
-            newest = buffer.popleft()
-            while buffer and buffer[0][0] <= horizon:
-                newest = buffer.popleft()
-            stamp = newest[1]
-            self._held = Packet(stamp, stamp * self.dt, newest[2])
+            _, stamp, data = buffer.popleft()
+            packet = Packet(stamp, stamp * self.dt, data)
+            arrivals.append(packet)
+            while buffer and buffer[0][0] <= horizon:  # the delay shrank: more than one
+                _, stamp, data = buffer.popleft()
+                packet = Packet(stamp, stamp * self.dt, data)
+                arrivals.append(packet)
+            self._held = packet
         return self._held
 
-    def _advance(self, tick: int) -> None:
-        """Move the arrival horizon ``t - T(t)`` to ``tick``, checking eq (3) on the way."""
+    def _advance(self, tick: int) -> float:
+        """Move the arrival horizon ``t - T(t)`` to ``tick``, checking eq (3) on the way;
+        returns the new horizon."""
         if tick < self._last_tick:
             raise ValueError(
                 f"receive tick must not decrease, actual value: {tick!r} after {self._last_tick!r}"
@@ -767,6 +874,8 @@ class Link:
         self._last_tick = tick
         if horizon > self._horizon:
             self._horizon = horizon
+            return horizon
+        return self._horizon
 
     def delay(self, tick: int) -> float:
         """The nominal profile delay (s) at tick ``tick`` (without jitter)."""
@@ -807,7 +916,11 @@ class Channel:
 
     @property
     def symmetric(self) -> bool:
-        """Both directions share the same delay ``T(t)``, with no jitter and no loss."""
+        """Both directions share the same delay ``T(t)``, with no jitter and no loss.
+
+        The one bit about the channel that a predictive PD built with ``compensation="auto"``
+        gets (:func:`teleop_gym.control.resolve_compensation`): ``"measured"`` if True.
+        """
         f, b = self.forward, self.backward
         same = f.profile is b.profile or (
             f.profile._identity() is not None and f.profile._identity() == b.profile._identity()

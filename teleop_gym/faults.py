@@ -24,7 +24,9 @@ designed for. Packets stay in stamp order: a receiver never goes back in time.
 outage is lost, and so is every packet that would have arrived during it; after it the first
 packets to arrive are those sent after it ended, so the receiver sees nothing new for the
 outage plus one delay. ``"hold"`` (a stalled link or receiver): nothing is lost; packets
-that arrive during the outage are delivered when it ends (the receiver sees the newest).
+that arrive during the outage are delivered when it ends (the receiver holds the newest, and
+every one of them is in the link's ``arrivals`` of that tick). Every fault treats each arriving
+packet alike, not only the newest one of a tick.
 
 Sensor faults change only what the controller halves measure (``SideView``); the physics and
 the logged :class:`~teleop_gym.system.Tick` keep the true values. Plant faults change the true
@@ -388,10 +390,14 @@ FAULT_TYPES: dict[str, type[Fault]] = {
 class FaultyLink:
     """A :class:`~teleop_gym.channel.Link` with channel faults around its send and receive.
 
-    Same ``send(tick, payload)`` / ``receive(tick)`` contract as the link. Counters since the
-    last reset: ``n_sent`` (every packet handed to :meth:`send`), ``n_dropped`` (lost at send
-    by a fault), ``n_discarded`` (arrived, then lost by a fault) and ``n_lost`` (those two
-    plus the link's own loss).
+    Same ``send(tick, payload)`` / ``receive(tick)`` / :attr:`arrivals` contract as the link.
+    The faults act on every packet the link delivers, not only on the newest: each arrival is
+    discarded (``discards_arrival`` at its arrival time) or held back (``extra_delay``) on its
+    own, and :attr:`arrivals` lists every packet the faults let through at this tick, in stamp
+    order (e.g. all the packets held during a ``"hold"`` outage, at its end). Counters since
+    the last reset: ``n_sent`` (every packet handed to :meth:`send`), ``n_dropped`` (lost at
+    send by a fault), ``n_discarded`` (arrived, then lost by a fault; one per packet) and
+    ``n_lost`` (those two plus the link's own loss).
     """
 
     def __init__(self, link: Any, faults: Sequence[ChannelFault]) -> None:
@@ -403,8 +409,10 @@ class FaultyLink:
     def reset(self) -> None:
         """Forget pending packets and counters (the link itself is reset by its channel)."""
         self._pending: deque = deque()  # (arrival time s, packet), in stamp order
-        self._seen = None
+        self._seen_stamp = -1  # newest stamp taken from the link
+        self._tick = None  # tick of the latest receive
         self._held = None
+        self.arrivals: list = []  # packets let through at the latest receive's tick
         self.n_sent = 0
         self.n_dropped = 0
         self.n_discarded = 0
@@ -432,19 +440,30 @@ class FaultyLink:
         self.link.send(tick, payload)
 
     def receive(self, tick: int):
+        """The newest packet the faults let through by ``tick``, or None (see :attr:`arrivals`)."""
         t = tick * self.dt
-        packet = self.link.receive(tick)
+        arrivals = self.arrivals
+        if tick != self._tick:
+            self._tick = tick
+            if arrivals:
+                arrivals.clear()
+        link = self.link
+        packet = link.receive(tick)
         pending = self._pending
-        if packet is not None and packet is not self._seen:
-            self._seen = packet
+        if packet is not None and packet.stamp > self._seen_stamp:
+            last = self._seen_stamp
+            self._seen_stamp = packet.stamp
+            fresh = [p for p in link.arrivals if p.stamp > last]
             if any(fault.discards_arrival(t) for fault in self.faults):
-                self.n_discarded += 1
+                self.n_discarded += len(fresh)
             else:
-                pending.append((t, packet))
+                for p in fresh:
+                    pending.append((t, p))
         if pending:
             horizon = t - sum(fault.extra_delay(t) for fault in self.faults) + _TOL
             while pending and pending[0][0] <= horizon:
                 self._held = pending.popleft()[1]
+                arrivals.append(self._held)
         return self._held
 
     @property

@@ -7,9 +7,18 @@
    ``tau_env`` at the slave (with optional sensor faults);
 2. each half emits its packet (made from its own state at the start of the tick);
 3. the channel carries them: forward (master -> slave) and backward, each side receiving
-   the newest packet that has arrived;
-4. each half computes its torque from local signals and that packet only;
+   the newest packet that has arrived; a half with the optional ``deliver`` hook
+   (:mod:`teleop_gym.control.base`) first gets every packet that arrived this tick, in
+   stamp order (the link's ``arrivals``);
+4. each half computes its torque from local signals and what it received only;
 5. physics steps with ``tau_m + tau_op`` on the master and ``tau_s`` on the slave.
+
+At construction (and at each reset) the system tells the controller one bit about its
+channel, whether it is symmetric (:attr:`Channel.symmetric
+<teleop_gym.channel.Channel.symmetric>`), so that a predictive PD built with
+``compensation="auto"`` settles on ``"measured"`` or ``"max"``
+(:func:`~teleop_gym.control.couplings.resolve_compensation`); the halves never see the
+channel itself.
 
 Faults (:mod:`teleop_gym.faults`) act at fixed places: sensor faults on the values of
 step 1 that the halves see (physics and the returned :class:`Tick` keep the true ones),
@@ -29,6 +38,7 @@ import numpy as np
 
 from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
+from .control.couplings import resolve_compensation
 from .faults import make_faults
 
 __all__ = ["BACKENDS", "TeleopSystem", "Tick", "make_plant"]
@@ -75,6 +85,13 @@ class TeleopSystem:
         self.dt = float(dt)
         self.k = 0
         self._sensed = None
+        resolve_compensation(controller, self.channel.symmetric)
+        self._hooks()
+
+    def _hooks(self) -> None:
+        """Look up the halves' optional ``deliver`` hooks (once, not every tick)."""
+        self._deliver_m = getattr(self.controller.master, "deliver", None)
+        self._deliver_s = getattr(self.controller.slave, "deliver", None)
 
     def reset(self, rng: np.random.Generator, q0_master, q0_slave, dq0_master=None, dq0_slave=None):
         """Place the arms, reset channel, halves and operator from child generators of ``rng``."""
@@ -98,6 +115,9 @@ class TeleopSystem:
             dq0_master=dq0_m,
             dq0_slave=dq0_s,
         )
+        # again: the compensation may have been set since construction
+        resolve_compensation(self.controller, self.channel.symmetric)
+        self._hooks()
         self.controller.reset(self.handshake)
         self.k = 0
         self._sensed = None
@@ -136,6 +156,14 @@ class TeleopSystem:
         self.backward.send(k, slave.emit(view_s))
         packet_s = self.forward.receive(k)
         packet_m = self.backward.receive(k)
+        if self._deliver_m is not None:
+            arrivals = self.backward.arrivals
+            if arrivals:
+                self._deliver_m(arrivals)
+        if self._deliver_s is not None:
+            arrivals = self.forward.arrivals
+            if arrivals:
+                self._deliver_s(arrivals)
         tau_m_ref = master.act(view_m, packet_m)
         tau_s_ref = slave.act(view_s, packet_s)
         tau_m = tau_m_ref if tau_master is None else tau_master

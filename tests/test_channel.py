@@ -22,6 +22,7 @@ from teleop_gym.channel import (
     RandomSmoothDelay,
     SinusoidalDelay,
     TraceDelay,
+    TriangleDelay,
     make_channel,
     make_loss,
     make_profile,
@@ -578,3 +579,175 @@ def test_benchmark_smoke(capsys):
     figures = bench.main(["--ticks", "500", "--repeat", "1", "--delay", '{"delay": 0.01}'])
     assert figures["one_direction_us"] > 0 and figures["deque_us"] > 0
     assert "ratio to the deque" in capsys.readouterr().out
+
+
+# --- every arrival, in stamp order (Link.arrivals) ---------------------------------------
+
+
+def run_link_arrivals(link: Link, ticks: int, seed: int = 0) -> list[list[Packet]]:
+    """Like :func:`run_link`, collecting a copy of ``link.arrivals`` at each tick."""
+    link.reset(np.random.default_rng(seed))
+    out = []
+    for n in range(ticks):
+        link.send(n, [float(n)])
+        held = link.receive(n)
+        arrived = list(link.arrivals)
+        assert link.receive(n) is held and link.arrivals == arrived  # same tick, same answer
+        if arrived:
+            assert arrived[-1] is held  # the newest arrival is the held packet
+        out.append(arrived)
+    return out
+
+
+@pytest.mark.parametrize(
+    "spec",
+    ["case1", "case2", 0.1, {"type": "triangle", "t_max": 0.4, "t_min": 0.05, "rate_max": 0.9}],
+)
+def test_link_arrivals_are_every_packet_once_in_stamp_order(spec):
+    link = Link(spec)
+    per_tick = run_link_arrivals(link, 12_000)
+    flat = [p.stamp for arrived in per_tick for p in arrived]
+    newest = max(p.stamp for arrived in per_tick for p in arrived)
+    assert flat == list(range(newest + 1))  # none skipped, none twice, in order
+    assert all(p.payload[0] == p.stamp and p.time == p.stamp * DT for a in per_tick for p in a)
+    if not isinstance(spec, float):
+        # while T(t) shrinks several packets arrive in one tick: the newest alone misses some
+        assert max(len(a) for a in per_tick) >= 2
+        assert len(set(stamps(run_link(Link(spec), 12_000)))) - 1 < len(flat)
+
+
+def test_link_arrivals_under_loss_and_jitter_are_what_was_not_lost_in_order():
+    link = Link("case2", loss={"type": "gilbert_elliott", "rate": 0.2, "burst": 5}, jitter=0.02)
+    per_tick = run_link_arrivals(link, 20_000, seed=3)
+    flat = np.array([p.stamp for a in per_tick for p in a])
+    assert np.all(np.diff(flat) > 0)  # strictly increasing: across ticks too
+    # lost packets, and (a 20 ms jitter bound at 1 ms ticks) most are overtaken by newer ones
+    assert 0.1 * 20_000 < flat.size < 20_000 - link.n_lost
+    held = stamps(run_link(link, 20_000, seed=3))
+    assert set(held[held >= 0]) <= set(flat.tolist())
+
+
+def test_link_arrivals_empty_on_quiet_ticks_and_after_reset():
+    link = Link(0.005)
+    link.send(0, [0.0])
+    assert link.receive(0) is None and link.arrivals == []
+    for n in range(1, 6):
+        link.receive(n)
+    assert [p.stamp for p in link.arrivals] == [0]
+    link.receive(6)
+    assert link.arrivals == [] and link.receive(6).stamp == 0  # held, not arrived again
+    link.reset(np.random.default_rng(0))
+    assert link.arrivals == [] and link.receive(0) is None
+
+
+def test_faulty_link_passes_every_arrival_through_its_faults():
+    from teleop_gym.faults import DelaySpike, FaultyLink, Outage
+
+    def drive(faulty, ticks):
+        per_tick = []
+        for n in range(ticks):
+            faulty.send(n, [float(n)])
+            held = faulty.receive(n)
+            per_tick.append(list(faulty.arrivals))
+            if per_tick[-1]:
+                assert per_tick[-1][-1] is held
+        return per_tick
+
+    # a "hold" outage loses nothing: at its end every held packet arrives at once
+    faulty = FaultyLink(Link("case1"), [Outage(t_start=2.0, duration=0.5, mode="hold")])
+    per_tick = drive(faulty, 6000)
+    flat = [p.stamp for a in per_tick for p in a]
+    assert flat == list(range(flat[-1] + 1)) and faulty.n_lost == 0
+    assert all(not a for a in per_tick[2000:2500]) and len(per_tick[2500]) > 400
+    # a delay spike holds each packet back by its extra delay, and drops none
+    faulty = FaultyLink(Link("case1"), [DelaySpike(t_start=2.0, duration=1.0, extra_delay=0.3)])
+    flat = [p.stamp for a in drive(faulty, 6000) for p in a]
+    assert flat == list(range(flat[-1] + 1))
+    # a "drop" outage discards every packet that arrives during it, each one counted
+    link = Link("case1")
+    faulty = FaultyLink(link, [Outage(t_start=2.0, duration=0.5)])
+    per_tick = drive(faulty, 6000)
+    flat = [p.stamp for a in per_tick for p in a]
+    assert np.all(np.diff(flat) > 0) and all(not a for a in per_tick[2000:2500])
+    assert faulty.n_dropped == 500
+    lost = set(range(flat[-1] + 1)) - set(flat)
+    assert len(lost) == faulty.n_dropped + faulty.n_discarded
+    assert faulty.n_discarded > 1  # every packet arrived in the outage, not one a tick
+
+
+# --- T+ realised: the triangle profile --------------------------------------------------
+
+
+def _realised_rate(profile, seconds: float, dt: float = 1e-3) -> float:
+    values = np.array([profile(n * dt) for n in range(int(round(seconds / dt)) + 1)])
+    return float(np.max(np.abs(np.diff(values))) / dt)
+
+
+@pytest.mark.parametrize("rate", [0.05, 0.3, 0.6, 0.9, 0.95])
+def test_triangle_realises_its_declared_rate_and_the_link_accepts_it(rate):
+    profile = make_profile({"type": "triangle", "t_min": 0.05, "t_max": 0.4, "rate_max": rate})
+    assert isinstance(profile, TriangleDelay) and profile.rate_max == rate
+    seconds = 2.5 * profile.period
+    realised = _realised_rate(profile, seconds)
+    assert realised == pytest.approx(rate, rel=0.01)
+    values = [profile(n * 1e-3) for n in range(int(seconds / 1e-3))]
+    assert min(values) == pytest.approx(0.05, abs=1e-3) and max(values) <= 0.4 + 1e-12
+    assert max(values) == pytest.approx(0.4, abs=rate * 1e-3 + 1e-12)
+    link = Link(profile)
+    per_tick = run_link_arrivals(link, int(seconds / 1e-3))  # no Assumption-1 error
+    flat = [p.stamp for a in per_tick for p in a]
+    assert flat == list(range(flat[-1] + 1))
+    if rate >= 0.9:  # falling at T+ ~ 1: about two packets arrive per tick
+        assert max(len(a) for a in per_tick) == 2
+    # through a channel spec as well, both ways
+    channel = make_channel({"forward": {"type": "triangle", "t_max": 0.4, "rate_max": rate},
+                            "backward": 0.1})  # fmt: skip
+    assert channel.forward.profile.rate_max == rate and channel.t_max == 0.4
+
+
+def test_random_profile_rate_max_is_a_bound_not_what_it_realises():
+    """The documented gap: a declared T+ = 0.95 realises far less; the triangle reaches it."""
+    for seed in range(3):
+        profile = RandomSmoothDelay(t_max=0.6, rate_max=0.95)
+        profile.reset(np.random.default_rng(seed))
+        assert _realised_rate(profile, 60.0) < 0.5
+    triangle = TriangleDelay(t_max=0.6, rate_max=0.95)
+    assert _realised_rate(triangle, 3.0) == pytest.approx(0.95, rel=0.01)
+
+
+def test_triangle_phase_and_identity():
+    a = TriangleDelay(0.3, 0.5, t_min=0.1)
+    assert a(0.0) == pytest.approx(0.1) and a(0.4) == pytest.approx(0.3)  # rises at 0.5 s/s
+    assert a(0.8) == pytest.approx(0.1) and a.period == pytest.approx(0.8)
+    assert TriangleDelay(0.3, 0.5, t_min=0.1, phase=0.4)(0.0) == pytest.approx(0.3)
+    same = make_channel(
+        {
+            "forward": {"type": "triangle", "t_max": 0.3, "rate_max": 0.5},
+            "backward": {"type": "triangle", "t_max": 0.3, "rate_max": 0.5},
+        }
+    )
+    assert same.symmetric
+    r = TriangleDelay(0.3, 0.5, random_phase=True)
+    r.reset(np.random.default_rng(1))
+    phase = r.phase
+    r.reset(np.random.default_rng(2))
+    assert 0 <= phase < r.period and r.phase != phase and r._identity() is None
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ({"type": "triangle", "t_max": 0.3, "rate_max": 1.0}, "rate_max must be < 1"),
+        ({"type": "triangle", "t_max": 0.3, "rate_max": 0.0}, r"rate_max .*must be in \(0, 1\)"),
+        ({"type": "triangle", "t_max": 0.3, "rate_max": -0.1}, "rate_max must be >= 0"),
+        ({"type": "triangle", "t_max": 0.3, "rate_max": 0.5, "t_min": 0.3}, "t_min must be <"),
+        ({"type": "triangle", "t_max": -0.3, "rate_max": 0.5}, "t_max must be >= 0"),
+        ({"type": "triangle", "t_max": 0.3, "rate_max": float("nan")}, "finite"),
+        ({"type": "triangle", "t_max": 0.3, "rate_max": 0.5, "phase": "x"}, "phase"),
+        ({"type": "triangle", "t_max": 0.3, "rate_max": 0.5, "random_phase": 1}, "random_phase"),
+        ({"type": "triangle", "t_max": 0.3}, "rate_max"),
+    ],
+)
+def test_invalid_triangle_specs(spec, match):
+    with pytest.raises(ValueError, match=match):
+        make_profile(spec)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -88,7 +90,9 @@ def test_predictor_copies_differ_under_asymmetric_delay_unless_max_mode():
     spec = {"forward": 0.1, "backward": 0.3}
     diffs = {}
     for mode in ("measured", "max"):
-        system = build("predictive_pd", delay=spec, compensation=mode)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # measured on an asymmetric channel warns
+            system = build("predictive_pd", delay=spec, compensation=mode)
         pairs = run(system, 3.0, lambda s, t: s.controller.master.zhat - s.controller.slave.zhat)
         diffs[mode] = np.abs(np.array(pairs)).max()
     assert diffs["measured"] > 1e-4
@@ -230,12 +234,162 @@ def test_controller_names_and_bad_configs():
 
 def test_compensation_mode_can_be_changed_and_is_checked():
     half = make_controller("predictive_pd").master
+    assert half.compensation == "auto" == half.requested_compensation  # until resolved
+    half.compensation = "measured"
     assert half.compensation == "measured" and half.measured
     half.compensation = "max"
     assert not half.measured
     with pytest.raises(ValueError, match="compensation must be one of"):
         half.compensation = "guess"
     assert half.compensation == "max"
+
+
+# --- compensation="auto" (the default) --------------------------------------------------
+
+ASYMMETRIC = {"forward": 0.1, "backward": "case1"}
+
+
+@pytest.mark.parametrize(
+    "delay, mode",
+    [
+        ("case1", "measured"),
+        (0.2, "measured"),
+        ({"forward": "case2", "backward": "case2"}, "measured"),  # equal profiles, drawn apart
+        (ASYMMETRIC, "max"),
+        ({"forward": 0.2, "backward": 0.3}, "max"),
+        ({"delay": "case1", "loss": 0.05}, "max"),  # loss/jitter: the stamps differ
+        ({"delay": "case1", "jitter": 0.002}, "max"),
+        ({"type": "random", "t_max": 0.6, "rate_max": 0.3}, "measured"),  # one shared profile
+        ({"forward": {"type": "random", "t_max": 0.6, "rate_max": 0.3},
+          "backward": {"type": "random", "t_max": 0.6, "rate_max": 0.3}}, "max"),  # two draws
+    ],
+)  # fmt: skip
+def test_auto_compensation_is_measured_on_symmetric_channels_else_max(delay, mode):
+    channel = make_channel(delay)
+    assert channel.symmetric == (mode == "measured")
+    for ctrl in (
+        make_controller("predictive_pd"),  # the default, resolved by the system
+        make_controller("predictive_pd", compensation="auto"),
+    ):
+        assert ctrl.master.compensation == "auto"
+        TeleopSystem(AnalyticPlant(wall=False), channel, ctrl, ScriptedTorque())
+        assert ctrl.master.compensation == ctrl.slave.compensation == mode
+        assert ctrl.master.requested_compensation == "auto"
+    # resolved where the controller is built, when told whether the channel is symmetric
+    ctrl = make_controller("predictive_pd", symmetric=channel.symmetric)
+    assert ctrl.master.compensation == ctrl.slave.compensation == mode
+    # the delay-free oracle runs over a zero-delay channel: always measured
+    oracle = make_controller("delay_free", symmetric=channel.symmetric)
+    assert oracle.master.compensation == "measured"
+
+
+def test_auto_is_resolved_again_for_another_channel_and_is_never_left_at_reset():
+    ctrl = make_controller("predictive_pd")
+    TeleopSystem(AnalyticPlant(wall=False), "case1", ctrl, ScriptedTorque())
+    assert ctrl.master.compensation == "measured"
+    TeleopSystem(AnalyticPlant(wall=False), ASYMMETRIC, ctrl, ScriptedTorque())
+    assert ctrl.master.compensation == "max"
+    # driven without a system and never resolved: the mode right for any channel
+    from teleop_gym.control import Handshake
+
+    ctrl = make_controller("predictive_pd")
+    ctrl.reset(Handshake(1e-3, 0.35, Q0, Q0, np.zeros(2), np.zeros(2)))
+    assert ctrl.master.compensation == ctrl.slave.compensation == "max"
+    # other controllers take "auto" (and "measured") and ignore it
+    for name in ("pd", "wave"):
+        make_controller(name, compensation="auto", symmetric=False)
+        with pytest.raises(ValueError, match="applies to 'predictive_pd' only"):
+            make_controller(name, compensation="max")
+    with pytest.raises(ValueError, match="symmetric must be True, False or None"):
+        make_controller("predictive_pd", symmetric="yes")
+
+
+def test_forcing_measured_on_an_asymmetric_channel_warns_once_and_says_why():
+    with pytest.warns(UserWarning, match="diverge.*compensation='max'.*'auto'"):
+        system = build("predictive_pd", delay=ASYMMETRIC, compensation="measured")
+    assert system.controller.master.compensation == "measured"  # forced: kept
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        system.reset(np.random.default_rng(1), Q0, Q0)  # not again for the same channel
+        build("predictive_pd", delay="case1", compensation="measured")  # symmetric: silent
+        build("predictive_pd", delay=ASYMMETRIC)  # auto: silent
+        build("predictive_pd", delay=ASYMMETRIC, compensation="max")
+        build("pd", delay=ASYMMETRIC)
+    with pytest.warns(UserWarning, match="diverge"):
+        make_controller("predictive_pd", compensation="measured", symmetric=False)
+    with pytest.warns(UserWarning, match="diverge") as record:
+        build("predictive_pd", delay={"delay": "case1", "loss": 0.1}, compensation="measured")
+    assert len(record) == 1  # one warning for the two halves
+
+
+def _coordination_after_release(**controller_kw) -> float:
+    """case 1.1 (released at 25 s, run to 35 s) over forward 0.1 s, backward case 1."""
+    from teleop_gym.scenarios import get_scenario
+
+    sc = get_scenario("case1.1")
+    ctrl = make_controller("predictive_pd", **controller_kw)
+    plant = AnalyticPlant(wall=sc.contact, wall_distance=sc.wall_x)
+    system = TeleopSystem(plant, ASYMMETRIC, ctrl, sc.make_operator())
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    release = sc.driven_window[1]
+    assert sc.duration >= release + 10.0
+    for _ in range(int(round((release + 10.0) / system.dt))):
+        tick = system.tick()
+    return float(np.linalg.norm(tick.q_m - tick.q_s))
+
+
+def test_default_compensation_keeps_an_asymmetric_teleoperator_coordinated():
+    """The old default (measured) left 0.30 rad 10 s after release; auto picks max."""
+    assert _coordination_after_release() < 1e-3
+    assert _coordination_after_release(compensation="auto") < 1e-3
+    with pytest.warns(UserWarning, match="diverge"):
+        assert _coordination_after_release(compensation="measured") > 0.1
+
+
+_MAX_MODE_DELAYS = {
+    "case1": "case1",
+    "case2": "case2",
+    "random": {"type": "random", "t_max": 0.6, "rate_max": 0.3},
+    "asymmetric": ASYMMETRIC,
+    "triangle_0.9": {"forward": {"type": "triangle", "t_max": 0.4, "rate_max": 0.9},
+                     "backward": 0.05},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("delay", list(_MAX_MODE_DELAYS))
+def test_max_mode_copies_agree_tick_by_tick_while_the_delay_shrinks(delay):
+    """Every arrived packet reaches the half (``deliver``): with only the newest one of each
+    tick, ~2 % were never seen while T(t) shrank and the copies differed by ~1.5e-4."""
+    system = build(
+        "predictive_pd", delay=_MAX_MODE_DELAYS[delay], compensation="max",
+        operator=ScriptedTorque(amplitude=(1.0, 0.4), period=(3.0, 2.0)),
+    )  # fmt: skip
+    master, slave = system.controller.master, system.controller.slave
+    several, last = 0, {"m": -1, "s": -1}
+    for _ in range(8000):  # through case 1's and case 2's shrinking half period (1.6..4.7 s)
+        tick = system.tick()
+        np.testing.assert_allclose(master.zhat, slave.zhat, atol=1e-12, rtol=0)
+        for side, packet in (("m", tick.packet_m), ("s", tick.packet_s)):
+            if packet is not None:
+                several += packet.stamp - last[side] > 1 and last[side] >= 0
+                last[side] = packet.stamp
+    assert several > 0  # some ticks did bring two packets or more
+    assert np.abs(master.zhat - master.zhat_hist.initial).max() > 0.05  # it moved
+    assert master.stale_packets == 0 and slave.stale_packets == 0
+
+
+def test_max_mode_copies_agree_with_a_residual_wrapped_half():
+    """The ``deliver`` hook reaches a half wrapped by ``with_residual`` (it forwards it)."""
+    from teleop_gym.control import with_residual
+
+    ctrl = with_residual(
+        make_controller("predictive_pd", compensation="max"), lambda obs: np.zeros(2), "slave"
+    )
+    system = TeleopSystem(AnalyticPlant(wall=False), "case2", ctrl, ScriptedTorque())
+    system.reset(np.random.default_rng(0), Q0, Q0)
+    for _ in range(5000):
+        system.tick()
+        np.testing.assert_allclose(ctrl.master.zhat, ctrl.slave.zhat, atol=1e-12, rtol=0)
 
 
 def test_gains_validation():

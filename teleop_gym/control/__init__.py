@@ -17,12 +17,13 @@ from .base import (
     bounded_observation,
     side_observation,
 )
-from .couplings import PDHalf, PredictivePDHalf, WaveHalf
+from .couplings import COMPENSATION_MODES, PDHalf, PredictivePDHalf, WaveHalf, resolve_compensation
 from .gains import PAPER_E, Gains
 from .impedance import ImpedanceLayer
 from .residual import ResidualHalf, with_residual
 
 __all__ = [
+    "COMPENSATION_MODES",
     "CONTROLLERS",
     "OBS_BOUND",
     "ResidualHalf",
@@ -40,6 +41,7 @@ __all__ = [
     "SideView",
     "WaveHalf",
     "make_controller",
+    "resolve_compensation",
 ]
 
 CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free")
@@ -50,20 +52,35 @@ def make_controller(
     gains: Gains | dict | None = None,
     theta_hat: Any = None,
     dt: float = 1e-3,
-    compensation: str = "measured",
+    compensation: str = "auto",
     rate_max: float = 0.0,
     wave: dict | None = None,
+    symmetric: bool | None = None,
 ) -> Controller:
     """Build a controller by name, or pass a user's :class:`Controller` through.
 
     ``gains``: a :class:`Gains` or a dict of overrides of eq (40). ``theta_hat``: the
     controllers' initial parameter estimate, one 3-vector for both sides or a dict
     ``{"master": ..., "slave": ...}`` (default: the nominal arm's theta). ``compensation``:
-    ``"measured"`` or ``"max"`` (predictive PD only). ``rate_max``: the channel's ``T+``,
-    used by the wave scheme's ``sqrt(1 - T+)`` gain. ``wave``: ``{"b": ..., "K_w": ...}``.
+    ``"auto"`` (default), ``"measured"`` or ``"max"``; other than ``"auto"`` it applies to
+    ``predictive_pd`` (and ``delay_free``'s ``"measured"``) only. ``rate_max``: the channel's
+    ``T+``, used by the wave scheme's ``sqrt(1 - T+)`` gain. ``wave``: ``{"b": ..., "K_w":
+    ...}``. ``symmetric``: whether the channel is symmetric (``Channel.symmetric``: the same
+    delay both ways, no loss, no jitter); given, ``"auto"`` is resolved here (``"measured"``
+    if symmetric, else ``"max"``) and a ``"measured"`` forced onto an asymmetric channel warns;
+    ``None`` leaves ``"auto"`` to :class:`~teleop_gym.system.TeleopSystem`, which resolves it
+    from the channel it runs (see :func:`resolve_compensation`).
     """
+    if not isinstance(compensation, str) or compensation not in COMPENSATION_MODES:
+        raise ValueError(
+            f"compensation must be one of {COMPENSATION_MODES}, actual value: {compensation!r}"
+        )
+    if symmetric is not None and not isinstance(symmetric, (bool, np.bool_)):
+        raise ValueError(f"symmetric must be True, False or None, actual value: {symmetric!r}")
     if isinstance(spec, Controller):
-        return spec
+        if symmetric is None:
+            return spec
+        return resolve_compensation(spec, bool(symmetric) or spec.zero_delay)
     if spec not in CONTROLLERS:
         raise ValueError(
             f"controller must be one of {CONTROLLERS} or a Controller object, got {spec!r}"
@@ -77,7 +94,7 @@ def make_controller(
     theta = _theta_per_side(theta_hat)
     if wave is not None and spec != "wave":
         raise ValueError(f"wave options given for controller {spec!r}; they apply to 'wave' only")
-    if compensation != "measured" and spec not in ("predictive_pd",):
+    if compensation not in ("auto", "measured") and spec not in ("predictive_pd",):
         raise ValueError(
             f"compensation={compensation!r} applies to 'predictive_pd' only, not {spec!r}"
         )
@@ -87,12 +104,16 @@ def make_controller(
 
     if spec in ("predictive_pd", "delay_free"):
         kw = {"compensation": compensation}
-        return Controller(
+        ctrl = Controller(
             half(PredictivePDHalf, "master", **kw),
             half(PredictivePDHalf, "slave", **kw),
             spec,
             zero_delay=spec == "delay_free",
         )
+        if symmetric is not None:
+            # delay_free runs over a zero-delay channel, which is symmetric
+            resolve_compensation(ctrl, bool(symmetric) or ctrl.zero_delay)
+        return ctrl
     if spec == "pd":
         return Controller(half(PDHalf, "master"), half(PDHalf, "slave"), spec)
     kw = {"rate_max": rate_max, **(wave or {})}

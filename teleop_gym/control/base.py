@@ -8,6 +8,17 @@ own state at the start of the tick), then, once the channel has delivered, :meth
 with the side's local measurements and the newest packet that has *arrived* from the other
 side (or ``None`` before the first one). A half never sees the other side's current state.
 
+Optional hook ``deliver(packets)``: a half that defines it gets, each tick before
+:meth:`Half.act` and only when something arrived, the list of *every* packet that arrived from
+the other side at this tick, in stamp order (the last one is the packet ``act`` then gets).
+While the delay shrinks two or more packets arrive in one tick and ``act`` sees only the
+newest; a half that must keep them all (the predictive PD's ``"max"`` mode reads the remote
+signal by stamp) defines ``deliver``. The list is the channel's and is reused next tick: read
+it, do not keep it. Halves without the hook, like the ``Spring`` below, run unchanged. The
+hook is looked up with ``getattr(half, "deliver", None)`` when the system is built and reset
+(it is deliberately not a method of :class:`Half`, so a wrapper half that forwards unknown
+attributes to the half it wraps forwards the hook as well).
+
 Writing your own controller::
 
     class Spring(Half):
@@ -104,7 +115,11 @@ class Handshake:
 
 
 class Half(ABC):
-    """One side of a controller. Subclasses set ``packet_fields`` and implement the methods."""
+    """One side of a controller. Subclasses set ``packet_fields`` and implement the methods.
+
+    A subclass may also define ``deliver(packets)`` (see the module docstring): every packet
+    that arrived this tick, in stamp order, before :meth:`act`.
+    """
 
     packet_fields: tuple[str, ...] = ()
     state_fields: tuple[str, ...] = ()

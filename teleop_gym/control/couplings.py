@@ -11,21 +11,58 @@ the other delays its own copy by the same measured delay (``compensation="measur
 Assumption 2), or both use everything delayed to the bound ``T*``
 (``compensation="max"``, Remark 1). The correction ``E (zhat(t-T) - z(t-T))`` uses the
 side's own stored prediction at the packet's time stamp.
+
+``"measured"`` keeps the two copies equal only when both directions carry the same delay at
+the same stamps: the master feeds its copy the inputs of the backward packet's stamp, the
+slave those of the forward packet's. Under asymmetric delays the copies diverge (a common-mode
+position offset that nothing pulls back: 0.3 rad of final coordination error in scenario
+case1.1 with forward 0.1 s, backward case 1). ``"max"`` feeds both copies the inputs of the
+same stamp ``t - T*`` and needs every packet by stamp (the half's ``deliver`` hook), so the
+copies agree exactly whatever the two delays are, as long as each is within ``T*``.
+
+``compensation="auto"`` (the default) is ``"measured"`` when the channel is symmetric and
+``"max"`` otherwise. The halves never see the channel: whoever builds the system resolves
+``"auto"`` from one bit, ``symmetric`` (:func:`resolve_compensation`, called by
+:class:`~teleop_gym.system.TeleopSystem` at construction and reset, and by ``make_controller``
+when given ``symmetric``), which is :attr:`Channel.symmetric
+<teleop_gym.channel.Channel.symmetric>`: the same delay profile both ways *and* no loss and no
+jitter. Loss or jitter on a symmetric profile counts as asymmetric, because what the copies
+need equal is not the profile but the stamp each side receives: a packet lost (or delayed by
+jitter) in one direction only makes the master's newest stamp differ from the slave's, each
+such tick feeds the two copies different inputs, and the common-mode drift that follows is
+never corrected. ``"max"`` reads both copies' inputs at the one stamp ``t - T*`` and differs
+only where that very packet was lost (or overtaken under jitter). Neither mode keeps the
+copies exact then; ``"max"`` bounds the damage better (case 1.1, 35 s, 3 seeds, largest copy
+difference: 5 % Bernoulli loss 3e-5..2.9e-3 measured vs 5e-5..7.5e-5 max; 20 % loss up to
+2.9e-3 vs 2.7e-4; 2 ms jitter up to 1.4e-3 vs 1.2e-4; bursty 5 % loss ~6e-4 both) at the
+price of a larger coordination error while driven (rms 0.127 vs 0.113 rad: it waits T*, not
+T(t)). A half still on ``"auto"`` at :meth:`PredictivePDHalf.reset` (driven outside a
+``TeleopSystem`` and never resolved) runs ``"max"``, the mode that is right for any channel.
+Channel faults (:mod:`teleop_gym.faults`) are not part of the decision: like the declared
+``T*``, it is made from the channel the controller was designed for.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
-from .base import Half, Handshake, SideView
+from .base import Controller, Half, Handshake, SideView
 from .gains import Gains
 from .impedance import ImpedanceLayer, zoh
 
-__all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf", "predictor_map"]
+__all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf", "predictor_map", "resolve_compensation"]
 
-COMPENSATION_MODES = ("measured", "max")
+COMPENSATION_MODES = ("auto", "measured", "max")
+ASYMMETRIC_MEASURED_WARNING = (
+    "compensation='measured' on a channel whose two directions do not carry the same delay "
+    "(different delay profiles, or loss or jitter): the master feeds its predictor copy the "
+    "inputs of the backward packet's stamp and the slave those of the forward packet's, so the "
+    "two copies diverge and the arms drift apart; use compensation='max' (or 'auto', which "
+    "picks 'max' here)"
+)
 # the impedance layer's part of every half's state (and of most packets): z_d, theta_hat
 _Z_D = ("q_d1", "q_d2", "dq_d1", "dq_d2")
 _THETA_HAT = ("theta_hat1", "theta_hat2", "theta_hat3")
@@ -141,7 +178,7 @@ class PredictivePDHalf(_CouplingHalf):
         gains: Gains | None = None,
         theta_hat0=None,
         dt: float = 1e-3,
-        compensation: str = "measured",
+        compensation: str = "auto",
     ) -> None:
         super().__init__(side, gains, theta_hat0, dt)
         self.compensation = compensation
@@ -150,17 +187,56 @@ class PredictivePDHalf(_CouplingHalf):
 
     @property
     def compensation(self) -> str:
-        """``"measured"`` (the packet's own delay) or ``"max"`` (everything delayed to T*)."""
+        """The mode in use: ``"measured"`` (the packet's own delay) or ``"max"`` (everything
+        delayed to T*); ``"auto"`` only until it is resolved (see the module docstring).
+        Setting it sets :attr:`requested_compensation` too."""
         return self._compensation
 
     @compensation.setter
     def compensation(self, mode: str) -> None:
-        if mode not in COMPENSATION_MODES:
+        if not isinstance(mode, str) or mode not in COMPENSATION_MODES:
             raise ValueError(f"compensation must be one of {COMPENSATION_MODES}, got {mode!r}")
+        self.requested_compensation = mode  # what was asked for: "auto" stays resolvable
+        self._resolved_for: bool | None = None  # the `symmetric` it was resolved for
+        self._use(mode)
+
+    def _use(self, mode: str) -> None:
         self._compensation = mode
         self.measured = mode == "measured"
 
+    def resolve_compensation(self, symmetric: bool) -> bool:
+        """Fix the mode for a channel that is (``symmetric=True``) or is not symmetric.
+
+        ``"auto"`` becomes ``"measured"`` or ``"max"``; a forced mode stays. Returns True when
+        ``"measured"`` was forced onto an asymmetric channel (newly: the caller warns once).
+        """
+        symmetric = bool(symmetric)
+        requested = self.requested_compensation
+        if requested == "auto":
+            self._use("measured" if symmetric else "max")
+        new = self._resolved_for is not symmetric
+        self._resolved_for = symmetric
+        return new and requested == "measured" and not symmetric
+
+    def deliver(self, packets) -> None:
+        """Keep every packet that arrived this tick (stamp order), for ``"max"`` mode.
+
+        ``"measured"`` mode uses only the newest packet, which :meth:`act` gets anyway.
+        """
+        if self.measured:
+            return
+        received = self.received
+        stamps = self.received_stamps
+        length = received.length
+        for packet in packets:
+            stamp = packet.stamp
+            if stamp > received.newest:
+                received.put(stamp, packet.payload)
+                stamps[stamp % length] = stamp
+
     def reset(self, handshake: Handshake) -> None:
+        if self._compensation == "auto":  # never resolved: the mode right for any channel
+            self._use("max")
         self._reset_layer(handshake)
         z_m0 = np.concatenate([handshake.q0_master, handshake.dq0_master])
         z_s0 = np.concatenate([handshake.q0_slave, handshake.dq0_slave])
@@ -189,6 +265,7 @@ class PredictivePDHalf(_CouplingHalf):
                 return -1, self.received.initial
             j, remote = packet.stamp, packet.payload
         else:  # "max": keep what arrived, use the packet sent exactly T* ago
+            # deliver() has stored every arrival; this keeps a caller without it working
             if packet is not None and packet.stamp > self.received.newest:
                 self.received.put(packet.stamp, packet.payload)
                 self.received_stamps[packet.stamp % self.received.length] = packet.stamp
@@ -231,6 +308,27 @@ class PredictivePDHalf(_CouplingHalf):
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.layer.z_d, self.zhat, self.layer.theta_hat])
+
+
+def resolve_compensation(controller: Controller, symmetric: bool) -> Controller:
+    """Resolve ``compensation="auto"`` of ``controller``'s predictive PD halves (if any).
+
+    ``symmetric``: whether both directions of the channel carry the same delay with no loss
+    and no jitter (:attr:`teleop_gym.channel.Channel.symmetric`), the one bit about the channel
+    the halves get. ``"auto"`` becomes ``"measured"`` if so, ``"max"`` otherwise; a
+    ``"measured"`` forced onto an asymmetric channel stays, with a ``UserWarning`` (once per
+    controller and channel kind). Other halves are left alone. Returns ``controller``.
+    """
+    if not isinstance(controller, Controller):
+        raise ValueError(f"controller must be a Controller, got {controller!r}")
+    warn = False
+    for half in (controller.master, controller.slave):
+        resolve = getattr(half, "resolve_compensation", None)  # wrappers forward it
+        if resolve is not None:
+            warn = resolve(symmetric) or warn
+    if warn:
+        warnings.warn(ASYMMETRIC_MEASURED_WARNING, UserWarning, stacklevel=3)
+    return controller
 
 
 class PDHalf(_CouplingHalf):
