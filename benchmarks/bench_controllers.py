@@ -31,7 +31,9 @@ def _signals(ticks: int):
 
 def measure_controller(name: str, ticks: int = 20000) -> float:
     """Seconds per tick for both halves of controller ``name`` (emit + act on each side)."""
-    ctrl = make_controller(name, rate_max=0.1)
+    # the halves run without a TeleopSystem (no channel): say the channel is case 1's, symmetric,
+    # so that predictive PD times its default mode there ("auto" -> "measured")
+    ctrl = make_controller(name, rate_max=0.1, symmetric=True)
     z = np.zeros(2)
     q0 = np.array([-0.4, 1.6])
     ctrl.reset(Handshake(1e-3, 0.35, q0, q0, z, z))

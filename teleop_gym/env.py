@@ -105,7 +105,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     | `side` | str | `"slave"` | side the agent acts on (residual, controller roles) |
     | `gains` | dict or Gains | eq (40) | overrides of the controller gains |
     | `theta_hat` | 3 floats or dict | nominal theta | the controllers' initial parameter estimate, kg m^2 |
-    | `compensation` | str | `"measured"` | predictive PD delay compensation, `measured` or `max` |
+    | `compensation` | str | `"auto"` | predictive PD delay compensation: `auto` (`measured` on a symmetric channel without loss or jitter, else `max`), `measured` or `max` |
     | `master_params`, `slave_params` | ArmParams or dict | URDF arm | the true plants |
     | `wall` | bool or None | scenario's | whether the wall exists |
     | `wall_distance` | float | scenario's (0.45) | wall face from the slave base, m |
@@ -135,7 +135,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         side: str = "slave",
         gains: Any = None,
         theta_hat: Any = None,
-        compensation: str = "measured",
+        compensation: str = "auto",
         master_params: Any = None,
         slave_params: Any = None,
         wall: bool | None = None,

@@ -53,7 +53,7 @@ def run_scenario(
     wall_stiffness: float = 5000.0,
     wall_damping: float = 50.0,
     duration: float | None = None,
-    compensation: str = "measured",
+    compensation: str = "auto",
     delay_free_partner: bool = True,
     operator_kwargs: dict | None = None,
 ) -> RunResult:
