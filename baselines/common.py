@@ -85,6 +85,8 @@ class DelayFreeDeviationReward(gym.Wrapper):
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
+        # TODO(info): both arms' joint angles after the step are not in info (only |q_m - q_s|
+        # of the step's last tick); read info["q_m"], info["q_s"] once the env returns them.
         q_m, _, q_s, _ = self.env.unwrapped.system.plant.state()
         free = self._free[min(self._k, len(self._free) - 1)]
         dev = float(np.linalg.norm(np.concatenate([q_m, q_s]) - free))
@@ -149,6 +151,7 @@ def free_trajectory(make_twin: Callable[[], gym.Env], seed: int | None, target: 
         zero = np.zeros(twin.action_space.shape, dtype=np.float32)
         while True:
             _, _, terminated, truncated, _ = twin.step(zero)
+            # TODO(info): info["q_m"], info["q_s"] (joint angles after the step), not in info yet
             q_m, _, q_s, _ = twin.unwrapped.system.plant.state()
             rows.append(np.concatenate([q_m, q_s]))
             if terminated or truncated:
@@ -187,6 +190,9 @@ def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None
     """Play one episode; per-step series of the plant, torques, predictions and task signals."""
     obs, info = env.reset(seed=seed, options=options)
     base = env.unwrapped
+    # TODO(info): the predictor state (master's zhat, both halves' desired states z_md, z_sd)
+    # is not in info; read info["zhat"], info["z_md"], info["z_sd"] once the env returns them
+    # (predictive controllers only: their presence says the controller predicts).
     ctrl = base.system.controller
     predictive = hasattr(ctrl.master, "zhat")
     params = base.slave_params or ArmParams()
@@ -201,6 +207,7 @@ def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None
         obs, _, terminated, truncated, info = env.step(action)
         if terminated:
             break
+        # TODO(info): the plant state after the step (q_m, dq_m, q_s, dq_s) is not in info
         q_m, dq_m, q_s, dq_s = base.system.plant.state()
         rows["t"].append(info["t"])
         for name, value in (("q_m", q_m), ("dq_m", dq_m), ("q_s", q_s), ("dq_s", dq_s)):
@@ -208,6 +215,7 @@ def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None
         rows["tau_op"].append(info["tau_op"])
         rows["tau_env"].append(info["tau_env"])
         rows["x_s"].append(forward_kinematics(params, q_s))
+        # TODO(info): the slave tip's contact force (N) after the step is not in info
         rows["force"].append(float(np.linalg.norm(base.system.plant.contact_force())))
         rows["action"].append(action)
         if predictive:

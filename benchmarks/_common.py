@@ -1,5 +1,5 @@
 # Shared by the benchmark stages: run specs, the process pool, delay-free pairing, figures.
-"""What :mod:`paper`, :mod:`sweep` and :mod:`scaling` share.
+"""What :mod:`.paper`, :mod:`.sweep`, :mod:`.scaling` and :mod:`.cross_backend` share.
 
 A :class:`Play` is one simulation (scenario, controller, seed, delay, impedance scale, backend,
 duration, operator noise). Stages *plan* the plays they need; :func:`run_plays` runs the union
@@ -21,26 +21,19 @@ from __future__ import annotations
 import dataclasses
 import multiprocessing
 import os
-import sys
 import time
 from collections.abc import Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-# The benchmark measures the checkout it lives in, whatever else is installed.
-_REPO = str(Path(__file__).resolve().parent.parent)
-if _REPO not in sys.path:
-    sys.path.insert(0, _REPO)
-
-from teleop_gym.control import Gains  # noqa: E402
-from teleop_gym.metrics import SUMMARY_KEYS  # noqa: E402
-from teleop_gym.runner import delay_free_deviation, run_scenario  # noqa: E402
-from teleop_gym.scenarios import get_scenario  # noqa: E402
+from teleop_gym.control import Gains
+from teleop_gym.metrics import SUMMARY_KEYS
+from teleop_gym.runner import delay_free_deviation, run_scenario
+from teleop_gym.scenarios import get_scenario
 
 __all__ = [
     "LEARNED",

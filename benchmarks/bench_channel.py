@@ -1,7 +1,7 @@
 # Cost per tick of the delay channel beside a bare collections.deque append/popleft.
 """Time the channel's hot path: send + receive per tick, both directions and one direction.
 
-Usage: ``python benchmarks/bench_channel.py --ticks 200000 --delay case1``. The payload is a
+Usage: ``python -m benchmarks.bench_channel --ticks 200000 --delay case1``. The payload is a
 4-vector (``z = [q; dq]``). The baseline is ``deque.append`` + ``deque.popleft`` on a deque
 holding as many items as the delay in ticks, measured in the same run. Each figure is the
 best of ``--repeat`` runs; one machine and one run are not a benchmark.

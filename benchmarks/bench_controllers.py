@@ -4,7 +4,7 @@ Each controller runs on synthetic signals: sinusoidal local states, packets deli
 constant 250-tick delay through a plain list, so only the controller itself is timed. The
 reference beside it is a bare numpy 4x4 mat-vec measured in the same run.
 
-    python benchmarks/bench_controllers.py [--ticks 20000] [--json]
+    python -m benchmarks.bench_controllers [--ticks 20000] [--json]
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """Cost of one full closed-loop 1 ms tick (physics, both controller halves, channel, operator).
 
-Printed beside the raw PyBullet plant tick of ``bench_plant.py`` measured in the same run,
+Printed beside the raw PyBullet plant tick of :mod:`.bench_plant` measured in the same run,
 with the target's verdict (at most 50 us per tick, 20x real time), a breakdown of the tick
 into its parts and, with ``--profile``, a cProfile of the loop.
 
-    python benchmarks/bench_env.py [--ticks 20000] [--repeat 5] [--profile] [--json]
+    python -m benchmarks.bench_env [--ticks 20000] [--repeat 5] [--profile] [--json]
 
 Each of the ``--repeat`` rounds measures every figure once; each figure is the best round.
 """
@@ -16,28 +16,22 @@ import cProfile
 import io
 import json
 import pstats
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_plant import measure_plant_tick  # noqa: E402
+from teleop_gym.config import TeleopConfig
+from teleop_gym.config import build_system as teleop_system
+from teleop_gym.system import TeleopSystem
 
-from teleop_gym.channel import make_channel  # noqa: E402
-from teleop_gym.control import make_controller  # noqa: E402
-from teleop_gym.scenarios import get_scenario  # noqa: E402
-from teleop_gym.system import TeleopSystem, make_plant  # noqa: E402
+from .bench_plant import measure_plant_tick
 
 
 def build_system(controller: str = "predictive_pd", backend: str = "pybullet") -> TeleopSystem:
     """case 1.1 with the paper's delay: what ``gym.make("PredPDTeleop-v0")`` runs each tick."""
-    sc = get_scenario("case1.1")
-    channel = make_channel(sc.delay)
-    ctrl = make_controller(controller, rate_max=channel.forward.profile.rate_max)
-    plant = make_plant(backend, wall=sc.contact, wall_distance=sc.wall_x)
-    system = TeleopSystem(plant, channel, ctrl, sc.make_operator())
+    config = TeleopConfig.make("case1.1", controller=controller, backend=backend)
+    system = teleop_system(config)
+    sc = config.scenario
     system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
     return system
 

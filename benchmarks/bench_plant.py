@@ -1,8 +1,8 @@
 # Cost of one physics tick of the two-arm world (the baseline every other benchmark sits on).
-"""Time one 1 ms tick of :class:`teleop_gym.sim.TeleopSim`: torques in, step, states out,
+"""Time one 1 ms tick of :class:`teleop_gym.plants.bullet.TeleopSim`: torques in, step, states out,
 contact force read; in free motion and with the slave tip pressed into the wall.
 
-Usage: ``python benchmarks/bench_plant.py --ticks 20000``. Other benchmarks import
+Usage: ``python -m benchmarks.bench_plant --ticks 20000``. Other benchmarks import
 :func:`measure_plant_tick` to measure the same baseline on their machine.
 """
 
@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from teleop_gym.arm import jacobian
-from teleop_gym.sim import DEFAULT_DT, HOME_Q, TIP_RADIUS, TeleopSim
+from teleop_gym.plants.bullet import DEFAULT_DT, HOME_Q, TIP_RADIUS, TeleopSim
 
 __all__ = ["main", "measure_plant_tick"]
 

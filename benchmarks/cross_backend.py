@@ -7,7 +7,7 @@ table. In free motion the two plants integrate the same equations with the same 
 contact rows exactly where PyBullet runs Gauss-Seidel, and does not model Bullet's speculative
 contact row on the tick of impact: the table says how much that moves each metric.
 
-Run on its own: ``python benchmarks/cross_backend.py [--quick] [--workers N] [--out DIR]``.
+Run on its own: ``python -m benchmarks.cross_backend [--quick] [--workers N] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from _common import Play, metric_row, twin
-
-from teleop_gym import report
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import SUMMARY_KEYS, UNITS
+
+from . import report
+from ._common import Play, metric_row, twin
 
 __all__ = ["COLUMNS", "CrossConfig", "assemble", "plan", "table", "write"]
 
@@ -135,12 +135,9 @@ QUICK = CrossConfig(cases=("case1.1", "case1.2"), controllers=("predictive_pd", 
                     duration=6.0)  # fmt: skip
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the cross-backend stage alone (same options as ``paper.py``)."""
-    import paper
-
-    return paper.main(["--only", "cross", *(sys.argv[1:] if argv is None else argv)])
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    # The program ``python -m benchmarks.cross_backend``: the benchmark's main with this stage only
+    # (same options). Imported here, never at import time: paper imports this module.
+    from .paper import main
+
+    sys.exit(main(["--only", "cross", *sys.argv[1:]]))

@@ -8,7 +8,7 @@ predictive PD on case 2.2 (static force reflection error, prediction error) and 
 (coordination error, delay-free deviation), seed 0 (the noiseless operator), on the paper
 cases' backend, so that factor 1 is the paper-case run itself.
 
-Run on its own: ``python benchmarks/scaling.py [--quick] [--workers N] [--out DIR]``.
+Run on its own: ``python -m benchmarks.scaling [--quick] [--workers N] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -20,10 +20,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import FIG_DPI, Play, metric_row, play_duration, pyplot, twin
 
-from teleop_gym import report
 from teleop_gym.metrics import SUMMARY_KEYS, UNITS
+
+from . import report
+from ._common import FIG_DPI, Play, metric_row, play_duration, pyplot, twin
 
 __all__ = ["COLUMNS", "ScalingConfig", "assemble", "plan", "plot", "table"]
 
@@ -142,12 +143,9 @@ def write(out: Path, rows: list[dict[str, Any]]) -> None:
 QUICK = ScalingConfig(factors=(1.0, 4.0), backend="numpy", duration=6.0)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the scaling stage alone (same options as ``paper.py``)."""
-    import paper
-
-    return paper.main(["--only", "scaling", *(sys.argv[1:] if argv is None else argv)])
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    # The program ``python -m benchmarks.scaling``: the benchmark's main with this stage only
+    # (same options). Imported here, never at import time: paper imports this module.
+    from .paper import main
+
+    sys.exit(main(["--only", "scaling", *sys.argv[1:]]))

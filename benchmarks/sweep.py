@@ -11,8 +11,8 @@ Lemma 2 (the predictor's certificate, :mod:`teleop_gym.stability`) is evaluated 
 point. ``lemma2_boundary_mean`` (sweep.json) is the mean delay along the ratio line where it
 stops holding, by bisection.
 
-Run on its own: ``python benchmarks/sweep.py [--quick] [--workers N] [--out DIR]``; the full
-benchmark (``benchmarks/paper.py``) runs it as one of its stages.
+Run on its own: ``python -m benchmarks.sweep [--quick] [--workers N] [--out DIR]``; the full
+benchmark (``python -m benchmarks.paper``) runs it as one of its stages.
 """
 
 from __future__ import annotations
@@ -26,11 +26,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import FIG_DPI, Play, metric_row, play_duration, pyplot, sweep_delay, twin
 
-from teleop_gym import report, stability
+from teleop_gym import stability
 from teleop_gym.control import CONTROLLERS, Gains
 from teleop_gym.metrics import SUMMARY_KEYS
+
+from . import report
+from ._common import FIG_DPI, Play, metric_row, play_duration, pyplot, sweep_delay, twin
 
 __all__ = ["COLUMNS", "SweepConfig", "assemble", "certificates", "plan", "plot"]
 
@@ -248,12 +250,9 @@ def first_degraded(rows: Sequence[dict[str, Any]]) -> dict[str, float | None]:
 QUICK = SweepConfig(means=(0.0, 0.5, 1.2), duration=6.0)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the sweep stage alone (same options as ``paper.py``)."""
-    import paper
-
-    return paper.main(["--only", "sweep", *(sys.argv[1:] if argv is None else argv)])
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    # The program ``python -m benchmarks.sweep``: the benchmark's main with this stage only
+    # (same options). Imported here, never at import time: paper imports this module.
+    from .paper import main
+
+    sys.exit(main(["--only", "sweep", *sys.argv[1:]]))

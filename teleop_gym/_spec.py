@@ -1,28 +1,14 @@
 # Objects built from {"type": ..., **params} specs (delay profiles, losses, faults).
-"""One builder for the spec dicts of :mod:`teleop_gym.channel` and :mod:`teleop_gym.faults`,
-and the check of the numbers in them."""
+"""One builder for the spec dicts of :mod:`teleop_gym.channel` and :mod:`teleop_gym.faults`
+(the numbers in them are checked by :mod:`teleop_gym.checks`)."""
 
 from __future__ import annotations
 
 import inspect
-import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
-import numpy as np
-
-__all__ = ["build", "finite_number"]
-
-
-def finite_number(name: str, value: Any) -> float:
-    """``value`` as a float; a ``ValueError`` naming ``name`` unless it is a finite real
-    number (bools and strings are refused, numpy scalars accepted)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, actual value: {value!r}")
-    return value
+__all__ = ["build"]
 
 
 def build(kind: str, factory: Callable[..., Any], params: Mapping[str, Any], context: str = ""):

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from teleop_gym import checks
+
 __all__ = [
     "JOINT_LIMITS",
     "ArmParams",
@@ -82,14 +84,11 @@ class ArmParams:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ValueError(f"ArmParams.{field.name} must be a finite number, got {value!r}")
+            name, value = f"ArmParams.{field.name}", getattr(self, field.name)
             if field.name in ("lc1", "lc2"):
-                if value < 0:
-                    raise ValueError(f"ArmParams.{field.name} must be >= 0 m, got {value!r}")
-            elif value <= 0:
-                raise ValueError(f"ArmParams.{field.name} must be > 0, got {value!r}")
+                checks.nonnegative(name, value, "m")
+            else:
+                checks.positive(name, value)
 
     @property
     def theta(self) -> np.ndarray:

@@ -55,7 +55,9 @@ from typing import Any
 
 import numpy as np
 
-from ._spec import build, finite_number
+from . import checks
+from ._spec import build
+from .defaults import DT
 
 __all__ = [
     "DT",
@@ -77,58 +79,8 @@ __all__ = [
     "make_profile",
 ]
 
-DT = 1e-3  # default control tick, seconds
-
 _TOL = 1e-9  # s; arrival and bound tolerance, far below one tick
 _BLOCK = 1024  # uniform variates drawn from the generator at a time
-
-
-# --- validation helpers -------------------------------------------------------------------
-
-
-def _nonnegative(name: str, value: Any, unit: str = "s") -> float:
-    value = finite_number(name, value)
-    if value < 0:
-        raise ValueError(f"{name} must be >= 0 {unit}, actual value: {value!r}")
-    return value
-
-
-def _rate_bound(name: str, value: Any) -> float:
-    value = _nonnegative(name, value, unit="s/s")
-    if value >= 1:
-        raise ValueError(
-            f"{name} must be < 1 (Assumption 1: |dT/dt| < 1, else packets reorder), "
-            f"actual value: {value!r}"
-        )
-    return value
-
-
-def _declared(name: str, declared: Any, actual: float) -> float:
-    """The declared bound if given (it must not be below the profile's own), else ``actual``."""
-    if declared is None:
-        return actual
-    declared = finite_number(name, declared)
-    if declared < actual - _TOL:
-        raise ValueError(
-            f"declared bound {name}={declared!r} is below the profile's own bound {actual!r}"
-        )
-    return declared
-
-
-def _probability(name: str, value: Any, upper_closed: bool = False) -> float:
-    value = finite_number(name, value)
-    ok = 0 <= value <= 1 if upper_closed else 0 <= value < 1
-    if not ok:
-        interval = "[0, 1]" if upper_closed else "[0, 1)"
-        raise ValueError(f"{name} must be in {interval}, actual value: {value!r}")
-    return value
-
-
-def _check_dt(dt: Any) -> float:
-    dt = finite_number("dt", dt)
-    if dt <= 0:
-        raise ValueError(f"dt must be > 0 s, actual value: {dt!r}")
-    return dt
 
 
 def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
@@ -187,8 +139,8 @@ class ConstantDelay(DelayProfile):
     """``T(t) = delay`` seconds; ``t_max`` may be declared larger than ``delay``."""
 
     def __init__(self, delay: float, t_max: float | None = None) -> None:
-        self.delay = _nonnegative("delay", delay)
-        self.t_max = _declared("t_max", t_max, self.delay)
+        self.delay = checks.nonnegative("delay", delay, "s")
+        self.t_max = checks.declared_bound("t_max", t_max, self.delay, _TOL)
         self.rate_max = 0.0
 
     def __call__(self, t: float) -> float:
@@ -218,21 +170,22 @@ class SinusoidalDelay(DelayProfile):
         rate_max: float | None = None,
         random_phase: bool = False,
     ) -> None:
-        self.mean = finite_number("mean", mean)
-        self.amplitude = finite_number("amplitude", amplitude)
-        self.omega = finite_number("omega", omega)
-        self.phase = finite_number("phase", phase)
-        if not isinstance(random_phase, (bool, np.bool_)):
-            raise ValueError(f"random_phase must be True or False, actual value: {random_phase!r}")
-        self.random_phase = bool(random_phase)
+        self.mean = checks.finite("mean", mean)
+        self.amplitude = checks.finite("amplitude", amplitude)
+        self.omega = checks.finite("omega", omega)
+        self.phase = checks.finite("phase", phase)
+        self.random_phase = checks.boolean("random_phase", random_phase)
         if self.mean - abs(self.amplitude) < 0:
             raise ValueError(
-                f"delay must be >= 0 s: mean - |amplitude| = {self.mean - abs(self.amplitude)!r}"
-                f" (mean={self.mean!r}, amplitude={self.amplitude!r})"
+                f"delay must be >= 0 s (its least value is mean - |amplitude|), actual value: "
+                f"{self.mean - abs(self.amplitude)!r} (mean={self.mean!r}, "
+                f"amplitude={self.amplitude!r})"
             )
-        own_rate = _rate_bound("|amplitude * omega|", abs(self.amplitude * self.omega))
-        self.t_max = _declared("t_max", t_max, self.mean + abs(self.amplitude))
-        self.rate_max = _rate_bound("rate_max", _declared("rate_max", rate_max, own_rate))
+        own_rate = checks.rate_bound("|amplitude * omega|", abs(self.amplitude * self.omega))
+        self.t_max = checks.declared_bound("t_max", t_max, self.mean + abs(self.amplitude), _TOL)
+        self.rate_max = checks.rate_bound(
+            "rate_max", checks.declared_bound("rate_max", rate_max, own_rate, _TOL)
+        )
 
     @classmethod
     def case1(cls) -> SinusoidalDelay:
@@ -290,20 +243,18 @@ class RandomSmoothDelay(DelayProfile):
         omega_min: float = 0.1,
         omega_max: float = 2.0,
     ) -> None:
-        self.t_max = _nonnegative("t_max", t_max)
-        self.rate_max = _rate_bound("rate_max", rate_max)
-        self.t_min = _nonnegative("t_min", t_min)
+        self.t_max = checks.nonnegative("t_max", t_max, "s")
+        self.rate_max = checks.rate_bound("rate_max", rate_max)
+        self.t_min = checks.nonnegative("t_min", t_min, "s")
         if self.t_min > self.t_max:
             raise ValueError(f"t_min must be <= t_max={self.t_max!r}, actual value: {t_min!r}")
-        if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
-            raise ValueError(f"n_terms must be an integer >= 1, actual value: {n_terms!r}")
-        self.n_terms = int(n_terms)
-        self.omega_min = finite_number("omega_min", omega_min)
-        self.omega_max = finite_number("omega_max", omega_max)
-        if not 0 < self.omega_min <= self.omega_max:
+        self.n_terms = checks.count("n_terms", n_terms)
+        self.omega_min = checks.positive("omega_min", omega_min, "rad/s")
+        self.omega_max = checks.finite("omega_max", omega_max)
+        if not self.omega_min <= self.omega_max:
             raise ValueError(
-                f"need 0 < omega_min <= omega_max (rad/s), actual values: "
-                f"omega_min={self.omega_min!r}, omega_max={self.omega_max!r}"
+                f"omega_max must be >= omega_min={self.omega_min!r} rad/s, actual value: "
+                f"{omega_max!r}"
             )
         self.reset(np.random.default_rng(0))
 
@@ -353,22 +304,20 @@ class TriangleDelay(DelayProfile):
         phase: float = 0.0,
         random_phase: bool = False,
     ) -> None:
-        self.t_max = _nonnegative("t_max", t_max)
-        self.t_min = _nonnegative("t_min", t_min)
+        self.t_max = checks.nonnegative("t_max", t_max, "s")
+        self.t_min = checks.nonnegative("t_min", t_min, "s")
         if not self.t_min < self.t_max:
             raise ValueError(
                 f"t_min must be < t_max={self.t_max!r} s (a triangle needs a range), "
                 f"actual value: {t_min!r}"
             )
-        self.rate_max = _rate_bound("rate_max", rate_max)
+        self.rate_max = checks.rate_bound("rate_max", rate_max)
         if self.rate_max == 0:
             raise ValueError(
                 f"rate_max (the triangle's slope) must be in (0, 1) s/s, actual value: {rate_max!r}"
             )
-        self.phase = finite_number("phase", phase)
-        if not isinstance(random_phase, (bool, np.bool_)):
-            raise ValueError(f"random_phase must be True or False, actual value: {random_phase!r}")
-        self.random_phase = bool(random_phase)
+        self.phase = checks.finite("phase", phase)
+        self.random_phase = checks.boolean("random_phase", random_phase)
         self._range = self.t_max - self.t_min
         self.period = 2.0 * self._range / self.rate_max
 
@@ -452,8 +401,10 @@ class TraceDelay(DelayProfile):
                 f"value {slopes[i]!r} between t={times_arr[i]!r} and t={times_arr[i + 1]!r} s"
             )
         own_rate = float(np.max(np.abs(slopes))) if slopes.size else 0.0
-        self.t_max = _declared("t_max", t_max, float(np.max(delays_arr)))
-        self.rate_max = _rate_bound("rate_max", _declared("rate_max", rate_max, own_rate))
+        self.t_max = checks.declared_bound("t_max", t_max, float(np.max(delays_arr)), _TOL)
+        self.rate_max = checks.rate_bound(
+            "rate_max", checks.declared_bound("rate_max", rate_max, own_rate, _TOL)
+        )
         self._times = times_arr.tolist()
         self._delays = delays_arr.tolist()
         self._slopes = slopes.tolist()
@@ -636,7 +587,7 @@ class BernoulliLoss(LossModel):
     """Each packet is lost independently with probability ``p`` in [0, 1)."""
 
     def __init__(self, p: float) -> None:
-        self.p = _probability("loss probability p", p)
+        self.p = checks.probability("loss probability p", p)
         self.rate = self.p
         self.reset(np.random.default_rng(0))
 
@@ -664,12 +615,15 @@ class GilbertElliottLoss(LossModel):
     def __init__(
         self, p_gb: float, p_bg: float, loss_good: float = 0.0, loss_bad: float = 1.0
     ) -> None:
-        self.p_gb = _probability("p_gb (good -> bad)", p_gb, upper_closed=True)
-        self.p_bg = _probability("p_bg (bad -> good)", p_bg, upper_closed=True)
+        self.p_gb = checks.probability("p_gb (good -> bad)", p_gb, upper_closed=True)
+        self.p_bg = checks.probability("p_bg (bad -> good)", p_bg, upper_closed=True)
         if self.p_bg == 0:
-            raise ValueError("p_bg (bad -> good) must be > 0, else the link dies for good")
-        self.loss_good = _probability("loss_good", loss_good)
-        self.loss_bad = _probability("loss_bad", loss_bad, upper_closed=True)
+            raise ValueError(
+                f"p_bg (bad -> good) must be > 0 (else the link dies for good), actual value: "
+                f"{p_bg!r}"
+            )
+        self.loss_good = checks.probability("loss_good", loss_good)
+        self.loss_bad = checks.probability("loss_bad", loss_bad, upper_closed=True)
         self.pi_bad = self.p_gb / (self.p_gb + self.p_bg)
         self.rate = self.pi_bad * self.loss_bad + (1 - self.pi_bad) * self.loss_good
         if self.rate >= 1:
@@ -679,8 +633,8 @@ class GilbertElliottLoss(LossModel):
     @classmethod
     def from_rate(cls, rate: float, burst: float) -> GilbertElliottLoss:
         """Gilbert model with long-run loss ``rate`` in [0, 1) and mean burst ``burst`` >= 1."""
-        rate = _probability("loss rate", rate)
-        burst = finite_number("burst", burst)
+        rate = checks.probability("loss rate", rate)
+        burst = checks.finite("burst", burst)
         if burst < 1:
             raise ValueError(f"mean burst length must be >= 1 packet, actual value: {burst!r}")
         p_bg = 1.0 / burst
@@ -724,7 +678,7 @@ def make_loss(spec: Any) -> LossModel | None:
     if spec is None or isinstance(spec, LossModel):
         return spec
     if isinstance(spec, (int, float, np.integer, np.floating)) and not isinstance(spec, bool):
-        p = _probability("loss probability", spec)
+        p = checks.probability("loss probability", spec)
         return None if p == 0 else BernoulliLoss(p)
     if isinstance(spec, Mapping):
         kind = spec.get("type")
@@ -770,10 +724,10 @@ class Link:
 
     def __init__(self, profile: Any, dt: float = DT, loss: Any = None, jitter: float = 0.0) -> None:
         self.profile = make_profile(profile)
-        self.dt = _check_dt(dt)
+        self.dt = checks.positive("dt", dt, "s")
         self.profile.check_dt(self.dt)
         self.loss = make_loss(loss)
-        self.jitter = _nonnegative("jitter", jitter)
+        self.jitter = checks.nonnegative("jitter", jitter, "s")
         self.t_max = self.profile.t_max + self.jitter
         self.max_buffer = math.ceil(self.t_max / self.dt - _TOL) + 2
         self._profile_bound = self.profile.t_max + _TOL
@@ -970,7 +924,7 @@ def make_channel(spec: Any, dt: float = DT) -> Channel:
       in s). Each direction gets its own profile, loss and jitter, drawn independently;
     - a :class:`Channel` (its ``dt`` must equal ``dt``), returned as is.
     """
-    dt = _check_dt(dt)
+    dt = checks.positive("dt", dt, "s")
     if isinstance(spec, Channel):
         if spec.dt != dt:
             raise ValueError(f"channel dt={spec.dt!r} s differs from the requested dt={dt!r} s")

@@ -47,7 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from ._spec import build, finite_number
+from . import checks
+from ._spec import build
 from .arm import ArmParams
 
 __all__ = [
@@ -66,7 +67,6 @@ __all__ = [
     "SensorFault",
     "SensorNoise",
     "WallStiffness",
-    "describe",
     "make_faults",
 ]
 
@@ -77,44 +77,15 @@ OUTAGE_MODES = ("drop", "hold")
 _TOL = 1e-9  # s, as the channel's arrival tolerance
 
 
-# --- validation -------------------------------------------------------------------------
-
-
-def _at_least(name: str, value: Any, low: float, unit: str, strict: bool = False) -> float:
-    value = finite_number(name, value)
-    if value < low or (strict and value == low):
-        op = ">" if strict else ">="
-        raise ValueError(f"{name} must be {op} {low} {unit}, actual value: {value!r}")
-    return value
-
-
-def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in options:
-        raise ValueError(f"{name} must be one of {options}, actual value: {value!r}")
-    return value
-
-
-def _pair(name: str, value: Any, nonnegative: bool = False) -> np.ndarray:
-    """A scalar or 2 values (one per joint) as a float array of shape (2,)."""
-    try:
-        arr = np.broadcast_to(np.asarray(value, dtype=float), (2,)).copy()
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number or 2 numbers, actual value: {value!r}") from None
-    if not np.all(np.isfinite(arr)) or (nonnegative and np.any(arr < 0)):
-        bound = " >= 0" if nonnegative else ""
-        raise ValueError(f"{name} must be finite{bound}, actual value: {value!r}")
-    return arr
-
-
 class _Window:
     """``[t_start, t_start + duration)`` s, repeated every ``period`` s when given."""
 
     def __init__(self, t_start: Any, duration: Any, period: Any = None) -> None:
-        self.t_start = _at_least("t_start", t_start, 0.0, "s")
-        self.duration = _at_least("duration", duration, 0.0, "s", strict=True)
+        self.t_start = checks.nonnegative("t_start", t_start, "s")
+        self.duration = checks.positive("duration", duration, "s")
         self.period = None
         if period is not None:
-            self.period = _at_least("period", period, 0.0, "s", strict=True)
+            self.period = checks.positive("period", period, "s")
             if self.period <= self.duration:
                 raise ValueError(
                     f"period must be > duration={self.duration!r} s, actual value: {period!r}"
@@ -162,7 +133,7 @@ class ChannelFault(Fault):
 
     def __init__(self, t_start: Any, duration: Any, direction: str = "both", period: Any = None):
         self.window = _Window(t_start, duration, period)
-        self.direction = _choice("direction", direction, DIRECTIONS)
+        self.direction = checks.choice("direction", direction, DIRECTIONS)
 
     def acts_on(self, direction: str) -> bool:
         return self.direction in ("both", direction)
@@ -199,7 +170,7 @@ class DelaySpike(ChannelFault):
         period: Any = None,
     ) -> None:
         super().__init__(t_start, duration, direction, period)
-        self.extra = _at_least("extra_delay", extra_delay, 0.0, "s", strict=True)
+        self.extra = checks.positive("extra_delay", extra_delay, "s")
 
     def extra_delay(self, t: float) -> float:
         return self.extra if self.window.contains(t) else 0.0
@@ -222,7 +193,7 @@ class Outage(ChannelFault):
         period: Any = None,
     ) -> None:
         super().__init__(t_start, duration, direction, period)
-        self.mode = _choice("mode", mode, OUTAGE_MODES)
+        self.mode = checks.choice("mode", mode, OUTAGE_MODES)
 
     def drops_send(self, t: float) -> bool:
         return self.mode == "drop" and self.window.contains(t)
@@ -253,7 +224,7 @@ class LossBurst(ChannelFault):
         period: Any = None,
     ) -> None:
         super().__init__(t_start, duration, direction, period)
-        self.p = finite_number("p", p)
+        self.p = checks.finite("p", p)
         if not 0 < self.p <= 1:
             raise ValueError(f"p must be in (0, 1], actual value: {p!r}")
         self.reset(np.random.default_rng(0))
@@ -297,13 +268,13 @@ class SensorNoise(SensorFault):
         t_start: Any = 0.0,
         duration: Any = None,
     ) -> None:
-        self.signal = _choice("signal", signal, SIGNALS)
-        self.std = _pair("std", std, nonnegative=True)
-        self.bias = _pair("bias", bias)
-        self.t_start = _at_least("t_start", t_start, 0.0, "s")
+        self.signal = checks.choice("signal", signal, SIGNALS)
+        self.std = checks.nonnegative_vector("std", std, broadcast=True)
+        self.bias = checks.broadcast_vector("bias", bias)
+        self.t_start = checks.nonnegative("t_start", t_start, "s")
         self.duration = math.inf
         if duration is not None:
-            self.duration = _at_least("duration", duration, 0.0, "s", strict=True)
+            self.duration = checks.positive("duration", duration, "s")
         self._t_end = self.t_start + self.duration
         self._noisy = bool(np.any(self.std > 0))
         self.reset(np.random.default_rng(0))
@@ -343,8 +314,8 @@ class ParamMismatch(PlantFault):
     type = "param_mismatch"
 
     def __init__(self, scale: Any, side: str = "both") -> None:
-        self.scale = _at_least("scale", scale, 0.0, "(factor)", strict=True)
-        self.side = _choice("side", side, SIDES)
+        self.scale = checks.positive("scale", scale, "(a factor)")
+        self.side = checks.choice("side", side, SIDES)
 
     def plant_kwargs(self, kwargs: dict[str, Any]) -> dict[str, Any]:
         out = dict(kwargs)
@@ -365,8 +336,8 @@ class WallStiffness(PlantFault):
     type = "wall_stiffness"
 
     def __init__(self, stiffness: Any, damping: Any = None) -> None:
-        self.stiffness = _at_least("stiffness", stiffness, 0.0, "N/m", strict=True)
-        self.damping = None if damping is None else _at_least("damping", damping, 0.0, "N s/m")
+        self.stiffness = checks.positive("stiffness", stiffness, "N/m")
+        self.damping = None if damping is None else checks.nonnegative("damping", damping, "N s/m")
 
     def plant_kwargs(self, kwargs: dict[str, Any]) -> dict[str, Any]:
         out = dict(kwargs, wall_stiffness=self.stiffness)
@@ -591,26 +562,3 @@ def make_faults(spec: Any) -> FaultSet:
                 f"faults[{i}] must be a Fault or a dict with 'type', actual value: {item!r}"
             )
     return FaultSet(faults)
-
-
-def describe(fault: Fault) -> str:
-    """A short label of a fault, for reports."""
-    fields = {
-        k: v
-        for k, v in vars(fault).items()
-        if not k.startswith("_") and not isinstance(v, (_Window, np.random.Generator))
-    }
-    window = getattr(fault, "window", None)
-    if window is not None:
-        fields = {"t_start": window.t_start, "duration": window.duration, **fields}
-    parts = [f"{k}={_short(v)}" for k, v in fields.items()]
-    return f"{fault.type}({', '.join(parts)})"
-
-
-def _short(value: Any) -> str:
-    if isinstance(value, np.ndarray):
-        values = value.tolist()
-        return _short(values[0]) if len(set(values)) == 1 else "/".join(_short(v) for v in values)
-    if isinstance(value, float):
-        return f"{value:g}"
-    return str(value)

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from . import checks
 from .arm import JOINT_LIMITS
 
 __all__ = [
@@ -55,12 +56,14 @@ __all__ = [
     "delay_free_deviation",
     "energy",
     "final_coordination_error",
+    "instability",
     "operator_power",
     "prediction_error_rms",
     "rms",
     "rms_coordination_error",
     "stability",
     "static_force_reflection_error",
+    "state_norm_sq",
     "static_windows",
     "stop_margin",
     "summarize",
@@ -195,7 +198,7 @@ def window_mask(t: Any, start: float, end: float) -> np.ndarray:
     """Boolean mask (N,) of samples with ``start <= t <= end`` (s); ``end`` may be ``inf``."""
     t = _time(t)
     if math.isnan(start) or math.isnan(end) or not start <= end:
-        raise ValueError(f"require start <= end, actual window: ({start}, {end})")
+        raise ValueError(f"window must have start <= end (s), actual value: ({start}, {end})")
     return (t >= start) & (t <= end)
 
 
@@ -227,10 +230,8 @@ def final_coordination_error(
     t = _time(t)
     e = coordination_error(q_m, q_s)
     _same_length(t=t, q_m=e)
-    if not settle >= 0:
-        raise ValueError(f"require settle >= 0, actual value: {settle}")
-    if not tail > 0:
-        raise ValueError(f"require tail > 0, actual value: {tail}")
+    checks.nonnegative("settle", settle, "s")
+    checks.positive("tail", tail, "s")
     if not t[-1] - t_release >= settle - _TIME_TOL:
         raise ValueError(
             f"the series must extend settle = {settle} s past t_release = {t_release} s, "
@@ -294,11 +295,9 @@ def static_windows(
     tau_env = _series("tau_env", tau_env)
     _same_shape(dq_m=dq_m, dq_s=dq_s, tau_env=tau_env)
     _same_length(t=t, dq_m=dq_m)
-    for name, value in (("vel_threshold", vel_threshold), ("min_duration", min_duration)):
-        if not value >= 0:
-            raise ValueError(f"require {name} >= 0, actual value: {value}")
-    if not contact_threshold >= 0:
-        raise ValueError(f"require contact_threshold >= 0, actual value: {contact_threshold}")
+    checks.nonnegative("vel_threshold", vel_threshold, "rad/s")
+    checks.nonnegative("min_duration", min_duration, "s")
+    checks.nonnegative("contact_threshold", contact_threshold, "N m")
     candidate = (
         (_norms(dq_m) < vel_threshold)
         & (_norms(dq_s) < vel_threshold)
@@ -381,8 +380,7 @@ def stability(
         "dq_s": _series("dq_s", dq_s),
     }
     _same_shape(**arrays)
-    if not bound > 0:
-        raise ValueError(f"require bound > 0, actual value: {bound}")
+    checks.positive("bound", bound)
     X = np.column_stack([arrays["dq_m"], arrays["dq_s"], arrays["q_m"] - arrays["q_s"]])  # eq (31)
     finite = np.all(np.isfinite(X), axis=1)
     norm_X = np.where(finite, np.linalg.norm(np.where(np.isfinite(X), X, 0.0), axis=1), math.inf)
@@ -517,3 +515,26 @@ def summarize(
         "time_on_stop_slave": time_on_stop(t, q_s),
         "min_stop_margin": min(stop_margin(q_m), stop_margin(q_s)),
     }
+
+
+def state_norm_sq(q_m: Any, dq_m: Any, q_s: Any, dq_s: Any) -> float:
+    """``|X|^2`` of one sample, ``X = [dq_m; dq_s; q_m - q_s]`` (eq 31), in scalar arithmetic
+    (it runs every tick)."""
+    qm1, qm2 = q_m.tolist()
+    qs1, qs2 = q_s.tolist()
+    vm1, vm2 = dq_m.tolist()
+    vs1, vs2 = dq_s.tolist()
+    e1, e2 = qm1 - qs1, qm2 - qs2
+    return e1 * e1 + e2 * e2 + vm1 * vm1 + vm2 * vm2 + vs1 * vs1 + vs2 * vs2
+
+
+def instability(norm_sq: float, t: float, bound: float = STABILITY_BOUND) -> str | None:
+    """The one instability criterion of every run (the env, the runner, the benchmarks):
+    ``X`` non-finite or ``|X| >= bound`` (:func:`stability` applied to one sample). ``norm_sq``
+    is ``|X|^2`` (:func:`state_norm_sq`); returns the reason, with the time ``t`` (s), or None.
+    """
+    if not math.isfinite(norm_sq):
+        return f"unstable: non-finite state at t = {t:.3f} s"
+    if norm_sq >= bound * bound:
+        return f"unstable: |X| = {math.sqrt(norm_sq):.3g} >= {bound} at t = {t:.3f} s"
+    return None

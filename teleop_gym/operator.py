@@ -21,6 +21,7 @@ from typing import Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from teleop_gym import checks
 from teleop_gym.arm import ArmParams, forward_kinematics, jacobian
 
 __all__ = [
@@ -81,15 +82,6 @@ class ReferencePoint(NamedTuple):
     dx: FloatArray
 
 
-def _vector(value, name: str) -> FloatArray:
-    array = np.array(value, dtype=float)
-    if array.ndim > 1:
-        raise ValueError(f"{name} must be a scalar or a 1-D array, actual shape: {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, actual value: {value!r}")
-    return array
-
-
 def _reset_child(reference: object, rng: np.random.Generator) -> None:
     reset = getattr(reference, "reset", None)
     if callable(reset):
@@ -100,7 +92,7 @@ class Hold:
     """A constant reference ``value`` with zero rate."""
 
     def __init__(self, value) -> None:
-        self.value = _vector(value, "value")
+        self.value = checks.finite_array("value", value)
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
         return self.value.copy(), np.zeros_like(self.value)
@@ -118,10 +110,10 @@ class Sinusoid:
     """
 
     def __init__(self, center, amplitude, period, phase=0.0) -> None:
-        self.center = _vector(center, "center")
-        self.amplitude = _vector(amplitude, "amplitude")
-        self.period = _vector(period, "period")
-        self.phase = _vector(phase, "phase")
+        self.center = checks.finite_array("center", center)
+        self.amplitude = checks.finite_array("amplitude", amplitude)
+        self.period = checks.finite_array("period", period)
+        self.phase = checks.finite_array("phase", phase)
         if not np.all(self.period > 0):
             raise ValueError(f"period must be > 0 s, actual value: {period!r}")
         self._omega = 2.0 * math.pi / self.period
@@ -159,16 +151,12 @@ class MinJerk:
     """
 
     def __init__(self, start, goal, t0: float, duration: float) -> None:
-        self.start = _vector(start, "start")
-        self.goal = _vector(goal, "goal")
+        self.start = checks.finite_array("start", start)
+        self.goal = checks.finite_array("goal", goal)
         if self.start.shape != self.goal.shape:
             raise ValueError(f"start {self.start.shape} and goal {self.goal.shape} shapes differ")
-        if not (math.isfinite(t0) and math.isfinite(duration)):
-            raise ValueError(f"t0 and duration must be finite, actual values: {t0}, {duration}")
-        if not duration > 0:
-            raise ValueError(f"duration must be > 0 s, actual value: {duration}")
-        self.t0 = float(t0)
-        self.duration = float(duration)
+        self.t0 = checks.finite("t0", t0)
+        self.duration = checks.positive("duration", duration, "s")
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
         s = min(max((t - self.t0) / self.duration, 0.0), 1.0)
@@ -190,14 +178,10 @@ class SmoothRandom:
     def __init__(
         self, center, amplitude, bandwidth: float, n_components: int = 6, seed: int = 0
     ) -> None:
-        self.center = _vector(center, "center")
-        self.amplitude = _vector(amplitude, "amplitude") * np.ones_like(self.center)
-        if not (math.isfinite(bandwidth) and bandwidth > 0):
-            raise ValueError(f"bandwidth must be > 0 Hz, actual value: {bandwidth}")
-        if n_components < 1:
-            raise ValueError(f"n_components must be >= 1, actual value: {n_components}")
-        self.bandwidth = float(bandwidth)
-        self.n_components = int(n_components)
+        self.center = checks.finite_array("center", center)
+        self.amplitude = checks.finite_array("amplitude", amplitude) * np.ones_like(self.center)
+        self.bandwidth = checks.positive("bandwidth", bandwidth, "Hz")
+        self.n_components = checks.count("n_components", n_components)
         self.reset(np.random.default_rng(seed))
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -253,10 +237,7 @@ class Phase:
     kind: str
 
     def __post_init__(self) -> None:
-        if self.kind not in PHASE_KINDS:
-            raise ValueError(
-                f"phase kind must be one of {PHASE_KINDS}, actual value: {self.kind!r}"
-            )
+        checks.choice("phase kind", self.kind, PHASE_KINDS)
         if not (math.isfinite(self.t_start) and self.t_start < self.t_end):
             raise ValueError(
                 f"phase {self.name!r} needs finite t_start < t_end, actual: "
@@ -301,17 +282,15 @@ def _difference(a, b: FloatArray) -> list[float]:
     return (np.asarray(a, dtype=float) - b).tolist()
 
 
-def _pair(value, name: str) -> FloatArray:
-    array = _vector(value, name) * np.ones(2)
-    if array.shape != (2,):
-        raise ValueError(f"{name} must be a scalar or have 2 entries, actual shape: {array.shape}")
-    return array
-
-
 def _gain_matrix(value, name: str) -> FloatArray:
     """A 2x2 gain from a scalar, a diagonal (2,) or a full (2, 2) array; symmetric PSD."""
-    array = np.array(value, dtype=float)
-    matrix = array if array.shape == (2, 2) else np.diag(_pair(array, name))
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a number, 2 numbers or a 2x2 matrix, actual value: {value!r}"
+        ) from None
+    matrix = array if array.shape == (2, 2) else np.diag(checks.broadcast_vector(name, value))
     if not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T):
         raise ValueError(f"{name} must be a finite symmetric 2x2 gain, actual value: {value!r}")
     if np.min(np.linalg.eigvalsh(matrix)) < 0:
@@ -367,10 +346,11 @@ class ImpedanceOperator:
         elbow: float = 1.0,
         n_noise: int = 16,
     ) -> None:
-        if space not in ("joint", "task"):
-            raise ValueError(f"space must be 'joint' or 'task', actual value: {space!r}")
+        checks.choice("space", space, ("joint", "task"))
         if not callable(reference):
-            raise ValueError(f"reference must be callable t -> (value, rate), got {reference!r}")
+            raise ValueError(
+                f"reference must be callable t -> (value, rate), actual value: {reference!r}"
+            )
         self.reference_fn: Callable[[float], tuple[FloatArray, FloatArray]] = reference
         self.space = space
         joint = space == "joint"
@@ -383,15 +363,9 @@ class ImpedanceOperator:
         if tau_max.shape != (2,) or not np.all(tau_max > 0):
             raise ValueError(f"tau_max must be > 0 N m per joint, actual value: {tau_max}")
         self.tau_max = tau_max
-        self.noise_std = _pair(noise_std, "noise_std")
-        if np.any(self.noise_std < 0):
-            raise ValueError(f"noise_std must be >= 0 N m, actual value: {noise_std!r}")
-        if not (math.isfinite(noise_bandwidth) and noise_bandwidth > 0):
-            raise ValueError(f"noise_bandwidth must be > 0 Hz, actual value: {noise_bandwidth}")
-        if n_noise < 1:
-            raise ValueError(f"n_noise must be >= 1, actual value: {n_noise}")
-        self.noise_bandwidth = float(noise_bandwidth)
-        self.n_noise = int(n_noise)
+        self.noise_std = checks.nonnegative_vector("noise_std", noise_std, 2, "N m", broadcast=True)
+        self.noise_bandwidth = checks.positive("noise_bandwidth", noise_bandwidth, "Hz")
+        self.n_noise = checks.count("n_noise", n_noise)
         self.params = ArmParams() if params is None else params
         self.elbow = float(elbow)
         self._noise_omega: FloatArray | None = None

@@ -16,13 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics
+from . import defaults, metrics
 from .arm import ArmParams
-from .control import Controller, PredictivePDHalf, make_controller
+from .config import TeleopConfig, build_system, delay_free_twin
+from .control import Controller, PredictivePDHalf
+from .metrics import instability, state_norm_sq
 from .scenarios import Scenario, get_scenario
-from .system import TeleopSystem, make_plant
+from .system import TeleopSystem, Unstable
 
-__all__ = ["RunResult", "delay_free_deviation", "run_scenario", "summarize_series"]
+__all__ = ["RunResult", "delay_free_deviation", "run_config", "run_scenario", "summarize_series"]
 
 SERIES_2 = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
 
@@ -50,48 +52,53 @@ def run_scenario(
     theta_hat: Any = None,
     master_params: ArmParams | None = None,
     slave_params: ArmParams | None = None,
-    wall_stiffness: float = 5000.0,
-    wall_damping: float = 50.0,
+    wall_stiffness: float = defaults.WALL_STIFFNESS,
+    wall_damping: float = defaults.WALL_DAMPING,
     duration: float | None = None,
     compensation: str = "auto",
     delay_free_partner: bool = True,
     operator_kwargs: dict | None = None,
+    faults: Any = None,
 ) -> RunResult:
     """Run ``scenario`` with ``controller`` and return series and metrics.
 
     ``delay`` overrides the scenario's delay spec (anything the channel accepts);
     ``duration`` shortens the run (s). ``backend``: ``"pybullet"`` or ``"numpy"``.
+    ``faults``: a :func:`~teleop_gym.faults.make_faults` spec. Every knob is parsed by
+    :meth:`TeleopConfig.make`, as in the env.
     """
-    sc = get_scenario(scenario)
-    duration = sc.duration if duration is None else float(duration)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s, got {duration!r}")
-    delay = sc.delay if delay is None else delay
-    kwargs = dict(
-        backend=backend,
+    config = TeleopConfig.make(
+        scenario,
+        delay=delay,
+        controller=controller,
         gains=gains,
         theta_hat=theta_hat,
+        compensation=compensation,
         master_params=master_params,
         slave_params=slave_params,
         wall_stiffness=wall_stiffness,
         wall_damping=wall_damping,
+        faults=faults,
+        backend=backend,
+        operator_kwargs=operator_kwargs,
         duration=duration,
-        compensation=compensation,
-        operator_kwargs=operator_kwargs or {},
     )
-    series, info = _play(sc, controller, seed, delay, **kwargs)
+    return run_config(config, seed, delay_free_partner=delay_free_partner)
+
+
+def run_config(config: TeleopConfig, seed: int = 0, delay_free_partner: bool = True) -> RunResult:
+    """:func:`run_scenario` for a built :class:`~teleop_gym.config.TeleopConfig`."""
+    series, info = _play(config, seed)
+    controller = config.controller
     name = controller.name if isinstance(controller, Controller) else controller
     free = None
-    if delay_free_partner and not isinstance(controller, Controller):
-        if name == "delay_free":
-            free = series
-        else:
-            free, _ = _play(sc, controller, seed, 0.0, **kwargs)
-    summary = summarize_series(sc, series, free, duration)
+    if delay_free_partner and isinstance(controller, str):
+        free = series if name == "delay_free" else _play(delay_free_twin(config), seed)[0]
+    summary = summarize_series(config.scenario, series, free, config.duration)
     # whether the run's declared delay bounds (T*, T+) lie where Lemma 2 certifies predictive
     # PD's prediction error (None: the solvers failed); info["lemma2"] says why
     summary["lemma2_certified"] = info["lemma2"]["certified"]
-    return RunResult(sc.name, name, int(seed), series, summary, info)
+    return RunResult(config.scenario.name, name, int(seed), series, summary, info)
 
 
 def delay_free_deviation(
@@ -119,36 +126,13 @@ def delay_free_deviation(
     ).combined
 
 
-def _play(sc: Scenario, controller, seed, delay, *, backend, gains, theta_hat, master_params,
-          slave_params, wall_stiffness, wall_damping, duration, compensation,
-          operator_kwargs):  # fmt: skip
-    from .channel import make_channel
-
-    channel = make_channel(delay)
-    if isinstance(controller, Controller):
-        ctrl = controller
-    else:
-        ctrl = make_controller(
-            controller,
-            gains=gains,
-            theta_hat=theta_hat,
-            compensation=compensation,
-            rate_max=max(channel.forward.profile.rate_max, channel.backward.profile.rate_max),
-        )
-    plant = make_plant(
-        backend,
-        master_params=master_params,
-        slave_params=slave_params,
-        wall=sc.contact,
-        wall_distance=sc.wall_x,
-        wall_stiffness=wall_stiffness,
-        wall_damping=wall_damping,
-    )
-    operator = sc.make_operator(master_params, **operator_kwargs)
-    system = TeleopSystem(plant, channel, ctrl, operator)
+def _play(config: TeleopConfig, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    # a Controller object is used as given (run once): learned residuals hold their policy
+    system = build_system(config, copy_controller=False)
+    sc = config.scenario
     try:
         system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
-        series, info = _record(system, int(round(duration / system.dt)))
+        series, info = _record(system, config.n_ticks)
     finally:
         system.close()
     info["lemma2"] = _lemma2(system)
@@ -184,14 +168,19 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
     # desired trajectories of halves built on the impedance layer; NaN for other halves
     nan4 = np.full(4, np.nan)
     layer_m, layer_s = getattr(ctrl.master, "layer", None), getattr(ctrl.slave, "layer", None)
-    isfinite = math.isfinite
-    stable = True
+    reason = None
     for k in range(n):
         z_md = layer_m.z_d if layer_m is not None else nan4
         z_sd = layer_s.z_d if layer_s is not None else nan4
         if zhat_out is not None:
             zhat_out[k] = ctrl.master.zhat
-        tick = system.tick()
+        try:
+            tick = system.tick()
+        except Unstable as err:
+            reason = str(err)
+            for arr in out.values():
+                arr[k:] = np.nan
+            break
         t = tick.t
         t_out[k] = t
         for arr, name in rows:
@@ -204,15 +193,14 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
             age_s[k] = t - tick.packet_s.time
         d_fwd[k] = fwd.delay(k)
         d_bwd[k] = bwd.delay(k)
-        q_s, dq_s = tick.q_s, tick.dq_s
-        # scalar checks: this runs every tick, and numpy reductions on 2-vectors are slow
-        if not (isfinite(q_s[0]) and isfinite(q_s[1])) or max(abs(dq_s[0]), abs(dq_s[1])) > 1e3:
-            stable = False
+        reason = instability(state_norm_sq(tick.q_m, tick.dq_m, tick.q_s, tick.dq_s), t)
+        if reason is not None:
             for arr in out.values():
                 arr[k + 1 :] = np.nan
             break
     info = {
-        "stopped_early": not stable,
+        "stopped_early": reason is not None,
+        "termination_reason": reason or "",
         "master": ctrl.master.info(),
         "slave": ctrl.slave.info(),
         "operator": system.operator.info() if hasattr(system.operator, "info") else {},

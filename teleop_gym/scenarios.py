@@ -25,12 +25,13 @@ press the wall with ``push_force`` N (:func:`push_reference`); the operator does
 wall, it pushes its hand forward and feels the reflected force.
 
 Positions are in each arm's base frame (master and slave are identical arms); the wall fills
-``x >= wall_x`` in the slave base frame and the tip sphere (radius :data:`TIP_RADIUS`) touches it
-when its centre reaches ``x = wall_x - TIP_RADIUS``.
+``x >= wall_distance`` in the slave base frame and the tip sphere (radius :data:`TIP_RADIUS`)
+touches it when its centre reaches ``x = wall_distance - TIP_RADIUS``.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Callable
@@ -39,7 +40,9 @@ from typing import Any
 
 import numpy as np
 
+from teleop_gym import arm, defaults
 from teleop_gym.arm import ArmParams, forward_kinematics, jacobian
+from teleop_gym.channel import make_channel
 from teleop_gym.operator import (
     Hold,
     ImpedanceOperator,
@@ -62,9 +65,9 @@ __all__ = [
 ]
 
 Q0 = (-0.4, 1.6)  # rad, default start of both arms (tip at (0.367, 0.116) m)
-JOINT_LIMITS = (2.7, 2.6)  # rad, |q_i| < limit
-TIP_RADIUS = 0.02  # m, the tip sphere of planar_2link.urdf (sim.TIP_RADIUS, without pybullet)
-WALL_STIFFNESS = 5000.0  # N/m, the sim's default contact stiffness (penetration = F / k)
+JOINT_LIMITS = tuple(hi for _, hi in arm.JOINT_LIMITS)  # rad, |q_i| < limit (symmetric stops)
+TIP_RADIUS = defaults.TIP_RADIUS  # m, the tip sphere of planar_2link.urdf
+WALL_STIFFNESS = defaults.WALL_STIFFNESS  # N/m, the plants' default (penetration = F / k)
 COUPLING_KP = (6.0, 2.0)  # N m/rad, Kp of eq (40): sets how far the master must pass the wall
 DELAY_CASES = {"case1": "0.25 + 0.1 sin t", "case2": "0.5 + 0.3 sin t"}  # s
 
@@ -83,11 +86,11 @@ class Scenario:
     | field | unit | meaning |
     |---|---|---|
     | `name` | | key in :data:`SCENARIOS` |
-    | `delay` | s | `"case1"`, `"case2"` (:data:`DELAY_CASES`) or a constant >= 0 |
+    | `delay` | s | any spec :func:`~teleop_gym.channel.make_channel` takes (`"case1"`, `0.3`) |
     | `duration` | s | episode length |
     | `operator_factory` | | ``f(scenario, params, target, **kw) -> ImpedanceOperator`` |
     | `contact` | | whether the wall exists |
-    | `wall_x` | m | wall face in the slave base frame |
+    | `wall_distance` | m | wall face in the slave base frame |
     | `q0_master`, `q0_slave` | rad | start configurations (zero velocity) |
     | `phases` | s | ordered, contiguous :class:`Phase` list from 0 to at least `duration` |
     | `driven_window` | s | ``(start, end)`` for RMS metrics while the operator drives |
@@ -99,7 +102,7 @@ class Scenario:
     """
 
     name: str
-    delay: str | float
+    delay: Any
     duration: float
     operator_factory: OperatorFactory
     contact: bool
@@ -107,7 +110,7 @@ class Scenario:
     driven_window: tuple[float, float]
     t_release: float | None = None
     contact_window: tuple[float, float] | None = None
-    wall_x: float = 0.45
+    wall_distance: float = defaults.WALL_DISTANCE
     q0_master: tuple[float, float] = Q0
     q0_slave: tuple[float, float] = Q0
     push_force: float | None = None
@@ -122,8 +125,8 @@ class Scenario:
             raise ValueError(f"duration must be > 0 s, actual value: {self.duration}")
         if not callable(self.operator_factory):
             raise ValueError(f"operator_factory must be callable, got {self.operator_factory!r}")
-        if not math.isfinite(self.wall_x):
-            raise ValueError(f"wall_x must be finite, actual value: {self.wall_x}")
+        if not math.isfinite(self.wall_distance):
+            raise ValueError(f"wall_distance must be finite, actual value: {self.wall_distance}")
         for field in ("q0_master", "q0_slave"):
             q0 = tuple(float(v) for v in getattr(self, field))
             if len(q0) != 2 or not all(math.isfinite(v) for v in q0):
@@ -193,23 +196,15 @@ class Scenario:
         return self.target_sampler(rng)
 
 
-def _check_delay(delay: str | float) -> None:
-    if isinstance(delay, str):
-        if delay not in DELAY_CASES:
-            raise ValueError(
-                f"delay must be one of {sorted(DELAY_CASES)} or seconds, got {delay!r}"
-            )
-        return
-    if isinstance(delay, bool) or not isinstance(delay, (int, float)):
-        raise ValueError(f"delay must be a case name or a number of s, got {delay!r}")
-    if not (math.isfinite(delay) and delay >= 0):
-        raise ValueError(f"delay must be >= 0 s, actual value: {delay}")
+def _check_delay(delay: Any) -> None:
+    """The same rule as everywhere: a spec :func:`~teleop_gym.channel.make_channel` takes."""
+    make_channel(copy.deepcopy(delay))
 
 
 def push_reference(
     force: float,
     y_contact: float,
-    wall_x: float,
+    wall_distance: float,
     params: ArmParams | None = None,
     kp=COUPLING_KP,
     k_x: float = 150.0,
@@ -220,13 +215,13 @@ def push_reference(
 
     Static equilibrium of the impedance layer with the PD coupling (DESIGN.md section 2, all
     rates zero, a frictionless contact at height ``y_contact``): the slave tip sits at
-    ``x = wall_x - TIP_RADIUS + force / wall_stiffness``; ``tau_env = J_s^T (force, 0)`` balances
-    ``Kp (q_m - q_s)``; the master balances ``tau_op = tau_env`` (Proposition 1); the hand spring
-    ``k_x`` (N/m) supplies it: ``x_ref = x_m + J_m^-T tau_op / k_x``.
+    ``x = wall_distance - TIP_RADIUS + force / wall_stiffness``; ``tau_env = J_s^T (force, 0)``
+    balances ``Kp (q_m - q_s)``; the master balances ``tau_op = tau_env`` (Proposition 1); the
+    hand spring ``k_x`` (N/m) supplies it: ``x_ref = x_m + J_m^-T tau_op / k_x``.
     """
     params = ArmParams() if params is None else params
     kp = np.diag(np.array(kp, dtype=float) * np.ones(2))
-    x_s = np.array([wall_x - TIP_RADIUS + force / wall_stiffness, y_contact])
+    x_s = np.array([wall_distance - TIP_RADIUS + force / wall_stiffness, y_contact])
     q_s = inverse_kinematics(params, x_s, elbow)
     if not np.all(np.isfinite(q_s)):
         raise ValueError(f"contact point {x_s} m is out of the slave's reach")
@@ -256,13 +251,13 @@ def _push_operator(
     x0 = forward_kinematics(params, np.array(scenario.q0_master))
     elbow = math.copysign(1.0, scenario.q0_master[1])
     x_push = push_reference(
-        force, x0[1], scenario.wall_x, params, k_x=_task_gain(kwargs), elbow=elbow
+        force, x0[1], scenario.wall_distance, params, k_x=_task_gain(kwargs), elbow=elbow
     )
     t_approach, t_push = scenario.phase_span("approach")
     # Approach along the line through the designed contact point and x_push, so that the
     # slave, which follows the master's path, first touches the wall at the designed point:
     # friction then holds it there and the static force is the designed one.
-    contact = np.array([scenario.wall_x - TIP_RADIUS, x0[1]])
+    contact = np.array([scenario.wall_distance - TIP_RADIUS, x0[1]])
     pre = contact + APPROACH_STANDOFF * _unit(contact - x_push)
     t_mid = t_approach + 0.5 * (t_push - t_approach)
     segments: list = [

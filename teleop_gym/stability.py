@@ -33,7 +33,7 @@
 
 Every result is checked a posteriori with numpy: the LMI matrix is rebuilt from the
 solver's values and its largest eigenvalue must be below ``-margin``; the solver's status
-is reported but not trusted. Units: ``t_max`` (T*) in seconds, ``t_rate`` (T+) dimensionless.
+is reported but not trusted. Units: ``t_max`` (T*) in seconds, ``rate_max`` (T+) dimensionless.
 
 Each solve has one of three outcomes (``outcome`` of the results):
 
@@ -68,6 +68,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from teleop_gym import checks
 from teleop_gym.control.gains import Gains
 
 if TYPE_CHECKING:
@@ -111,15 +112,6 @@ Array = np.ndarray
 # --- input checks ----------------------------------------------------------------------------
 
 
-def _check_delay(t_max: float, t_rate: float) -> tuple[float, float]:
-    t_max, t_rate = float(t_max), float(t_rate)
-    if not (math.isfinite(t_max) and t_max > 0):
-        raise ValueError(f"t_max (T*, s) must be finite and > 0, actual value: {t_max}")
-    if not (math.isfinite(t_rate) and 0 <= t_rate < 1):
-        raise ValueError(f"t_rate (T+) must satisfy 0 <= t_rate < 1, actual value: {t_rate}")
-    return t_max, t_rate
-
-
 def _check_solver(solver: str) -> str:
     name = str(solver).upper()
     if name not in SOLVERS:
@@ -127,21 +119,12 @@ def _check_solver(solver: str) -> str:
     return name
 
 
-def _check_gamma(gamma: float | None, name: str = "gamma") -> float | None:
-    if gamma is None:
-        return None
-    gamma = float(gamma)
-    if not (math.isfinite(gamma) and gamma > 0):
-        raise ValueError(f"{name} must be finite and > 0, actual value: {gamma}")
-    return gamma
-
-
 def _check_E(gains: Gains, E: Array | None) -> Array:
     if E is None:
         return gains.E_full()
     E = np.asarray(E, dtype=float)
     if E.shape != (8, 8) or not np.all(np.isfinite(E)):
-        raise ValueError(f"E must be a finite 8x8 matrix diag(E_m, E_s), got shape {E.shape}")
+        raise ValueError(f"E must be a finite 8x8 matrix diag(E_m, E_s), actual shape: {E.shape}")
     return E
 
 
@@ -215,7 +198,7 @@ def _max_eig(matrix: Array) -> float:
 # --- Lemma 2 -----------------------------------------------------------------------------------
 
 
-def _c1_blocks(A, E, P1, r1, r2, g, t_max, t_rate, identity, n_blocks=5):
+def _c1_blocks(A, E, P1, r1, r2, g, t_max, rate_max, identity, n_blocks=5):
     """Blocks of C1 in (26); works for numpy values and cvxpy expressions alike.
 
     ``identity`` is the weight of the ``+I`` in block (1,1): 1 or 0 (``strict_decrease``), or
@@ -229,13 +212,13 @@ def _c1_blocks(A, E, P1, r1, r2, g, t_max, t_rate, identity, n_blocks=5):
         AE.T @ P1
         + P1 @ AE
         + t_max * r1 * (A.T @ A)
-        + (t_max / (1 - t_rate) + t_max) * r2 * (E.T @ E)
+        + (t_max / (1 - rate_max) + t_max) * r2 * (E.T @ E)
     )
     xi = xi + identity * eye
     pe = P1 @ E
     ep = E.T @ P1
-    psi_1 = -r1 * (1 - t_rate) / t_max * eye
-    psi_2 = -r2 * (1 - t_rate) ** 2 / t_max * eye
+    psi_1 = -r1 * (1 - rate_max) / t_max * eye
+    psi_2 = -r2 * (1 - rate_max) ** 2 / t_max * eye
     rows = [[xi, pe, pe], [ep, psi_1, zero], [ep, zero, psi_2]]
     if n_blocks == 3:
         return rows
@@ -255,11 +238,11 @@ def lemma2_matrix(
     r2: float,
     gamma: float,
     t_max: float,
-    t_rate: float,
+    rate_max: float,
     strict_decrease: bool = True,
 ) -> Array:
     """The 40x40 matrix C1 of (26) (corrected) at given numeric values; negative definite = OK."""
-    rows = _c1_blocks(A, E, P1, r1, r2, gamma**2, t_max, t_rate, float(strict_decrease))
+    rows = _c1_blocks(A, E, P1, r1, r2, gamma**2, t_max, rate_max, float(strict_decrease))
     return np.block(rows)
 
 
@@ -285,12 +268,12 @@ class Lemma2Result:
     max_eig: float | None
     solver: str
     t_max: float
-    t_rate: float
+    rate_max: float
     solve_time_s: float
     outcome: str = SOLVER_FAILED
 
 
-def _lemma2_min_problem(A, E, t_max, t_rate):
+def _lemma2_min_problem(A, E, t_max, rate_max):
     """Minimal gamma, solved scaled: ``C1(P1, r, g) = C^(P^, r^, mu) / mu`` with ``mu = 1/g``,
     ``P^ = mu P1``, ``r^ = mu r``. ``C^`` has ``mu I`` in block (1,1) and ``-I`` (no g) in
     blocks (4,4), (5,5), so it is linear in ``(P^, r^, mu)``; maximising ``mu`` keeps every
@@ -305,7 +288,7 @@ def _lemma2_min_problem(A, E, t_max, t_rate):
         cp.Variable(),
         cp.Variable(),
     )
-    c1 = cp.bmat(_c1_blocks(A, E, P1, r1, r2, 1.0, t_max, t_rate, mu))
+    c1 = cp.bmat(_c1_blocks(A, E, P1, r1, r2, 1.0, t_max, rate_max, mu))
     cons = [
         _sym(c1) + _SOLVE_MARGIN * mu * np.eye(c1.shape[0]) << 0,
         P1 >> _SOLVE_MARGIN * mu * np.eye(n),
@@ -316,14 +299,14 @@ def _lemma2_min_problem(A, E, t_max, t_rate):
     return cp.Problem(cp.Maximize(mu), cons), P1, r1, r2, mu
 
 
-def _lemma2_problem(A, E, t_max, t_rate, strict_decrease, g_fixed):
+def _lemma2_problem(A, E, t_max, rate_max, strict_decrease, g_fixed):
     import cvxpy as cp
 
     n = A.shape[0]
     P1 = cp.Variable((n, n), symmetric=True)
     r1, r2 = cp.Variable(), cp.Variable()
     g = g_fixed
-    c1 = cp.bmat(_c1_blocks(A, E, P1, r1, r2, g, t_max, t_rate, float(strict_decrease)))
+    c1 = cp.bmat(_c1_blocks(A, E, P1, r1, r2, g, t_max, rate_max, float(strict_decrease)))
     size = c1.shape[0]
     cons = [P1 >> _SOLVE_MARGIN * np.eye(n), r1 >= _SOLVE_MARGIN, r2 >= _SOLVE_MARGIN]
     # At fixed gamma: push the largest eigenvalue down (bounded below by -1). The problem is
@@ -337,13 +320,13 @@ def _lemma2_problem(A, E, t_max, t_rate, strict_decrease, g_fixed):
 def lemma2(
     gains: Gains,
     t_max: float,
-    t_rate: float,
+    rate_max: float,
     E: Array | None = None,
     gamma: float | None = None,
     solver: str = "CLARABEL",
     strict_decrease: bool = True,
 ) -> Lemma2Result:
-    """Lemma 2 (26)-(28), corrected, for delay bound ``t_max`` (T*, s) and rate bound ``t_rate``.
+    """Lemma 2 (26)-(28), corrected, for delay bound ``t_max`` (T*, s) and rate bound ``rate_max``.
 
     ``E`` is the 8x8 ``diag(E_m, E_s)`` (default: the gains' own). With ``gamma`` given the LMI
     is tested at that gamma (the largest eigenvalue is minimised, so a failure is a measured
@@ -357,49 +340,50 @@ def lemma2(
     checked for a Farkas certificate (no gamma at all); if there is none it is a failure,
     retried once with the other solver. See the module docstring for the three outcomes.
     """
-    t_max, t_rate = _check_delay(t_max, t_rate)
+    t_max = checks.positive("t_max", t_max, "s")
+    rate_max = checks.rate_bound("rate_max", rate_max)
     solver = _check_solver(solver)
-    gamma = _check_gamma(gamma)
+    gamma = None if gamma is None else checks.positive("gamma", gamma)
     E = _check_E(gains, E)
     A = gains.A_full()
 
     if gamma is None and not strict_decrease:
-        ok, _, info = feasible_any_gamma(gains, t_max, t_rate, E=E, solver=solver, details=True)
+        ok, _, info = feasible_any_gamma(gains, t_max, rate_max, E=E, solver=solver, details=True)
         return Lemma2Result(
             ok, None, None, info["status"], info["P1"], info["r1"], info["r2"],
-            info["max_eig"], info["solver"], t_max, t_rate, info["solve_time_s"],
+            info["max_eig"], info["solver"], t_max, rate_max, info["solve_time_s"],
             outcome=info["outcome"],
         )  # fmt: skip
 
     def attempt(name: str) -> Lemma2Result:
-        return _lemma2_once(A, E, t_max, t_rate, gamma, name, strict_decrease)
+        return _lemma2_once(A, E, t_max, rate_max, gamma, name, strict_decrease)
 
     return _with_retry(attempt, solver)
 
 
-def _lemma2_once(A, E, t_max, t_rate, gamma, solver, strict_decrease) -> Lemma2Result:
+def _lemma2_once(A, E, t_max, rate_max, gamma, solver, strict_decrease) -> Lemma2Result:
     """One solver's attempt at :func:`lemma2` (no retry), with its outcome."""
 
     def no_certificate(outcome, status, elapsed, max_eig=None):
         if outcome == SOLVER_FAILED:
             # not solved; a Farkas certificate may still prove that no gamma works
-            proved, slack, f_status, f_elapsed = _farkas_3x3(A, E, t_max, t_rate, solver)
+            proved, slack, f_status, f_elapsed = _farkas_3x3(A, E, t_max, rate_max, solver)
             elapsed += f_elapsed
             status = f"{status}; Farkas certificate: {f_status}, verified slack {slack:.3g}"
             status += " (proof that no gamma works)" if proved else " (no proof)"
             outcome = INFEASIBLE if proved else SOLVER_FAILED
         return Lemma2Result(
-            False, None, None, status, None, None, None, max_eig, solver, t_max, t_rate,
+            False, None, None, status, None, None, None, max_eig, solver, t_max, rate_max,
             elapsed, outcome=outcome,
         )  # fmt: skip
 
     minimise = gamma is None
     if minimise:
-        prob, P1s, r1s, r2s, mu = _lemma2_min_problem(A, E, t_max, t_rate)
+        prob, P1s, r1s, r2s, mu = _lemma2_min_problem(A, E, t_max, rate_max)
         solved = (P1s, r1s, r2s, mu)
     else:
         g_val = gamma**2
-        prob, P1, r1, r2, s = _lemma2_problem(A, E, t_max, t_rate, strict_decrease, g_val)
+        prob, P1, r1, r2, s = _lemma2_problem(A, E, t_max, rate_max, strict_decrease, g_val)
         solved = (P1, r1, r2, s)
     status, elapsed = _solve(prob, solver)
     first_status = status
@@ -416,17 +400,17 @@ def _lemma2_once(A, E, t_max, t_rate, gamma, solver, strict_decrease) -> Lemma2R
             return no_certificate(SOLVER_FAILED, f"{status} (inaccurate: not a proof)", elapsed)
         g_val = 1.0 / mu_val
         P1, r1, r2 = (_Scaled(v.value / mu_val) for v in (P1s, r1s, r2s))
-    result = _verify_lemma2(A, E, P1.value, r1.value, r2.value, g_val, t_max, t_rate,
+    result = _verify_lemma2(A, E, P1.value, r1.value, r2.value, g_val, t_max, rate_max,
                             strict_decrease)  # fmt: skip
     if not result[0] and minimise:
         # The minimiser sits on the boundary; relax gamma^2 once and ask for an interior point.
         g_val *= _BACKOFF
-        prob, P1, r1, r2, _ = _lemma2_problem(A, E, t_max, t_rate, strict_decrease, g_val)
+        prob, P1, r1, r2, _ = _lemma2_problem(A, E, t_max, rate_max, strict_decrease, g_val)
         status2, elapsed2 = _solve(prob, solver)
         elapsed += elapsed2
         status = f"{status}; backoff: {status2}"
         if status2 in _OK and _has_values(P1, r1, r2):
-            result = _verify_lemma2(A, E, P1.value, r1.value, r2.value, g_val, t_max, t_rate,
+            result = _verify_lemma2(A, E, P1.value, r1.value, r2.value, g_val, t_max, rate_max,
                                     strict_decrease)  # fmt: skip
     ok, max_eig = result
     if not ok:
@@ -442,7 +426,7 @@ def _lemma2_once(A, E, t_max, t_rate, gamma, solver, strict_decrease) -> Lemma2R
     gam = math.sqrt(g_val)
     return Lemma2Result(
         True, gam if minimise else None, gam, status, np.array(P1.value), float(r1.value),
-        float(r2.value), max_eig, solver, t_max, t_rate, elapsed, outcome=FEASIBLE,
+        float(r2.value), max_eig, solver, t_max, rate_max, elapsed, outcome=FEASIBLE,
     )  # fmt: skip
 
 
@@ -453,12 +437,12 @@ class _Scaled:
     value: Array
 
 
-def _verify_lemma2(A, E, P1, r1, r2, g, t_max, t_rate, strict_decrease) -> tuple[bool, float]:
+def _verify_lemma2(A, E, P1, r1, r2, g, t_max, rate_max, strict_decrease) -> tuple[bool, float]:
     if P1 is None or r1 is None or r2 is None:
         return False, math.inf
     P1 = (np.asarray(P1) + np.asarray(P1).T) / 2
     r1, r2 = float(r1), float(r2)
-    c1 = np.block(_c1_blocks(A, E, P1, r1, r2, g, t_max, t_rate, float(strict_decrease)))
+    c1 = np.block(_c1_blocks(A, E, P1, r1, r2, g, t_max, rate_max, float(strict_decrease)))
     max_eig = _max_eig(c1)
     ok = max_eig < -MARGIN and np.linalg.eigvalsh(P1).min() > 0 and r1 > 0 and r2 > 0
     return bool(ok), max_eig
@@ -483,7 +467,7 @@ class _AnyGamma:
 def feasible_any_gamma(
     gains: Gains,
     t_max: float,
-    t_rate: float,
+    rate_max: float,
     E: Array | None = None,
     solver: str = "CLARABEL",
     details: bool = False,
@@ -501,11 +485,12 @@ def feasible_any_gamma(
     neither is a failure, retried once with the other solver. ``t`` is NaN when no solver
     returned a point.
     """
-    t_max, t_rate = _check_delay(t_max, t_rate)
+    t_max = checks.positive("t_max", t_max, "s")
+    rate_max = checks.rate_bound("rate_max", rate_max)
     solver = _check_solver(solver)
     E = _check_E(gains, E)
     A = gains.A_full()
-    res = _with_retry(lambda name: _any_gamma_once(A, E, t_max, t_rate, name), solver)
+    res = _with_retry(lambda name: _any_gamma_once(A, E, t_max, rate_max, name), solver)
     if not details:
         return res.ok, res.margin
     info = {
@@ -515,13 +500,13 @@ def feasible_any_gamma(
     return res.ok, res.margin, info
 
 
-def _any_gamma_once(A, E, t_max, t_rate, solver) -> _AnyGamma:
+def _any_gamma_once(A, E, t_max, rate_max, solver) -> _AnyGamma:
     import cvxpy as cp
 
     n = A.shape[0]
     P1 = cp.Variable((n, n), symmetric=True)
     r1, r2, t = cp.Variable(), cp.Variable(), cp.Variable()
-    c3 = cp.bmat(_c1_blocks(A, E, P1, r1, r2, None, t_max, t_rate, 0.0, n_blocks=3))
+    c3 = cp.bmat(_c1_blocks(A, E, P1, r1, r2, None, t_max, rate_max, 0.0, n_blocks=3))
     cons = [
         _sym(c3) << -t * np.eye(3 * n),
         P1 >> t * np.eye(n),
@@ -535,14 +520,14 @@ def _any_gamma_once(A, E, t_max, t_rate, solver) -> _AnyGamma:
         return _AnyGamma(False, -math.inf, INFEASIBLE, status, solver, elapsed)
     if status not in _OK or not _has_values(P1, r1, r2, t):
         return _farkas_or_failed(
-            A, E, t_max, t_rate, solver,
+            A, E, t_max, rate_max, solver,
             _AnyGamma(False, math.nan, SOLVER_FAILED, f"{status}: no usable solution",
                       solver, elapsed),
         )  # fmt: skip
     margin = float(t.value)
     P1v = (P1.value + P1.value.T) / 2
     c3v = np.block(
-        _c1_blocks(A, E, P1v, float(r1.value), float(r2.value), None, t_max, t_rate, 0.0, 3)
+        _c1_blocks(A, E, P1v, float(r1.value), float(r2.value), None, t_max, rate_max, 0.0, 3)
     )
     max_eig = _max_eig(c3v)
     ok = bool(
@@ -561,17 +546,19 @@ def _any_gamma_once(A, E, t_max, t_rate, solver) -> _AnyGamma:
         status = f"{status}; margin {margin:.3g} or numpy check failed"
     res = _AnyGamma(ok, margin, outcome, status, solver, elapsed, P1v, float(r1.value),
                     float(r2.value), max_eig)  # fmt: skip
-    return _farkas_or_failed(A, E, t_max, t_rate, solver, res) if outcome == SOLVER_FAILED else res
+    return (
+        _farkas_or_failed(A, E, t_max, rate_max, solver, res) if outcome == SOLVER_FAILED else res
+    )
 
 
-def _c3_adjoint(A, E, Z, t_max, t_rate) -> tuple[Array, float, float]:
+def _c3_adjoint(A, E, Z, t_max, rate_max) -> tuple[Array, float, float]:
     """``(G, g1, g2)`` with ``<Z, C1_3x3(P1, r1, r2)> = <G, P1> + g1 r1 + g2 r2`` for every
     ``(P1, r1, r2)`` (``C1_3x3`` without ``+I``), evaluated with numpy on a basis through the
     same block builder as the LMI itself."""
     n = A.shape[0]
 
     def pair(P1, r1, r2):
-        m = np.block(_c1_blocks(A, E, P1, r1, r2, None, t_max, t_rate, 0.0, 3))
+        m = np.block(_c1_blocks(A, E, P1, r1, r2, None, t_max, rate_max, 0.0, 3))
         return float(np.sum(Z * m))
 
     G = np.zeros((n, n))
@@ -585,7 +572,7 @@ def _c3_adjoint(A, E, Z, t_max, t_rate) -> tuple[Array, float, float]:
     return G, pair(zero, 1.0, 0.0), pair(zero, 0.0, 1.0)
 
 
-def _farkas_3x3(A, E, t_max, t_rate, solver) -> tuple[bool, float, str, float]:
+def _farkas_3x3(A, E, t_max, rate_max, solver) -> tuple[bool, float, str, float]:
     """A numpy-verified proof that Lemma 2 holds for *no* gamma (theorem of alternatives).
 
     ``C1_3x3`` (without ``+I``) is linear and homogeneous in ``x = (P1, r1, r2)``. If some
@@ -606,10 +593,10 @@ def _farkas_3x3(A, E, t_max, t_rate, solver) -> tuple[bool, float, str, float]:
     Z11, Z12, Z13 = Z[:n, :n], Z[:n, n : 2 * n], Z[:n, 2 * n :]
     Z22, Z33 = Z[n : 2 * n, n : 2 * n], Z[2 * n :, 2 * n :]
     AE = A + E
-    c = t_max / (1 - t_rate) + t_max
+    c = t_max / (1 - rate_max) + t_max
     G = AE @ Z11 + Z11 @ AE.T + E @ Z12.T + Z12 @ E.T + E @ Z13.T + Z13 @ E.T
-    g1 = t_max * cp.trace(Z11 @ (A.T @ A)) - (1 - t_rate) / t_max * cp.trace(Z22)
-    g2 = c * cp.trace(Z11 @ (E.T @ E)) - (1 - t_rate) ** 2 / t_max * cp.trace(Z33)
+    g1 = t_max * cp.trace(Z11 @ (A.T @ A)) - (1 - rate_max) / t_max * cp.trace(Z22)
+    g2 = c * cp.trace(Z11 @ (E.T @ E)) - (1 - rate_max) ** 2 / t_max * cp.trace(Z33)
     cons = [Z >> 0, cp.trace(Z) == 1, _sym(G) >> s * np.eye(n), g1 >= s, g2 >= s]
     # Any solver may find Z (numpy verifies it): CLARABEL, which solves this one accurately.
     solver = next((x for x in _RETRY_ORDER if x in cp.installed_solvers()), solver)
@@ -621,14 +608,14 @@ def _farkas_3x3(A, E, t_max, t_rate, solver) -> tuple[bool, float, str, float]:
     Zp = (V * np.clip(w, 0, None)) @ V.T
     if not np.trace(Zp) > 0:
         return False, math.nan, status, elapsed
-    Gv, g1v, g2v = _c3_adjoint(A, E, Zp / np.trace(Zp), t_max, t_rate)
+    Gv, g1v, g2v = _c3_adjoint(A, E, Zp / np.trace(Zp), t_max, rate_max)
     slack = min(float(np.linalg.eigvalsh(Gv).min()), g1v, g2v)
     return slack > _FARKAS_MARGIN, slack, status, elapsed
 
 
-def _farkas_or_failed(A, E, t_max, t_rate, solver, res: _AnyGamma) -> _AnyGamma:
+def _farkas_or_failed(A, E, t_max, rate_max, solver, res: _AnyGamma) -> _AnyGamma:
     """``res`` (a failed solve) turned into INFEASIBLE if a Farkas certificate verifies."""
-    proved, slack, status, elapsed = _farkas_3x3(A, E, t_max, t_rate, solver)
+    proved, slack, status, elapsed = _farkas_3x3(A, E, t_max, rate_max, solver)
     text = f"{res.status}; Farkas certificate: {status}, verified slack {slack:.3g}"
     text += " (proof of infeasibility)" if proved else " (no proof)"
     return dataclasses.replace(
@@ -645,21 +632,21 @@ class _BisectionFailed(Exception):
 
 def max_feasible_t_max(
     gains: Gains,
-    t_rate: float,
+    rate_max: float,
     E: Array | None = None,
     solver: str = "CLARABEL",
     upper: float = 10.0,
     tol: float = 1e-3,
     details: bool = False,
 ):
-    """Largest T* (s) at which Lemma 2 holds for some gamma, at rate bound ``t_rate``.
+    """Largest T* (s) at which Lemma 2 holds for some gamma, at rate bound ``rate_max``.
 
     Bisection on ``[0, upper]`` with :func:`feasible_any_gamma` until the bracket is shorter
     than ``tol`` (s); returns the feasible end of the bracket, so the value is a certified
     lower estimate within ``tol`` of the boundary. Returns ``upper`` if feasible there, 0.0
     if infeasible at ``tol``. Feasibility is monotone in T* (every T*-dependent term of the
     Schur-complemented LMI grows with T*) and in T+, so bisection is sound, and the result
-    is non-increasing in ``t_rate``; the same inputs give the same bisection path and value.
+    is non-increasing in ``rate_max``; the same inputs give the same bisection path and value.
 
     A probe whose solve fails (after the retry with the other solver) is not taken as
     infeasible: the bisection stops and the bound is NaN (unknown). With ``details`` the
@@ -667,16 +654,16 @@ def max_feasible_t_max(
     ``reason`` (text), ``probes`` (``(T*, outcome, solver)`` per probe) and ``retried``
     (how many probes the other solver answered).
     """
-    if not (math.isfinite(upper) and upper > 0):
-        raise ValueError(f"upper must be finite and > 0, actual value: {upper}")
-    if not (math.isfinite(tol) and 0 < tol < upper):
-        raise ValueError(f"tol must satisfy 0 < tol < upper, actual value: {tol}")
-    _check_delay(upper, t_rate)
+    checks.positive("upper", upper, "s")
+    checks.positive("tol", tol, "s")
+    if not tol < upper:
+        raise ValueError(f"tol must be < upper = {upper!r} s, actual value: {tol!r}")
+    checks.rate_bound("rate_max", rate_max)
     solver = _check_solver(solver)
     probes: list[tuple[float, str, str]] = []
 
     def feasible(t: float) -> bool:
-        ok, _, info = feasible_any_gamma(gains, t, t_rate, E=E, solver=solver, details=True)
+        ok, _, info = feasible_any_gamma(gains, t, rate_max, E=E, solver=solver, details=True)
         probes.append((t, info["outcome"], info["solver"]))
         if info["outcome"] == SOLVER_FAILED:
             raise _BisectionFailed(t, info["status"])
@@ -818,7 +805,7 @@ def theorem1_tradeoff(
     solver = _check_solver(solver)
     out: list[float | None] = []
     for value in gamma1_values:
-        gamma1 = _check_gamma(value, "gamma1")
+        gamma1 = checks.positive("gamma1", value)
         res = _theorem1_solve(gains, gamma1**2, solver)
         if res.outcome == SOLVER_FAILED:
             out.append(math.nan)
@@ -871,7 +858,7 @@ class DesignEResult:
 def design_E(
     gains: Gains,
     t_max: float,
-    t_rate: float,
+    rate_max: float,
     E0: Array | None = None,
     solver: str = "CLARABEL",
     max_iter: int = 30,
@@ -893,17 +880,17 @@ def design_E(
     """
     import cvxpy as cp
 
-    t_max, t_rate = _check_delay(t_max, t_rate)
+    t_max = checks.positive("t_max", t_max, "s")
+    rate_max = checks.rate_bound("rate_max", rate_max)
     solver = _check_solver(solver)
-    if not (isinstance(max_iter, int) and max_iter >= 1):
-        raise ValueError(f"max_iter must be an int >= 1, actual value: {max_iter!r}")
+    checks.count("max_iter", max_iter)
     E0 = _check_E(gains, E0)
     A = gains.A_full()
     n, h = A.shape[0], A.shape[0] // 2
-    c = t_max / (1 - t_rate) + t_max
+    c = t_max / (1 - rate_max) + t_max
     total_time = 0.0
 
-    start = lemma2(gains, t_max, t_rate, E=E0, solver=solver)
+    start = lemma2(gains, t_max, rate_max, E=E0, solver=solver)
     total_time += start.solve_time_s
     if not start.feasible:
         return DesignEResult(
@@ -927,8 +914,8 @@ def design_E(
         xi = (
             A.T @ P1 + P1 @ A + Y + Y.T + t_max * r1 * (A.T @ A) + eye
         )  # (27) with P1 E = Y, the r2 E^T E term moved to block 6
-        psi_1 = -r1 * (1 - t_rate) / t_max * eye
-        psi_2 = -r2 * (1 - t_rate) ** 2 / t_max * eye
+        psi_1 = -r1 * (1 - rate_max) / t_max * eye
+        psi_2 = -r2 * (1 - rate_max) ** 2 / t_max * eye
         last = c * r2 * (X @ X) - X @ P1 - P1 @ X
         lmi = cp.bmat(
             [
@@ -962,7 +949,7 @@ def design_E(
         if not improved:
             break
     E_best = _blockdiag_part(E_best, h)
-    final = lemma2(gains, t_max, t_rate, E=E_best, solver=solver)
+    final = lemma2(gains, t_max, rate_max, E=E_best, solver=solver)
     total_time += final.solve_time_s
     if not final.feasible or final.min_gamma > start.min_gamma:
         # the re-solve should only confirm or improve; fall back to the certified start
@@ -1056,17 +1043,11 @@ def certificate(t_max: float, rate_max: float, gains: Gains | None = None) -> di
     if gains is None:
         gains = Gains()
     elif not isinstance(gains, Gains):
-        raise ValueError(f"gains must be a teleop_gym.control.Gains or None, got {gains!r}")
-    try:
-        t_max, rate_max = float(t_max), float(rate_max)
-    except (TypeError, ValueError):
         raise ValueError(
-            f"t_max and rate_max must be numbers, actual values: {t_max!r}, {rate_max!r}"
-        ) from None
-    if not (math.isfinite(t_max) and t_max >= 0):
-        raise ValueError(f"t_max (T*, s) must be finite and >= 0, actual value: {t_max}")
-    if not (math.isfinite(rate_max) and 0 <= rate_max < 1):
-        raise ValueError(f"rate_max (T+) must satisfy 0 <= rate_max < 1, actual value: {rate_max}")
+            f"gains must be a teleop_gym.control.Gains or None, actual value: {gains!r}"
+        )
+    t_max = checks.nonnegative("t_max", t_max, "s")
+    rate_max = checks.rate_bound("rate_max", rate_max)
     key = (_key_float(t_max), _key_float(rate_max), _GainsKey(gains))
     return dict(_certificate_cached(*key))
 
@@ -1077,7 +1058,21 @@ def channel_certificate(channel, gains: Gains | None = None) -> dict:
     directions. What a run reports as ``lemma2_certified``: whether its delays stay inside
     the region where Lemma 2 bounds predictive PD's prediction error."""
     rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
-    return certificate(channel.t_max, rate, gains)
+    try:
+        return certificate(channel.t_max, rate, gains)
+    except ImportError as err:  # the `certificates` extra (cvxpy, clarabel) is not installed
+        return {
+            "certified": None,
+            "t_max": float(channel.t_max),
+            "rate_max": float(rate),
+            "min_gamma": None,
+            "reason": f"not computed: {err.name or 'cvxpy'} not installed "
+            "(pip install 'teleop_gym[certificates]')",
+            "outcome": "not_computed",
+            "solver": None,
+            "status": "",
+            "solve_time_s": 0.0,
+        }
 
 
 certificate.cache_clear = _certificate_cached.cache_clear  # type: ignore[attr-defined]
@@ -1113,13 +1108,13 @@ def _nullable(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else value
 
 
-def _report(t_max: float, t_rate: float, solver: str, upper: float, tol: float) -> dict:
+def _report(t_max: float, rate_max: float, solver: str, upper: float, tol: float) -> dict:
     gains = Gains.paper()
-    l2 = lemma2(gains, t_max, t_rate, solver=solver)
+    l2 = lemma2(gains, t_max, rate_max, solver=solver)
     t1 = theorem1(gains, solver=solver)
     eig = eigenvalues(gains)
     bound, info = max_feasible_t_max(
-        gains, t_rate, solver=solver, upper=upper, tol=tol, details=True
+        gains, rate_max, solver=solver, upper=upper, tol=tol, details=True
     )
     failed = [
         name
@@ -1132,7 +1127,7 @@ def _report(t_max: float, t_rate: float, solver: str, upper: float, tol: float) 
     ]
     return {
         "t_max": t_max,
-        "t_rate": t_rate,
+        "rate_max": rate_max,
         "solver": solver,
         "lemma2_feasible": None if l2.outcome == SOLVER_FAILED else l2.feasible,
         "lemma2_min_gamma": l2.min_gamma,
@@ -1188,7 +1183,9 @@ def _solver_arg(text: str) -> str:
 
 
 def main(argv: Sequence[str] | None = None, out: Callable[[str], None] = print) -> int:
-    """``python -m teleop_gym.stability --t-max 0.35 --t-rate 0.1 [--json]`` (paper gains).
+    """``python -m teleop_gym.stability --t-max 0.35 --rate-max 0.1 [--json]`` (paper gains).
+
+    ``--t-rate`` is accepted as another name of ``--rate-max`` (T+), its former name.
 
     Invalid values are usage errors (message on stderr, exit status 2). A solve that failed
     with both solvers is reported as such (``solver_failed`` in the JSON, ``unknown`` in the
@@ -1203,7 +1200,8 @@ def main(argv: Sequence[str] | None = None, out: Callable[[str], None] = print) 
         type=_number("T* in seconds, a finite number > 0", lambda v: v > 0),
     )  # fmt: skip
     parser.add_argument(
-        "--t-rate", required=True, help="delay rate bound T+ (0 <= T+ < 1)",
+        "--rate-max", "--t-rate", dest="rate_max", required=True,
+        help="delay rate bound T+ (0 <= T+ < 1); --t-rate is its former name",
         type=_number("T+, a number in [0, 1)", lambda v: 0 <= v < 1),
     )  # fmt: skip
     parser.add_argument("--solver", default="CLARABEL", type=_solver_arg,
@@ -1223,8 +1221,8 @@ def main(argv: Sequence[str] | None = None, out: Callable[[str], None] = print) 
             f"argument --tol: invalid value {args.tol:g}: expected 0 < tol < upper "
             f"(--upper {args.upper:g})"
         )
-    t_max, t_rate = _check_delay(args.t_max, args.t_rate)
-    report = _report(t_max, t_rate, args.solver, args.upper, args.tol)
+    t_max, rate_max = args.t_max, args.rate_max  # checked by their argparse types
+    report = _report(t_max, rate_max, args.solver, args.upper, args.tol)
     for name in report["solver_failed"]:
         print(f"warning: {name}: solver failed with every solver tried; result unknown",
               file=sys.stderr)  # fmt: skip
@@ -1238,7 +1236,7 @@ def main(argv: Sequence[str] | None = None, out: Callable[[str], None] = print) 
     bound = report["max_feasible_t_max"]
     rows = [
         ("T* (s)", f"{t_max:g}"),
-        ("T+", f"{t_rate:g}"),
+        ("T+", f"{rate_max:g}"),
         ("solver", report["solver"]),
         ("Lemma 2 feasible", show(report["lemma2_outcome"], report["lemma2_feasible"])),
         ("Lemma 2 min gamma", show(report["lemma2_outcome"], report["lemma2_min_gamma"])),

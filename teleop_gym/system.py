@@ -25,25 +25,56 @@ step 1 that the halves see (physics and the returned :class:`Tick` keep the true
 channel faults around the links' send and receive in step 3. Plant faults change the plant
 itself, so whoever builds the plant applies them (``faults.plant_kwargs``, as the env does).
 
-The plant is :class:`teleop_gym.sim.TeleopSim` (PyBullet) or
-:class:`teleop_gym.plant.AnalyticPlant` (numpy); both have ``reset``, ``step``, ``state``,
-``tau_env`` and ``close``. The Gymnasium env and the benchmark runner both drive this class.
+The plant is anything that satisfies :class:`teleop_gym.plants.Plant`; this module knows no
+backend. Systems are built by :func:`teleop_gym.config.build_system` (the env, the runner and
+the benchmarks all go through it).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import isfinite
 
 import numpy as np
 
+from . import checks
 from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
 from .control.couplings import resolve_compensation
 from .faults import make_faults
 
-__all__ = ["BACKENDS", "TeleopSystem", "Tick", "make_plant"]
+__all__ = ["ROLE_KINDS", "Role", "TeleopSystem", "Tick", "Unstable"]
 
-BACKENDS = ("pybullet", "numpy")
+
+ROLE_KINDS = ("residual", "operator", "controller")
+
+
+@dataclass(frozen=True, slots=True)
+class Role:
+    """Where an agent's torque enters a tick (the one mechanism of every agent).
+
+    ``kind``: ``"operator"`` (the torque is the operator's ``tau_op`` on the master, instead
+    of the scripted operator's), ``"residual"`` (added to ``side``'s half output) or
+    ``"controller"`` (replaces ``side``'s half output; the half still runs, so its packets and
+    state stay what the reference controller would have). ``side``: ``"master"`` or
+    ``"slave"`` (the operator acts on the master).
+    """
+
+    kind: str
+    side: str = "slave"
+
+    def __post_init__(self) -> None:
+        checks.choice("role", self.kind, ROLE_KINDS)
+        checks.choice("side", self.side, ("master", "slave"))
+
+    def combine(self, reference, torque):
+        """The half's torque with the agent's: ``reference + torque`` or ``torque``."""
+        return reference + torque if self.kind == "residual" else torque
+
+
+class Unstable(ArithmeticError):
+    """A tick whose commanded torques are not finite: the run is unstable (its message is
+    the reason, as :func:`teleop_gym.metrics.instability` words it)."""
 
 
 @dataclass(slots=True)
@@ -122,25 +153,16 @@ class TeleopSystem:
         self.k = 0
         self._sensed = None
 
-    def tick(
-        self,
-        tau_op=None,
-        residual_master=None,
-        residual_slave=None,
-        tau_master=None,
-        tau_slave=None,
-    ) -> Tick:
-        """Advance one tick.
-
-        ``tau_op``: the operator's torque (N m) when the agent is the operator; otherwise the
-        scripted operator produces it. ``residual_*``: torques added to a half's output.
-        ``tau_master`` / ``tau_slave``: replace a half's output (the half still runs, so its
-        packets and state stay what the reference controller would have).
+    def tick(self, torque=None, role: Role | None = None) -> Tick:
+        """Advance one tick; an agent's ``torque`` (N m, shape (2,)) enters where ``role``
+        says (:class:`Role`); without a role the scripted operator and the halves run alone.
         """
         k = self.k
         t = k * self.dt
         (q_m, dq_m, q_s, dq_s, tau_env), m = self.sense()
-        if tau_op is None:
+        if role is not None and role.kind == "operator":
+            tau_op = torque
+        else:
             tau_op = (
                 self.operator.torque(t, q_m, dq_m) if self.operator is not None else np.zeros(2)
             )
@@ -166,13 +188,23 @@ class TeleopSystem:
                 self._deliver_s(arrivals)
         tau_m_ref = master.act(view_m, packet_m)
         tau_s_ref = slave.act(view_s, packet_s)
-        tau_m = tau_m_ref if tau_master is None else tau_master
-        tau_s = tau_s_ref if tau_slave is None else tau_slave
-        if residual_master is not None:
-            tau_m = tau_m + residual_master
-        if residual_slave is not None:
-            tau_s = tau_s + residual_slave
-        self.plant.step(tau_m + tau_op, tau_s)
+        tau_m, tau_s = tau_m_ref, tau_s_ref
+        if role is not None and role.kind != "operator":
+            if role.side == "master":
+                tau_m = role.combine(tau_m_ref, torque)
+            else:
+                tau_s = role.combine(tau_s_ref, torque)
+        tau_master_total = tau_m + tau_op
+        try:
+            (a, b), (c, d) = tau_master_total, tau_s
+            finite = isfinite(a) and isfinite(b) and isfinite(c) and isfinite(d)
+        except (TypeError, ValueError):
+            finite = True  # not two pairs of numbers: the plant's check says what is wrong
+        if not finite:
+            # a diverging controller (e.g. an arm pinned on a joint stop while its half's
+            # state runs away): an instability, not a bad input
+            raise Unstable(f"unstable: non-finite torque at t = {t:.3f} s")
+        self.plant.step(tau_master_total, tau_s)
         self.k = k + 1
         return Tick(
             k, t, q_m, dq_m, q_s, dq_s, tau_op, tau_env, tau_m, tau_s,
@@ -205,20 +237,3 @@ class TeleopSystem:
 
     def close(self) -> None:
         self.plant.close()
-
-
-def make_plant(backend: str = "pybullet", **kwargs):
-    """The plant for ``backend``: ``"pybullet"`` (:class:`~teleop_gym.sim.TeleopSim`) or
-    ``"numpy"`` (:class:`~teleop_gym.plant.AnalyticPlant`); ``kwargs`` are shared by both:
-    ``master_params``, ``slave_params``, ``wall``, ``wall_distance``, ``wall_angle``,
-    ``wall_stiffness``, ``wall_damping``, ``dt`` (and ``gui`` for PyBullet)."""
-    if backend == "pybullet":
-        from .sim import TeleopSim  # the only module that imports pybullet
-
-        return TeleopSim(**kwargs)
-    if backend == "numpy":
-        from .plant import AnalyticPlant
-
-        kwargs.pop("gui", None)
-        return AnalyticPlant(**kwargs)
-    raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")

@@ -15,7 +15,7 @@ import pytest
 
 from teleop_gym.channel import make_channel
 from teleop_gym.control import Controller, Half, make_controller
-from teleop_gym.plant import AnalyticPlant
+from teleop_gym.plants.analytic import AnalyticPlant
 from teleop_gym.system import TeleopSystem
 
 Q0 = np.array([-0.4, 1.6])

@@ -6,25 +6,17 @@ import importlib
 import itertools
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from teleop_gym import report
+from benchmarks import _common as common
+from benchmarks import cross_backend, paper, report, scaling, sweep
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import SUMMARY_KEYS
 from teleop_gym.runner import delay_free_deviation, run_scenario
-
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "benchmarks"))
-
-paper = importlib.import_module("paper")
-sweep = importlib.import_module("sweep")
-scaling = importlib.import_module("scaling")
-common = importlib.import_module("_common")
 
 CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 PAPER_COLUMNS = {
@@ -128,11 +120,12 @@ def test_scaling_summary_timing(quick_out: Path) -> None:
     assert paper.table_from_csv(quick_out / "paper_cases.csv") in summary
     assert "1 seed (0)" in summary
     # timing.json records the wall time, never judged; what is checked is what ran: every
-    # distinct simulation of the three stages' plans once, for its full length
+    # distinct simulation of the four stages' plans once, for its full length
     timing = json.loads((quick_out / "timing.json").read_text())
     assert {"wall_s", "simulated_s_per_wall_s", "run_cpu_s_sum"} <= set(timing)
     cfg = paper.config(True, None, learned=common.learned_available() is None)
     plays = paper.paper_plan(cfg) + sweep.plan(cfg.sweep) + scaling.plan(cfg.scaling)
+    plays += cross_backend.plan(cfg.cross)
     distinct = {common.canonical(p) for p in plays}
     assert timing["runs"] == len(distinct) > len(CASES) * len(CONTROLLERS)
     assert timing["simulated_s"] == pytest.approx(sum(common.play_duration(p) for p in distinct))
@@ -214,7 +207,7 @@ def test_bench_env_figures_are_per_tick_and_the_verdict_follows_them(
     """With a fake clock, each figure is the known span over its ticks (10 or 100 us per
     tick), and the target's verdict follows the loop figure. No test times anything: the
     real figures are machine dependent and only the benchmark prints them."""
-    bench_env = importlib.import_module("bench_env")
+    bench_env = importlib.import_module("benchmarks.bench_env")
     monkeypatch.setattr(time, "perf_counter", _fake_clock(step_s))  # bench_plant's too
     result = bench_env.main(["--ticks", "200", "--repeat", "1", "--json"])
     out = capsys.readouterr().out
@@ -230,7 +223,7 @@ def test_bench_env_breakdown_charges_each_part_its_own_calls(monkeypatch) -> Non
     """The breakdown against an independent count of the calls to each part: with a clock
     that advances 1 us per read, a part's figure (us per tick) is its calls per measured tick,
     and the rest is what the timers' own reads leave; the warm-up must not count."""
-    bench_env = importlib.import_module("bench_env")
+    bench_env = importlib.import_module("benchmarks.bench_env")
     build = bench_env.build_system
     calls: dict[str, int] = dict.fromkeys([name for name, _, _ in bench_env.STAGES], 0)
     warm = {}

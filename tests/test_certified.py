@@ -40,3 +40,19 @@ def test_runner_row_carries_the_certificate():
     # the delay-free oracle runs over a zero-delay channel: nothing to certify
     oracle = run_scenario("case2.1", "delay_free", **short)
     assert oracle.metrics["lemma2_certified"] is True and oracle.info["lemma2"]["t_max"] == 0.0
+
+
+def test_without_cvxpy_runs_still_work_and_say_the_certificate_was_not_computed():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['cvxpy'] = None\n"  # as if the extra were not installed
+        "import gymnasium as gym, numpy as np, teleop_gym\n"
+        "env = gym.make('PredPDTeleop-v0', backend='numpy')\n"
+        "obs, info = env.reset(seed=0)\n"
+        "env.step(np.zeros(2, dtype=np.float32))\n"
+        "print(info['lemma2_certified'], info['lemma2']['reason'])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.startswith("None not computed: cvxpy not installed"), out.stdout

@@ -6,18 +6,11 @@ fails and where it is not measured; a verdict function that always said "holds" 
 
 from __future__ import annotations
 
-import importlib
 import math
-import sys
-from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "benchmarks"))
-
-paper = importlib.import_module("paper")
-scaling = importlib.import_module("scaling")
+from benchmarks import paper, scaling
 
 NAN = math.nan
 CASES = ("case1.1", "case1.2", "case2.1", "case2.2")

@@ -10,7 +10,7 @@ import pytest
 from teleop_gym.arm import ArmParams
 from teleop_gym.channel import make_channel
 from teleop_gym.control import Gains, make_controller
-from teleop_gym.plant import AnalyticPlant
+from teleop_gym.plants.analytic import AnalyticPlant
 from teleop_gym.system import TeleopSystem
 
 Q0 = np.array([-0.4, 1.6])
@@ -300,7 +300,7 @@ def test_auto_is_resolved_again_for_another_channel_and_is_never_left_at_reset()
         make_controller(name, compensation="auto", symmetric=False)
         with pytest.raises(ValueError, match="applies to 'predictive_pd' only"):
             make_controller(name, compensation="max")
-    with pytest.raises(ValueError, match="symmetric must be True, False or None"):
+    with pytest.raises(ValueError, match="symmetric must be True or False"):
         make_controller("predictive_pd", symmetric="yes")
 
 
@@ -328,7 +328,7 @@ def _coordination_after_release(**controller_kw) -> float:
 
     sc = get_scenario("case1.1")
     ctrl = make_controller("predictive_pd", **controller_kw)
-    plant = AnalyticPlant(wall=sc.contact, wall_distance=sc.wall_x)
+    plant = AnalyticPlant(wall=sc.contact, wall_distance=sc.wall_distance)
     system = TeleopSystem(plant, ASYMMETRIC, ctrl, sc.make_operator())
     system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
     release = sc.driven_window[1]

@@ -121,10 +121,10 @@ def _spy_ticks(env) -> list[tuple[np.ndarray, ...]]:
     rows: list[tuple[np.ndarray, ...]] = []
     tick = system.tick
 
-    def spied(**kwargs):
+    def spied(*args, **kwargs):
         q_m, _, q_s, _ = system.plant.state()
         tau_env = np.array(system.plant.tau_env(), dtype=float)
-        record = tick(**kwargs)
+        record = tick(*args, **kwargs)
         rows.append((np.array(q_m), np.array(q_s), np.array(record.tau_op), tau_env))
         return record
 

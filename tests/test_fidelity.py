@@ -1,8 +1,8 @@
 """One world on both backends: joint stops, the wall's contact model, and full contact runs.
 
-The numpy plant (:mod:`teleop_gym.plant`) models PyBullet's joint stops and soft contact with
-Coulomb friction; these tests hold it to PyBullet tick by tick and to physics (k x
-penetration, Coulomb's cone, J^T F), and run the paper's contact cases end to end on both.
+The numpy plant (:mod:`teleop_gym.plants.analytic`) models PyBullet's joint stops and soft
+contact with Coulomb friction; these tests hold it to PyBullet tick by tick and to physics
+(k x penetration, Coulomb's cone, J^T F), and run the paper's contact cases end to end on both.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pytest
 from teleop_gym.arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
 from teleop_gym.metrics import stop_margin, time_on_stop
 from teleop_gym.operator import inverse_kinematics
-from teleop_gym.plant import STOP_ERP, AnalyticPlant
+from teleop_gym.plants.analytic import STOP_ERP, AnalyticPlant
 from teleop_gym.runner import run_scenario
 
 PARAMS = ArmParams.from_urdf()
@@ -23,7 +23,7 @@ K, C, MU = 5000.0, 50.0, 0.8
 
 
 def _pair(**kwargs):
-    from teleop_gym.sim import TeleopSim
+    from teleop_gym.plants.bullet import TeleopSim
 
     sim = TeleopSim(**kwargs)
     plant = AnalyticPlant(master_params=PARAMS, slave_params=PARAMS, **kwargs)
@@ -232,7 +232,7 @@ def test_contact_case_end_to_end(case, backend):
 
 
 def test_scalar_contact_solver_equals_the_general_one():
-    from teleop_gym.plant import _solve, _solve_scalar
+    from teleop_gym.plants.analytic import _solve, _solve_scalar
 
     rng = np.random.default_rng(3)
     seen = set()

@@ -251,7 +251,7 @@ def test_scenario_is_self_consistent(name):
         )
     for q0 in (sc.q0_master, sc.q0_slave):
         assert np.all(np.abs(q0) < JOINT_LIMITS)
-        assert forward_kinematics(PARAMS, np.array(q0))[0] < sc.wall_x - TIP_RADIUS
+        assert forward_kinematics(PARAMS, np.array(q0))[0] < sc.wall_distance - TIP_RADIUS
     rng = np.random.default_rng(0)
     target = sc.sample_target(rng) if sc.target_sampler is not None else None
     op = sc.make_operator(target=target)
@@ -264,7 +264,7 @@ def test_scenario_is_self_consistent(name):
     assert np.all(np.isfinite(q_refs)) and np.all(np.abs(q_refs) < JOINT_LIMITS)
     tips = np.array([r.x for r in refs])
     if sc.contact:
-        assert tips[:, 0].max() > sc.wall_x  # the hand pushes past the wall face
+        assert tips[:, 0].max() > sc.wall_distance  # the hand pushes past the wall face
     else:
         # free motion keeps well clear of the joint stops (the tip may pass the wall's x:
         # free-motion scenarios have no wall)

@@ -1,4 +1,4 @@
-"""The benchmark table of teleop_gym.report on small synthetic CSVs: counts of partial cells."""
+"""The benchmark table of benchmarks.report on small synthetic CSVs: counts of partial cells."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from teleop_gym import report
+from benchmarks import report
 
 NAN = math.nan
 COLUMNS = ["scenario", "controller", "seed", "stable", *report.MAIN_METRICS]

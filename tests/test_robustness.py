@@ -5,9 +5,7 @@ import gc
 import math
 import multiprocessing
 import pickle
-import sys
 import tracemalloc
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -27,11 +25,10 @@ from teleop_gym.faults import (
     SensorNoise,
     make_faults,
 )
+from teleop_gym.plants import make_plant
 from teleop_gym.scenarios import get_scenario
-from teleop_gym.system import TeleopSystem, make_plant
+from teleop_gym.system import TeleopSystem
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "benchmarks"))
 FAST = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 ZERO = np.zeros(2, dtype=np.float32)
 
@@ -44,7 +41,9 @@ def _numpy_env(**kwargs):
 def _system(controller="predictive_pd", delay="case1", faults=None, scenario="case1.2", seed=0):
     sc = get_scenario(scenario)
     fs = make_faults(faults)
-    plant = make_plant("numpy", **fs.plant_kwargs({"wall": sc.contact, "wall_distance": sc.wall_x}))
+    plant = make_plant(
+        "numpy", **fs.plant_kwargs({"wall": sc.contact, "wall_distance": sc.wall_distance})
+    )
     system = TeleopSystem(plant, delay, make_controller(controller), sc.make_operator(), faults=fs)
     system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
     return system
@@ -268,7 +267,7 @@ def test_plant_faults_reach_the_true_plant_only():
         ({"type": "loss_burst", "t_start": 0, "duration": 1, "p": 0}, r"p must be in \(0, 1\]"),
         ({"type": "loss_burst", "t_start": 0, "duration": 1, "period": 0.5}, "period must be >"),
         ({"type": "sensor_noise", "signal": "force"}, "signal must be one of"),
-        ({"type": "sensor_noise", "signal": "tau_op", "std": -1}, "std must be finite >= 0"),
+        ({"type": "sensor_noise", "signal": "tau_op", "std": -1}, "std must be .* >= 0"),
         ({"type": "sensor_noise", "signal": "tau_op", "bias": [1, 2, 3]}, "bias must be a number"),
         ({"type": "param_mismatch", "scale": 0}, "scale must be > 0"),
         ({"type": "wall_stiffness", "stiffness": float("nan")}, "stiffness must be a finite"),
@@ -287,8 +286,8 @@ def test_bad_fault_specs_name_the_value(spec, match):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"wall": "yes"}, "wall must be True, False or None"),
-        ({"agent_dt": True}, "agent_dt must be a positive number"),
+        ({"wall": "yes"}, "wall must be True"),
+        ({"agent_dt": True}, "agent_dt must be"),
         ({"reward_weights": [1]}, "reward_weights must be a dict"),
         ({"delay": 1e300}, r"delay bound T\* must be <= 60"),
         ({"delay": {"forward": 0.1, "backward": 120.0}}, r"delay bound T\* must be <= 60"),
@@ -559,7 +558,7 @@ def test_one_spec_object_serves_several_envs_without_crosstalk():
 
 
 def test_report_smoke(tmp_path):
-    import robustness
+    from benchmarks import robustness
 
     rows = [
         robustness.run_case("pd", "none", [], "quick"),
@@ -611,10 +610,10 @@ def test_controller_keywords_name_the_value(kwargs, match):
 @pytest.mark.parametrize(
     "env_id, target, match",
     [
-        ("PredPDTeleopReach-v0", [1000, 1000], "out of the arm's reach"),
+        ("PredPDTeleopReach-v0", [1000, 1000], "arm's reach"),
         ("PredPDTeleopReach-v0", "x", "tip position"),
         ("PredPDTeleopPress-v0", -2.0, "force"),
-        ("PredPDTeleop-v0", [0.3, 0.2], "no target"),
+        ("PredPDTeleop-v0", [0.3, 0.2], "option 'target'"),
     ],
 )
 def test_reset_target_is_checked(env_id, target, match):

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from teleop_gym import arm
 from teleop_gym.arm import ArmParams
-from teleop_gym.sim import HOME_Q, TIP_RADIUS, TeleopSim
+from teleop_gym.plants.bullet import HOME_Q, TIP_RADIUS, TeleopSim
 
 REPO = Path(__file__).resolve().parent.parent
 NOMINAL = ArmParams.from_urdf()
@@ -421,7 +421,7 @@ def test_assets_ship_in_the_wheel(tmp_path):
         from pathlib import Path
         import teleop_gym
         from teleop_gym.arm import ArmParams, asset_path
-        from teleop_gym.sim import TeleopSim
+        from teleop_gym.plants.bullet import TeleopSim
         target = Path(sys.argv[1]).resolve()
         paths = [asset_path(name) for name in ("planar_2link.urdf", "wall.urdf")]
         for path in [Path(teleop_gym.__file__), *paths]:

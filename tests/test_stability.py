@@ -155,7 +155,7 @@ def test_design_E_beats_paper_E(gains, lemma2_paper, case):
 
 
 def test_cli_json(capsys):
-    assert st.main(["--t-max", "0.35", "--t-rate", "0.1", "--json", "--tol", "0.05"]) == 0
+    assert st.main(["--t-max", "0.35", "--rate-max", "0.1", "--json", "--tol", "0.05"]) == 0
     data = json.loads(capsys.readouterr().out)
     for key in (
         "lemma2_feasible",
@@ -164,7 +164,7 @@ def test_cli_json(capsys):
         "eig_A_plus_E",
         "max_feasible_t_max",
         "t_max",
-        "t_rate",
+        "rate_max",
         "solver",
     ):
         assert key in data
@@ -172,38 +172,47 @@ def test_cli_json(capsys):
         data["lemma2_feasible"] is True and data["t_max"] == 0.35 and data["solver"] == "CLARABEL"
     )
     assert all(len(p) == 2 and p[0] < 0 for p in data["eig_A_plus_E"])
+    assert "t_rate" not in data and data["rate_max"] == 0.1
+
+
+def test_cli_t_rate_is_an_alias_of_rate_max(monkeypatch):
+    calls = []
+    monkeypatch.setattr(st, "_report", lambda *a: calls.append(a) or {"solver_failed": []})
+    for option in ("--rate-max", "--t-rate"):
+        assert st.main(["--t-max", "0.35", option, "0.1", "--json"], out=lambda s: None) == 0
+    assert len(calls) == 2 and calls[0] == calls[1] and calls[0][:2] == (0.35, 0.1)
 
 
 def test_cli_module_and_table():
     out = subprocess.run(
-        [sys.executable, "-m", "teleop_gym.stability", "--t-max", "0.8", "--t-rate", "0.3",
+        [sys.executable, "-m", "teleop_gym.stability", "--t-max", "0.8", "--rate-max", "0.3",
          "--json", "--tol", "0.1"],
         capture_output=True, text=True, check=True, timeout=60,
     ).stdout  # fmt: skip
     assert len(out.strip().splitlines()) == 1
     assert json.loads(out)["lemma2_min_gamma"] == pytest.approx(2.97497, rel=1e-4)
     lines = []
-    st.main(["--t-max", "0.35", "--t-rate", "0.1", "--tol", "0.1"], out=lines.append)
+    st.main(["--t-max", "0.35", "--rate-max", "0.1", "--tol", "0.1"], out=lines.append)
     assert any(line.startswith("Lemma 2 min gamma") for line in lines)
 
 
 @pytest.mark.parametrize(
-    ("t_max", "t_rate", "word"),
+    ("t_max", "rate_max", "word"),
     [
         (0.0, 0.1, "t_max"),
         (-1.0, 0.1, "t_max"),
         (math.inf, 0.1, "t_max"),
         (math.nan, 0.1, "t_max"),
-        (0.35, 1.0, "t_rate"),
-        (0.35, -0.1, "t_rate"),
-        (0.35, math.nan, "t_rate"),
+        (0.35, 1.0, "rate_max"),
+        (0.35, -0.1, "rate_max"),
+        (0.35, math.nan, "rate_max"),
     ],
 )
-def test_bad_delay_bounds(gains, t_max, t_rate, word):
+def test_bad_delay_bounds(gains, t_max, rate_max, word):
     with pytest.raises(ValueError, match=word):
-        st.lemma2(gains, t_max, t_rate)
+        st.lemma2(gains, t_max, rate_max)
     with pytest.raises(ValueError, match=word):
-        st.design_E(gains, t_max, t_rate)
+        st.design_E(gains, t_max, rate_max)
 
 
 def test_bad_arguments(gains):
@@ -215,12 +224,12 @@ def test_bad_arguments(gains):
         st.lemma2(gains, *CASE1, gamma=-1.0)
     with pytest.raises(ValueError, match="gamma1"):
         st.theorem1_tradeoff(gains, [0.0])
-    with pytest.raises(ValueError, match="t_rate"):
+    with pytest.raises(ValueError, match="rate_max"):
         st.max_feasible_t_max(gains, 1.2)
     with pytest.raises(ValueError, match="E must be"):
         st.lemma2(gains, *CASE1, E=PAPER_E)
     with pytest.raises(SystemExit) as exc:  # a usage error now, exit status 2 (was ValueError)
-        st.main(["--t-max", "-1", "--t-rate", "0.1"])
+        st.main(["--t-max", "-1", "--rate-max", "0.1"])
     assert exc.value.code == 2
 
 
@@ -249,7 +258,7 @@ def fresh_cache():
 def test_cli_scs_bound_is_not_zero(capsys):
     # The reported case: with SCS the first probes (T* = upper, T* = tol) end inaccurate, and
     # the old code called that infeasible: "feasible: true" together with a largest T* of 0.0.
-    argv = ["--solver", "scs", "--t-max", "0.35", "--t-rate", "0.1", "--json",
+    argv = ["--solver", "scs", "--t-max", "0.35", "--rate-max", "0.1", "--json",
             "--upper", "1.4", "--tol", "0.004"]  # fmt: skip
     assert st.main(argv) == 0
     data = json.loads(capsys.readouterr().out)
@@ -297,7 +306,7 @@ def test_all_solvers_failing_is_reported_not_infeasible(gains, monkeypatch, fres
     assert cert["certified"] is None and cert["outcome"] == "solver_failed"
     assert "solver failed" in cert["reason"]
     # the CLI: no "feasible: false", no bound of 0, a warning on stderr
-    assert st.main(["--t-max", "0.35", "--t-rate", "0.1", "--json", "--tol", "0.1"]) == 0
+    assert st.main(["--t-max", "0.35", "--rate-max", "0.1", "--json", "--tol", "0.1"]) == 0
     captured = capsys.readouterr()
     data = json.loads(captured.out)
     assert data["lemma2_feasible"] is None and data["lemma2_outcome"] == "solver_failed"
@@ -307,7 +316,7 @@ def test_all_solvers_failing_is_reported_not_infeasible(gains, monkeypatch, fres
     assert set(data["solver_failed"]) == {"lemma2", "theorem1", "max_feasible_t_max"}
     assert "solver failed" in captured.err
     lines = []
-    st.main(["--t-max", "0.35", "--t-rate", "0.1", "--tol", "0.1"], out=lines.append)
+    st.main(["--t-max", "0.35", "--rate-max", "0.1", "--tol", "0.1"], out=lines.append)
     assert any(line.startswith("Lemma 2 feasible") and "unknown" in line for line in lines)
 
 
@@ -315,11 +324,11 @@ def test_bisection_stops_at_a_failed_probe(gains, monkeypatch):
     # fail both solvers at one probe in the middle of the bisection (T* = 1.8758125)
     real = st._any_gamma_once
 
-    def once(A, E, t_max, t_rate, solver):
+    def once(A, E, t_max, rate_max, solver):
         if abs(t_max - 1.8758125) < 1e-9:
             return st._AnyGamma(False, math.nan, "solver_failed", "solver_error: injected",
                                 solver, 0.0)  # fmt: skip
-        return real(A, E, t_max, t_rate, solver)
+        return real(A, E, t_max, rate_max, solver)
 
     monkeypatch.setattr(st, "_any_gamma_once", once)
     value, info = st.max_feasible_t_max(gains, 0.1, details=True)
@@ -379,7 +388,7 @@ def test_farkas_certificate_is_a_proof(gains):
 def test_cli_note_explains_bound_below_t_max(capsys):
     # T* just below the boundary 1.381: Lemma 2 feasible; with tol 0.1 the bisection's lower
     # estimate lies below T*, and the JSON says why
-    assert st.main(["--t-max", "1.37", "--t-rate", "0.1", "--json", "--tol", "0.1"]) == 0
+    assert st.main(["--t-max", "1.37", "--rate-max", "0.1", "--json", "--tol", "0.1"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["lemma2_feasible"] is True
     assert data["max_feasible_t_max"] < data["t_max"]
@@ -392,12 +401,12 @@ def test_cli_note_explains_bound_below_t_max(capsys):
 @pytest.mark.parametrize(
     ("option", "value", "expected"),
     [
-        ("--t-rate", "1.0", "[0, 1)"),
-        ("--t-rate", "1.5", "[0, 1)"),
-        ("--t-rate", "-0.1", "[0, 1)"),
-        ("--t-rate", "nan", "[0, 1)"),
-        ("--t-rate", "inf", "[0, 1)"),
-        ("--t-rate", "fast", "[0, 1)"),
+        ("--rate-max", "1.0", "[0, 1)"),
+        ("--rate-max", "1.5", "[0, 1)"),
+        ("--rate-max", "-0.1", "[0, 1)"),
+        ("--rate-max", "nan", "[0, 1)"),
+        ("--rate-max", "inf", "[0, 1)"),
+        ("--rate-max", "fast", "[0, 1)"),
         ("--t-max", "0", "> 0"),
         ("--t-max", "-1", "> 0"),
         ("--t-max", "-inf", "> 0"),
@@ -421,7 +430,7 @@ def test_cli_note_explains_bound_below_t_max(capsys):
 )
 def test_cli_bad_values_are_usage_errors(capsys, monkeypatch, option, value, expected):
     monkeypatch.setattr(st, "_report", lambda *a: pytest.fail("must not solve"))
-    argv = {"--t-max": "0.35", "--t-rate": "0.1"}
+    argv = {"--t-max": "0.35", "--rate-max": "0.1"}
     argv[option] = value
     with pytest.raises(SystemExit) as exc:  # "--opt=value": argparse reads "-inf" as an option
         st.main([f"{key}={item}" for key, item in argv.items()])
@@ -433,12 +442,15 @@ def test_cli_bad_values_are_usage_errors(capsys, monkeypatch, option, value, exp
 
 def test_cli_bad_value_subprocess():
     proc = subprocess.run(
-        [sys.executable, "-m", "teleop_gym.stability", "--t-max", "0.35", "--t-rate", "1.0"],
+        [sys.executable, "-m", "teleop_gym.stability", "--t-max", "0.35", "--rate-max", "1.0"],
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert proc.returncode == 2 and proc.stdout == ""
     assert "Traceback" not in proc.stderr
-    assert "argument --t-rate: invalid value '1.0': expected T+, a number in [0, 1)" in proc.stderr
+    assert (
+        "argument --rate-max/--t-rate: invalid value '1.0': expected T+, a number in [0, 1)"
+        in proc.stderr
+    )
 
 
 # --- cached certificate -------------------------------------------------------------------------

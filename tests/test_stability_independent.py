@@ -149,16 +149,16 @@ def test_theorem1_gamma_is_hinf_norm(asymmetric):
 # --- Lemma 2 by an own construction ------------------------------------------------------------
 
 
-def _lemma2_own(A, E, t_max, t_rate, P, r1, r2, g, eye, zero):
+def _lemma2_own(A, E, t_max, rate_max, P, r1, r2, g, eye, zero):
     """Corrected (26)-(28) in the variable order (d, w4, z~, w3, w2); works for numpy and cvxpy.
 
     The module's order is (z~, w2, w3, w4, d) with diagonal blocks
     (Xi + I, psi_1, psi_2, -g T*^-1 I, -g I); here the rows and columns are permuted.
     """
-    c = t_max / (1 - t_rate) + t_max
+    c = t_max / (1 - rate_max) + t_max
     xi = (A + E).T @ P + P @ (A + E) + t_max * r1 * (A.T @ A) + c * r2 * (E.T @ E) + eye
-    psi_1 = -r1 * (1 - t_rate) / t_max * eye
-    psi_2 = -r2 * (1 - t_rate) ** 2 / t_max * eye
+    psi_1 = -r1 * (1 - rate_max) / t_max * eye
+    psi_2 = -r2 * (1 - rate_max) ** 2 / t_max * eye
     pe, ep = P @ E, E.T @ P
     return [
         [-g * eye, zero, P, zero, zero],  # d
@@ -169,12 +169,12 @@ def _lemma2_own(A, E, t_max, t_rate, P, r1, r2, g, eye, zero):
     ]
 
 
-def _min_gamma_own(A, E, t_max, t_rate, eps=1e-9):
+def _min_gamma_own(A, E, t_max, rate_max, eps=1e-9):
     n = A.shape[0]
     eye, zero = np.eye(n), np.zeros((n, n))
     P = cp.Variable((n, n), symmetric=True)
     r1, r2, g = cp.Variable(), cp.Variable(), cp.Variable()
-    M = cp.bmat(_lemma2_own(A, E, t_max, t_rate, P, r1, r2, g, eye, zero))
+    M = cp.bmat(_lemma2_own(A, E, t_max, rate_max, P, r1, r2, g, eye, zero))
     cons = [(M + M.T) / 2 << -eps * np.eye(5 * n), P >> eps * eye, r1 >= eps, r2 >= eps]
     prob = cp.Problem(cp.Minimize(g), cons)
     prob.solve(solver="CLARABEL")

@@ -7,7 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from .. import checks
 from ..arm import ArmParams
+from ..defaults import DT
 from .base import (
     OBS_BOUND,
     Controller,
@@ -51,7 +53,7 @@ def make_controller(
     spec: str | Controller = "predictive_pd",
     gains: Gains | dict | None = None,
     theta_hat: Any = None,
-    dt: float = 1e-3,
+    dt: float = DT,
     compensation: str = "auto",
     rate_max: float = 0.0,
     wave: dict | None = None,
@@ -59,9 +61,10 @@ def make_controller(
 ) -> Controller:
     """Build a controller by name, or pass a user's :class:`Controller` through.
 
-    ``gains``: a :class:`Gains` or a dict of overrides of eq (40). ``theta_hat``: the
-    controllers' initial parameter estimate, one 3-vector for both sides or a dict
-    ``{"master": ..., "slave": ...}`` (default: the nominal arm's theta). ``compensation``:
+    ``gains``: None, a :class:`Gains` or a dict of overrides of eq (40), parsed by
+    :meth:`Gains.from_spec` (an unknown name is a ``ValueError`` listing the known ones).
+    ``theta_hat``: the controllers' initial parameter estimate, one 3-vector for both sides or
+    a dict ``{"master": ..., "slave": ...}`` (default: the nominal arm's theta). ``compensation``:
     ``"auto"`` (default), ``"measured"`` or ``"max"``; other than ``"auto"`` it applies to
     ``predictive_pd`` (and ``delay_free``'s ``"measured"``) only. ``rate_max``: the channel's
     ``T+``, used by the wave scheme's ``sqrt(1 - T+)`` gain. ``wave``: ``{"b": ..., "K_w":
@@ -71,26 +74,19 @@ def make_controller(
     ``None`` leaves ``"auto"`` to :class:`~teleop_gym.system.TeleopSystem`, which resolves it
     from the channel it runs (see :func:`resolve_compensation`).
     """
-    if not isinstance(compensation, str) or compensation not in COMPENSATION_MODES:
-        raise ValueError(
-            f"compensation must be one of {COMPENSATION_MODES}, actual value: {compensation!r}"
-        )
-    if symmetric is not None and not isinstance(symmetric, (bool, np.bool_)):
-        raise ValueError(f"symmetric must be True, False or None, actual value: {symmetric!r}")
+    checks.choice("compensation", compensation, COMPENSATION_MODES)
+    if symmetric is not None:
+        checks.boolean("symmetric", symmetric)
     if isinstance(spec, Controller):
         if symmetric is None:
             return spec
         return resolve_compensation(spec, bool(symmetric) or spec.zero_delay)
     if spec not in CONTROLLERS:
         raise ValueError(
-            f"controller must be one of {CONTROLLERS} or a Controller object, got {spec!r}"
+            f"controller must be one of {CONTROLLERS} or a Controller object, actual value: "
+            f"{spec!r}"
         )
-    if gains is None:
-        gains = Gains()
-    elif isinstance(gains, dict):
-        gains = Gains(**gains)
-    elif not isinstance(gains, Gains):
-        raise ValueError(f"gains must be a Gains, a dict of overrides or None, got {gains!r}")
+    gains = Gains.from_spec(gains)
     theta = _theta_per_side(theta_hat)
     if wave is not None and spec != "wave":
         raise ValueError(f"wave options given for controller {spec!r}; they apply to 'wave' only")
@@ -125,9 +121,7 @@ def _theta_per_side(theta_hat: Any) -> dict[str, np.ndarray]:
         nominal = ArmParams().theta
         return {"master": nominal, "slave": nominal}
     if isinstance(theta_hat, dict):
-        unknown = set(theta_hat) - {"master", "slave"}
-        if unknown:
-            raise ValueError(f"theta_hat keys must be 'master'/'slave', got {sorted(unknown)}")
+        checks.keys("theta_hat", theta_hat, ("master", "slave"))
         nominal = ArmParams().theta
         return {s: theta_hat.get(s, nominal) for s in ("master", "slave")}
     return {"master": theta_hat, "slave": theta_hat}  # checked by each ImpedanceLayer

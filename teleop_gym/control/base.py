@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import checks
+
 __all__ = [
     "OBS_BOUND",
     "Controller",
@@ -93,10 +95,8 @@ class Handshake:
     dq0_slave: np.ndarray
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {self.dt!r}")
-        if not (math.isfinite(self.t_max) and self.t_max >= 0):
-            raise ValueError(f"t_max must be a finite delay bound >= 0 s, got {self.t_max!r}")
+        checks.positive("dt", self.dt, "s")
+        checks.nonnegative("t_max", self.t_max, "s")
 
     def q0(self, side: str) -> np.ndarray:
         return self.q0_master if _check_side(side) == "master" else self.q0_slave
@@ -165,9 +165,9 @@ class Controller:
 
     def __init__(self, master: Half, slave: Half, name: str, zero_delay: bool = False):
         if not isinstance(master, Half) or master.side != "master":
-            raise ValueError(f"master must be a Half with side 'master', got {master!r}")
+            raise ValueError(f"master must be a Half with side 'master', actual value: {master!r}")
         if not isinstance(slave, Half) or slave.side != "slave":
-            raise ValueError(f"slave must be a Half with side 'slave', got {slave!r}")
+            raise ValueError(f"slave must be a Half with side 'slave', actual value: {slave!r}")
         self.master = master
         self.slave = slave
         self.name = str(name)
@@ -185,9 +185,7 @@ class Controller:
 
 
 def _check_side(side: str) -> str:
-    if side not in SIDES:
-        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
-    return side
+    return checks.choice("side", side, SIDES)
 
 
 def side_observation(q, dq, tau_ext, packet, t: float, half: Half) -> np.ndarray:

@@ -49,6 +49,8 @@ import warnings
 
 import numpy as np
 
+from .. import checks
+from ..defaults import DT
 from .base import Controller, Half, Handshake, SideView
 from .gains import Gains
 from .impedance import ImpedanceLayer, zoh
@@ -128,7 +130,7 @@ class _CouplingHalf(Half):
         self.gains = Gains() if gains is None else gains
         if theta_hat0 is None:
             raise ValueError("theta_hat0 (the controller's parameter estimate) is required")
-        self.dt = float(dt)
+        self.dt = checks.positive("dt", dt, "s")
         self.layer = ImpedanceLayer(side, self.gains, theta_hat0, self.dt)
         self._Kp = self.gains.Kp.ravel().tolist()
         self._Kd = self.gains.Kd.ravel().tolist()
@@ -177,7 +179,7 @@ class PredictivePDHalf(_CouplingHalf):
         side: str,
         gains: Gains | None = None,
         theta_hat0=None,
-        dt: float = 1e-3,
+        dt: float = DT,
         compensation: str = "auto",
     ) -> None:
         super().__init__(side, gains, theta_hat0, dt)
@@ -194,8 +196,7 @@ class PredictivePDHalf(_CouplingHalf):
 
     @compensation.setter
     def compensation(self, mode: str) -> None:
-        if not isinstance(mode, str) or mode not in COMPENSATION_MODES:
-            raise ValueError(f"compensation must be one of {COMPENSATION_MODES}, got {mode!r}")
+        checks.choice("compensation", mode, COMPENSATION_MODES)
         self.requested_compensation = mode  # what was asked for: "auto" stays resolvable
         self._resolved_for: bool | None = None  # the `symmetric` it was resolved for
         self._use(mode)
@@ -320,7 +321,7 @@ def resolve_compensation(controller: Controller, symmetric: bool) -> Controller:
     controller and channel kind). Other halves are left alone. Returns ``controller``.
     """
     if not isinstance(controller, Controller):
-        raise ValueError(f"controller must be a Controller, got {controller!r}")
+        raise ValueError(f"controller must be a Controller, actual value: {controller!r}")
     warn = False
     for half in (controller.master, controller.slave):
         resolve = getattr(half, "resolve_compensation", None)  # wrappers forward it
@@ -337,7 +338,7 @@ class PDHalf(_CouplingHalf):
     packet_fields = _Z_D
     state_fields = (*_Z_D, "q_rd1", "q_rd2", "dq_rd1", "dq_rd2", *_THETA_HAT)
 
-    def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = 1e-3):
+    def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT):
         super().__init__(side, gains, theta_hat0, dt)
 
     def reset(self, handshake: Handshake) -> None:
@@ -379,20 +380,15 @@ class WaveHalf(_CouplingHalf):
         side: str,
         gains: Gains | None = None,
         theta_hat0=None,
-        dt: float = 1e-3,
+        dt: float = DT,
         b=(3.0, 1.0),
         K_w=(1.0, 0.3),
         rate_max: float = 0.0,
     ) -> None:
         super().__init__(side, gains, theta_hat0, dt)
-        b = np.asarray(b, dtype=float)
-        K_w = np.asarray(K_w, dtype=float)
-        if b.shape != (2,) or not np.all(np.isfinite(b)) or np.any(b <= 0):
-            raise ValueError(f"wave impedance b must be 2 positive numbers, got {b!r}")
-        if K_w.shape != (2,) or not np.all(np.isfinite(K_w)) or np.any(K_w < 0):
-            raise ValueError(f"drift gain K_w must be 2 numbers >= 0, got {K_w!r}")
-        if not (0 <= rate_max < 1):
-            raise ValueError(f"rate_max (T+) must be in [0, 1), got {rate_max!r}")
+        b = checks.positive_vector("wave impedance b", b, 2, "N m s/rad")
+        K_w = checks.nonnegative_vector("drift gain K_w", K_w, 2, "N m/rad")
+        rate_max = checks.rate_bound("rate_max", rate_max)
         self.b = b
         self.sqrt2b = np.sqrt(2.0 * b)
         self.K_w = K_w

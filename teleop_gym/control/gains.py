@@ -9,9 +9,13 @@ State vectors ``z = [q; dq]`` are ordered ``(q1, q2, dq1, dq2)``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+
+from .. import checks
 
 __all__ = ["PAPER_E", "Gains"]
 
@@ -59,24 +63,28 @@ class Gains:
                 value = np.array(getattr(self, f.name), dtype=float)
             except (TypeError, ValueError):
                 raise ValueError(
-                    f"gain {f.name} must be a matrix of numbers, got {getattr(self, f.name)!r}"
+                    f"gain {f.name} must be a matrix of numbers, actual value: "
+                    f"{getattr(self, f.name)!r}"
                 ) from None
             if value.ndim == 1 and f.name not in self._NOT_PD:
                 value = np.diag(value)
             if value.shape != (size, size):
                 raise ValueError(
                     f"gain {f.name} must be a {size}x{size} matrix (or a length-{size} "
-                    f"diagonal), got shape {value.shape}"
+                    f"diagonal), actual shape: {value.shape}"
                 )
             if not np.all(np.isfinite(value)):
-                raise ValueError(f"gain {f.name} must be finite, got {value.tolist()}")
+                raise ValueError(f"gain {f.name} must be finite, actual value: {value.tolist()}")
             if f.name not in self._NOT_PD:
                 if not np.allclose(value, value.T, atol=1e-12):
-                    raise ValueError(f"gain {f.name} must be symmetric, got {value.tolist()}")
+                    raise ValueError(
+                        f"gain {f.name} must be symmetric, actual value: {value.tolist()}"
+                    )
                 eig = np.linalg.eigvalsh(value)
                 if eig.min() <= 0:
                     raise ValueError(
-                        f"gain {f.name} must be positive definite, got eigenvalues {eig.tolist()}"
+                        f"gain {f.name} must be positive definite, actual value: {value.tolist()}"
+                        f" (eigenvalues {eig.tolist()})"
                     )
             value.setflags(write=False)
             object.__setattr__(self, f.name, value)
@@ -87,8 +95,27 @@ class Gains:
                 if eig.real.max() >= 0:
                     raise ValueError(
                         f"{name} must be Hurwitz (all eigenvalues with negative real part), "
-                        f"got eigenvalues {np.round(eig, 6).tolist()}"
+                        f"actual eigenvalues: {np.round(eig, 6).tolist()}"
                     )
+
+    @classmethod
+    def from_spec(cls, spec: Any) -> Gains:
+        """The gains a user's ``spec`` asks for, parsed in one place for every caller.
+
+        ``None``: eq (40) (``Gains()``); a :class:`Gains`: itself; a dict: overrides of eq (40)
+        by field name, e.g. ``{"Kp": [8.0, 3.0]}`` (unknown names are refused with the list of
+        the known ones). Anything else is a ``ValueError``.
+        """
+        if spec is None:
+            return cls()
+        if isinstance(spec, Gains):
+            return spec
+        if isinstance(spec, Mapping):
+            checks.keys("gains", spec, [f.name for f in dataclasses.fields(cls)])
+            return cls(**spec)
+        raise ValueError(
+            f"gains must be None, a Gains or a dict of overrides of eq (40), actual value: {spec!r}"
+        )
 
     @classmethod
     def paper(cls, **overrides) -> Gains:
@@ -100,8 +127,7 @@ class Gains:
 
     def scaled_impedance(self, factor: float) -> Gains:
         """``Mbar``, ``Bbar`` of both sides times ``factor`` (the paper's last paragraph)."""
-        if not factor > 0:
-            raise ValueError(f"impedance scale factor must be > 0, got {factor!r}")
+        checks.positive("impedance scale factor", factor)
         return self.replace(
             Mbar_m=self.Mbar_m * factor,
             Mbar_s=self.Mbar_s * factor,
@@ -126,16 +152,6 @@ class Gains:
         return np.block(
             [[np.zeros((N, N)), np.eye(N)], [-minv @ self.Kp, -minv @ (self.Bbar(side) + self.Kd)]]
         )
-
-    def B1(self, side: str) -> np.ndarray:
-        """``B_m1 = [0; Mbar_m^-1]`` (input tau_op), ``B_s1 = [0; -Mbar_s^-1]`` (input tau_env)."""
-        sign = 1.0 if _side(side) == "m" else -1.0
-        return np.vstack([np.zeros((N, N)), sign * np.linalg.inv(self.Mbar(side))])
-
-    def B2(self, side: str) -> np.ndarray:
-        """``B_i2 = [[0, 0], [Mbar_i^-1 Kp, Mbar_i^-1 Kd]]`` (input: the other side's z)."""
-        minv = np.linalg.inv(self.Mbar(side))
-        return np.block([[np.zeros((N, N)), np.zeros((N, N))], [minv @ self.Kp, minv @ self.Kd]])
 
     def A_full(self) -> np.ndarray:
         """Block-diagonal ``A = diag(A_m, A_s)`` of the prediction-error dynamics (24)."""
@@ -182,11 +198,8 @@ class Gains:
 
 
 def _side(side: str) -> str:
-    if side in ("m", "master"):
-        return "m"
-    if side in ("s", "slave"):
-        return "s"
-    raise ValueError(f"side must be 'master' or 'slave', got {side!r}")
+    """``"m"`` or ``"s"`` for a side named ``"master"``/``"m"`` or ``"slave"``/``"s"``."""
+    return checks.choice("side", side, ("master", "slave", "m", "s"))[0]
 
 
 def _blkdiag(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from .. import checks
 from ..arm import regressor_entries
 from .gains import Gains
 
@@ -40,16 +41,11 @@ class ImpedanceLayer:
     """
 
     def __init__(self, side: str, gains: Gains, theta_hat0: np.ndarray, dt: float) -> None:
-        try:
-            theta = np.asarray(theta_hat0, dtype=float)
-        except (TypeError, ValueError):
-            theta = np.full(0, np.nan)
-        if theta.shape != (3,) or not np.all(np.isfinite(theta)):
-            raise ValueError(f"theta_hat0 must be 3 finite numbers (kg m^2), got {theta_hat0!r}")
+        theta = checks.vector("theta_hat0", theta_hat0, 3, "kg m^2")
         if theta[0] <= 0 or theta[2] <= 0:
             raise ValueError(
-                f"theta_hat0 = [th1, th2, th3] needs inertias th1 > 0 and th3 > 0 (kg m^2), "
-                f"got {theta_hat0!r}"
+                f"theta_hat0 = [th1, th2, th3] must have inertias th1 > 0 and th3 > 0 (kg m^2), "
+                f"actual value: {theta_hat0!r}"
             )
         theta_hat0 = theta
         s = "m" if side == "master" else "s"

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .. import checks
 from .base import Controller, Half, Handshake, SideView, side_observation
 
 __all__ = ["ResidualHalf", "with_residual"]
@@ -30,13 +31,10 @@ class ResidualHalf(Half):
         ticks_per_action: int,
     ) -> None:
         super().__init__(base.side)
-        scale = np.asarray(scale, dtype=float)
-        if scale.shape != (2,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise ValueError(f"residual scale must be 2 positive torques (N m), got {scale!r}")
-        if not (isinstance(ticks_per_action, int) and ticks_per_action >= 1):
-            raise ValueError(f"ticks_per_action must be an int >= 1, got {ticks_per_action!r}")
+        scale = checks.positive_vector("residual scale", scale, 2, "N m")
+        ticks_per_action = checks.count("ticks_per_action", ticks_per_action)
         if not callable(policy):
-            raise ValueError(f"policy must be callable obs -> action, got {policy!r}")
+            raise ValueError(f"policy must be callable obs -> action, actual value: {policy!r}")
         self.base = base
         self.policy = policy
         self.scale = scale
@@ -59,9 +57,7 @@ class ResidualHalf(Half):
             # current one, the master's tau_op the one measured in the step's last tick
             tau_ext = view.tau_ext if self.side == "slave" else self._tau_ext_prev
             obs = side_observation(view.q, view.dq, tau_ext, self._packet, view.t, self.base)
-            action = np.asarray(self.policy(obs), dtype=float).reshape(-1)
-            if action.shape != (2,) or not np.all(np.isfinite(action)):
-                raise ValueError(f"policy must return 2 finite numbers, got {action!r}")
+            action = checks.vector("policy output", np.ravel(self.policy(obs)), 2)
             self._residual = np.clip(action, -1.0, 1.0) * self.scale
         tau = self.base.act(view, packet) + self._residual
         self._packet = packet
@@ -91,8 +87,7 @@ def with_residual(
 ) -> Controller:
     """``controller`` with a learned residual on ``side`` (``scale``: N m per unit action)."""
     halves = {"master": controller.master, "slave": controller.slave}
-    if side not in halves:
-        raise ValueError(f"side must be 'master' or 'slave', got {side!r}")
+    checks.choice("side", side, tuple(halves))
     halves[side] = ResidualHalf(halves[side], policy, scale, ticks_per_action)
     return Controller(
         halves["master"],

@@ -1,5 +1,5 @@
 # Pure-numpy plant: the two arms of arm.py, their joint stops and the slave's wall, as PyBullet.
-"""A PyBullet-free twin of :class:`teleop_gym.sim.TeleopSim`: the same world in numpy.
+"""A PyBullet-free twin of :class:`teleop_gym.plants.bullet.TeleopSim`: the same world in numpy.
 
 Both arms follow the analytic model ``M(q) ddq + C(q, dq) dq = tau + G^T P / dt`` where the
 last term collects the constraint impulses ``P`` of the tick. A tick is what one PyBullet
@@ -33,20 +33,25 @@ last term collects the constraint impulses ``P`` of the tick. A tick is what one
 
 ``contact_force()`` is the force of the last tick on the tip (world frame), ``tau_env()`` its
 joint torque ``J_s(q_s)^T F_env`` at the current ``q_s`` plus the friction moment about the
-tip centre, exactly as :meth:`teleop_gym.sim.TeleopSim.tau_env` computes it from PyBullet's
-contact points. What is approximated: Bullet's speculative contact rows (a tip approaching
-the wall within one tick of the surface) are not modelled, so the first tick of an impact can
-differ; and Gauss-Seidel's residual after 50 iterations.
+tip centre, exactly as :meth:`~teleop_gym.plants.bullet.TeleopSim.tau_env` computes it from
+PyBullet's contact points. What is approximated: within :data:`CONTACT_MARGIN` of the
+surface a speculative normal row lets the tip close the gap in one tick but not pass it, as
+Bullet's does, yet PyBullet applies a smaller impulse on that impact tick (0.15 N against
+0.64 N in ``tests/test_fidelity.py``'s push), so the tick of an impact differs slightly; and
+Gauss-Seidel's residual after 50 iterations (up to 1e-5 rad with both stops of an arm active).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-from .arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
+from .. import checks, defaults
+from ..arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
+from . import PlantState
 
 __all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
 
@@ -60,41 +65,48 @@ class AnalyticPlant:
 
     def __init__(
         self,
+        *,
+        dt: float = defaults.DT,
         master_params: ArmParams | None = None,
         slave_params: ArmParams | None = None,
-        dt: float = 1e-3,
+        master_base: Sequence[float] = (-1.0, 0.0, 0.1),
+        slave_base: Sequence[float] = (1.0, 0.0, 0.1),
         wall: bool = True,
-        wall_distance: float = 0.45,
+        wall_distance: float = defaults.WALL_DISTANCE,
         wall_angle: float = 0.0,
-        wall_stiffness: float = 5000.0,
-        wall_damping: float = 50.0,
-        wall_friction: float = 0.8,
-        tip_radius: float = 0.02,
-        joint_limits=JOINT_LIMITS,
+        wall_stiffness: float = defaults.WALL_STIFFNESS,
+        wall_damping: float = defaults.WALL_DAMPING,
+        wall_friction: float = defaults.WALL_FRICTION,
+        gui: bool = False,
     ) -> None:
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        if not (math.isfinite(wall_stiffness) and wall_stiffness > 0):
-            raise ValueError(f"wall_stiffness must be a finite number > 0, got {wall_stiffness!r}")
-        for name, value in (("wall_damping", wall_damping), ("wall_friction", wall_friction)):
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        for name, value in (("wall_distance", wall_distance), ("wall_angle", wall_angle)):
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be finite, got {value!r}")
-        self.joint_limits = _limits(joint_limits)
+        self.dt = checks.positive("dt", dt, "s")
+        wall_stiffness = checks.positive("wall_stiffness", wall_stiffness, "N/m")
+        wall_damping = checks.nonnegative("wall_damping", wall_damping, "N s/m")
+        wall_friction = checks.nonnegative("wall_friction", wall_friction)
+        wall_distance = checks.finite("wall_distance", wall_distance)
+        wall_angle = checks.finite("wall_angle", wall_angle)
+        if checks.boolean("gui", gui):
+            raise ValueError(
+                "gui must be False for the numpy plant (it has no GUI; render_rgb draws it), "
+                f"actual value: {gui!r}"
+            )
+        for name, params in (("master_params", master_params), ("slave_params", slave_params)):
+            if params is not None and not isinstance(params, ArmParams):
+                raise ValueError(f"{name} must be an ArmParams or None, actual value: {params!r}")
+        self.joint_limits = JOINT_LIMITS
         self.master_params = master_params or ArmParams()
         self.slave_params = slave_params or ArmParams()
+        self.master_base = checks.vector("master_base", master_base, 3, "m")
+        self.slave_base = checks.vector("slave_base", slave_base, 3, "m")
         self.theta_m = self.master_params.theta
         self.theta_s = self.slave_params.theta
-        self.dt = float(dt)
         self.wall_enabled = bool(wall)
-        self.wall_distance = float(wall_distance)
+        self.wall_distance = wall_distance
         self.wall_normal = np.array([math.cos(wall_angle), math.sin(wall_angle)])
-        self.k = float(wall_stiffness)
-        self.c = float(wall_damping)
-        self.mu = float(wall_friction)
-        self.tip_radius = float(tip_radius)
+        self.k = wall_stiffness
+        self.c = wall_damping
+        self.mu = wall_friction
+        self.tip_radius = defaults.TIP_RADIUS
         # Bullet's soft contact: error reduction and compliance (per impulse) of the normal row
         kdt = self.k * self.dt
         self._erp = kdt / (kdt + self.c)
@@ -197,9 +209,9 @@ class AnalyticPlant:
             (float(gt[0]), float(gt[1]), 0.0, 0.0, "friction"),
         ]
 
-    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def state(self) -> PlantState:
         """``(q_m, dq_m, q_s, dq_s)`` in rad and rad/s."""
-        return self.q_m.copy(), self.dq_m.copy(), self.q_s.copy(), self.dq_s.copy()
+        return PlantState(self.q_m.copy(), self.dq_m.copy(), self.q_s.copy(), self.dq_s.copy())
 
     def contact_force(self) -> np.ndarray:
         """Force the wall exerted on the slave tip in the last step (N, world frame, (3,))."""
@@ -217,8 +229,50 @@ class AnalyticPlant:
         q = self.q_s if q_s is None else np.asarray(q_s, dtype=float)
         return jacobian(self.slave_params, q).T @ np.array((-f1, -f2)) - self._moment
 
+    def render_rgb(
+        self,
+        width: int = 640,
+        height: int = 360,
+        targets: Sequence[Sequence[float]] | None = None,
+    ) -> np.ndarray:
+        """Top view of both arms and the wall drawn with matplotlib, uint8 (height, width, 3);
+        ``targets``: world points (m) drawn as red stars, as :meth:`TeleopSim.render_rgb`."""
+        try:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+        except ImportError as err:
+            raise ImportError(
+                "the numpy plant draws its frames with matplotlib: pip install 'teleop_gym[render]'"
+            ) from err
+
+        for name, value in (("width", width), ("height", height)):
+            if not (isinstance(value, int) and 1 <= value <= 4096):
+                raise ValueError(f"{name} must be an int in [1, 4096], actual value: {value!r}")
+        fig = Figure(figsize=(width / 100, height / 100), dpi=100)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_subplot()
+        for q, params, base, colour in (
+            (self.q_m, self.master_params, self.master_base, "tab:blue"),
+            (self.q_s, self.slave_params, self.slave_base, "tab:orange"),
+        ):
+            elbow = np.array([params.l1 * math.cos(q[0]), params.l1 * math.sin(q[0])])
+            tip = forward_kinematics(params, q)
+            pts = np.array([[0.0, 0.0], elbow, tip]) + base[:2]
+            ax.plot(pts[:, 0], pts[:, 1], "-o", color=colour, lw=3)
+        if self.wall_enabled:
+            x = self.slave_base[0] + self.wall_distance
+            ax.fill_between([x, x + 0.04], -0.4, 0.4, color="0.2")
+        for point in targets or ():
+            ax.plot(point[0], point[1], "r*", ms=12)
+        ax.set_xlim(-1.7, 1.7)
+        ax.set_ylim(-0.7, 0.7)
+        ax.set_aspect("equal")
+        ax.set_title("master left, slave right")
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
     def close(self) -> None:
-        """Nothing to release; present for symmetry with the PyBullet plant."""
+        """Nothing to release; present for the plant contract."""
 
 
 def _unit(i: int, sign: float) -> tuple[float, float]:
@@ -313,20 +367,6 @@ def _try(K, b, active, fric, normal, mode, mu) -> np.ndarray | None:
     if mode in (_SLIP_POS, _SLIP_NEG):
         P[fric] = (1.0 if mode == _SLIP_POS else -1.0) * mu * P[normal]
     return P
-
-
-def _limits(value) -> tuple[tuple[float, float], tuple[float, float]]:
-    try:
-        (lo1, hi1), (lo2, hi2) = value
-        pairs = ((float(lo1), float(hi1)), (float(lo2), float(hi2)))
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"joint_limits must be ((lower1, upper1), (lower2, upper2)) in rad, got {value!r}"
-        ) from None
-    for lo, hi in pairs:
-        if not (lo < hi) or math.isnan(lo) or math.isnan(hi):
-            raise ValueError(f"joint_limits need lower < upper (rad), got {value!r}")
-    return pairs
 
 
 def _torque(value, name: str) -> np.ndarray:

@@ -30,17 +30,18 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from teleop_gym.arm import JOINT_LIMITS, ArmParams, asset_path, forward_kinematics, jacobian
+from .. import checks, defaults
+from ..arm import JOINT_LIMITS, ArmParams, asset_path, forward_kinematics, jacobian
+from . import PlantState
 
-__all__ = ["DEFAULT_DT", "HOME_Q", "TIP_RADIUS", "PlantState", "TeleopSim", "arm_urdf"]
+__all__ = ["DEFAULT_DT", "HOME_Q", "TIP_RADIUS", "TeleopSim", "arm_urdf"]
 
-TIP_RADIUS = 0.02  # m, collision sphere of the tip (planar_2link.urdf)
+TIP_RADIUS = defaults.TIP_RADIUS  # m, collision sphere of the tip (planar_2link.urdf)
 _WALL_HALF_THICKNESS = 0.02  # m, half the x size of wall.urdf's box
 _JOINTS = (0, 1)  # the two revolute joints; link 2 (fixed joint) is the tip
 _TIP_LINK = 2
@@ -51,17 +52,8 @@ _step_simulation = pybullet.stepSimulation
 _joint_states = pybullet.getJointStates
 _TORQUE_CONTROL = pybullet.TORQUE_CONTROL
 _MARKER_PARK = (0.0, 0.0, -10.0)  # where unused target markers wait, out of the camera's view
-DEFAULT_DT = 1e-3  # s, the paper's 1 kHz control rate
+DEFAULT_DT = defaults.DT  # s, the paper's 1 kHz control rate
 HOME_Q = (0.0, math.pi / 2)  # rad, joint angles of both arms after construction (off the wall)
-
-
-class PlantState(NamedTuple):
-    """Joint states of both arms: angles in rad, velocities in rad/s, each of shape (2,)."""
-
-    q_m: np.ndarray
-    dq_m: np.ndarray
-    q_s: np.ndarray
-    dq_s: np.ndarray
 
 
 def arm_urdf(params: ArmParams) -> str:
@@ -120,15 +112,6 @@ def arm_urdf(params: ArmParams) -> str:
 """
 
 
-def _vector(name: str, value, size: int = 2) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), actual value: {value!r}")
-    if not np.isfinite(array).all():
-        raise ValueError(f"{name} must be finite, actual value: {value!r}")
-    return array
-
-
 def _torque(name: str, value) -> tuple[float, float]:
     """Fast check of a 2-vector of joint torques (N m): this runs twice per tick."""
     if type(value) is np.ndarray and value.shape == (2,) and value.dtype == np.float64:
@@ -144,15 +127,6 @@ def _torque(name: str, value) -> tuple[float, float]:
     if not (math.isfinite(first) and math.isfinite(second)):
         raise ValueError(f"{name} must be finite, actual value: {value!r}")
     return first, second
-
-
-def _positive(name: str, value: float, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float)) and math.isfinite(value)
-    ok = ok and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, actual value: {value!r}")
-    return float(value)
 
 
 class TeleopSim:
@@ -188,15 +162,15 @@ class TeleopSim:
         master_base: Sequence[float] = (-1.0, 0.0, 0.1),
         slave_base: Sequence[float] = (1.0, 0.0, 0.1),
         wall: bool = True,
-        wall_distance: float = 0.45,
+        wall_distance: float = defaults.WALL_DISTANCE,
         wall_angle: float = 0.0,
-        wall_stiffness: float = 5000.0,
-        wall_damping: float = 50.0,
-        wall_friction: float = 0.8,
+        wall_stiffness: float = defaults.WALL_STIFFNESS,
+        wall_damping: float = defaults.WALL_DAMPING,
+        wall_friction: float = defaults.WALL_FRICTION,
         gui: bool = False,
     ) -> None:
         self._client: BulletClient | None = None  # set first, so close() works if init fails
-        self.dt = _positive("dt", dt)
+        self.dt = checks.positive("dt", dt, "s")
         if self.dt > 0.01:
             raise ValueError(f"dt must be <= 0.01 s, actual value: {dt!r}")
         for name, params in (("master_params", master_params), ("slave_params", slave_params)):
@@ -204,14 +178,14 @@ class TeleopSim:
                 raise TypeError(f"{name} must be an ArmParams or None, actual value: {params!r}")
         self.master_params = master_params if master_params is not None else ArmParams.from_urdf()
         self.slave_params = slave_params if slave_params is not None else ArmParams.from_urdf()
-        self.master_base = _vector("master_base", master_base, 3)
-        self.slave_base = _vector("slave_base", slave_base, 3)
+        self.master_base = checks.vector("master_base", master_base, 3)
+        self.slave_base = checks.vector("slave_base", slave_base, 3)
         self.wall_enabled = bool(wall)
-        self.wall_distance = float(_vector("wall_distance", [wall_distance], 1)[0])
-        self.wall_angle = float(_vector("wall_angle", [wall_angle], 1)[0])
-        self.wall_stiffness = _positive("wall_stiffness", wall_stiffness)
-        self.wall_damping = _positive("wall_damping", wall_damping, allow_zero=True)
-        self.wall_friction = _positive("wall_friction", wall_friction, allow_zero=True)
+        self.wall_distance = checks.finite("wall_distance", wall_distance)
+        self.wall_angle = checks.finite("wall_angle", wall_angle)
+        self.wall_stiffness = checks.positive("wall_stiffness", wall_stiffness, "N/m")
+        self.wall_damping = checks.nonnegative("wall_damping", wall_damping, "N s/m")
+        self.wall_friction = checks.nonnegative("wall_friction", wall_friction)
 
         if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
             # PyBullet's GUI ends the whole process when it finds no X server: refuse first
@@ -334,11 +308,11 @@ class TeleopSim:
         """Place both arms at joint angles (rad) and velocities (rad/s, default zero)."""
         c = self._live()
         values = (
-            (self._master, _vector("q_master", q_master), dq_master, "dq_master"),
-            (self._slave, _vector("q_slave", q_slave), dq_slave, "dq_slave"),
+            (self._master, checks.vector("q_master", q_master), dq_master, "dq_master"),
+            (self._slave, checks.vector("q_slave", q_slave), dq_slave, "dq_slave"),
         )
         for body, q, dq, dq_name in values:
-            dq = np.zeros(2) if dq is None else _vector(dq_name, dq)
+            dq = np.zeros(2) if dq is None else checks.vector(dq_name, dq)
             for joint in _JOINTS:
                 c.resetJointState(body, joint, float(q[joint]), float(dq[joint]))
         # PyBullet keeps the last step's contact points across a reset: no step, no force
@@ -447,12 +421,6 @@ class TeleopSim:
 
     # ----------------------------------------------------------------------------- helpers
 
-    def master_tip(self) -> np.ndarray:
-        """Master tip centre in the world frame, m, shape (3,)."""
-        return self.master_base + np.append(
-            forward_kinematics(self.master_params, self.master_state()[0]), 0
-        )
-
     def slave_tip(self) -> np.ndarray:
         """Slave tip centre in the world frame, m, shape (3,)."""
         return self.slave_base + np.append(
@@ -463,14 +431,15 @@ class TeleopSim:
         """PyBullet's joint-space mass matrix of ``side`` ("master" or "slave") at ``q``."""
         c = self._live()
         body = self._body(side)
-        return np.array(c.calculateMassMatrix(body, [float(v) for v in _vector("q", q)]))
+        return np.array(c.calculateMassMatrix(body, [float(v) for v in checks.vector("q", q)]))
 
     def inverse_dynamics(
         self, side: str, q: Sequence[float], dq: Sequence[float], ddq: Sequence[float]
     ) -> np.ndarray:
         """PyBullet's joint torques (N m) for ``(q, dq, ddq)`` of ``side``, without contacts."""
         c = self._live()
-        args = [[float(v) for v in _vector(n, x)] for n, x in (("q", q), ("dq", dq), ("ddq", ddq))]
+        named = (("q", q), ("dq", dq), ("ddq", ddq))
+        args = [[float(v) for v in checks.vector(n, x)] for n, x in named]
         return np.array(c.calculateInverseDynamics(self._body(side), *args))
 
     def _body(self, side: str) -> int:
@@ -507,7 +476,7 @@ class TeleopSim:
                 point = np.asarray(points[index], dtype=float)
                 if point.shape == (2,):
                     point = np.append(point, self.slave_base[2])
-                position = _vector(f"targets[{index}]", point, 3)
+                position = checks.vector(f"targets[{index}]", point, 3)
             else:
                 position = np.array(_MARKER_PARK)
             c.resetBasePositionAndOrientation(marker, position, (0.0, 0.0, 0.0, 1.0))

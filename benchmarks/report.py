@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import UNITS
+from teleop_gym.metrics import UNITS
 
 __all__ = [
     "MAIN_METRICS",
