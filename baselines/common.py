@@ -61,7 +61,7 @@ class DelayFreeDeviationReward(gym.Wrapper):
     """Adds ``-w |[q_m - q_m^free; q_s - q_s^free]|`` (rad) per step to the reward.
 
     The delay-free twin (same scenario, controller, operator and seed, ``T = 0``, zero action;
-    DESIGN.md section 4) is played once per reset and cached: without operator noise or targets
+    docs/design.md section 8) is played once per reset and cached: without operator noise or targets
     it is the same every episode, so it costs one episode in all.
     """
 

@@ -169,7 +169,7 @@ def evaluate_policy_rows(
     ``max_residual``), a callable, or None for the zero residual. ``delay`` defaults to the
     scenario's; a non-default delay is appended to the ``scenario`` column
     (``case2.1@random[0.2-0.8]``). The delay-free deviation is measured against the same
-    controller at ``T = 0`` with zero residual, same seed (DESIGN.md section 4).
+    controller at ``T = 0`` with zero residual, same seed (docs/design.md section 8).
     """
     card = None
     if isinstance(policy, (str, Path)):

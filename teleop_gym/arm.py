@@ -1,7 +1,7 @@
 # Analytic model of the planar 2-link arm: parameters, M, C, the Slotine-Li regressor, kinematics.
 """Pure-numpy model of a planar, horizontal 2-link revolute arm (gravity does no work).
 
-The paper's three-parameter form (DESIGN.md section 2)::
+The paper's three-parameter form (docs/design.md section 3)::
 
     M = [[th1 + 2 th2 c2, th3 + th2 c2], [th3 + th2 c2, th3]]
     C = th2 s2 [[-dq2, -(dq1 + dq2)], [dq1, 0]]

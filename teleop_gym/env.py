@@ -40,7 +40,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     ## Description
     Two identical planar, horizontal 2-link arms (master, slave) simulated in PyBullet at
     1 kHz, a rubber-covered wall on the slave side, and a delay channel between the two
-    controller halves (DESIGN.md section 1). A scripted human operator drives the master
+    controller halves (docs/design.md section 1). A scripted human operator drives the master
     (except in the ``operator`` role). The reference controller is the paper's predictive
     PD with adaptive impedance control; ``"pd"``, ``"wave"`` and ``"delay_free"`` are the
     baselines. Each agent step runs ``agent_dt / 1 ms`` control ticks.

@@ -3,7 +3,7 @@
 
 Every fault has ``reset(rng)`` (called by :meth:`TeleopSystem.reset` with its own child
 generator) and one kind of ``apply``, called at a fixed place of the tick
-(DESIGN.md section 1):
+(docs/design.md section 1):
 
 | fault | where | effect |
 |---|---|---|

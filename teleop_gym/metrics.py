@@ -1,4 +1,4 @@
-# Metrics of DESIGN.md section 4: coordination, delay-free deviation, force reflection, stability.
+# Metrics of docs/design.md section 8: coordination, delay-free deviation, force reflection.
 """Pure-numpy metrics over logged time series, shared by tests, benchmarks and rewards.
 
 Inputs are arrays over ``N`` samples: the time ``t`` (N,) in s, strictly increasing; joint

@@ -8,7 +8,7 @@ References with random content have ``reset(rng)``; the others ignore it.
 
 The operator, :class:`ImpedanceOperator`, is the human arm as a spring-damper pulling the
 master towards the reference. It sees only master-local signals (``t``, ``q_m``, ``dq_m``):
-the information-structure rule of DESIGN.md section 1. A list of :class:`Phase` tags the run;
+the information-structure rule of docs/design.md section 1. A list of :class:`Phase` tags the run;
 in a ``"release"`` phase the operator lets go and ``tau_op`` is exactly zero.
 """
 

@@ -3,7 +3,7 @@
 
 :func:`run_scenario` drives :class:`~teleop_gym.system.TeleopSystem` tick by tick, records
 every signal (q, dq, desired and predicted states, tau_op, tau_env, delays, packet ages)
-and computes the metrics of DESIGN.md section 4 with :mod:`teleop_gym.metrics`. With
+and computes the metrics of docs/design.md section 8 with :mod:`teleop_gym.metrics`. With
 ``delay_free_partner=True`` it also runs the same scenario, operator and seed at ``T = 0``
 with the same controller, for the delay-free deviation (the paper's objective 4).
 """

@@ -213,7 +213,7 @@ def push_reference(
 ) -> np.ndarray:
     """Hand reference (m, master base frame) that makes the slave press the wall with ``force`` N.
 
-    Static equilibrium of the impedance layer with the PD coupling (DESIGN.md section 2, all
+    Static equilibrium of the impedance layer with the PD coupling (docs/design.md section 9.3, all
     rates zero, a frictionless contact at height ``y_contact``): the slave tip sits at
     ``x = wall_distance - TIP_RADIUS + force / wall_stiffness``; ``tau_env = J_s^T (force, 0)``
     balances ``Kp (q_m - q_s)``; the master balances ``tau_op = tau_env`` (Proposition 1); the

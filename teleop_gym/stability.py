@@ -3,7 +3,7 @@
 
 * :func:`lemma2` — Lemma 2, LMI (26)-(28), for the prediction-error dynamics (24)
   ``dz~ = A z~ + E z~(t - T) + d`` with ``0 <= T(t) <= T*`` and ``dT/dt <= T+``.
-  Corrections (DESIGN.md section 2): block (3,3) is ``psi_2`` (the paper prints ``psi_1``
+  Corrections (docs/design.md section 7): block (3,3) is ``psi_2`` (the paper prints ``psi_1``
   twice), block (4,4) is ``-gamma^2 T*^-1 I``, and block (1,1) is ``Xi + I`` so that a
   feasible point gives ``dV_p <= -|z~|^2 + gamma^2 (...)|d|^2``, which is what the proof of
   Theorem 1 uses. Written out, with all blocks 8x8::

@@ -1,4 +1,4 @@
-# The closed loop and its tick order (DESIGN.md section 1): operator, halves, channel, physics.
+# The closed loop and its tick order (docs/design.md sections 1-2): operator, halves, channel.
 """One teleoperation system: a plant, a channel, a controller and an operator.
 
 :class:`TeleopSystem` owns the order of each 1 ms tick ``k``:

@@ -133,8 +133,8 @@ def _spy_ticks(env) -> list[tuple[np.ndarray, ...]]:
 
 
 def _terms_from_ticks(rows, action, weights, free_rows=None) -> dict[str, float]:
-    """The reward terms of one step, recomputed from the ticks of the step (DESIGN.md, the
-    env's docstring): per-tick errors averaged over the ticks, the action term from the
+    """The reward terms of one step, recomputed from the ticks of the step (the env's
+    docstring): per-tick errors averaged over the ticks, the action term from the
     action; ``free_rows``: the same ticks of a delay-free run (the delay-free term)."""
     q_m, q_s, tau_op, tau_env = (np.array(x) for x in zip(*rows, strict=True))
     contact = np.abs(tau_env).max(axis=1) > CONTACT_THRESHOLD

@@ -4,7 +4,8 @@
 Nothing here uses the module's block builders (``_c1_blocks``, ``_thm1_blocks``,
 ``lemma2_matrix``, ``theorem1_matrix``) nor the matrices of ``Gains`` (``A_full``, ``A_e``, ...):
 every matrix is written out below from the paper's eqs (20)-(30), (33), (40) and the errata of
-DESIGN.md section 2, with numpy. Only the module's *answers* (gammas, certificates) are compared.
+docs/design.md section 7, with numpy. Only the module's *answers* (gammas, certificates) are
+compared.
 
 * Theorem 1: LMI (33) with ``gamma1 = gamma2 = gamma`` is the bounded-real lemma of
   ``dX = A_e X + [B_e D_e] w``, output ``X`` (``C = I``, ``D = 0``), so its minimal gamma is the

@@ -1,7 +1,7 @@
 # The narrow interface between a controller's two halves and the system that runs them.
 """Controller halves: what each side may know, and what it sends.
 
-A teleoperator is two computers joined by a network (DESIGN.md section 1). A controller is
+A teleoperator is two computers joined by a network (docs/design.md section 1). A controller is
 a pair of :class:`Half` objects, one per side. Each 1 ms tick ``k`` the system calls, on
 each half, first :meth:`Half.emit` (the packet this side sends at tick ``k``, made from its
 own state at the start of the tick), then, once the channel has delivered, :meth:`Half.act`

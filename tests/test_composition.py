@@ -1,0 +1,118 @@
+"""The composition root and the plant contract: one builder, one criterion, one more backend."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from toy_plant import ToyPlant
+
+import teleop_gym  # noqa: F401  (registers the envs)
+from teleop_gym.config import TeleopConfig, build_system, delay_free_twin
+from teleop_gym.plants import Plant, backends, make_plant, register_plant
+from teleop_gym.runner import run_scenario
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _python_files(*folders: str) -> list[Path]:
+    return [p for folder in folders for p in sorted((REPO / folder).rglob("*.py"))]
+
+
+def _calls(path: Path, name: str) -> list[int]:
+    tree = ast.parse(path.read_text())
+    lines = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            f = node.func
+            called = (
+                f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+            )
+            if called == name:
+                lines.append(node.lineno)
+    return lines
+
+
+def test_only_build_system_constructs_a_teleop_system():
+    found = {
+        str(p.relative_to(REPO)): _calls(p, "TeleopSystem")
+        for p in _python_files("teleop_gym", "benchmarks", "baselines")
+    }
+    found = {k: v for k, v in found.items() if v}
+    assert list(found) == ["teleop_gym/config.py"], found
+
+
+def test_one_instability_criterion():
+    """No module but metrics.py compares |X| with the stability bound itself."""
+    offenders = []
+    for p in _python_files("teleop_gym", "benchmarks", "baselines"):
+        if p.name == "metrics.py":
+            continue
+        text = p.read_text()
+        # the criteria there were before: |dq_s| > 1e3, |X| against the bound written out
+        patterns = (r"dq\w*\W.*>\s*1e3", r"stability_bound\s*\*\*\s*2", r"norm\(x\)\s*>=",
+                    r"STABILITY_BOUND\s*\*")  # fmt: skip
+        if any(re.search(pattern, text) for pattern in patterns):
+            offenders.append(str(p.relative_to(REPO)))
+    assert not offenders, offenders
+
+
+def test_both_plants_satisfy_the_contract_with_the_same_keywords():
+    for backend in ("numpy", "pybullet"):
+        plant = make_plant(backend, wall=True, wall_friction=0.5, dt=1e-3)
+        try:
+            assert isinstance(plant, Plant)
+            plant.reset([0.1, 1.0], [0.1, 1.0])
+            plant.step(np.zeros(2), np.zeros(2))
+            state = plant.state()
+            assert type(state).__name__ == "PlantState" and state.q_s.shape == (2,)
+            assert plant.tau_env().shape == (2,) and plant.contact_force().shape == (3,)
+            assert plant.render_rgb(64, 36).shape == (36, 64, 3)
+        finally:
+            plant.close()
+    with pytest.raises(ValueError, match="unknown plant keyword"):
+        make_plant("numpy", wall_x=0.4)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        make_plant("mujoco")
+
+
+def test_a_third_backend_is_one_file():
+    register_plant("toy", ToyPlant)
+    assert "toy" in backends()
+    env = gym.make("PredPDTeleop-v0", backend="toy", duration=1.0)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert isinstance(env.unwrapped.system.plant, ToyPlant)
+        assert isinstance(env.unwrapped.system.plant, Plant)
+        for _ in range(100):
+            obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+        assert np.all(np.isfinite(obs))
+    finally:
+        env.close()
+    # the same free-motion run on the toy plant (explicit Euler) and the numpy plant
+    # (semi-implicit Euler): close, but not the same numbers
+    toy = run_scenario("case1.1", "pd", backend="toy", duration=3.0, delay_free_partner=False)
+    ref = run_scenario("case1.1", "pd", backend="numpy", duration=3.0, delay_free_partner=False)
+    a, b = toy.metrics["rms_coordination_error"], ref.metrics["rms_coordination_error"]
+    assert a != b and abs(a - b) < 0.02 * b
+
+
+def test_config_parses_once_and_the_twin_is_the_same_system_at_zero_delay():
+    config = TeleopConfig.make("case2.2", gains={"Kp": np.diag([5.0, 2.0])}, backend="numpy")
+    assert config.wall and config.delay == "case2" and config.duration == 42.0
+    twin = delay_free_twin(config)
+    assert twin.delay == 0.0 and twin.gains is config.gains and twin.wall == config.wall
+    system = build_system(twin)
+    try:
+        assert system.channel.t_max == 0.0
+        assert system.controller.master.gains is config.gains
+    finally:
+        system.close()
+    with pytest.raises(ValueError, match="unknown gains key"):
+        TeleopConfig.make(gains={"Kq": 1})
+    with pytest.raises(ValueError, match="wall_stiffness"):
+        TeleopConfig.make(wall_stiffness=-1.0)
