@@ -215,6 +215,10 @@ def summarize_series(sc: str | Scenario, series, free, duration: float) -> dict[
     s = dict(series)
     end = series["t"][-1]
     keep = np.isfinite(s["q_s"]).all(axis=1)
+    if not keep.any():  # unstable from the first tick: nothing to measure
+        summary = {k: math.nan for k in metrics.SUMMARY_KEYS}
+        summary.update(stable=False, simulated_s=float(duration))
+        return summary
     s = {k: v[keep] for k, v in s.items()}
     if free is not None:
         s["q_m_free"] = free["q_m"][keep]

@@ -23,7 +23,7 @@ channel itself.
 Faults (:mod:`teleop_gym.faults`) act at fixed places: sensor faults on the values of
 step 1 that the halves see (physics and the returned :class:`Tick` keep the true ones),
 channel faults around the links' send and receive in step 3. Plant faults change the plant
-itself, so whoever builds the plant applies them (``faults.plant_kwargs``, as the env does).
+itself, so they are applied where the plant is built (``TeleopConfig.plant_kwargs``).
 
 The plant is anything that satisfies :class:`teleop_gym.plants.Plant`; this module knows no
 backend. Systems are built by :func:`teleop_gym.config.build_system` (the env, the runner and

@@ -116,3 +116,32 @@ def test_config_parses_once_and_the_twin_is_the_same_system_at_zero_delay():
         TeleopConfig.make(gains={"Kq": 1})
     with pytest.raises(ValueError, match="wall_stiffness"):
         TeleopConfig.make(wall_stiffness=-1.0)
+
+
+def test_a_controller_that_diverges_at_once_is_an_unstable_run_not_a_crash():
+    from teleop_gym.control import Controller, Half
+
+    class Broken(Half):
+        def reset(self, handshake):
+            pass
+
+        def emit(self, view):
+            return np.zeros(0)
+
+        def act(self, view, packet):
+            return np.array([np.inf, 0.0])
+
+    res = run_scenario(
+        "case1.1", Controller(Broken("master"), Broken("slave"), "broken"), backend="numpy",
+        duration=0.5,
+    )  # fmt: skip
+    assert res.metrics["stable"] is False
+    assert res.info["termination_reason"].startswith("unstable: non-finite torque at t = 0.000")
+    env = gym.make("PredPDTeleop-v0", backend="numpy",
+                   controller=lambda: Controller(Broken("master"), Broken("slave"), "broken"))  # fmt: skip
+    try:
+        env.reset(seed=0)
+        *_, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
+        assert terminated and "non-finite torque" in info["termination_reason"]
+    finally:
+        env.close()

@@ -189,7 +189,8 @@ def test_numpy_wall_matches_pybullet_in_a_push(mu):
         tau_sim, tau_np = sim.tau_env(), plant.tau_env()
     finally:
         sim.close()
-    # the impact tick differs (Bullet's speculative contact row), then both settle together
+    # the impact tick differs (PyBullet's speculative row applies a smaller impulse than the
+    # numpy plant's), then both settle together
     assert worst < 1e-2, worst
     np.testing.assert_allclose(f_np, f_sim, atol=2e-3 * np.linalg.norm(f_sim))
     np.testing.assert_allclose(tau_np, tau_sim, atol=2e-3 * np.linalg.norm(tau_sim))

@@ -16,8 +16,9 @@ last term collects the constraint impulses ``P`` of the tick. A tick is what one
      ``erp * depth / dt`` with :data:`STOP_ERP` ``= 0.2`` (Bullet's default ``erp``), no
      compliance. A joint that runs into a stop therefore loses its velocity into the stop
      in one tick (an inelastic stop), and sits there while pushed;
-   * the **wall** (slave only) is active when the tip sphere penetrates it by ``p > 0``:
-     the normal row is Bullet's soft contact with ``contactStiffness`` ``k`` and
+   * the **wall** (slave only) is active when the tip sphere penetrates it by ``p > 0`` (and,
+     as a speculative row that only stops the tip at the surface, within
+     :data:`CONTACT_MARGIN` of it): the normal row is Bullet's soft contact with ``contactStiffness`` ``k`` and
      ``contactDamping`` ``c``: ``erp = k dt / (k dt + c)``, compliance
      ``cfm = 1 / ((k dt + c) dt)``, so that at convergence the normal force is
      ``F = k p' + c dp'/dt`` with ``p'`` the penetration at the *end* of the tick (an implicit
