@@ -137,8 +137,11 @@ def test_a_controller_that_diverges_at_once_is_an_unstable_run_not_a_crash():
     )  # fmt: skip
     assert res.metrics["stable"] is False
     assert res.info["termination_reason"].startswith("unstable: non-finite torque at t = 0.000")
-    env = gym.make("PredPDTeleop-v0", backend="numpy",
-                   controller=lambda: Controller(Broken("master"), Broken("slave"), "broken"))  # fmt: skip
+
+    def broken():
+        return Controller(Broken("master"), Broken("slave"), "broken")
+
+    env = gym.make("PredPDTeleop-v0", backend="numpy", controller=broken)
     try:
         env.reset(seed=0)
         *_, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
