@@ -19,7 +19,8 @@ last term collects the constraint impulses ``P`` of the tick. A tick is what one
    * the **wall** (slave only) is active when the tip sphere penetrates it by ``p > 0`` (and,
      as a speculative row that only stops the tip at the surface, within
      :data:`CONTACT_MARGIN` of it): the normal row is Bullet's soft contact with
-     ``contactStiffness`` ``k`` and ``contactDamping`` ``c``: ``erp = k dt / (k dt + c)``, compliance
+     ``contactStiffness`` ``k`` and ``contactDamping`` ``c``: ``erp = k dt / (k dt + c)``,
+     compliance
      ``cfm = 1 / ((k dt + c) dt)``, so that at convergence the normal force is
      ``F = k p' + c dp'/dt`` with ``p'`` the penetration at the *end* of the tick (an implicit
      spring-damper, ``F = k p`` at rest; ``P >= 0``: no adhesion); the friction row acts on
