@@ -23,6 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from teleop_gym.defaults import DT
 from teleop_gym.metrics import SUMMARY_KEYS
 
 from .common import MODELS, Policy, rollout, summarize_rollout, zero_policy
@@ -113,7 +114,7 @@ def residual_controller(name: str | Path, label: str | None = None):
         raise ValueError(f"model {name!r} has role {card['role']!r}, not 'residual'")
     kwargs = card["env_kwargs"]
     base = kwargs.get("controller", "predictive_pd")
-    ticks = int(round(float(kwargs.get("agent_dt", 0.01)) / 1e-3))
+    ticks = int(round(float(kwargs.get("agent_dt", 0.01)) / DT))
     channel = make_channel(kwargs.get("delay", "case1"))  # the training delay's T+ (wave only)
     rate = max(channel.forward.profile.rate_max, channel.backward.profile.rate_max)
     return with_residual(

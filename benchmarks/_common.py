@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from teleop_gym import defaults
 from teleop_gym.control import Gains
 from teleop_gym.metrics import SUMMARY_KEYS
 from teleop_gym.runner import delay_free_deviation, run_scenario
@@ -321,7 +322,7 @@ def case_figure(path: str, p: Play, series: dict[str, np.ndarray]) -> None:
         # No predictor: what the master couples to is the slave's delayed desired state.
         age = np.nan_to_num(series["age_m"], nan=0.0)
         k = np.arange(len(age))
-        lag = np.clip(k - np.round(age / 1e-3).astype(int), 0, None)
+        lag = np.clip(k - np.round(age / defaults.DT).astype(int), 0, None)
         ax.plot(t, series["z_sd"][idx, 1], label="$q_{sd2}(t)$ (actual)", lw=1.2)
         ax.plot(t, series["z_sd"][lag[idx], 1], "--", label="$q_{sd2}(t - T)$ (received)",
                 lw=1.2)  # fmt: skip

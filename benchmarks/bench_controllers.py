@@ -17,12 +17,13 @@ import numpy as np
 
 from teleop_gym.channel import Packet
 from teleop_gym.control import CONTROLLERS, Handshake, SideView, make_controller
+from teleop_gym.defaults import DT
 
 DELAY_TICKS = 250
 
 
 def _signals(ticks: int):
-    t = np.arange(ticks) * 1e-3
+    t = np.arange(ticks) * DT
     q = np.stack([0.3 * np.sin(t), 0.5 * np.sin(0.7 * t)], axis=1)
     dq = np.stack([0.3 * np.cos(t), 0.35 * np.cos(0.7 * t)], axis=1)
     tau = np.stack([0.4 * np.sin(1.3 * t), 0.1 * np.cos(t)], axis=1)
@@ -36,7 +37,7 @@ def measure_controller(name: str, ticks: int = 20000) -> float:
     ctrl = make_controller(name, rate_max=0.1, symmetric=True)
     z = np.zeros(2)
     q0 = np.array([-0.4, 1.6])
-    ctrl.reset(Handshake(1e-3, 0.35, q0, q0, z, z))
+    ctrl.reset(Handshake(DT, 0.35, q0, q0, z, z))
     t, q, dq, tau = _signals(ticks)
     views = [SideView(k, t[k], q[k], dq[k], tau[k]) for k in range(ticks)]
     sent_m: list = []
@@ -48,8 +49,8 @@ def measure_controller(name: str, ticks: int = 20000) -> float:
         sent_m.append(master.emit(view))
         sent_s.append(slave.emit(view))
         j = k - DELAY_TICKS
-        pm = Packet(j, j * 1e-3, sent_s[j]) if j >= 0 else None
-        ps = Packet(j, j * 1e-3, sent_m[j]) if j >= 0 else None
+        pm = Packet(j, j * DT, sent_s[j]) if j >= 0 else None
+        ps = Packet(j, j * DT, sent_m[j]) if j >= 0 else None
         master.act(view, pm)
         slave.act(view, ps)
     elapsed = time.perf_counter() - start

@@ -22,6 +22,7 @@ import numpy as np
 
 from teleop_gym.config import TeleopConfig
 from teleop_gym.config import build_system as teleop_system
+from teleop_gym.defaults import DT
 from teleop_gym.system import TeleopSystem
 
 from .bench_plant import measure_plant_tick
@@ -174,7 +175,7 @@ def main(argv=None) -> dict:
         "loop_tick_numpy_backend_us": loop_numpy * 1e6,
         "env_tick_us": env * 1e6,
         "loop_over_plant": loop / plant,
-        "env_real_time_factor": 1e-3 / env,
+        "env_real_time_factor": DT / env,
         "stages_us": stages,
         "target_loop_tick_us": TARGET_US,
         "target_met": loop * 1e6 <= TARGET_US,
@@ -185,14 +186,14 @@ def main(argv=None) -> dict:
         print(f"raw PyBullet plant tick:                    {plant * 1e6:7.1f} us")
         print(
             f"closed-loop tick (predictive PD, case 1):  {loop * 1e6:7.1f} us "
-            f"({loop / plant:.1f}x the plant, {1e-3 / loop:.0f}x real time)"
+            f"({loop / plant:.1f}x the plant, {DT / loop:.0f}x real time)"
         )
         verdict = "met" if result["target_met"] else "NOT met"
         print(f"target: closed-loop tick <= {TARGET_US:.0f} us (20x real time): {verdict}")
         print(f"closed-loop tick, numpy plant:             {loop_numpy * 1e6:7.1f} us")
         print(
             f"through gym.make (10 ticks per step):      {env * 1e6:7.1f} us/tick "
-            f"({1e-3 / env:.0f}x real time)"
+            f"({DT / env:.0f}x real time)"
         )
         print("where a closed-loop tick goes (us, best of --repeat, timers on each part):")
         for name, us in stages.items():

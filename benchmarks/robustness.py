@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from teleop_gym import metrics
+from teleop_gym import defaults, metrics
 from teleop_gym.config import TeleopConfig, build_system
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.operator import Phase
@@ -37,7 +37,7 @@ from teleop_gym.scenarios import get_scenario
 from teleop_gym.system import Unstable
 
 RESULTS = Path(__file__).resolve().parent / "results"
-DT = 1e-3  # s
+DT = defaults.DT  # s, the control tick
 
 # (approach end, push end) s; retract takes 1 s, release 5.5 s (the final error needs 5 s).
 TIMINGS = {"full": (3.0, 11.0), "quick": (2.0, 6.0)}

@@ -37,7 +37,7 @@ from math import isfinite
 
 import numpy as np
 
-from . import checks
+from . import checks, defaults
 from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
 from .control.couplings import resolve_compensation
@@ -103,7 +103,13 @@ class TeleopSystem:
     """Plant + channel + controller halves + operator, stepped one tick at a time."""
 
     def __init__(
-        self, plant, channel, controller: Controller, operator=None, dt: float = 1e-3, faults=None
+        self,
+        plant,
+        channel,
+        controller: Controller,
+        operator=None,
+        dt: float = defaults.DT,
+        faults=None,
     ):
         if not isinstance(controller, Controller):
             raise ValueError(f"controller must be a Controller, got {controller!r}")
