@@ -262,7 +262,9 @@ def _push_operator(
     t_mid = t_approach + 0.5 * (t_push - t_approach)
     segments: list = [
         (0.0, MinJerk(x0, pre, t_approach + 0.5, t_mid - t_approach - 0.5)),
-        (t_mid, MinJerk(pre, x_push, t_mid, t_push - t_mid - 0.5)),
+        # the last approach is slow and runs into the push phase: a slow slave follows the
+        # master's straight line, and touches where it was designed to
+        (t_mid + 0.5, MinJerk(pre, x_push, t_mid + 0.5, t_push - t_mid + 1.0)),
     ]
     if any(p.kind == "retract" for p in scenario.phases):
         t_retract, t_retracted = scenario.phase_span("retract")
