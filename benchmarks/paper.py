@@ -354,19 +354,14 @@ NOTES: dict[str, str] = {
         "static contact (compare the pd rows)."
     ),
     "force_reflection_inaccurate_case2.2": (
-        "The verdict is formal: the static metric does not apply to either seed, and a NaN "
-        "counts as a failed check. Predictive PD at case 2's delays never holds still on the "
-        "wall (|dq| < 0.02 rad/s for >= 0.5 s): the slave bounces on it with impacts of up to "
-        "15 N m on joint 2, its prediction error is about 14x that of case 1.2, and after the "
-        "release both arms swing onto the joint-2 stop (see fig_case2.2_predictive_pd.png). "
-        "So force reflection is not merely inaccurate, as the paper says, there is no static "
-        "contact to reflect; PD without prediction holds still and reflects within 4 %."
+        "A NaN means that run never held still in contact long enough (|dq| < 0.02 rad/s for "
+        ">= 0.5 s) for a static window (the slave bounces on the wall): the static metric "
+        "does not apply, and a NaN counts as a failed check."
     ),
     "larger_impedance_improves_case2.2_costs_free_motion": (
         "Force reflection and the prediction error improve strongly and the free-motion "
-        "coordination error rises, as the paper says: at factors 2 and 4 the slave holds still "
-        "on the wall (force error 5.5 % and 2.5 %), at factor 1 it never does (NaN, which "
-        "fails the force part). The delay-free deviation is not "
+        "coordination error rises, as the paper says (seed 0: static force error 373 % at "
+        "factor 1, 4.3 % at 2, 4.9 % at 4). The delay-free deviation is not "
         "monotone in the factor: it is measured against the delay-free run with the same "
         "scaled impedance, which is itself more sluggish, so it measures what the delay does "
         "to the scaled system rather than the loss of free-motion performance relative to "
