@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from teleop_gym.defaults import DT
-from teleop_gym.metrics import SUMMARY_KEYS
+from teleop_gym.metrics import SUMMARY_KEYS, time_on_stop
 
 from .common import MODELS, Policy, rollout, summarize_rollout, zero_policy
 
@@ -45,7 +45,7 @@ __all__ = [
 COLUMNS = ("scenario", "controller", "seed", *(k for k in SUMMARY_KEYS if k != "max_abs_X"))
 OPERATOR_COLUMNS = (
     "task", "operator", "seed", "target", "task_error", "final_task_error",
-    "rms_coordination_error", "stable",
+    "rms_coordination_error", "stable", "time_on_stop_master", "time_on_stop_slave",
 )  # fmt: skip
 TRAINING_ONLY = ("duration", "delay")  # env_kwargs that evaluation sets itself
 _TWINS: dict[tuple, dict] = {}
@@ -301,9 +301,21 @@ def evaluate_operator_rows(
                     if len(coord)
                     else math.nan,
                     "stable": not series["terminated"],
+                    **_stop_times(series),
                 }
             )
     finally:
         env.close()
         sampler.close()
     return rows
+
+
+def _stop_times(series: dict) -> dict[str, float]:
+    """Time (s) each arm spent on a joint stop, from the rollout's samples (one per agent
+    step: each counts for its interval)."""
+    if len(series["t"]) == 0:
+        return {"time_on_stop_master": math.nan, "time_on_stop_slave": math.nan}
+    return {
+        "time_on_stop_master": time_on_stop(series["t"], series["q_m"]),
+        "time_on_stop_slave": time_on_stop(series["t"], series["q_s"]),
+    }

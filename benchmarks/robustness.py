@@ -231,7 +231,8 @@ def long_run(seconds: float, seed: int = 0) -> dict:
 COLUMNS = (
     "controller", "fault", "stable", "reason", "rms_coordination_error", "coord_ratio",
     "final_coordination_error", "static_force_reflection_error", "rms_deviation_from_nominal",
-    "max_abs_X", "stale_packets", "lost_packets", "max_packet_age_s", "wall_s",
+    "max_abs_X", "time_on_stop_master", "time_on_stop_slave", "min_stop_margin",
+    "stale_packets", "lost_packets", "max_packet_age_s", "wall_s",
 )  # fmt: skip
 
 
