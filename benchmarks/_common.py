@@ -195,10 +195,12 @@ def deviation(p: Play, results: dict[Play, dict]) -> float:
     return delay_free_deviation(p.scenario, results[own]["series"], results[free]["series"])
 
 
-def _context():
+def worker_context():
+    """A start method whose workers begin from a clean interpreter: each run solves its Lemma 2
+    certificate (cvxpy, BLAS threads) in its worker, and a worker forked from a parent that
+    has started such threads (torch, BLAS, cvxpy in a test session) can deadlock."""
     methods = multiprocessing.get_all_start_methods()
-    # fork is cheap and safe here: the parent never connects to PyBullet.
-    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
 def run_plays(
@@ -230,7 +232,7 @@ def run_plays(
             bar.update()
     else:
         with (
-            ProcessPoolExecutor(max_workers=workers, mp_context=_context()) as pool,
+            ProcessPoolExecutor(max_workers=workers, mp_context=worker_context()) as pool,
             ThreadPoolExecutor(max_workers=1) as thread,
         ):
             pending = {pool.submit(play, p, drawings.get(p, ())): p for p in todo}

@@ -36,6 +36,8 @@ from teleop_gym.operator import Phase
 from teleop_gym.scenarios import get_scenario
 from teleop_gym.system import Unstable
 
+from ._common import worker_context
+
 RESULTS = Path(__file__).resolve().parent / "results"
 DT = defaults.DT  # s, the control tick
 
@@ -345,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--jobs must be >= 1, actual value: {args.jobs!r}")
     started = time.perf_counter()
     cases = [(c, name, spec) for name, spec in faults_for(mode).items() for c in CONTROLLERS]
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=worker_context()) as pool:
         long_future = pool.submit(long_run, seconds)
         futures = [pool.submit(run_case, c, name, spec, mode) for c, name, spec in cases]
         rows = []
