@@ -144,7 +144,7 @@ class TeleopConfig:
             faults=make_faults(faults),
             backend=backend,
             operator_kwargs=op_kwargs,
-            duration=sc.duration if duration is None else checks.positive("duration", duration),
+            duration=sc.duration if duration is None else _duration(duration),
             gui=checks.boolean("gui", gui),
         )
 
@@ -222,6 +222,15 @@ def build_system(config: TeleopConfig, operator: Any = "scripted", copy_controll
 def delay_free_twin(config: TeleopConfig) -> TeleopConfig:
     """The same system at ``T = 0``: same controller, plants, faults, operator and duration."""
     return config.replace(delay=0.0, gui=False)
+
+
+def _duration(value: Any) -> float:
+    duration = checks.positive("duration", value, "s")
+    if duration < defaults.DT:
+        raise ValueError(
+            f"duration must be at least one control tick ({defaults.DT} s), actual value: {value!r}"
+        )
+    return duration
 
 
 def _params(name: str, value: Any) -> ArmParams | None:

@@ -80,7 +80,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     ``reset(seed=...)``. ``reset(options={"target": ...})`` sets the task target.
 
     ## Episode End
-    Truncation at the scenario's duration (also ``max_episode_steps`` at registration).
+    Truncation at the scenario's duration, rounded up to whole agent steps (also
+    ``max_episode_steps`` at registration).
     Termination when the state is non-finite or ``|X| >= stability_bound`` (eq 31), with
     ``info["termination_reason"]``; the observation is then the last finite one.
 
@@ -148,6 +149,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         checks.choice("side", side, SIDES)
         if render_mode is not None:
             checks.choice("render_mode", render_mode, self.metadata["render_modes"])
+        if render_mode == "human" and backend != "pybullet":
+            raise ValueError(
+                "render_mode 'human' opens PyBullet's GUI: it needs backend='pybullet'; use "
+                f"'rgb_array' with the {backend!r} backend, actual value: {render_mode!r}"
+            )
         # the composition root parses every knob of the teleoperator once
         self.config = TeleopConfig.make(
             scenario,

@@ -90,7 +90,7 @@ def run_config(config: TeleopConfig, seed: int = 0, delay_free_partner: bool = T
     """:func:`run_scenario` for a built :class:`~teleop_gym.config.TeleopConfig`."""
     series, info = _play(config, seed)
     controller = config.controller
-    name = controller.name if isinstance(controller, Controller) else controller
+    name = controller if isinstance(controller, str) else info["controller"]
     free = None
     if delay_free_partner and isinstance(controller, str):
         free = series if name == "delay_free" else _play(delay_free_twin(config), seed)[0]
@@ -136,6 +136,7 @@ def _play(config: TeleopConfig, seed: int) -> tuple[dict[str, np.ndarray], dict[
     finally:
         system.close()
     info["lemma2"] = _lemma2(system)
+    info["controller"] = system.controller.name
     return series, info
 
 
@@ -213,13 +214,13 @@ def summarize_series(sc: str | Scenario, series, free, duration: float) -> dict[
     the scenario's windows: the row :func:`run_scenario` reports, for other recorders."""
     sc = get_scenario(sc)
     s = dict(series)
-    end = series["t"][-1]
     keep = np.isfinite(s["q_s"]).all(axis=1)
     if not keep.any():  # unstable from the first tick: nothing to measure
         summary = {k: math.nan for k in metrics.SUMMARY_KEYS}
         summary.update(stable=False, simulated_s=float(duration))
         return summary
     s = {k: v[keep] for k, v in s.items()}
+    end = s["t"][-1]  # the last sample measured (a run that stopped early ends there)
     if free is not None:
         s["q_m_free"] = free["q_m"][keep]
         s["q_s_free"] = free["q_s"][keep]

@@ -165,6 +165,9 @@ class TeleopSystem:
         """
         k = self.k
         t = k * self.dt
+        if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
+            # (a non-finite torque of the right shape ends the run as Unstable below)
+            torque = checks.vector(f"torque of the {role.kind} role", torque, 2, "N m")
         (q_m, dq_m, q_s, dq_s, tau_env), m = self.sense()
         if role is not None and role.kind == "operator":
             tau_op = torque

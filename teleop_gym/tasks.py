@@ -80,7 +80,8 @@ class PressTask(Task):
     name = "press"
 
     def check_target(self, target: Any, params: ArmParams) -> float:
-        if not (isinstance(target, (int, float, np.number)) and 0 < float(target) < 1e3):
+        number = isinstance(target, (int, float, np.number)) and not isinstance(target, bool)
+        if not (number and 0 < float(target) < 1e3):
             raise ValueError(
                 f"press target must be a force in (0, 1000) N, actual value: {target!r}"
             )

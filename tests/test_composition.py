@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import math
 import re
 from pathlib import Path
 
@@ -148,3 +149,49 @@ def test_a_controller_that_diverges_at_once_is_an_unstable_run_not_a_crash():
         assert terminated and "non-finite torque" in info["termination_reason"]
     finally:
         env.close()
+
+
+def test_bad_inputs_of_the_new_api_are_named():
+    with pytest.raises(ValueError, match="duration must be at least one control tick"):
+        TeleopConfig.make(duration=0.0004)
+    plant = make_plant("numpy")
+    with pytest.raises(ValueError, match="q_master must be 2 finite numbers"):
+        plant.reset([0.0, 0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(ValueError, match="q_master must be 2 finite numbers"):
+        plant.reset([np.nan, 0.0], [0.0, 0.0])
+    from teleop_gym.system import Role
+
+    system = build_system(TeleopConfig.make(backend="numpy"))
+    try:
+        sc = system.operator and TeleopConfig.make().scenario
+        system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+        with pytest.raises(ValueError, match="torque of the residual role"):
+            system.tick(None, Role("residual", "slave"))
+    finally:
+        system.close()
+    with pytest.raises(ValueError, match="needs backend='pybullet'"):
+        gym.make("PredPDTeleop-v0", backend="numpy", render_mode="human")
+    from teleop_gym.tasks import TASKS
+
+    with pytest.raises(ValueError, match="press target"):
+        TASKS["press"].check_target(True, None)
+
+
+def test_an_early_stopped_run_is_measured_up_to_where_it_stopped():
+    from teleop_gym.runner import summarize_series
+
+    res = run_scenario("case1.2", "pd", backend="numpy", duration=12.0, delay_free_partner=False)
+    series = {k: v.copy() for k, v in res.series.items()}
+    for v in series.values():
+        v[11000:] = np.nan  # as _record leaves a run that became unstable at 11 s
+    summary = summarize_series("case1.2", series, None, 12.0)
+    from teleop_gym import metrics
+
+    keep = slice(0, 11000)
+    names = ("t", "q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env")
+    expected = metrics.summarize(
+        {k: res.series[k][keep] for k in names}, window=(0.0, 34.0), contact_window=(8.0, 10.999)
+    )  # the scenario's contact window (8, 31 s), cut where the run stopped
+    got = summary["static_force_reflection_error"]
+    assert math.isfinite(got) and got == expected["static_force_reflection_error"]
+    assert summary["stable"] is False

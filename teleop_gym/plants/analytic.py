@@ -117,10 +117,10 @@ class AnalyticPlant:
 
     def reset(self, q_master, q_slave, dq_master=None, dq_slave=None) -> None:
         """Place both arms (rad, rad/s); no contact force until the next step."""
-        self.q_m = np.array(q_master, dtype=float)
-        self.q_s = np.array(q_slave, dtype=float)
-        self.dq_m = np.zeros(2) if dq_master is None else np.array(dq_master, dtype=float)
-        self.dq_s = np.zeros(2) if dq_slave is None else np.array(dq_slave, dtype=float)
+        self.q_m = checks.vector("q_master", q_master, 2, "rad")
+        self.q_s = checks.vector("q_slave", q_slave, 2, "rad")
+        self.dq_m = np.zeros(2) if dq_master is None else checks.vector("dq_master", dq_master)
+        self.dq_s = np.zeros(2) if dq_slave is None else checks.vector("dq_slave", dq_slave)
         self._force = np.zeros(3)
         self._moment = 0.0
 
