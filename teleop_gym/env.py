@@ -13,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from . import checks, defaults, metrics
-from .arm import JOINT_LIMITS, ArmParams, forward_kinematics
+from .arm import ArmParams, forward_kinematics
 from .config import MAX_DELAY_BOUND, TeleopConfig, build_system, delay_free_twin
 from .control import OBS_BOUND, bounded_observation, side_observation
 from .scenarios import Scenario
@@ -461,9 +461,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
 # ---------------------------------------------------------------------------- helpers
 
 # joint angles strictly inside these bands are off the stops (metrics.time_on_stop's rule)
-_STOP_BANDS = tuple(
-    (lo + metrics.STOP_TOLERANCE, hi - metrics.STOP_TOLERANCE) for lo, hi in JOINT_LIMITS
-)
+_STOP_BANDS = metrics.stop_bands()
 
 
 def _locals_for_pickle(values: dict) -> dict:

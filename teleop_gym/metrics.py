@@ -65,6 +65,7 @@ __all__ = [
     "static_force_reflection_error",
     "state_norm_sq",
     "static_windows",
+    "stop_bands",
     "stop_margin",
     "summarize",
     "time_on_stop",
@@ -410,11 +411,17 @@ def energy(t: Any, power: Any) -> np.ndarray:
     return np.concatenate(([0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))))
 
 
+def stop_bands(limits=JOINT_LIMITS, tolerance: float = STOP_TOLERANCE) -> tuple:
+    """Per joint ``(lo, hi)`` (rad): a joint angle strictly inside is off its stops, one at or
+    beyond either end is on a stop (the rule of :func:`time_on_stop` and the env's info)."""
+    return tuple((lo + tolerance, hi - tolerance) for lo, hi in limits)
+
+
 def _on_stop(q: Any, limits, tolerance: float) -> np.ndarray:
     q = _series("q", q, ncols=(2,))
     on = np.zeros(q.shape[0], dtype=bool)
-    for j, (lo, hi) in enumerate(limits):
-        on |= (q[:, j] >= hi - tolerance) | (q[:, j] <= lo + tolerance)
+    for j, (lo, hi) in enumerate(stop_bands(limits, tolerance)):
+        on |= (q[:, j] >= hi) | (q[:, j] <= lo)
     return on
 
 

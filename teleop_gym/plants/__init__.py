@@ -30,6 +30,7 @@ __all__ = [
     "Plant",
     "PlantState",
     "backends",
+    "checked_world",
     "make_plant",
     "register_plant",
 ]
@@ -60,6 +61,32 @@ PLANT_KEYWORDS = (
     "wall_friction",
     "gui",
 )
+
+
+def checked_world(
+    *,
+    dt,
+    master_base,
+    slave_base,
+    wall_distance,
+    wall_angle,
+    wall_stiffness,
+    wall_damping,
+    wall_friction,
+) -> dict[str, Any]:
+    """The numbers of :data:`PLANT_KEYWORDS` every backend takes, checked the one way: the tick
+    (s), the two base positions (m), the wall's pose (m, rad), stiffness (N/m, > 0), damping
+    (N s/m) and Coulomb coefficient (>= 0). Returns them as floats and arrays."""
+    return {
+        "dt": checks.positive("dt", dt, "s"),
+        "master_base": checks.vector("master_base", master_base, 3, "m"),
+        "slave_base": checks.vector("slave_base", slave_base, 3, "m"),
+        "wall_distance": checks.finite("wall_distance", wall_distance),
+        "wall_angle": checks.finite("wall_angle", wall_angle),
+        "wall_stiffness": checks.positive("wall_stiffness", wall_stiffness, "N/m"),
+        "wall_damping": checks.nonnegative("wall_damping", wall_damping, "N s/m"),
+        "wall_friction": checks.nonnegative("wall_friction", wall_friction),
+    }  # fmt: skip
 
 
 @runtime_checkable

@@ -53,7 +53,7 @@ import numpy as np
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
-from . import PlantState
+from . import PlantState, checked_world
 
 __all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
 
@@ -81,12 +81,12 @@ class AnalyticPlant:
         wall_friction: float = defaults.WALL_FRICTION,
         gui: bool = False,
     ) -> None:
-        self.dt = checks.positive("dt", dt, "s")
-        wall_stiffness = checks.positive("wall_stiffness", wall_stiffness, "N/m")
-        wall_damping = checks.nonnegative("wall_damping", wall_damping, "N s/m")
-        wall_friction = checks.nonnegative("wall_friction", wall_friction)
-        wall_distance = checks.finite("wall_distance", wall_distance)
-        wall_angle = checks.finite("wall_angle", wall_angle)
+        world = checked_world(
+            dt=dt, master_base=master_base, slave_base=slave_base, wall_distance=wall_distance,
+            wall_angle=wall_angle, wall_stiffness=wall_stiffness, wall_damping=wall_damping,
+            wall_friction=wall_friction,
+        )  # fmt: skip
+        self.dt = world["dt"]
         if checks.boolean("gui", gui):
             raise ValueError(
                 "gui must be False for the numpy plant (it has no GUI; render_rgb draws it), "
@@ -98,16 +98,17 @@ class AnalyticPlant:
         self.joint_limits = JOINT_LIMITS
         self.master_params = master_params or ArmParams()
         self.slave_params = slave_params or ArmParams()
-        self.master_base = checks.vector("master_base", master_base, 3, "m")
-        self.slave_base = checks.vector("slave_base", slave_base, 3, "m")
+        self.master_base = world["master_base"]
+        self.slave_base = world["slave_base"]
         self.theta_m = self.master_params.theta
         self.theta_s = self.slave_params.theta
         self.wall_enabled = bool(wall)
-        self.wall_distance = wall_distance
-        self.wall_normal = np.array([math.cos(wall_angle), math.sin(wall_angle)])
-        self.k = wall_stiffness
-        self.c = wall_damping
-        self.mu = wall_friction
+        self.wall_distance = world["wall_distance"]
+        angle = world["wall_angle"]
+        self.wall_normal = np.array([math.cos(angle), math.sin(angle)])
+        self.k = world["wall_stiffness"]
+        self.c = world["wall_damping"]
+        self.mu = world["wall_friction"]
         self.tip_radius = defaults.TIP_RADIUS
         # Bullet's soft contact: error reduction and compliance (per impulse) of the normal row
         kdt = self.k * self.dt

@@ -37,7 +37,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, asset_path, forward_kinematics, jacobian
-from . import PlantState
+from . import PlantState, checked_world
 
 __all__ = ["DEFAULT_DT", "HOME_Q", "TIP_RADIUS", "TeleopSim", "arm_urdf"]
 
@@ -170,7 +170,12 @@ class TeleopSim:
         gui: bool = False,
     ) -> None:
         self._client: BulletClient | None = None  # set first, so close() works if init fails
-        self.dt = checks.positive("dt", dt, "s")
+        world = checked_world(
+            dt=dt, master_base=master_base, slave_base=slave_base, wall_distance=wall_distance,
+            wall_angle=wall_angle, wall_stiffness=wall_stiffness, wall_damping=wall_damping,
+            wall_friction=wall_friction,
+        )  # fmt: skip
+        self.dt = world["dt"]
         if self.dt > 0.01:
             raise ValueError(f"dt must be <= 0.01 s, actual value: {dt!r}")
         for name, params in (("master_params", master_params), ("slave_params", slave_params)):
@@ -178,14 +183,14 @@ class TeleopSim:
                 raise TypeError(f"{name} must be an ArmParams or None, actual value: {params!r}")
         self.master_params = master_params if master_params is not None else ArmParams.from_urdf()
         self.slave_params = slave_params if slave_params is not None else ArmParams.from_urdf()
-        self.master_base = checks.vector("master_base", master_base, 3)
-        self.slave_base = checks.vector("slave_base", slave_base, 3)
+        self.master_base = world["master_base"]
+        self.slave_base = world["slave_base"]
         self.wall_enabled = bool(wall)
-        self.wall_distance = checks.finite("wall_distance", wall_distance)
-        self.wall_angle = checks.finite("wall_angle", wall_angle)
-        self.wall_stiffness = checks.positive("wall_stiffness", wall_stiffness, "N/m")
-        self.wall_damping = checks.nonnegative("wall_damping", wall_damping, "N s/m")
-        self.wall_friction = checks.nonnegative("wall_friction", wall_friction)
+        self.wall_distance = world["wall_distance"]
+        self.wall_angle = world["wall_angle"]
+        self.wall_stiffness = world["wall_stiffness"]
+        self.wall_damping = world["wall_damping"]
+        self.wall_friction = world["wall_friction"]
 
         if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
             # PyBullet's GUI ends the whole process when it finds no X server: refuse first
