@@ -11,6 +11,20 @@ logs (``monitor.csv``, ``eval/monitor.csv``), EvalCallback results (``evaluation
 card ``model.json`` (command, seed, versions, training time). TensorBoard logs go to
 ``tb/`` only when ``tensorboard`` is importable; otherwise they are skipped with a note.
 ``--ship`` copies the model and card to ``baselines/models/<name>.zip/.json``.
+
+A grid of runs (training seeds x hyperparameter values), one run per trial::
+
+    python -m baselines.train --algo ppo --config residual --seeds 0 1 2 \
+        --grid learning_rate=0.0003,0.0001 [--ray [ADDRESS]]
+
+Each trial is the single run above with ``--seed S --set KEY=VALUE ... --name
+<name>_<key><value>..._seed<S>``, so it writes the same run directory and card; a trial whose
+``model.json`` already exists is skipped (a resumed grid does only what is left), and
+``<log-dir>/<name>_grid.csv`` lists every trial with its status. Without ``--ray`` the trials
+run one after the other here; with it, each is a Ray Tune trial (one CPU each, the optional
+extra ``cluster``), on a local Ray or on the cluster at ``ADDRESS``. On a cluster of several
+machines ``--log-dir`` must be a folder that every machine sees (a shared file system): each
+trial writes its run directory where it runs.
 """
 
 from __future__ import annotations
@@ -18,12 +32,14 @@ from __future__ import annotations
 import argparse
 import csv
 import importlib.util
+import itertools
 import json
 import shlex
 import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -50,12 +66,66 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--ship", action="store_true", help="copy model and card to baselines/models")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one hyperparameter of the config (YAML value; repeatable)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="a grid over these training seeds (one trial each)",
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="a grid over these values of one hyperparameter (repeatable: product)",
+    )
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run the grid's trials as Ray Tune trials (local Ray, or join ADDRESS)",
+    )
     return p
 
 
-def main(argv: list[str] | None = None) -> dict:
-    """Train one model; returns its card (also written as ``model.json``)."""
+def main(argv: list[str] | None = None) -> dict | list[dict]:
+    """Train one model and return its card (also written as ``model.json``); with
+    ``--seeds``, ``--grid`` or ``--ray``, run the grid and return one row per trial."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
+    if args.seeds is not None or args.grid or args.ray is not None:
+        return run_grid(args, argv)
+    return train(args, argv)
+
+
+def _overrides(items: list[str], option: str) -> dict[str, Any]:
+    """``["KEY=VALUE", ...]`` -> ``{KEY: yaml value}``; a clear error for a malformed item."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key or key in RESERVED:
+            raise ValueError(
+                f"{option} must be KEY=VALUE with KEY a hyperparameter (not one of {RESERVED}), "
+                f"actual value: {item!r}"
+            )
+        out[key] = yaml.safe_load(value)
+    return out
+
+
+def train(args: argparse.Namespace, argv: list[str]) -> dict:
+    """One training run (see the module docstring); returns its card."""
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -63,6 +133,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     torch.set_num_threads(args.threads)
     cfg = load_config(args.algo, args.env, args.config, args.hyperparams)
+    cfg.update(_overrides(args.set, "--set"))
     n_timesteps = int(args.timesteps or cfg["n_timesteps"])
     env_kwargs = dict(cfg.get("env_kwargs") or {})
     if args.env_kwargs:
@@ -120,9 +191,7 @@ def main(argv: list[str] | None = None) -> dict:
     eval_env.close()
     curve = plot_learning_curve(run_dir, f"{name} ({args.env}, {args.config})")
 
-    command = "python -m baselines.train " + " ".join(
-        shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv)
-    )
+    command = "python -m baselines.train " + " ".join(shlex.quote(a) for a in argv)
     card = {
         "name": name,
         "algo": args.algo,
@@ -151,6 +220,159 @@ def main(argv: list[str] | None = None) -> dict:
             shutil.copy(curve, MODELS / f"{name}_curve.png")
     print(f"{name}: {n_timesteps} steps in {seconds:.0f} s -> {run_dir / 'model.zip'}")
     return card
+
+
+# --- grids --------------------------------------------------------------------------------
+
+GRID_COLUMNS = ("trial", "seed", "overrides", "status", "n_timesteps", "training_time_s",
+                "final_eval_return", "run_dir")  # fmt: skip
+_GRID_OPTIONS = {"--seeds": "many", "--grid": 1, "--ray": "optional", "--name": 1, "--seed": 1}
+
+
+def trials(args: argparse.Namespace) -> list[tuple[str, int, dict[str, Any]]]:
+    """``(name, seed, overrides)`` of every trial of the grid, in a fixed order."""
+    axes = []
+    for item in args.grid:
+        key, sep, values = item.partition("=")
+        if not sep or not key or not values:
+            raise ValueError(f"--grid must be KEY=V1,V2,..., actual value: {item!r}")
+        axes.append([(key, v) for v in values.split(",")])
+    base = args.name or f"{args.algo}_{args.config}"
+    seeds = args.seeds if args.seeds is not None else [args.seed]
+    out = []
+    for combo in itertools.product(*axes):
+        overrides = _overrides([f"{k}={v}" for k, v in combo], "--grid")
+        tag = "".join(f"_{k}{v}" for k, v in combo)
+        for seed in seeds:
+            out.append((f"{base}{tag}_seed{seed}", seed, overrides))
+    return out
+
+
+def _trial_argv(argv: list[str], name: str, seed: int, overrides: dict[str, Any]) -> list[str]:
+    """The single-run command line of one trial: the grid's, less the grid options."""
+    out, skip = [], 0
+    for i, a in enumerate(argv):
+        if skip:
+            skip -= 1
+            continue
+        opt, eq, _ = a.partition("=")
+        kind = _GRID_OPTIONS.get(opt)
+        if kind is None:
+            out.append(a)
+            continue
+        if eq:
+            continue
+        if kind == 1:
+            skip = 1
+        elif kind == "optional":
+            skip = int(i + 1 < len(argv) and not argv[i + 1].startswith("-"))
+        else:  # every following value
+            while i + 1 + skip < len(argv) and not argv[i + 1 + skip].startswith("-"):
+                skip += 1
+    sets = [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
+    return [*out, "--seed", str(seed), "--name", name, *[x for s in sets for x in ("--set", s)]]
+
+
+def _run_trial(argv: list[str]) -> dict:
+    """One trial in this process: its card."""
+    return train(_parser().parse_args(argv), argv)
+
+
+def _tune_trial(config: dict) -> None:
+    """A Ray Tune trial: one training run; reports its training time."""
+    from ray import tune
+
+    card = _run_trial(config["argv"])
+    tune.report({"training_time_s": card["training_time_s"]})
+
+
+def run_grid(args: argparse.Namespace, argv: list[str]) -> list[dict]:
+    """Run (or resume) the grid; writes ``<log-dir>/<name>_grid.csv``; one row per trial."""
+    if args.ship and (args.seeds is not None and len(args.seeds) > 1 or args.grid):
+        print("--ship with a grid: every trial is shipped under its own name")
+    log_dir = Path(args.log_dir).resolve()  # Tune runs a trial in its own folder
+    argv = [*argv, "--log-dir", str(log_dir)]
+    planned = trials(args)
+    todo, rows = [], {}
+    for name, seed, overrides in planned:
+        if (log_dir / name / "model.json").exists():
+            rows[name] = _grid_row(log_dir, name, seed, overrides, "done (skipped: already run)")
+        else:
+            todo.append((name, seed, overrides))
+    print(f"grid: {len(planned)} trials, {len(planned) - len(todo)} already done, "
+          f"{len(todo)} to run" + (f" on Ray ({args.ray})" if args.ray else ""))  # fmt: skip
+    specs = [_trial_argv(argv, name, seed, overrides) for name, seed, overrides in todo]
+    if todo and args.ray is None:
+        for (name, seed, overrides), spec in zip(todo, specs, strict=True):
+            try:
+                _run_trial(spec)
+                status = "done"
+            except Exception as err:  # a failed trial must not lose the others
+                status = f"error: {type(err).__name__}: {err}"
+            rows[name] = _grid_row(log_dir, name, seed, overrides, status)
+    elif todo:
+        errors = _tune(args, log_dir, todo, specs)
+        for name, seed, overrides in todo:
+            status = f"error: {errors[name]}" if name in errors else "done"
+            rows[name] = _grid_row(log_dir, name, seed, overrides, status)
+    out = [rows[name] for name, _, _ in planned]
+    base = args.name or f"{args.algo}_{args.config}"
+    path = log_dir / f"{base}_grid.csv"
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=GRID_COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(out)
+    failed = [r for r in out if r["status"].startswith("error")]
+    print(f"grid: {len(out) - len(failed)}/{len(out)} trials done -> {path}")
+    for r in failed:
+        print(f"  trial {r['trial']}: {r['status']}", file=sys.stderr)
+    return out
+
+
+def _tune(args, log_dir: Path, todo, specs) -> dict[str, str]:
+    """Run ``specs`` as Ray Tune trials (one CPU each); ``{trial name: error}`` of failures."""
+    from ray import tune
+
+    from teleop_gym.parallel import connect
+
+    connect(args.ray)
+    names = {tuple(spec): name for (name, _, _), spec in zip(todo, specs, strict=True)}
+    tuner = tune.Tuner(
+        tune.with_resources(_tune_trial, {"cpu": max(1, args.threads)}),
+        param_space={"argv": tune.grid_search(specs)},
+        run_config=tune.RunConfig(
+            name=f"{args.name or f'{args.algo}_{args.config}'}_tune",
+            storage_path=str(log_dir / "_tune"),
+            verbose=0,
+        ),
+    )
+    errors = {}
+    for result in tuner.fit():
+        if result.error is not None:
+            err = result.error
+            cause = getattr(err, "cause", None) or err
+            errors[names[tuple(result.config["argv"])]] = f"{type(cause).__name__}: {cause}"
+    return errors
+
+
+def _grid_row(log_dir: Path, name: str, seed: int, overrides: dict, status: str) -> dict:
+    card_path = log_dir / name / "model.json"
+    card = json.loads(card_path.read_text()) if card_path.exists() else {}
+    final = float("nan")
+    evals = log_dir / name / "evaluations.npz"
+    if evals.exists():
+        results = np.load(evals)["results"]
+        final = float(results[-1].mean()) if len(results) else final
+    return {
+        "trial": name,
+        "seed": seed,
+        "overrides": json.dumps(overrides, sort_keys=True),
+        "status": status,
+        "n_timesteps": card.get("n_timesteps", ""),
+        "training_time_s": card.get("training_time_s", ""),
+        "final_eval_return": final,
+        "run_dir": str(log_dir / name),
+    }
 
 
 def _progress(disabled: bool) -> bool:

@@ -19,12 +19,14 @@ Two identities keep the number of plays down, both true by construction of the r
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
+import io
+import math
 import os
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -33,6 +35,7 @@ from tqdm import tqdm
 from teleop_gym import defaults
 from teleop_gym.control import Gains
 from teleop_gym.metrics import SUMMARY_KEYS
+from teleop_gym.parallel import TaskFailure, run_tasks
 from teleop_gym.runner import delay_free_deviation, run_scenario
 from teleop_gym.scenarios import get_scenario
 
@@ -44,6 +47,7 @@ __all__ = [
     "canonical",
     "default_workers",
     "deviation",
+    "failures",
     "play",
     "run_plays",
     "sweep_delay",
@@ -160,7 +164,9 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
     """Simulate ``p``; return its metrics and the joint series needed for pairing.
 
     ``figures``: ``(path, shown)`` pairs; a case figure (paper Figs. 3-7 style) titled after
-    the play ``shown`` (one that :func:`canonical` maps to ``p``) is written to each path.
+    the play ``shown`` (one that :func:`canonical` maps to ``p``) is drawn for each path and
+    returned as PNG bytes (``"figures"``: ``{path: bytes}``), for the caller to write: a worker
+    on another machine cannot write into the caller's folder.
     """
     start, cpu = time.perf_counter(), time.process_time()
     gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
@@ -175,10 +181,14 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
         delay_free_partner=False,
         operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
     )
+    drawn = {}
     for path, shown in figures:
-        case_figure(path, shown, res.series)
+        buffer = io.BytesIO()
+        case_figure(buffer, shown, res.series)
+        drawn[path] = buffer.getvalue()
     keep = {k: res.series[k] for k in ("t", "q_m", "q_s")}
     return {
+        "figures": drawn,
         "metrics": {k: res.metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
         "simulated_s": float(res.metrics["simulated_s"]),
         "series": keep,
@@ -192,15 +202,22 @@ def deviation(p: Play, results: dict[Play, dict]) -> float:
     own, free = canonical(p), twin(p)
     if own == free:
         return 0.0
+    if results[own]["series"] is None or results[free]["series"] is None:
+        return math.nan  # one of the two runs failed (see failures())
     return delay_free_deviation(p.scenario, results[own]["series"], results[free]["series"])
 
 
-def worker_context():
-    """A start method whose workers begin from a clean interpreter: each run solves its Lemma 2
-    certificate (cvxpy, BLAS threads) in its worker, and a worker forked from a parent that
-    has started such threads (torch, BLAS, cvxpy in a test session) can deadlock."""
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+def failed(p: Play, failure: TaskFailure) -> dict[str, Any]:
+    """The result slot of a play whose run raised: every metric NaN, no series."""
+    metrics = {k: math.nan for k in (*SUMMARY_KEYS, "lemma2_certified")}
+    return {"metrics": metrics, "simulated_s": 0.0, "series": None, "figures": {},
+            "wall_s": 0.0, "cpu_s": 0.0, "failure": failure}  # fmt: skip
+
+
+def failures(results: dict[Play, dict]) -> list[TaskFailure]:
+    """The runs of ``results`` that raised, in a stable order (their rows hold NaN)."""
+    found = [r["failure"] for r in results.values() if r.get("failure") is not None]
+    return sorted(found, key=lambda f: f.label)
 
 
 def run_plays(
@@ -209,42 +226,45 @@ def run_plays(
     figures: Iterable[tuple[Play, str]] = (),
     side_work=None,
     progress: bool = True,
+    ray: str | None = None,
 ) -> tuple[dict[Play, dict], Any]:
     """Run every distinct canonical play of ``plays``; returns ``{canonical play: result}``.
 
-    ``workers`` processes (1: in this process, in order). ``figures``: ``(play, path)`` pairs,
-    each PNG written by the process that runs the play. ``side_work()`` (e.g. the cvxpy
-    certificates) runs in a thread of this process while the pool works; its return value is
-    returned second. Longest plays are submitted first, so the pool's tail stays short;
-    results do not depend on ``workers``.
+    ``workers`` processes (1: in this process, in order), or Ray tasks where ``ray`` is set
+    (``"local"`` or a cluster address, :func:`teleop_gym.parallel.run_tasks`). ``figures``:
+    ``(play, path)`` pairs; each PNG is drawn by the worker that runs the play and written
+    here. ``side_work()`` (e.g. the cvxpy certificates) runs in a thread of this process
+    while the workers work; its return value is returned second. Longest plays are submitted
+    first, so the tail stays short; results do not depend on ``workers`` or ``ray``. A play
+    that raises does not stop the others: its result holds NaN metrics and the failure
+    (:func:`failures`).
     """
     drawings: dict[Play, list[tuple[str, Play]]] = {}
     for shown, path in figures:
         drawings.setdefault(canonical(shown), []).append((path, shown))
     todo = sorted({canonical(p) for p in plays}, key=lambda p: (-_cost(p), repr(p)))
-    results: dict[Play, dict] = {}
     bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, smoothing=0)
-    side = None
-    if workers <= 1:
-        side = side_work() if side_work else None
-        for p in todo:
-            results[p] = play(p, drawings.get(p, ()))
-            bar.update()
-    else:
-        with (
-            ProcessPoolExecutor(max_workers=workers, mp_context=worker_context()) as pool,
-            ThreadPoolExecutor(max_workers=1) as thread,
-        ):
-            pending = {pool.submit(play, p, drawings.get(p, ())): p for p in todo}
-            side_future = thread.submit(side_work) if side_work else None
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    results[pending.pop(future)] = future.result()
-                    bar.update()
-            side = side_future.result() if side_future else None
+    tasks = [(p, drawings.get(p, ())) for p in todo]
+    labels = [_label(p) for p in todo]
+    with ThreadPoolExecutor(max_workers=1) as thread:
+        side_future = thread.submit(side_work) if side_work and (workers > 1 or ray) else None
+        side = side_work() if side_work and side_future is None else None
+        done = run_tasks(play, tasks, labels, workers=workers, ray=ray, progress=bar.update)
+        side = side_future.result() if side_future else side
     bar.close()
+    results: dict[Play, dict] = {}
+    for p, result in zip(todo, done, strict=True):
+        results[p] = failed(p, result) if isinstance(result, TaskFailure) else result
+        for path, png in results[p]["figures"].items():
+            Path(path).write_bytes(png)
     return results, side
+
+
+def _label(p: Play) -> str:
+    """The benchmark cell of a play, as a failure report names it."""
+    delay = "scenario delay" if p.delay is None else f"delay {p.delay!r}"
+    return (f"{p.scenario} / {p.controller} / seed {p.seed} / {delay} / impedance "
+            f"{p.impedance:g} / {p.backend}")  # fmt: skip
 
 
 def play_duration(p: Play) -> float:

@@ -4,6 +4,7 @@
 Usage::
 
     python -m benchmarks.paper [--quick] [--workers N] [--seeds K] [--out benchmarks/results]
+                               [--ray [ADDRESS]]
 
 One command, five stages run in one process pool (every distinct simulation once):
 
@@ -22,6 +23,11 @@ plant and channel are deterministic). ``--quick`` is a smoke run (about a minute
 plant, 6 s runs, one seed, three sweep points): same files and columns, numbers not
 meaningful (no release, no static contact). Timings go to ``timing.json`` only, so two runs
 write identical CSVs; rows are sorted, so they do not depend on ``--workers`` either.
+
+``--ray [ADDRESS]`` runs every run as a Ray task (:mod:`teleop_gym.parallel`): on a local Ray
+with ``--workers`` CPUs, or on the cluster at ``ADDRESS``; the files are the same bytes. A run
+that raises is reported with its cell (also in ``failures.json``, exit status 1); its rows hold
+NaN and every other result is written.
 
 This module owns :func:`main` and the stage registry (:data:`STAGES`); each stage module run
 alone (``python -m benchmarks.sweep``, ``.scaling``, ``.cross_backend``) calls :func:`main`
@@ -42,6 +48,7 @@ from typing import Any
 
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import SUMMARY_KEYS, UNITS
+from teleop_gym.parallel import ray_available
 
 from . import cross_backend, report, scaling, sweep
 from ._common import (
@@ -49,6 +56,7 @@ from ._common import (
     NOISE_STD,
     Play,
     default_workers,
+    failures,
     learned_available,
     metric_row,
     noise_for_seed,
@@ -556,11 +564,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--no-learned", action="store_true",
                         help="leave out the shipped learned residuals' rows")  # fmt: skip
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run every run as a Ray task: without ADDRESS on a local Ray with "
+                             "--workers CPUs, with it on that cluster (pip install "
+                             "'teleop_gym[cluster]')")  # fmt: skip
     args = parser.parse_args(argv)
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, actual value: {args.workers}")
     if args.seeds is not None and args.seeds < 1:
         parser.error(f"--seeds must be >= 1, actual value: {args.seeds}")
+    if args.ray is not None and ray_available():
+        parser.error(f"--ray: {ray_available()}")
     missing = None if args.no_learned else learned_available()
     if missing:
         print(f"learned residual rows left out: {missing}")
@@ -588,7 +602,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return certs, time.perf_counter() - t0
 
     results, (certs, cert_s) = run_plays(plays, args.workers, figures, side_work,
-                                         progress=not args.no_progress)  # fmt: skip
+                                         progress=not args.no_progress, ray=args.ray)  # fmt: skip
     sim_wall = time.perf_counter() - start
 
     if "paper" in stages:
@@ -632,11 +646,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         "cpu_count": os.cpu_count(),
     }
     report.write_json(out / "timing.json", timing)
+    where = f"Ray ({args.ray})" if args.ray else f"{args.workers} workers"
     print(
         f"{len(results)} runs, {simulated:.0f} s simulated in {wall:.1f} s wall "
-        f"({simulated / wall:.1f} simulated s per wall s, {args.workers} workers) -> {out}"
+        f"({simulated / wall:.1f} simulated s per wall s, {where}) -> {out}"
     )
-    return 0
+    return report_failures(out, failures(results))
+
+
+def report_failures(out: Path, found: Sequence) -> int:
+    """Print the runs that raised (their rows hold NaN) and list them in ``failures.json``;
+    0 when there are none (a stale ``failures.json`` is removed), else 1."""
+    path = out / "failures.json"
+    if not found:
+        path.unlink(missing_ok=True)
+        return 0
+    report.write_json(path, [{"cell": f.label, "error": f.error, "traceback": f.traceback}
+                             for f in found])  # fmt: skip
+    print(f"\n{len(found)} run(s) failed; their rows hold NaN (details: {path}):", file=sys.stderr)
+    for f in found:
+        print(f"  {f}", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +32,9 @@ from teleop_gym import defaults, metrics
 from teleop_gym.config import TeleopConfig, build_system
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.operator import Phase
+from teleop_gym.parallel import TaskFailure, run_tasks
 from teleop_gym.scenarios import get_scenario
 from teleop_gym.system import Unstable
-
-from ._common import worker_context
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DT = defaults.DT  # s, the control tick
@@ -189,6 +187,12 @@ def _rss_mib() -> float:
     return math.nan
 
 
+def _job(kind: str, *args) -> dict:
+    """One task of the report: ``("long", seconds)`` or ``("case", controller, fault, spec,
+    mode)``."""
+    return long_run(*args) if kind == "long" else run_case(*args)
+
+
 def long_run(seconds: float, seed: int = 0) -> dict:
     """Step one env for ``seconds`` simulated s; resident memory sampled every simulated min."""
     import gymnasium as gym
@@ -338,6 +342,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--long-run-s", type=float, default=None, help="simulated s (long run)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (>= 1)")
     parser.add_argument("--out", type=Path, default=RESULTS, help="output folder")
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run on Ray: a local instance with --jobs CPUs, or join ADDRESS",
+    )
     args = parser.parse_args(argv)
     mode = "quick" if args.quick else "full"
     seconds = args.long_run_s if args.long_run_s is not None else (120.0 if args.quick else 3600.0)
@@ -347,15 +359,22 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--jobs must be >= 1, actual value: {args.jobs!r}")
     started = time.perf_counter()
     cases = [(c, name, spec) for name, spec in faults_for(mode).items() for c in CONTROLLERS]
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=worker_context()) as pool:
-        long_future = pool.submit(long_run, seconds)
-        futures = [pool.submit(run_case, c, name, spec, mode) for c, name, spec in cases]
-        rows = []
-        for i, future in enumerate(futures, 1):
-            rows.append(future.result())
-            print(f"\r{i}/{len(futures)} runs", end="", file=sys.stderr, flush=True)
-        print(" ... long run", file=sys.stderr, flush=True)
-        long = long_future.result()
+    tasks = [("long", seconds)] + [("case", c, name, spec, mode) for c, name, spec in cases]
+    labels = [f"long run ({seconds:g} s)"] + [f"{c} / {name}" for c, name, _ in cases]
+    finished = [0]
+
+    def progress() -> None:
+        finished[0] += 1
+        print(f"\r{finished[0]}/{len(tasks)} runs", end="", file=sys.stderr, flush=True)
+
+    done = run_tasks(_job, tasks, labels, workers=args.jobs, ray=args.ray, progress=progress)
+    print(file=sys.stderr)
+    problems = [r for r in done if isinstance(r, TaskFailure)]
+    if problems:  # a robustness report with holes would read as a result: report, write nothing
+        for failure in problems:
+            print(f"failed: {failure}", file=sys.stderr)
+        return 1
+    long, rows = done[0], done[1:]
     write_report(rows, long, mode, time.perf_counter() - started, args.out)
     survived = sum(r["stable"] for r in rows)
     print(f"{survived}/{len(rows)} runs stable; report in {args.out / 'robustness.md'}")

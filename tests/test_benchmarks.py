@@ -37,13 +37,6 @@ def _header(path: Path) -> list[str]:
         return next(csv.reader(f))
 
 
-@pytest.fixture(scope="module")
-def quick_out(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("bench_quick")
-    assert paper.main(["--quick", "--workers", "2", "--out", str(out), "--no-progress"]) == 0
-    return out
-
-
 def test_paper_cases_schema(quick_out: Path) -> None:
     rows = report.read_csv(quick_out / "paper_cases.csv")
     assert PAPER_COLUMNS <= set(_header(quick_out / "paper_cases.csv"))
