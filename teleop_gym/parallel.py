@@ -1,4 +1,4 @@
-# One way to run a list of independent tasks: in order, in a local process pool, or on Ray.
+# Independent tasks run one way (docs/design.md section 12): here, in a process pool, or on Ray.
 """Run independent tasks (benchmark runs, training trials) in parallel, failures kept apart.
 
 :func:`run_tasks` is the one mechanism the benchmark stages use (``benchmarks._common.run_plays``,
