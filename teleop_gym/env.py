@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from . import checks, defaults, metrics
+from . import checks, defaults, metrics, views
 from .arm import ArmParams, forward_kinematics
 from .config import MAX_DELAY_BOUND, TeleopConfig, build_system, delay_free_twin
 from .control import OBS_BOUND, bounded_observation, side_observation
@@ -109,6 +109,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     | `stability_bound` | float | 100 | `|X|` bound for termination |
     | `faults` | list of dicts or Faults | None | `teleop_gym.faults.make_faults` spec: delay spikes, outages, loss bursts, sensor noise, plant mismatch |
     | `render_mode` | str or None | None | `rgb_array` (headless) or `human` (PyBullet GUI, needs a display) |
+    | `render_overlays` | bool | True | draw the overlays of `teleop_gym.views` (side labels, each side's ghost of the remote arm as last received, contact and reflected force arrows, delays, packet ages, loss, phase) in both render modes |
 
     ## Version History
     * v0: initial release.
@@ -143,6 +144,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         stability_bound: float = metrics.STABILITY_BOUND,
         render_mode: str | None = None,
         faults: Any = None,
+        render_overlays: bool = True,
     ) -> None:
         EzPickle.__init__(**_locals_for_pickle(locals()))
         checks.choice("role", role, ROLES)
@@ -176,6 +178,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         )
         self.scenario = self.config.scenario
         self.role, self.side, self.backend, self.render_mode = role, side, backend, render_mode
+        self.render_overlays = checks.boolean("render_overlays", render_overlays)
+        self._last_tick = None  # the newest tick, for the overlays of render()
         self.agent = Role(role, "master" if role == "operator" else side)
         self.task = TASKS.get(self.scenario.name)
         self.n_sub = _ticks_per_step(agent_dt)
@@ -278,6 +282,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self._sum_coord_sq = 0.0
         self._n_ticks = 0
         self._stop_ticks = [0, 0]  # ticks with a joint of the master / slave on a stop
+        self._last_tick = None
         self._ready = True
         obs = self._observe(None)
         return obs, self._info(None, {}, None)
@@ -307,6 +312,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             reason = self._accumulate(tick, sums)
             if reason is not None:
                 break
+        if tick is not None:
+            self._last_tick = tick
         if reason is None:
             (q_m, dq_m, q_s, dq_s, _), _ = system.sense()  # read once, reused by _observe
             reason = metrics.instability(
@@ -443,12 +450,17 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None
         plant = self.system.plant
+        tick = self._last_tick if self.render_overlays else None
         if self.render_mode == "human" and self.backend == "pybullet":
-            return None  # the PyBullet GUI window shows the world live
+            # the PyBullet GUI window shows the world live; the overlays as debug items
+            if tick is not None:
+                overlay = views.overlay_of(self.system, tick)
+                plant.debug_draw(*views.gui_items(overlay, z=float(plant.slave_base[2]) + 0.05))
+            return None
         targets = None
         if self.task is not None and self.target is not None:
             targets = self.task.render_targets(self.target, plant)
-        return plant.render_rgb(targets=targets)
+        return views.render_frame(self.system, tick, targets=targets, overlays=tick is not None)
 
     def close(self) -> None:
         for name in ("system", "twin"):

@@ -17,6 +17,7 @@ A third backend is one file: a class that satisfies :class:`Plant`, made known w
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
@@ -33,7 +34,13 @@ __all__ = [
     "checked_world",
     "make_plant",
     "register_plant",
+    "top_view_extent",
 ]
+
+# The top-view camera both plants draw with: straight down from CAMERA_HEIGHT m above the
+# bases' midpoint, vertical field of view CAMERA_FOV degrees, image up = world +y.
+CAMERA_HEIGHT = 3.0
+CAMERA_FOV = 40.0
 
 
 class PlantState(NamedTuple):
@@ -137,6 +144,16 @@ _REGISTRY: dict[str, str | Callable[..., Plant]] = {
     "pybullet": "teleop_gym.plants.bullet:TeleopSim",
     "numpy": "teleop_gym.plants.analytic:AnalyticPlant",
 }
+
+
+def top_view_extent(master_base, slave_base, width: int, height: int) -> tuple[float, ...]:
+    """``(x_min, x_max, y_min, y_max)`` (m) of the plane of the bases that a top view of
+    ``width`` x ``height`` pixels shows (the camera of ``render_rgb``, both plants)."""
+    cx = (float(master_base[0]) + float(slave_base[0])) / 2
+    cy = (float(master_base[1]) + float(slave_base[1])) / 2
+    half_h = CAMERA_HEIGHT * math.tan(math.radians(CAMERA_FOV / 2))
+    half_w = half_h * width / height
+    return (cx - half_w, cx + half_w, cy - half_h, cy + half_h)
 
 
 def register_plant(name: str, factory: Callable[..., Plant]) -> None:

@@ -53,7 +53,7 @@ import numpy as np
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
-from . import PlantState, checked_world
+from . import PlantState, checked_world, top_view_extent
 
 __all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
 
@@ -253,7 +253,10 @@ class AnalyticPlant:
                 raise ValueError(f"{name} must be an int in [1, 4096], actual value: {value!r}")
         fig = Figure(figsize=(width / 100, height / 100), dpi=100)
         canvas = FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
+        # the whole canvas is the camera's view (top_view_extent), as PyBullet's top view
+        x0, x1, y0, y1 = top_view_extent(self.master_base, self.slave_base, width, height)
+        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        ax.set_facecolor("0.93")
         for q, params, base, colour in (
             (self.q_m, self.master_params, self.master_base, "tab:blue"),
             (self.q_s, self.slave_params, self.slave_base, "tab:orange"),
@@ -267,10 +270,10 @@ class AnalyticPlant:
             ax.fill_between([x, x + 0.04], -0.4, 0.4, color="0.2")
         for point in targets or ():
             ax.plot(point[0], point[1], "r*", ms=12)
-        ax.set_xlim(-1.7, 1.7)
-        ax.set_ylim(-0.7, 0.7)
-        ax.set_aspect("equal")
-        ax.set_title("master left, slave right")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_xticks([])
+        ax.set_yticks([])
         canvas.draw()
         return np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
 

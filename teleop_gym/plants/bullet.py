@@ -37,7 +37,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, asset_path, forward_kinematics, jacobian
-from . import PlantState, checked_world
+from . import CAMERA_FOV, CAMERA_HEIGHT, PlantState, checked_world
 
 __all__ = ["DEFAULT_DT", "HOME_Q", "TIP_RADIUS", "TeleopSim", "arm_urdf"]
 
@@ -454,6 +454,33 @@ class TeleopSim:
             return self._slave
         raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
 
+    def debug_draw(self, lines=(), texts=()) -> None:
+        """Show debug lines ``(from, to, rgb, width)`` and texts ``(text, position, rgb,
+        size)`` (world frame, m) in the GUI, replacing the previous call's items (the overlays
+        of :func:`teleop_gym.views.gui_items`); the headless renderer does not draw them."""
+        c = self._live()
+        items = getattr(self, "_debug_items", {"line": [], "text": []})
+        for kind, wanted in (("line", list(lines)), ("text", list(texts))):
+            ids = items[kind]
+            for i, item in enumerate(wanted):
+                replace = ids[i] if i < len(ids) else -1
+                if kind == "line":
+                    start, end, rgb, width = item
+                    new = c.addUserDebugLine(start, end, rgb, lineWidth=width,
+                                             replaceItemUniqueId=replace)  # fmt: skip
+                else:
+                    text, position, rgb, size = item
+                    new = c.addUserDebugText(text, position, rgb, textSize=size,
+                                             replaceItemUniqueId=replace)  # fmt: skip
+                if i < len(ids):
+                    ids[i] = new
+                else:
+                    ids.append(new)
+            for stale in ids[len(wanted) :]:
+                c.removeUserDebugItem(stale)
+            del ids[len(wanted) :]
+        self._debug_items = items
+
     def render_rgb(
         self,
         width: int = 640,
@@ -486,9 +513,9 @@ class TeleopSim:
                 position = np.array(_MARKER_PARK)
             c.resetBasePositionAndOrientation(marker, position, (0.0, 0.0, 0.0, 1.0))
         centre = (self.master_base + self.slave_base) / 2
-        eye = centre + (0.0, 0.0, 3.0)
+        eye = centre + (0.0, 0.0, CAMERA_HEIGHT)
         view = c.computeViewMatrix(eye, centre, (0.0, 1.0, 0.0))
-        projection = c.computeProjectionMatrixFOV(40.0, width / height, 0.1, 10.0)
+        projection = c.computeProjectionMatrixFOV(CAMERA_FOV, width / height, 0.1, 10.0)
         _, _, rgba, _, _ = c.getCameraImage(
             width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER
         )
