@@ -265,13 +265,17 @@ def test_cli_scs_bound_is_not_zero(capsys):
     assert data["lemma2_feasible"] is True and data["lemma2_outcome"] == "feasible"
     assert data["lemma2_solver"] == "SCS"
     assert data["max_feasible_t_max_status"] == "ok" and data["solver_failed"] == []
-    assert data["max_feasible_t_max_retried"] > 0  # some probes were answered by CLARABEL
+    # whether SCS leaves some probes inaccurate (then answered by CLARABEL) depends on its
+    # version (SCS 3.3.2 answers them all); the retry itself is tested with injected failures
     assert data["max_feasible_t_max"] == pytest.approx(1.381, abs=0.004)
     assert data["max_feasible_t_max"] >= data["t_max"]
 
 
-def test_scs_probe_failure_is_retried(gains):
-    # SCS is inaccurate at these tiny T*: old result 0.0 ("infeasible at tol"); CLARABEL decides.
+def test_scs_probe_failure_is_retried(gains, monkeypatch):
+    # A probe SCS cannot answer (SCS before 3.3.2 was inaccurate at these tiny T*; a failure is
+    # injected here so the test does not depend on the version): old result 0.0
+    # ("infeasible at tol"); CLARABEL decides.
+    monkeypatch.setattr(st, "_solve", _failing_solve({"SCS"}))
     value, info = st.max_feasible_t_max(gains, 0.1, solver="scs", upper=0.004, tol=0.002,
                                         details=True)  # fmt: skip
     assert value == 0.004 and info["status"] == "ok"
