@@ -15,7 +15,9 @@ One command, five stages run in one process pool (every distinct simulation once
    against the thresholds in :data:`THRESHOLDS`: ``claims.md`` / ``.json``;
 3. the delay sweep (:mod:`.sweep`): ``delay_sweep.csv`` / ``.json`` / ``.png``;
 4. the Mbar, Bbar scaling (:mod:`.scaling`): ``scaling.csv`` / ``.md`` / ``.png``;
-5. the paper cases on both plants (:mod:`.cross_backend`): ``cross_backend.csv`` / ``.md``.
+5. the paper cases on both plants (:mod:`.cross_backend`): ``cross_backend.csv`` / ``.md``;
+6. one clip per paper case, predictive PD and PD side by side, with the overlays
+   (:mod:`.clips`): ``clips/<case>.mp4`` and the still ``clips/case2.2.png``.
 
 Seeds: seed 0 is the paper's noiseless scripted operator; seeds 1.. add band-limited torque
 noise of std :data:`_common.NOISE_STD` N m to the operator (the only source of variation: the
@@ -50,7 +52,7 @@ from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import SUMMARY_KEYS, UNITS
 from teleop_gym.parallel import ray_available
 
-from . import cross_backend, report, scaling, sweep
+from . import clips, cross_backend, report, scaling, sweep
 from ._common import (
     LEARNED,
     NOISE_STD,
@@ -72,7 +74,7 @@ CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 # the shipped residuals were trained on free motion under case-2-sized delays
 LEARNED_CASES = ("case2.1",)
 RESULTS = Path(__file__).resolve().parent / "results"
-STAGES = ("paper", "sweep", "scaling", "cross")
+STAGES = ("paper", "sweep", "scaling", "cross", "clips")
 
 COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
            *SUMMARY_KEYS, "lemma2_certified")  # fmt: skip
@@ -96,12 +98,13 @@ class Config:
     quick: bool = False
     learned: bool = False  # rows for the shipped learned residuals (needs stable-baselines3)
     cross: cross_backend.CrossConfig = field(default_factory=cross_backend.CrossConfig)
+    clips: clips.ClipConfig = field(default_factory=clips.ClipConfig)
 
 
 def config(quick: bool, seeds: int | None, learned: bool = False) -> Config:
     if quick:
         return Config(1 if seeds is None else seeds, "numpy", 6.0, sweep.QUICK, scaling.QUICK,
-                      True, learned, cross_backend.QUICK)  # fmt: skip
+                      True, learned, cross_backend.QUICK, clips.QUICK)  # fmt: skip
     return Config(learned=learned) if seeds is None else Config(seeds=seeds, learned=learned)
 
 
@@ -523,6 +526,10 @@ def results_readme(cfg: Config) -> str:
         "| `scaling.csv`, `.md`, `.png` | Mbar, Bbar scaling on cases 2.1, 2.2 |",
         "| `cross_backend.csv`, `.md` | every paper case and controller on the PyBullet and "
         "the numpy plant, metric by metric, with the difference |",
+        "| `clips/<case>.mp4`, `clips/case2.2.png` | seed 0, predictive PD (left) and PD (right) "
+        "side by side: top view with overlays (ghost of the remote arm as each side last "
+        "received it, force arrows, delays, packet ages, phase) over a strip of the coordination "
+        "error and the forces; the still is the middle frame of case 2.2 |",
         "| `timing.json` | wall time, simulated seconds per wall second |",
         "",
         "## Columns and units",
@@ -604,6 +611,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     results, (certs, cert_s) = run_plays(plays, args.workers, figures, side_work,
                                          progress=not args.no_progress, ray=args.ray)  # fmt: skip
     sim_wall = time.perf_counter() - start
+    clip_results, clips_s = [], 0.0
+    if "clips" in stages:
+        t0 = time.perf_counter()
+        clip_results = clips.run(cfg.clips, out, args.workers, args.ray)
+        clips_s = time.perf_counter() - t0
 
     if "paper" in stages:
         write_paper(out, cfg, paper_rows(cfg, results))
@@ -633,6 +645,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "wall_s": wall,
         "simulation_wall_s": sim_wall,
         "lemma2_certificates_s": cert_s,
+        "clips_s": clips_s,
         "simulated_s": simulated,
         "simulated_s_per_wall_s": simulated / wall,
         "runs": len(results),
@@ -651,7 +664,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{len(results)} runs, {simulated:.0f} s simulated in {wall:.1f} s wall "
         f"({simulated / wall:.1f} simulated s per wall s, {where}) -> {out}"
     )
-    return report_failures(out, failures(results))
+    return report_failures(out, failures(results) + clips.failures(clip_results))
 
 
 def report_failures(out: Path, found: Sequence) -> int:

@@ -86,9 +86,17 @@ def run_scenario(
     return run_config(config, seed, delay_free_partner=delay_free_partner)
 
 
-def run_config(config: TeleopConfig, seed: int = 0, delay_free_partner: bool = True) -> RunResult:
-    """:func:`run_scenario` for a built :class:`~teleop_gym.config.TeleopConfig`."""
-    series, info = _play(config, seed)
+def run_config(
+    config: TeleopConfig, seed: int = 0, delay_free_partner: bool = True, observe=None
+) -> RunResult:
+    """:func:`run_scenario` for a built :class:`~teleop_gym.config.TeleopConfig`.
+
+    ``observe(system, tick)``, if given, is called after every tick of the run (not of its
+    delay-free partner), with the plant live: a video recorder or a live display reads the
+    system there. It returns None, or True to end the run after this tick (the series are
+    then cut to the ticks played).
+    """
+    series, info = _play(config, seed, observe)
     controller = config.controller
     name = controller if isinstance(controller, str) else info["controller"]
     free = None
@@ -126,13 +134,15 @@ def delay_free_deviation(
     ).combined
 
 
-def _play(config: TeleopConfig, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def _play(
+    config: TeleopConfig, seed: int, observe=None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     # a Controller object is used as given (run once): learned residuals hold their policy
     system = build_system(config, copy_controller=False)
     sc = config.scenario
     try:
         system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
-        series, info = _record(system, config.n_ticks)
+        series, info = _record(system, config.n_ticks, observe)
     finally:
         system.close()
     info["lemma2"] = _lemma2(system)
@@ -147,7 +157,9 @@ def _lemma2(system: TeleopSystem) -> dict[str, Any]:
     return channel_certificate(system.channel, getattr(system.controller.master, "gains", None))
 
 
-def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def _record(
+    system: TeleopSystem, n: int, observe=None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     ctrl = system.controller
     predictive = isinstance(ctrl.master, PredictivePDHalf)
     out = {name: np.empty((n, 2)) for name in SERIES_2}
@@ -198,6 +210,9 @@ def _record(system: TeleopSystem, n: int) -> tuple[dict[str, np.ndarray], dict[s
         if reason is not None:
             for arr in out.values():
                 arr[k + 1 :] = np.nan
+            break
+        if observe is not None and observe(system, tick):
+            out = {name: arr[: k + 1] for name, arr in out.items()}  # ended by the observer
             break
     info = {
         "stopped_early": reason is not None,

@@ -156,43 +156,38 @@ def _side_text(side: SideOverlay) -> str:
             f"lost {loss}; {what} force {np.linalg.norm(side.force):.2f} N")  # fmt: skip
 
 
-def draw_overlay(ax, overlay: Overlay, force_scale: float = FORCE_SCALE) -> None:
-    """Draw ``overlay`` on a matplotlib Axes whose data coordinates are world metres."""
+def draw_overlay(ax, overlay: Overlay, force_scale: float = FORCE_SCALE) -> list:
+    """Draw ``overlay`` on a matplotlib Axes whose data coordinates are world metres; returns
+    the artists added (a video that reuses its figure removes them for the next frame)."""
+    added = []
     for side, colour in ((overlay.master, REFLECTED_RGB), (overlay.slave, CONTACT_RGB)):
         if side.ghost is not None:
             pts = _arm_points(side.base, side.remote_params, side.ghost)
-            ax.plot(pts[:, 0], pts[:, 1], "-", color=GHOST_RGB, alpha=GHOST_ALPHA, lw=6,
-                    solid_capstyle="round", zorder=5)  # fmt: skip
-            ax.plot(pts[-1, 0], pts[-1, 1], "o", color=GHOST_RGB, alpha=GHOST_ALPHA, ms=10,
-                    zorder=5)  # fmt: skip
+            added += ax.plot(pts[:, 0], pts[:, 1], "-", color=GHOST_RGB, alpha=GHOST_ALPHA,
+                             lw=6, solid_capstyle="round", zorder=5)  # fmt: skip
+            added += ax.plot(pts[-1, 0], pts[-1, 1], "o", color=GHOST_RGB, alpha=GHOST_ALPHA,
+                             ms=10, zorder=5)  # fmt: skip
         force = np.asarray(side.force, dtype=float)
         length = float(np.linalg.norm(force)) * force_scale
         if length > 1e-4:
             tip = side.tip
             dx, dy = force * force_scale
-            ax.arrow(tip[0], tip[1], dx, dy, color=colour, width=0.008,
+            added.append(ax.arrow(tip[0], tip[1], dx, dy, color=colour, width=0.008,
                      head_width=min(0.04, 0.6 * length), head_length=min(0.04, 0.5 * length),
-                     length_includes_head=True, zorder=6)  # fmt: skip
-        ax.text(side.base[0], side.base[1] - 0.52, _side_text(side), ha="center", va="top",
-                fontsize=7, family="monospace", zorder=7,
-                bbox={"facecolor": "white", "alpha": 0.7, "lw": 0})  # fmt: skip
+                     length_includes_head=True, zorder=6))  # fmt: skip
+        added.append(ax.text(side.base[0], side.base[1] - 0.52, _side_text(side), ha="center",
+                             va="top", fontsize=7, family="monospace", zorder=7,
+                             bbox={"facecolor": "white", "alpha": 0.7, "lw": 0}))  # fmt: skip
     head = f"t = {overlay.t:6.3f} s   phase: {overlay.phase or '-'}   {overlay.controller}"
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()
-    ax.text(
-        (x0 + x1) / 2,
-        y1 - 0.03 * (y1 - y0),
-        head,
-        ha="center",
-        va="top",
-        fontsize=8,
-        family="monospace",
-        zorder=7,
-        bbox={"facecolor": "white", "alpha": 0.7, "lw": 0},
-    )
-    ax.text(x0 + 0.01 * (x1 - x0), y0 + 0.02 * (y1 - y0),
-            "ghost: remote arm as this side last received it", color=GHOST_RGB, fontsize=7,
-            zorder=7)  # fmt: skip
+    added.append(ax.text((x0 + x1) / 2, y1 - 0.03 * (y1 - y0), head, ha="center", va="top",
+                         fontsize=8, family="monospace", zorder=7,
+                         bbox={"facecolor": "white", "alpha": 0.7, "lw": 0}))  # fmt: skip
+    added.append(ax.text(x0 + 0.01 * (x1 - x0), y0 + 0.02 * (y1 - y0),
+                         "ghost: remote arm as this side last received it", color=GHOST_RGB,
+                         fontsize=7, zorder=7))  # fmt: skip
+    return added
 
 
 def world_to_pixel(extent: Sequence[float], width: int, height: int, xy) -> tuple[float, float]:

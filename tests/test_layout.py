@@ -25,7 +25,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("teleop_gym", "benchmarks", "baselines")
-HEAVY = ("pybullet", "cvxpy", "tqdm", "yaml", "torch", "matplotlib", "ray")
+HEAVY = ("pybullet", "cvxpy", "tqdm", "yaml", "torch", "matplotlib", "ray", "imageio")
 
 
 def _read_pyproject() -> dict:
@@ -309,7 +309,10 @@ def _third_party(paths: list[Path], local: set[str]) -> dict[str, list[str]]:
 @pytest.mark.parametrize(
     ("where", "extras"),
     [
-        ("teleop_gym", ("certificates", "render", "cluster")),  # imported on first use only
+        (
+            "teleop_gym",
+            ("certificates", "render", "cluster", "video"),
+        ),  # imported on first use only
         ("benchmarks", ("bench",)),
         ("baselines", ("rl", "cluster")),
         ("tests", ("test",)),
