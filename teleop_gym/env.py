@@ -180,6 +180,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.role, self.side, self.backend, self.render_mode = role, side, backend, render_mode
         self.render_overlays = checks.boolean("render_overlays", render_overlays)
         self._last_tick = None  # the newest tick, for the overlays of render()
+        self._next_text = 0.0  # sim time of the next GUI text update (human mode)
         self.agent = Role(role, "master" if role == "operator" else side)
         self.task = TASKS.get(self.scenario.name)
         self.n_sub = _ticks_per_step(agent_dt)
@@ -283,6 +284,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self._n_ticks = 0
         self._stop_ticks = [0, 0]  # ticks with a joint of the master / slave on a stop
         self._last_tick = None
+        self._next_text = 0.0
         self._ready = True
         obs = self._observe(None)
         return obs, self._info(None, {}, None)
@@ -455,7 +457,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             # the PyBullet GUI window shows the world live; the overlays as debug items
             if tick is not None:
                 overlay = views.overlay_of(self.system, tick)
-                plant.debug_draw(*views.gui_items(overlay, z=float(plant.slave_base[2]) + 0.05))
+                plant.show_ghosts(overlay.master.ghost, overlay.slave.ghost)
+                if tick.t >= self._next_text:  # debug items are slow: twice a second
+                    plant.debug_draw(*views.gui_items(overlay, float(plant.slave_base[2]) + 0.05))
+                    self._next_text = tick.t + 0.5
             return None
         targets = None
         if self.task is not None and self.target is not None:

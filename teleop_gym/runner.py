@@ -87,16 +87,21 @@ def run_scenario(
 
 
 def run_config(
-    config: TeleopConfig, seed: int = 0, delay_free_partner: bool = True, observe=None
+    config: TeleopConfig,
+    seed: int = 0,
+    delay_free_partner: bool = True,
+    observe=None,
+    operator: Any = "scripted",
 ) -> RunResult:
     """:func:`run_scenario` for a built :class:`~teleop_gym.config.TeleopConfig`.
 
     ``observe(system, tick)``, if given, is called after every tick of the run (not of its
     delay-free partner), with the plant live: a video recorder or a live display reads the
     system there. It returns None, or True to end the run after this tick (the series are
-    then cut to the ticks played).
+    then cut to the ticks played). ``operator``: the scripted operator of the scenario, or an
+    operator object (e.g. a person's, :mod:`teleop_gym.play`).
     """
-    series, info = _play(config, seed, observe)
+    series, info = _play(config, seed, observe, operator)
     controller = config.controller
     name = controller if isinstance(controller, str) else info["controller"]
     free = None
@@ -135,10 +140,10 @@ def delay_free_deviation(
 
 
 def _play(
-    config: TeleopConfig, seed: int, observe=None
+    config: TeleopConfig, seed: int, observe=None, operator: Any = "scripted"
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     # a Controller object is used as given (run once): learned residuals hold their policy
-    system = build_system(config, copy_controller=False)
+    system = build_system(config, operator=operator, copy_controller=False)
     sc = config.scenario
     try:
         system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
@@ -224,9 +229,13 @@ def _record(
     return out, info
 
 
-def summarize_series(sc: str | Scenario, series, free, duration: float) -> dict[str, Any]:
+def summarize_series(
+    sc: str | Scenario, series, free, duration: float, whole: bool = False
+) -> dict[str, Any]:
     """The metrics of one run's ``series`` (and its ``T = 0`` partner ``free``, or None) with
-    the scenario's windows: the row :func:`run_scenario` reports, for other recorders."""
+    the scenario's windows: the row :func:`run_scenario` reports, for other recorders.
+    ``whole``: measure over the whole series instead (driven and, with a wall, contact window;
+    no release), for a run that follows no script, e.g. a person's (:mod:`teleop_gym.play`)."""
     sc = get_scenario(sc)
     s = dict(series)
     keep = np.isfinite(s["q_s"]).all(axis=1)
@@ -246,6 +255,9 @@ def summarize_series(sc: str | Scenario, series, free, duration: float) -> dict[
     contact = None
     if sc.contact_window is not None and sc.contact_window[0] < end:
         contact = (sc.contact_window[0], min(sc.contact_window[1], end))
+    if whole:
+        driven, t_release = (float(s["t"][0]), end), None
+        contact = driven if sc.contact else None
     summary = metrics.summarize(
         {k: s[k] for k in _SUMMARY_INPUTS if k in s},
         window=driven,

@@ -238,21 +238,24 @@ def render_frame(
 
 def gui_items(overlay: Overlay, z: float, force_scale: float = FORCE_SCALE):
     """The overlay as PyBullet debug items at height ``z`` (m): ``(lines, texts)`` with lines
-    ``(from, to, rgb, width)`` and texts ``(text, position, rgb, size)``."""
+    ``(from, to, rgb, width)`` (the force arrows) and texts ``(text, position, rgb, size)``.
+    The ghosts are bodies of the viewer (``TeleopSim.show_ghosts``), not debug items: a debug
+    item waits for a frame of the GUI (about 30 ms under software rendering)."""
     lines, texts = [], []
     for side, colour in ((overlay.master, REFLECTED_RGB), (overlay.slave, CONTACT_RGB)):
-        if side.ghost is not None:
-            pts = _arm_points(side.base, side.remote_params, side.ghost)
-            for a, b in zip(pts[:-1], pts[1:], strict=True):
-                lines.append(((a[0], a[1], z), (b[0], b[1], z), GHOST_RGB, 4.0))
         force = np.asarray(side.force, dtype=float) * force_scale
         if float(np.linalg.norm(force)) > 1e-4:
             tip = side.tip
             lines.append(((tip[0], tip[1], z), (tip[0] + force[0], tip[1] + force[1], z),
                           colour, 5.0))  # fmt: skip
-        for i, line in enumerate(_side_text(side).splitlines()):
-            texts.append((line, (side.base[0] - 0.3, side.base[1] - 0.5 - 0.07 * i, z),
-                          (0.1, 0.1, 0.1), 1.2))  # fmt: skip
+        texts.append(
+            (
+                " | ".join(_side_text(side).splitlines()),
+                (side.base[0] - 0.45, side.base[1] - 0.5, z),
+                (0.1, 0.1, 0.1),
+                1.1,
+            )
+        )
     head = f"t = {overlay.t:.2f} s  phase: {overlay.phase or '-'}  {overlay.controller}"
     texts.append((head, (-0.6, 0.75, z), (0.1, 0.1, 0.1), 1.4))
     return lines, texts

@@ -51,6 +51,7 @@ _set_torques = pybullet.setJointMotorControlArray
 _step_simulation = pybullet.stepSimulation
 _joint_states = pybullet.getJointStates
 _TORQUE_CONTROL = pybullet.TORQUE_CONTROL
+_VIEW_EVERY = 33  # ticks between copies of the arms to the GUI viewer (30 frames per s)
 _MARKER_PARK = (0.0, 0.0, -10.0)  # where unused target markers wait, out of the camera's view
 DEFAULT_DT = defaults.DT  # s, the paper's 1 kHz control rate
 HOME_Q = (0.0, math.pi / 2)  # rad, joint angles of both arms after construction (off the wall)
@@ -198,7 +199,11 @@ class TeleopSim:
                 "gui=True (render_mode='human') needs a display, but DISPLAY is not set; "
                 "use render_mode='rgb_array' on a headless machine"
             )
-        self._client = BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        # The physics always runs in a DIRECT client, at the speed of the headless plant; with
+        # gui a second, GUI client is a viewer: the same bodies, their joints copied from the
+        # physics every _VIEW_EVERY ticks (stepping through a GUI client costs ~10 ms a tick).
+        self._viewer: BulletClient | None = None
+        self._client = BulletClient(connection_mode=pybullet.DIRECT)
         c = self._client
         c.setGravity(0.0, 0.0, _GRAVITY)
         c.setTimeStep(self.dt)
@@ -207,6 +212,10 @@ class TeleopSim:
         self._wall = self._load_wall() if self.wall_enabled else None
         self._exclude_contacts()
         self._markers: list[int] = []
+        self.gui = bool(gui)
+        self._ticks = 0
+        if self.gui:
+            self._open_viewer(master_params, slave_params)
 
         # The per-tick calls go to pybullet with the client id (BulletClient.__getattr__ builds
         # a partial on every call); each first checks that this instance is still open, since
@@ -218,8 +227,58 @@ class TeleopSim:
 
     # ----------------------------------------------------------------------------- building
 
-    def _load_arm(self, params: ArmParams | None, base: np.ndarray) -> int:
-        c = self._client
+    def _open_viewer(self, master_params, slave_params) -> None:
+        """The GUI client: a top view of both arms; the mouse drives the master (no picking)."""
+        v = self._viewer = BulletClient(connection_mode=pybullet.GUI)
+        v.configureDebugVisualizer(pybullet.COV_ENABLE_MOUSE_PICKING, 0)
+        v.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+        self._view_bodies = (
+            self._load_arm(master_params, self.master_base, v),
+            self._load_arm(slave_params, self.slave_base, v),
+        )
+        if self.wall_enabled:
+            self._load_wall(v)
+        # ghosts: translucent copies of each arm, drawn at the other side's base (views.py);
+        # moved with resetJointState, which is fast (a debug line waits for a frame, ~30 ms)
+        self._ghosts = (
+            self._load_arm(slave_params, np.array(_MARKER_PARK), v),  # at the master
+            self._load_arm(master_params, np.array(_MARKER_PARK), v),  # at the slave
+        )
+        for body in self._ghosts:
+            for link in range(-1, v.getNumJoints(body)):
+                v.changeVisualShape(body, link, rgbaColor=(0.85, 0.1, 0.85, 0.45))
+        shape = v.createVisualShape(pybullet.GEOM_SPHERE, radius=0.02, rgbaColor=(0, 0, 0, 1))
+        self._target_marker = v.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape,
+                                                basePosition=_MARKER_PARK)  # fmt: skip
+        centre = (self.master_base + self.slave_base) / 2
+        v.resetDebugVisualizerCamera(2.6, 0.0, -89.9, centre.tolist())
+
+    def show_ghosts(self, at_master=None, at_slave=None, target=None) -> None:
+        """In the GUI viewer: the slave's ghost at the master's base with joint angles
+        ``at_master`` (rad) and the master's at the slave's base (None: hidden), and a marker
+        at the world point ``target`` (m; None: hidden)."""
+        v = self._gui()
+        for body, q, base in ((self._ghosts[0], at_master, self.master_base),
+                              (self._ghosts[1], at_slave, self.slave_base)):  # fmt: skip
+            place = base + (0.0, 0.0, 0.01) if q is not None else np.array(_MARKER_PARK)
+            v.resetBasePositionAndOrientation(body, place.tolist(), (0.0, 0.0, 0.0, 1.0))
+            if q is not None:
+                for joint, angle in zip(_JOINTS, q, strict=True):
+                    v.resetJointState(body, joint, float(angle))
+        where = _MARKER_PARK if target is None else (target[0], target[1], self.master_base[2])
+        v.resetBasePositionAndOrientation(self._target_marker, where, (0.0, 0.0, 0.0, 1.0))
+
+    def sync_view(self) -> None:
+        """Copy both arms' joint angles from the physics to the GUI viewer (if any)."""
+        if self._viewer is None or not self._viewer.isConnected():
+            return
+        q_m, _, q_s, _ = self.state()
+        for body, q in zip(self._view_bodies, (q_m, q_s), strict=True):
+            for joint, angle in zip(_JOINTS, q, strict=True):
+                self._viewer.resetJointState(body, joint, float(angle))
+
+    def _load_arm(self, params: ArmParams | None, base: np.ndarray, client=None) -> int:
+        c = self._client if client is None else client
         flags = pybullet.URDF_USE_INERTIA_FROM_FILE
         if params is None:
             body = c.loadURDF(
@@ -241,8 +300,8 @@ class TeleopSim:
         c.changeDynamics(body, _TIP_LINK, lateralFriction=1.0)
         return body
 
-    def _load_wall(self) -> int:
-        c = self._client
+    def _load_wall(self, client=None) -> int:
+        c = self._client if client is None else client
         n = np.array([math.cos(self.wall_angle), math.sin(self.wall_angle), 0.0])
         centre = self.slave_base + (self.wall_distance + _WALL_HALF_THICKNESS) * n
         orientation = pybullet.getQuaternionFromEuler((0.0, 0.0, self.wall_angle))
@@ -288,6 +347,9 @@ class TeleopSim:
         client, self._client = self._client, None
         if client is not None:
             client.disconnect()
+        viewer, self._viewer = getattr(self, "_viewer", None), None
+        if viewer is not None and viewer.isConnected():
+            viewer.disconnect()
 
     def __enter__(self) -> TeleopSim:
         return self
@@ -337,6 +399,10 @@ class TeleopSim:
         _set_torques(self._slave, _JOINTS, _TORQUE_CONTROL, forces=tau_s, physicsClientId=cid)
         _step_simulation(cid)
         self._contact_cache = None
+        if self._viewer is not None:
+            self._ticks += 1
+            if self._ticks % _VIEW_EVERY == 0:
+                self.sync_view()
 
     def _arm_state(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         self._live()
@@ -454,11 +520,59 @@ class TeleopSim:
             return self._slave
         raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
 
+    def gui_connected(self) -> bool:
+        """Whether the GUI window is still open (False without ``gui``)."""
+        return self._viewer is not None and bool(self._viewer.isConnected())
+
+    def _gui(self) -> BulletClient:
+        if self._viewer is None:
+            raise RuntimeError("this plant has no GUI: build it with gui=True")
+        return self._viewer
+
+    def gui_input(self, z: float) -> dict:
+        """The GUI's input since the last call: ``{"pointer": (x, y) or None, "button":
+        bool or None, "arrows": (dx, dy)}``: the world point (m) of the plane at height ``z``
+        under the newest mouse position, the left button's new state (None: unchanged) and the
+        arrow keys held (each -1, 0 or 1)."""
+        c = self._gui()
+        pointer, button = None, None
+        for kind, x, y, index, state in c.getMouseEvents():
+            if kind == pybullet.MOUSE_BUTTON_EVENT and index == 0:
+                button = bool(state & pybullet.KEY_IS_DOWN)
+            pointer = (x, y)
+        keys = c.getKeyboardEvents()
+
+        def held(code: int) -> int:
+            return int(bool(keys.get(code, 0) & pybullet.KEY_IS_DOWN))
+
+        arrows = (held(pybullet.B3G_RIGHT_ARROW) - held(pybullet.B3G_LEFT_ARROW),
+                  held(pybullet.B3G_UP_ARROW) - held(pybullet.B3G_DOWN_ARROW))  # fmt: skip
+        point = None if pointer is None else self._pointer_on_plane(*pointer, z)
+        return {"pointer": point, "button": button, "arrows": arrows}
+
+    def _pointer_on_plane(self, x: float, y: float, z: float):
+        """The world point (x, y) of the plane at height ``z`` under the GUI's pixel (x, y)."""
+        width, height, _, _, _, forward, horizontal, vertical, _, _, dist, target = (
+            self._gui().getDebugVisualizerCamera()
+        )
+        forward, horizontal, vertical, target = (
+            np.asarray(v, dtype=float) for v in (forward, horizontal, vertical, target)
+        )
+        eye = target - dist * forward
+        far = eye + forward * (1000.0 / np.linalg.norm(forward)) - 0.5 * horizontal + 0.5 * vertical
+        direction = far + horizontal * (x / width) - vertical * (y / height) - eye
+        if abs(direction[2]) < 1e-12:
+            return None
+        s = (z - eye[2]) / direction[2]
+        return (
+            (float(eye[0] + s * direction[0]), float(eye[1] + s * direction[1])) if s > 0 else None
+        )
+
     def debug_draw(self, lines=(), texts=()) -> None:
         """Show debug lines ``(from, to, rgb, width)`` and texts ``(text, position, rgb,
         size)`` (world frame, m) in the GUI, replacing the previous call's items (the overlays
         of :func:`teleop_gym.views.gui_items`); the headless renderer does not draw them."""
-        c = self._live()
+        c = self._gui()
         items = getattr(self, "_debug_items", {"line": [], "text": []})
         for kind, wanted in (("line", list(lines)), ("text", list(texts))):
             ids = items[kind]

@@ -1,0 +1,124 @@
+# A person at the master: the GUI session under a virtual display, driven by synthetic keys.
+"""teleop_gym.play: the HumanOperator's spring, the session CSV, and a whole session under
+Xvfb with xdotool pressing the arrow keys (skipped, with the reason, where either is missing;
+``.ci/run`` installs both)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleop_gym import play
+from teleop_gym.arm import ArmParams, forward_kinematics, jacobian
+
+
+def test_the_hand_is_a_spring_to_the_target_with_a_force_limit() -> None:
+    params = ArmParams()
+    hand = play.HumanOperator(params, K=100.0, D=5.0, max_force=10.0)
+    q = np.array([0.2, 1.2])
+    x = forward_kinematics(params, q)
+    assert np.allclose(hand.torque(0.0, q, np.zeros(2)), 0.0)  # the target starts at the tip
+    hand.target = x + np.array([0.05, 0.0])  # 5 cm: 5 N, inside the limit
+    np.testing.assert_allclose(hand.torque(0.0, q, np.zeros(2)),
+                               jacobian(params, q).T @ np.array([5.0, 0.0]))  # fmt: skip
+    hand.target = x + np.array([0.0, 0.5])  # 50 N asked: limited to 10 N
+    np.testing.assert_allclose(hand.torque(0.0, q, np.zeros(2)),
+                               jacobian(params, q).T @ np.array([0.0, 10.0]))  # fmt: skip
+    with pytest.raises(ValueError, match="K must be"):
+        play.HumanOperator(params, K=-1.0)
+
+
+def test_without_a_display_it_says_so_and_exits(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    done = subprocess.run([sys.executable, "-m", "teleop_gym.play", "--out",
+                           str(tmp_path / "s.csv")], env=env, capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert done.returncode == 1
+    assert "needs a display" in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "s.csv").exists()
+
+
+def test_session_csv_round_trip(tmp_path: Path) -> None:
+    series = {"t": np.arange(3) * 1e-3, "q_m": np.arange(6.0).reshape(3, 2) / 7,
+              "age_m": np.array([np.nan, 0.1, 0.2])}  # fmt: skip
+    play.write_session(tmp_path / "s.csv", series)
+    back = play.read_session(tmp_path / "s.csv")
+    assert set(back) == set(series)
+    for key, values in series.items():
+        np.testing.assert_array_equal(back[key], values)  # repr() floats: exact
+
+
+@pytest.fixture
+def virtual_display():
+    missing = [tool for tool in ("Xvfb", "xdotool") if shutil.which(tool) is None]
+    if missing:
+        pytest.skip(f"{' and '.join(missing)} not installed (apt-get install xvfb xdotool)")
+    number = 90 + os.getpid() % 100
+    server = subprocess.Popen(
+        ["Xvfb", f":{number}", "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    socket = Path(f"/tmp/.X11-unix/X{number}")  # fmt: skip
+    for _ in range(100):
+        if socket.exists():
+            break
+        time.sleep(0.05)
+    yield f":{number}"
+    server.terminate()
+    server.wait(10)
+
+
+def test_a_session_driven_by_the_keyboard_is_recorded_and_scored(virtual_display, tmp_path):
+    """Five seconds in case 1.1's world with a 0.2 s delay; the right arrow is held for 1.5 s:
+    the target and the master's tip move right, the slave follows, and the CSV holds every
+    tick of the benchmark's series, scored with the benchmark's metrics."""
+    env = {**os.environ, "DISPLAY": virtual_display}
+    out = tmp_path / "session.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "teleop_gym.play", "--scenario", "case1.1", "--delay", "0.2",
+         "--seconds", "5", "--out", str(out)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        for line in proc.stdout:  # wait until the first tick has run
+            if "session started" in line or time.monotonic() > deadline:
+                break
+        window = subprocess.run(["xdotool", "search", "--name", "Bullet"], env=env,
+                                capture_output=True, text=True).stdout.split()[0]  # fmt: skip
+        xdo = ["xdotool"]
+        subprocess.run([*xdo, "keydown", "--window", window, "Right"], env=env, check=True)
+        time.sleep(1.5)
+        subprocess.run([*xdo, "keyup", "--window", window, "Right"], env=env, check=True)
+        rest = proc.communicate(timeout=180)[0]
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, rest
+    series = play.read_session(out)
+    assert len(series["t"]) == 5000
+    for key in ("q_m", "q_s", "tau_op", "tau_env", "tau_m", "tau_s", "z_md", "age_s", "target"):
+        assert key in series
+    target = series["target"]
+    assert target[-1, 0] - target[0, 0] > 0.05 and abs(target[-1, 1] - target[0, 1]) < 1e-9
+    params = ArmParams()
+    tip_m = np.array([forward_kinematics(params, q) for q in series["q_m"]])
+    tip_s = np.array([forward_kinematics(params, q) for q in series["q_s"]])
+    assert tip_m[-1, 0] - tip_m[0, 0] > 0.03  # the hand pulled the master's tip right
+    assert tip_s[-1, 0] - tip_s[0, 0] > 0.02  # and the slave followed through the channel
+    assert np.nanmax(np.abs(series["tau_op"])) > 0.01
+    assert np.nanmin(series["age_s"][1000:]) == pytest.approx(0.2)  # the slave got 0.2 s old news
+    summary = json.loads(out.with_suffix(".json").read_text())
+    rescored = play.score(series, "case1.1")
+    assert summary["metrics"]["rms_coordination_error"] == pytest.approx(
+        rescored["rms_coordination_error"], rel=1e-12
+    )
+    assert 0.0 < rescored["rms_coordination_error"] < 0.5
