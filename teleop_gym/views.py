@@ -248,14 +248,10 @@ def gui_items(overlay: Overlay, z: float, force_scale: float = FORCE_SCALE):
             tip = side.tip
             lines.append(((tip[0], tip[1], z), (tip[0] + force[0], tip[1] + force[1], z),
                           colour, 5.0))  # fmt: skip
-        texts.append(
-            (
-                " | ".join(_side_text(side).splitlines()),
-                (side.base[0] - 0.45, side.base[1] - 0.5, z),
-                (0.1, 0.1, 0.1),
-                1.1,
-            )
-        )
+        age = "-" if side.packet_age is None else f"{side.packet_age:.2f}"
+        line = (f"{side.side.upper()}: delay {side.delay:.2f} s, age {age} s, lost "
+                f"{side.lost}, force {np.linalg.norm(side.force):.1f} N")  # fmt: skip
+        texts.append((line, (side.base[0] - 0.4, side.base[1] - 0.45, z), (0.1, 0.1, 0.1), 1.0))
     head = f"t = {overlay.t:.2f} s  phase: {overlay.phase or '-'}  {overlay.controller}"
     texts.append((head, (-0.6, 0.75, z), (0.1, 0.1, 0.1), 1.4))
     return lines, texts

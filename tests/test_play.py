@@ -122,3 +122,26 @@ def test_a_session_driven_by_the_keyboard_is_recorded_and_scored(virtual_display
         rescored["rms_coordination_error"], rel=1e-12
     )
     assert 0.0 < rescored["rms_coordination_error"] < 0.5
+
+
+def test_the_mouse_maps_onto_the_arms_plane(virtual_display) -> None:
+    """A pixel of the GUI maps back to the world point the GUI's camera draws there (the
+    mouse sets the target through this map)."""
+    script = (
+        "import numpy as np\n"
+        "from teleop_gym.plants.bullet import TeleopSim\n"
+        "sim = TeleopSim(gui=True)\n"
+        "w, h, view, proj = sim._viewer.getDebugVisualizerCamera()[:4]\n"
+        "V, P = np.array(view).reshape(4, 4).T, np.array(proj).reshape(4, 4).T\n"
+        "for point in [(1.0, 0.0), (-1.0, 0.3), (0.5, -0.4)]:\n"
+        "    c = P @ V @ np.array([*point, 0.1, 1.0])\n"
+        "    x, y = (c[0] / c[3] + 1) / 2 * w, (1 - c[1] / c[3]) / 2 * h\n"
+        "    back = sim._pointer_on_plane(x, y, 0.1)\n"
+        "    assert np.allclose(back, point, atol=1e-6), (point, back)\n"
+        "sim.close()\n"
+        "print('mapped')\n"
+    )
+    env = {**os.environ, "DISPLAY": virtual_display}
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0 and "mapped" in done.stdout, done.stderr[-2000:]

@@ -202,7 +202,10 @@ class TeleopSim:
         # The physics always runs in a DIRECT client, at the speed of the headless plant; with
         # gui a second, GUI client is a viewer: the same bodies, their joints copied from the
         # physics every _VIEW_EVERY ticks (stepping through a GUI client costs ~10 ms a tick).
-        self._viewer: BulletClient | None = None
+        # The viewer connects first: PyBullet answers getDebugVisualizerCamera (the window's
+        # size, needed to map the mouse onto the plane) with zeros for a GUI client opened
+        # after a DIRECT one.
+        self._viewer = BulletClient(connection_mode=pybullet.GUI) if gui else None
         self._client = BulletClient(connection_mode=pybullet.DIRECT)
         c = self._client
         c.setGravity(0.0, 0.0, _GRAVITY)
@@ -229,7 +232,7 @@ class TeleopSim:
 
     def _open_viewer(self, master_params, slave_params) -> None:
         """The GUI client: a top view of both arms; the mouse drives the master (no picking)."""
-        v = self._viewer = BulletClient(connection_mode=pybullet.GUI)
+        v = self._viewer
         v.configureDebugVisualizer(pybullet.COV_ENABLE_MOUSE_PICKING, 0)
         v.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
         self._view_bodies = (
@@ -251,7 +254,7 @@ class TeleopSim:
         self._target_marker = v.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape,
                                                 basePosition=_MARKER_PARK)  # fmt: skip
         centre = (self.master_base + self.slave_base) / 2
-        v.resetDebugVisualizerCamera(2.6, 0.0, -89.9, centre.tolist())
+        v.resetDebugVisualizerCamera(1.4, 0.0, -89.9, centre.tolist())
 
     def show_ghosts(self, at_master=None, at_slave=None, target=None) -> None:
         """In the GUI viewer: the slave's ghost at the master's base with joint angles
@@ -558,8 +561,12 @@ class TeleopSim:
         forward, horizontal, vertical, target = (
             np.asarray(v, dtype=float) for v in (forward, horizontal, vertical, target)
         )
+        if width <= 0 or height <= 0:  # the window has not been drawn yet
+            return None
         eye = target - dist * forward
-        far = eye + forward * (1000.0 / np.linalg.norm(forward)) - 0.5 * horizontal + 0.5 * vertical
+        far = (
+            eye + forward * (10000.0 / np.linalg.norm(forward)) - 0.5 * horizontal + 0.5 * vertical
+        )
         direction = far + horizontal * (x / width) - vertical * (y / height) - eye
         if abs(direction[2]) < 1e-12:
             return None
