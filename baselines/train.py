@@ -120,7 +120,13 @@ def _overrides(items: list[str], option: str) -> dict[str, Any]:
                 f"{option} must be KEY=VALUE with KEY a hyperparameter (not one of {RESERVED}), "
                 f"actual value: {item!r}"
             )
-        out[key] = yaml.safe_load(value)
+        parsed = yaml.safe_load(value)
+        if isinstance(parsed, str):  # YAML 1.1 reads 3e-4 as a string: a number was meant
+            try:
+                parsed = float(value)
+            except ValueError:
+                pass
+        out[key] = parsed
     return out
 
 
@@ -236,9 +242,14 @@ def trials(args: argparse.Namespace) -> list[tuple[str, int, dict[str, Any]]]:
         key, sep, values = item.partition("=")
         if not sep or not key or not values:
             raise ValueError(f"--grid must be KEY=V1,V2,..., actual value: {item!r}")
-        axes.append([(key, v) for v in values.split(",")])
+        split = values.split(",")
+        if len(set(split)) != len(split):
+            raise ValueError(f"--grid {key}: each value once, actual value: {item!r}")
+        axes.append([(key, v) for v in split])
     base = args.name or f"{args.algo}_{args.config}"
     seeds = args.seeds if args.seeds is not None else [args.seed]
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds: each seed once, actual value: {seeds!r}")
     out = []
     for combo in itertools.product(*axes):
         overrides = _overrides([f"{k}={v}" for k, v in combo], "--grid")
@@ -292,6 +303,8 @@ def run_grid(args: argparse.Namespace, argv: list[str]) -> list[dict]:
         print("--ship with a grid: every trial is shipped under its own name")
     log_dir = Path(args.log_dir).resolve()  # Tune runs a trial in its own folder
     argv = [*argv, "--log-dir", str(log_dir)]
+    if args.hyperparams is not None:
+        argv += ["--hyperparams", str(Path(args.hyperparams).resolve())]
     planned = trials(args)
     todo, rows = [], {}
     for name, seed, overrides in planned:
@@ -419,4 +432,6 @@ def _monitor_episodes(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 if __name__ == "__main__":
-    main()
+    done = main()
+    if isinstance(done, list) and any(r["status"].startswith("error") for r in done):
+        sys.exit(1)  # a grid with failed trials (listed in <name>_grid.csv)

@@ -39,10 +39,14 @@ def _timed_run(args: list[str], out: Path) -> float:
     return time.perf_counter() - start
 
 
+def _files(root: Path) -> list[str]:
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*")
+                  if p.is_file() and p.name != "timing.json")  # fmt: skip
+
+
 def _same_bytes(a: Path, b: Path) -> bool:
-    names = sorted(p.name for p in a.iterdir() if p.name != "timing.json")
-    other = sorted(p.name for p in b.iterdir() if p.name != "timing.json")
-    return names == other and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
+    names = _files(a)
+    return names == _files(b) and all((a / n).read_bytes() == (b / n).read_bytes() for n in names)
 
 
 def _ray_start_s(workers: int) -> float:

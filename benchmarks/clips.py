@@ -12,6 +12,7 @@ imageio's ffmpeg plugin (installed with the ``bench`` extra); without it GIFs ar
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,25 +35,32 @@ class ClipConfig:
 QUICK = ClipConfig(backend="numpy", fps=5, seconds=1.0, contact_start=0.0)
 
 
-def clip(case: str, out: str, cfg: ClipConfig) -> dict:
-    """Record one case's clip (and the still, for :data:`STILL`); its path and frame count."""
+def clip(case: str, cfg: ClipConfig) -> dict[str, bytes]:
+    """Record one case's clip (and the still, for :data:`STILL`) in a temporary folder of the
+    worker; returns ``{file name: bytes}`` for the driver to write (a worker on another machine
+    cannot write into the driver's folder, docs/design.md section 12)."""
     from teleop_gym import video
 
     configs = [TeleopConfig.make(case, controller=c, backend=cfg.backend) for c in CONTROLLERS]
     start = cfg.contact_start if configs[0].wall else 0.0
-    still = Path(out).with_suffix(".png") if case == STILL else None
-    path = video.record(configs, out, start=start, seconds=cfg.seconds, fps=cfg.fps,
-                        still=still)  # fmt: skip
-    return {"case": case, "path": str(path), "frames": round(cfg.seconds * cfg.fps),
-            "start_s": start}  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="teleop_gym_clip_") as tmp:
+        still = Path(tmp) / f"{case}.png" if case == STILL else None
+        path = video.record(configs, Path(tmp) / f"{case}.mp4", start=start,
+                            seconds=cfg.seconds, fps=cfg.fps, still=still)  # fmt: skip
+        return {p.name: p.read_bytes() for p in (path, still) if p is not None}
 
 
 def run(cfg: ClipConfig, out: Path, workers: int, ray: str | None = None) -> list:
-    """Every case's clip, in parallel like the runs; failures in their slots."""
+    """Every case's clip, in parallel like the runs, written here; failures in their slots."""
     folder = out / "clips"
     folder.mkdir(parents=True, exist_ok=True)
-    tasks = [(case, str(folder / f"{case}.mp4"), cfg) for case in CASES]
-    return run_tasks(clip, tasks, [f"clip {case}" for case in CASES], workers=workers, ray=ray)
+    tasks = [(case, cfg) for case in CASES]
+    done = run_tasks(clip, tasks, [f"clip {case}" for case in CASES], workers=workers, ray=ray)
+    for files in done:
+        if not isinstance(files, TaskFailure):
+            for name, data in files.items():
+                (folder / name).write_bytes(data)
+    return done
 
 
 def failures(done: list) -> list[TaskFailure]:

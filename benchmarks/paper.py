@@ -6,7 +6,8 @@ Usage::
     python -m benchmarks.paper [--quick] [--workers N] [--seeds K] [--out benchmarks/results]
                                [--ray [ADDRESS]]
 
-One command, five stages run in one process pool (every distinct simulation once):
+One command, six stages; the simulations of the first five run in one process pool (every distinct
+simulation once):
 
 1. paper cases 1.1, 1.2, 2.1, 2.2 x {predictive_pd, pd, wave, delay_free} x seeds, PyBullet:
    ``paper_cases.csv`` / ``.json``, one figure per case and controller (seed 0,

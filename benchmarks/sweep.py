@@ -157,8 +157,11 @@ def assemble(cfg: SweepConfig, results: dict, certs: dict[str, Any]) -> list[dic
 
 def is_degraded(row: dict[str, Any]) -> bool:
     final, dev = row["final_coordination_error"], row["rms_delay_free_deviation"]
+    stable = row["stable"]
+    if isinstance(stable, float) and math.isnan(stable):  # the run failed (failures.json)
+        return True
     return bool(
-        not row["stable"]
+        not stable
         or (math.isfinite(final) and final > DEGRADED_FINAL)
         or (math.isfinite(dev) and dev > DEGRADED_DEVIATION)
     )

@@ -181,6 +181,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.render_overlays = checks.boolean("render_overlays", render_overlays)
         self._last_tick = None  # the newest tick, for the overlays of render()
         self._next_text = 0.0  # sim time of the next GUI text update (human mode)
+        self._warned_overlays = False
         self.agent = Role(role, "master" if role == "operator" else side)
         self.task = TASKS.get(self.scenario.name)
         self.n_sub = _ticks_per_step(agent_dt)
@@ -465,6 +466,12 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         targets = None
         if self.task is not None and self.target is not None:
             targets = self.task.render_targets(self.target, plant)
+        if tick is not None and not views.can_draw():
+            if not self._warned_overlays:
+                gym.logger.warn("render_overlays needs matplotlib (pip install "
+                                "'teleop_gym[render]'): frames without overlays")  # fmt: skip
+                self._warned_overlays = True
+            tick = None
         return views.render_frame(self.system, tick, targets=targets, overlays=tick is not None)
 
     def close(self) -> None:

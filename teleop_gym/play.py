@@ -221,11 +221,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = TeleopConfig.make(args.scenario, delay=delay, controller=args.controller,
                                    backend="pybullet", duration=args.seconds, gui=True)  # fmt: skip
         params = config.master_params or ArmParams()
+        operator = HumanOperator(params, max_force=args.max_force)
     except ValueError as err:
         parser.error(str(err))
     from .runner import run_config
 
-    operator = HumanOperator(params, max_force=args.max_force)
     session = _Session(operator, config.n_ticks, args.realtime)
     print(__doc__.split("\n\n")[1], file=sys.stderr)
     result = run_config(config, 0, delay_free_partner=False, observe=session,

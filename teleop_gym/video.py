@@ -52,33 +52,60 @@ def _imageio():
 
 
 class _Column:
-    """One controller's recording: frames of the top view and the strip's series."""
+    """One controller's recording: the strip's series (every tick of the window) and, per
+    frame, the arms' joint angles and the overlay; the top view is drawn when the video is
+    composed, from a plant of the same backend placed at those angles, so a long video keeps
+    no images in memory."""
 
-    def __init__(self, label: str) -> None:
+    def __init__(self, label: str, config: TeleopConfig) -> None:
         self.label = label
+        self.config = config
         self.t: list[float] = []
         self.coordination: list[float] = []
         self.contact: list[float] = []
         self.reflected: list[float] = []
-        self.views: list[tuple[np.ndarray, views.Overlay, tuple]] = []
+        self.frames: list[tuple[np.ndarray, np.ndarray, views.Overlay]] = []
+        self.frame_index: list[int] = []  # index into the series of each frame's tick
+        self.plant = None
+
+    def view(self, i: int) -> tuple[np.ndarray, views.Overlay, tuple]:
+        """The top view of frame ``i``, its overlay and the view's extent (m)."""
+        if self.plant is None:
+            from .plants import make_plant
+
+            self.plant = make_plant(self.config.backend, **self.config.plant_kwargs())
+        q_m, q_s, overlay = self.frames[i]
+        self.plant.reset(q_m, q_s)
+        extent = top_view_extent(self.plant.master_base, self.plant.slave_base, PANE_W, PANE_H)
+        return self.plant.render_rgb(PANE_W, PANE_H), overlay, extent
+
+    def close(self) -> None:
+        if self.plant is not None:
+            self.plant.close()
+            self.plant = None
 
 
 def _capture(column: _Column, every: int, first: int, last: int):
-    """The runner observer that samples the strip each tick and a frame every ``every``."""
+    """The runner observer: samples the strip every tick of the window, a frame every
+    ``every`` ticks, and ends the run with the window."""
 
     def observe(system, tick) -> bool:
         k = tick.k
-        if k < first or (k - first) % every:
-            return k >= last  # the run ends with the recorded window
-
-        overlay = views.overlay_of(system, tick)
-        column.t.append(tick.t)
-        column.coordination.append(float(np.linalg.norm(tick.q_m - tick.q_s)))
-        column.contact.append(float(np.linalg.norm(overlay.slave.force)))
-        column.reflected.append(float(np.linalg.norm(overlay.master.force)))
+        if k < first:
+            return False
         plant = system.plant
-        extent = top_view_extent(plant.master_base, plant.slave_base, PANE_W, PANE_H)
-        column.views.append((plant.render_rgb(PANE_W, PANE_H), overlay, extent))
+        q_m, _, q_s, _ = plant.state()
+        force = np.asarray(plant.contact_force(), dtype=float)[:2]
+        column.t.append((k + 1) * system.dt)  # the state after the tick, as the overlay
+        column.coordination.append(float(np.linalg.norm(q_m - q_s)))
+        column.contact.append(float(np.linalg.norm(force)))
+        if (k - first) % every == 0:
+            overlay = views.overlay_of(system, tick)
+            column.reflected.append(float(np.linalg.norm(overlay.master.force)))
+            column.frames.append((q_m, q_s, overlay))
+            column.frame_index.append(len(column.t) - 1)
+        else:
+            column.reflected.append(float(np.linalg.norm(views.reflected_force(system, tick))))
         return k >= last
 
     return observe
@@ -102,7 +129,7 @@ class _Composer:
         peak_coord = max(0.05, *(max(c.coordination, default=0.0) for c in columns))
         self.columns, self.panes = columns, []
         for j, column in enumerate(columns):
-            image, _, extent = column.views[0]
+            image, _, extent = column.view(0)
             ax = self.fig.add_axes((j / n, 1 - top, 1 / n, top))
             im = ax.imshow(image, extent=extent, origin="upper", interpolation="nearest",
                            aspect="auto", animated=True)  # fmt: skip
@@ -137,17 +164,18 @@ class _Composer:
         self.canvas.restore_region(self.background)
         for column, pane in zip(self.columns, self.panes, strict=True):
             ax, im, strip, twin, coord, contact, reflected, cursor = pane
-            image, overlay, _ = column.views[i]
+            image, overlay, _ = column.view(i)
             im.set_data(image)
             ax.draw_artist(im)
             for artist in views.draw_overlay(ax, overlay):
                 ax.draw_artist(artist)
                 artist.remove()
-            t = column.t[: i + 1]
-            coord.set_data(t, column.coordination[: i + 1])
-            contact.set_data(t, column.contact[: i + 1])
-            reflected.set_data(t, column.reflected[: i + 1])
-            cursor.set_xdata([column.t[i], column.t[i]])
+            end = column.frame_index[i] + 1
+            t = column.t[:end]
+            coord.set_data(t, column.coordination[:end])
+            contact.set_data(t, column.contact[:end])
+            reflected.set_data(t, column.reflected[:end])
+            cursor.set_xdata([t[-1], t[-1]])
             for axes, artist in ((strip, coord), (strip, cursor), (twin, contact),
                                  (twin, reflected)):  # fmt: skip
                 axes.draw_artist(artist)
@@ -183,6 +211,8 @@ def record(
     if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= 100:
         raise ValueError(f"fps must be an int in [1, 100], actual value: {fps!r}")
     start = checks.nonnegative("start", start, "s")
+    if seconds is not None:
+        seconds = checks.positive("seconds", seconds, "s")
     out = Path(out)
     if out.suffix not in (".mp4", ".gif"):
         raise ValueError(f"out must end in .mp4 or .gif, actual value: {str(out)!r}")
@@ -200,12 +230,12 @@ def record(
             raise ValueError(f"start must be before the run's end ({c.duration:g} s), "
                              f"actual value: {start!r}")  # fmt: skip
         name = c.controller if isinstance(c.controller, str) else c.controller.name
-        column = _Column(f"{name} ({c.scenario.name})")
+        column = _Column(f"{name} ({c.scenario.name})", c)
         first, last = round(start / dt), round(end / dt) - 1
         run_config(c, seed, delay_free_partner=False, observe=_capture(column, every, first, last))
         columns.append(column)
-    n = min(len(c.views) for c in columns)
-    window = (start, start + (n - 1) * every * dt if n > 1 else start + 1.0)
+    n = min(len(c.frames) for c in columns)
+    window = (start, max(c.t[-1] for c in columns))
     imageio = _imageio()
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix == ".mp4":
@@ -224,6 +254,8 @@ def record(
                 print(f"\rframe {i + 1}/{n}", end="", file=sys.stderr, flush=True)
     finally:
         writer.close()
+        for column in columns:
+            column.close()
     if progress:
         print(file=sys.stderr)
     return out

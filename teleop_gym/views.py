@@ -41,10 +41,12 @@ __all__ = [
     "REFLECTED_RGB",
     "Overlay",
     "SideOverlay",
+    "can_draw",
     "draw_overlay",
     "gui_items",
     "overlay_of",
     "received_angles",
+    "reflected_force",
     "render_frame",
     "world_to_pixel",
 ]
@@ -80,7 +82,8 @@ class SideOverlay:
 
 @dataclass(frozen=True)
 class Overlay:
-    """Everything a frame shows besides the arms, at the start of tick ``t + dt``."""
+    """Everything a frame shows besides the arms; ``t`` (s) is the time of the arms' state
+    shown, right after the tick (packet ages are measured at that time too)."""
 
     t: float
     phase: str
@@ -100,6 +103,18 @@ def received_angles(half, packet) -> np.ndarray | None:
     return None
 
 
+def reflected_force(system, tick) -> np.ndarray:
+    """The tip force ``F`` (N, world frame) with ``J_m^T F = tau_m``: what the master's torque
+    of ``tick`` exerts on the operator's hand (zero at a singular pose, where none is defined)."""
+    plant = system.plant
+    q_m = plant.state()[0]
+    J = jacobian(plant.master_params, q_m)
+    try:
+        return np.linalg.solve(J.T, np.asarray(tick.tau_m, dtype=float))
+    except np.linalg.LinAlgError:
+        return np.zeros(2)
+
+
 def overlay_of(system, tick) -> Overlay:
     """The overlay after ``tick`` (a :class:`~teleop_gym.system.Tick` of ``system``)."""
     plant = system.plant
@@ -111,16 +126,11 @@ def overlay_of(system, tick) -> Overlay:
             )
     k = tick.k
     ctrl = system.controller
-    fwd, bwd = system.channel.forward, system.channel.backward
+    fwd, bwd = system.forward, system.backward  # with channel faults: what they drop counts
     q_m, _, q_s, _ = plant.state()
-    tau_m = np.asarray(tick.tau_m, dtype=float)
-    J = jacobian(plant.master_params, q_m)
-    try:
-        reflected = np.linalg.solve(J.T, tau_m)
-    except np.linalg.LinAlgError:  # a singular master pose: no tip force is defined
-        reflected = np.zeros(2)
+    reflected = reflected_force(system, tick)
     contact = np.asarray(plant.contact_force(), dtype=float)[:2]
-    t_now = (k + 1) * system.dt
+    t_now = (k + 1) * system.dt  # the time of the state shown: after the tick
 
     def age(packet):
         return None if packet is None else t_now - packet.time
@@ -138,7 +148,7 @@ def overlay_of(system, tick) -> Overlay:
     phase = ""
     if system.operator is not None and hasattr(system.operator, "phase"):
         phase = system.operator.phase(tick.t)
-    return Overlay(tick.t, phase, ctrl.name, master, slave)
+    return Overlay(t_now, phase, ctrl.name, master, slave)
 
 
 def _arm_points(base: np.ndarray, params: ArmParams, q: np.ndarray) -> np.ndarray:
@@ -194,6 +204,13 @@ def world_to_pixel(extent: Sequence[float], width: int, height: int, xy) -> tupl
     """``(column, row)`` of world point ``xy`` (m) in an image of the view ``extent``."""
     x0, x1, y0, y1 = extent
     return (float(xy[0]) - x0) / (x1 - x0) * width, (y1 - float(xy[1])) / (y1 - y0) * height
+
+
+def can_draw() -> bool:
+    """Whether matplotlib, which draws the overlays of :func:`render_frame`, is installed."""
+    import importlib.util
+
+    return importlib.util.find_spec("matplotlib") is not None
 
 
 def _figure(width: int, height: int):

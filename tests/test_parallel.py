@@ -116,9 +116,15 @@ def test_quick_benchmark_on_ray_is_byte_identical(local_ray, quick_out, quick_ar
     process-pool run of the same options (``quick_out``, conftest.py)."""
     pool, ray_out = quick_out, tmp_path / "ray"
     assert paper.main([*quick_args, "--out", str(ray_out), "--ray"]) == 0
-    names = sorted(p.name for p in pool.iterdir() if p.name != "timing.json")
+
+    def files(root: Path) -> list[str]:
+        return sorted(str(p.relative_to(root)) for p in root.rglob("*")
+                      if p.is_file() and p.name != "timing.json")  # fmt: skip
+
+    names = files(pool)
     assert any(n.endswith(".png") for n in names) and "paper_cases.csv" in names
-    assert sorted(p.name for p in ray_out.iterdir() if p.name != "timing.json") == names
+    assert any(n.startswith("clips/") for n in names)  # the clips stage is compared too
+    assert files(ray_out) == names
     differ = [n for n in names if (pool / n).read_bytes() != (ray_out / n).read_bytes()]
     assert not differ
 
@@ -185,3 +191,28 @@ def test_shipped_code_excludes_results_and_history() -> None:
     assert parallel._excluded(Path(".git/config"))
     assert parallel._excluded(Path("benchmarks/results/paper_cases.csv"))
     assert not parallel._excluded(Path("benchmarks/paper.py"))
+
+
+def test_grid_values_are_numbers_and_each_appears_once() -> None:
+    from baselines import train
+
+    args = train._parser().parse_args(["--algo", "ppo", "--grid", "learning_rate=3e-4,1e-4",
+                                       "--seeds", "0", "1"])  # fmt: skip
+    found = train.trials(args)
+    assert [seed for _, seed, _ in found] == [0, 1, 0, 1]
+    assert [o["learning_rate"] for _, _, o in found] == [3e-4, 3e-4, 1e-4, 1e-4]  # not "3e-4"
+    twice = train._parser().parse_args(["--algo", "ppo", "--seeds", "0", "0"])
+    with pytest.raises(ValueError, match=r"--seeds: each seed once, actual value: \[0, 0\]"):
+        train.trials(twice)
+    same = train._parser().parse_args(["--algo", "ppo", "--grid", "n_steps=64,64"])
+    with pytest.raises(ValueError, match="--grid n_steps: each value once"):
+        train.trials(same)
+
+
+def test_a_failed_sweep_cell_reads_as_degraded() -> None:
+    from benchmarks import sweep
+
+    row = {"stable": math.nan, "final_coordination_error": math.nan,
+           "rms_delay_free_deviation": math.nan}  # fmt: skip
+    assert sweep.is_degraded(row)
+    assert not sweep.is_degraded({**row, "stable": True})

@@ -108,13 +108,15 @@ def test_overlay_text_fields_and_gui_items() -> None:
     system, tick = _run("case1.1", "numpy", {"forward": 0.2, "backward": 0.1}, 0.5)
     overlay = views.overlay_of(system, tick)
     assert overlay.slave.delay == pytest.approx(0.2) and overlay.master.delay == pytest.approx(0.1)
+    assert overlay.t == pytest.approx(0.5)  # the state shown: after the last tick
     assert overlay.slave.packet_age == pytest.approx(0.2 + system.dt)
     assert overlay.slave.sent == 500 and overlay.slave.lost == 0
     assert overlay.phase and overlay.controller == "predictive_pd"
-    lines, texts = views.gui_items(overlay, z=0.15)
-    assert len(lines) >= 4  # two ghost links per side
+    lines, texts = views.gui_items(overlay, z=0.15)  # free motion: the reflected force only
+    assert len(lines) == 1 and lines[0][2] == views.REFLECTED_RGB
     assert all(len(p) == 3 and p[2] == 0.15 for line in lines for p in line[:2])
-    assert any("SLAVE" in t[0] for t in texts) and any("delay 0.200 s" in t[0] for t in texts)
+    assert any(t[0].startswith("SLAVE: delay 0.20 s") for t in texts)
+    assert any(t[0].startswith("MASTER: delay 0.10 s") for t in texts)
 
 
 def test_env_renders_overlays_unless_switched_off() -> None:
@@ -139,3 +141,32 @@ def test_a_plant_without_a_top_view_is_refused_with_a_reason() -> None:
     del system.plant.master_params
     with pytest.raises(ValueError, match="overlays need the plant's master_params"):
         views.overlay_of(system, tick)
+
+
+def test_losses_shown_include_the_channel_faults() -> None:
+    """An outage drops packets in the fault wrapper, not in the link: the overlay counts them."""
+    config = TeleopConfig.make(
+        "case1.1",
+        backend="numpy",
+        delay=0.1,
+        faults=[{"type": "outage", "t_start": 0.1, "duration": 0.2}],
+    )
+    system = build_system(config)  # fmt: skip
+    sc = config.scenario
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    for _ in range(500):
+        tick = system.tick()
+    overlay = views.overlay_of(system, tick)
+    assert overlay.slave.lost == system.forward.n_lost > 100
+    assert overlay.master.lost == system.backward.n_lost > 100
+
+
+def test_without_matplotlib_the_env_renders_plain_frames(monkeypatch) -> None:
+    env = gym.make("PredPDTeleop-v0", backend="pybullet", render_mode="rgb_array", duration=1.0)
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    monkeypatch.setattr(views, "can_draw", lambda: False)
+    with pytest.warns(UserWarning, match="render_overlays needs matplotlib"):
+        frame = env.render()
+    np.testing.assert_array_equal(frame, env.unwrapped.system.plant.render_rgb())
+    env.close()

@@ -387,6 +387,11 @@ class TeleopSim:
                 c.resetJointState(body, joint, float(q[joint]), float(dq[joint]))
         # PyBullet keeps the last step's contact points across a reset: no step, no force
         self._contact_cache = (np.zeros(3), 0.0)
+        if getattr(self, "_viewer", None) is not None and self._viewer.isConnected():
+            self._ticks = 0
+            self.sync_view()  # the new pose at once, and no ghost of the last episode
+            if hasattr(self, "_ghosts"):
+                self.show_ghosts()
 
     def step(self, tau_master: Sequence[float], tau_slave: Sequence[float]) -> None:
         """Apply joint torques (N m, shape (2,)) for one time step and advance the physics.
