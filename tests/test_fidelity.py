@@ -7,6 +7,7 @@ contact with Coulomb friction; these tests hold it to PyBullet tick by tick and 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -232,32 +233,109 @@ def test_contact_case_end_to_end(case, backend):
         assert not pred < 0.1, pred  # NaN (no static window) or large
 
 
-def test_scalar_contact_solver_equals_the_general_one():
-    from teleop_gym.plants.analytic import _solve, _solve_scalar
+def test_the_kernel_contact_solver_equals_the_enumeration_in_numpy():
+    """The compiled LCP (kernels.plant._solve_general) against the plain numpy enumeration it
+    replaced (_reference_solve below), on random stop, wall and mixed rows."""
+    from teleop_gym.kernels.plant import _FRICTION, _NORMAL, _STOP, _solve_general
 
+    codes = {"stop": _STOP, "normal": _NORMAL, "friction": _FRICTION}
     rng = np.random.default_rng(3)
     seen = set()
     for _ in range(2000):
         L = rng.normal(size=(2, 2))
         minv = L @ L.T + 0.1 * np.eye(2)
         v = rng.normal(size=2)
-        g, h = rng.normal(size=2), rng.normal(size=2)
-        one_row = rng.random() < 0.3
-        if one_row:
-            rows = [(*g, rng.normal(), 0.0, "stop")]
-        else:
-            rows = [(*g, rng.normal(), rng.uniform(0, 20), "normal"), (*h, 0.0, 0.0, "friction")]
+        kind = rng.integers(4)
+        rows = []
+        if kind in (0, 2, 3):
+            rows.append((*rng.normal(size=2), rng.normal(), 0.0, "stop"))
+        if kind == 3:
+            rows.append((*rng.normal(size=2), rng.normal(), 0.0, "stop"))
+        if kind in (1, 2, 3):
+            rows.append((*rng.normal(size=2), rng.normal(), rng.uniform(0, 20), "normal"))
+            rows.append((*rng.normal(size=2), 0.0, 0.0, "friction"))
         G = np.array([r[:2] for r in rows])
-        general = _solve(
+        expected = _reference_solve(
             G @ minv @ G.T,
             np.array([r[2] for r in rows]) - G @ v,
             np.array([r[3] for r in rows]),
             [r[4] for r in rows],
             MU,
         )
-        scalar = _solve_scalar(rows, minv[0, 0], minv[0, 1], minv[1, 1], v[0], v[1], MU)
-        np.testing.assert_allclose(scalar, general, rtol=1e-9, atol=1e-12)
-        if not one_row:
-            pn, pt = scalar
+        m = len(rows)
+        Gk, target, cfm = np.zeros((4, 2)), np.zeros(4), np.zeros(4)
+        kinds = np.zeros(4, dtype=np.int64)
+        for i, r in enumerate(rows):
+            Gk[i], target[i], cfm[i], kinds[i] = r[:2], r[2], r[3], codes[r[4]]
+        P = np.zeros(4)
+        _solve_general(Gk, target, cfm, kinds, m, minv[0, 0], minv[0, 1], minv[1, 1], v[0],
+                       v[1], MU, P)  # fmt: skip
+        np.testing.assert_allclose(P[:m], expected, rtol=1e-9, atol=1e-12)
+        if rows[-1][4] == "friction":
+            pn, pt = P[m - 2], P[m - 1]
             seen.add("free" if pn == 0 else ("stick" if abs(pt) < MU * pn * 0.999 else "slip"))
     assert seen == {"free", "stick", "slip"}
+
+
+_FREE, _STICK, _SLIP_POS, _SLIP_NEG = 0, 1, 2, 3
+
+
+def _reference_solve(A, b, cfm, kinds, mu) -> np.ndarray:
+    """Impulses ``P`` of the constraint rows: ``w = (A + diag(cfm)) P - b``.
+
+    Stops and the normal are unilateral (``P >= 0``, ``w >= 0``, ``P w = 0``); friction
+    (``kinds`` ``"friction"``, right after ``"normal"``) sticks (``w = 0``, ``|P| <= mu P_n``)
+    or slips (``P = +-mu P_n``, ``w`` of the opposite sign). Every combination of active rows
+    is tried, fewest first; the first consistent one is the solution (unique here: the
+    matrix is positive definite and friction enters only through its cone).
+    """
+    m = len(kinds)
+    K = A + np.diag(cfm)
+    uni = [i for i, k in enumerate(kinds) if k != "friction"]
+    fric = kinds.index("friction") if "friction" in kinds else None
+    normal = kinds.index("normal") if "normal" in kinds else None
+    tol = 1e-12 * (1.0 + float(np.max(np.abs(b))))
+    best = None
+    for n_active in range(len(uni), -1, -1):  # most rows active first: contact usually holds
+        for active in itertools.combinations(uni, n_active):
+            modes = [_FREE]
+            if fric is not None and normal in active:
+                modes = [_STICK, _SLIP_POS, _SLIP_NEG]
+            for mode in modes:
+                P = _try(K, b, active, fric, normal, mode, mu)
+                if P is None:
+                    continue
+                w = K @ P - b
+                ok = all(P[i] >= -tol for i in active) and all(
+                    w[i] >= -tol for i in uni if i not in active
+                )
+                if mode == _STICK:
+                    ok = ok and abs(P[fric]) <= mu * P[normal] + tol
+                elif mode in (_SLIP_POS, _SLIP_NEG):
+                    sigma = 1.0 if mode == _SLIP_POS else -1.0
+                    ok = ok and sigma * w[fric] <= tol
+                if ok:
+                    return P
+                best = P if best is None else best
+    return np.zeros(m) if best is None else best  # not reached for a positive-definite K
+
+
+def _try(K, b, active, fric, normal, mode, mu) -> np.ndarray | None:
+    """Solve the rows ``active`` (plus friction by ``mode``) as equalities; others at 0."""
+    m = K.shape[0]
+    P = np.zeros(m)
+    unknowns = list(active) + ([fric] if mode == _STICK else [])
+    if not unknowns:
+        return P
+    cols = K[:, unknowns].copy()
+    if mode in (_SLIP_POS, _SLIP_NEG):
+        sigma = 1.0 if mode == _SLIP_POS else -1.0
+        cols[:, unknowns.index(normal)] += sigma * mu * K[:, fric]
+    try:
+        x = np.linalg.solve(cols[unknowns], b[unknowns])
+    except np.linalg.LinAlgError:
+        return None
+    P[unknowns] = x
+    if mode in (_SLIP_POS, _SLIP_NEG):
+        P[fric] = (1.0 if mode == _SLIP_POS else -1.0) * mu * P[normal]
+    return P

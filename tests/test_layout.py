@@ -25,7 +25,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("teleop_gym", "benchmarks", "baselines")
-HEAVY = ("pybullet", "cvxpy", "tqdm", "yaml", "torch", "matplotlib", "ray", "imageio")
+HEAVY = ("pybullet", "cvxpy", "tqdm", "yaml", "torch", "matplotlib", "ray", "imageio", "numba")
 
 
 def _read_pyproject() -> dict:

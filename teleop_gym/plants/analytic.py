@@ -28,7 +28,9 @@ last term collects the constraint impulses ``P`` of the tick. A tick is what one
      (``t . J dq + r (dq1 + dq2)`` with ``t`` the in-plane tangent and ``r`` the tip radius),
      asks for zero slip and is bounded by Coulomb's ``|P_t| <= mu P_n``.
 3. **Solve** the rows exactly (a linear complementarity problem of at most four rows, solved
-   by enumerating which rows are active and whether friction sticks or slips). PyBullet runs
+   by enumerating which rows are active and whether friction sticks or slips). The tick is the
+   compiled kernel :func:`teleop_gym.kernels.plant.arm_step`, which the batched engine runs
+   too (:func:`~teleop_gym.kernels.plant.step_batch`): one implementation. PyBullet runs
    projected Gauss-Seidel on the same rows (50 iterations), which converges to this solution;
    the cross-backend table (``benchmarks/cross_backend.py``) measures what is left.
 4. **Integrate** ``dq' = v + M^-1 G^T P``, ``q' = q + dt dq'`` (semi-implicit Euler, as PyBullet).
@@ -45,7 +47,6 @@ Gauss-Seidel's residual after 50 iterations (up to 1e-5 rad with both stops of a
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 
@@ -53,13 +54,10 @@ import numpy as np
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
+from ..kernels.plant import CONTACT_MARGIN, STOP_ERP, step_env
 from . import PlantState, checked_world, top_view_extent
 
 __all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
-
-STOP_ERP = 0.2  # Bullet's default error reduction of joint-limit rows (btContactSolverInfo)
-CONTACT_MARGIN = 0.02  # m, Bullet's contact breaking threshold: gaps below it make a row
-_FREE, _STICK, _SLIP_POS, _SLIP_NEG = 0, 1, 2, 3
 
 
 class AnalyticPlant:
@@ -114,111 +112,57 @@ class AnalyticPlant:
         kdt = self.k * self.dt
         self._erp = kdt / (kdt + self.c)
         self._cfm = 1.0 / ((kdt + self.c) * self.dt)
+        # the kernel's arguments (kernels.plant.step_env), built once
+        self._s = np.zeros(8)  # q_m, dq_m, q_s, dq_s
+        self._tau = np.zeros(4)
+        self._limits = np.array([*JOINT_LIMITS[0], *JOINT_LIMITS[1]], dtype=float)
+        p = self.slave_params
+        self._geometry = np.array([p.l1, p.l2, *self.wall_normal, self.wall_distance,
+                                   self.tip_radius], dtype=float)  # fmt: skip
+        self._contact = np.array([self._erp, self._cfm, self.mu], dtype=float)
+        self._wrench = np.zeros(3)  # the wall's force on the tip (x, y) and its moment
         self.reset(np.zeros(2), np.zeros(2))
 
     def reset(self, q_master, q_slave, dq_master=None, dq_slave=None) -> None:
         """Place both arms (rad, rad/s); no contact force until the next step."""
-        self.q_m = checks.vector("q_master", q_master, 2, "rad")
-        self.q_s = checks.vector("q_slave", q_slave, 2, "rad")
-        self.dq_m = np.zeros(2) if dq_master is None else checks.vector("dq_master", dq_master)
-        self.dq_s = np.zeros(2) if dq_slave is None else checks.vector("dq_slave", dq_slave)
-        self._force = np.zeros(3)
-        self._moment = 0.0
+        s = self._s
+        s[0:2] = checks.vector("q_master", q_master, 2, "rad")
+        s[4:6] = checks.vector("q_slave", q_slave, 2, "rad")
+        s[2:4] = 0.0 if dq_master is None else checks.vector("dq_master", dq_master)
+        s[6:8] = 0.0 if dq_slave is None else checks.vector("dq_slave", dq_slave)
+        self._wrench[:] = 0.0
 
     def step(self, tau_master, tau_slave) -> None:
-        tau_m = _torque(tau_master, "tau_master")
-        tau_s = _torque(tau_slave, "tau_slave")
-        self.q_m, self.dq_m, _ = self._step_arm(self.theta_m, self.q_m, self.dq_m, tau_m, None)
-        wall = self.slave_params if self.wall_enabled else None
-        self.q_s, self.dq_s, (pn, pt) = self._step_arm(
-            self.theta_s, self.q_s, self.dq_s, tau_s, wall
-        )
-        if pn or pt:
-            n1, n2 = self.wall_normal.tolist()
-            f1 = (-n1 * pn - n2 * pt) / self.dt  # -n Pn + t Pt, t = (-n2, n1)
-            f2 = (-n2 * pn + n1 * pt) / self.dt
-            self._force = np.array([f1, f2, 0.0])
-            self._moment = self.tip_radius * pt / self.dt  # r (n x f), about the tip centre
-        else:
-            self._force = np.zeros(3)
-            self._moment = 0.0
+        tau = self._tau
+        tau[:2] = _torque(tau_master, "tau_master")
+        tau[2:] = _torque(tau_slave, "tau_slave")
+        step_env(self._s, tau, self.theta_m, self.theta_s, self._limits, self.dt,
+                 self.wall_enabled, self._geometry, self._contact, self._wrench)  # fmt: skip
 
-    def _step_arm(self, theta, q, dq, tau, wall_params):
-        """One tick of one arm; returns ``q', dq'`` and the wall impulses ``(P_n, P_t)``."""
-        dt = self.dt
-        th1, th2, th3 = theta.tolist()
-        q1, q2 = q.tolist()
-        w1, w2 = dq.tolist()
-        c2, s2 = math.cos(q2), math.sin(q2)
-        m11 = th1 + 2.0 * th2 * c2
-        m12 = th3 + th2 * c2
-        h = th2 * s2  # C dq = h [-(2 w1 w2 + w2^2), w1^2]
-        b1 = tau[0] + h * (2.0 * w1 * w2 + w2 * w2)
-        b2 = tau[1] - h * w1 * w1
-        det = m11 * th3 - m12 * m12
-        v1 = w1 + dt * (th3 * b1 - m12 * b2) / det
-        v2 = w2 + dt * (m11 * b2 - m12 * b1) / det
-        rows = []  # (g1, g2, target, cfm, kind)
-        for i, (value, (lo, hi)) in enumerate(zip((q1, q2), self.joint_limits, strict=True)):
-            if value >= hi:
-                rows.append((*_unit(i, -1.0), STOP_ERP * (value - hi) / dt, 0.0, "stop"))
-            elif value <= lo:
-                rows.append((*_unit(i, 1.0), STOP_ERP * (lo - value) / dt, 0.0, "stop"))
-        if wall_params is not None:
-            rows += self._wall_rows(wall_params, q)
-        if not rows:
-            return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (0.0, 0.0)
-        i11, i12, i22 = th3 / det, -m12 / det, m11 / det  # M^-1
-        kinds = [r[4] for r in rows]
-        if kinds in (["stop"], ["normal", "friction"]):  # the usual cases, in scalars
-            impulses = _solve_scalar(rows, i11, i12, i22, v1, v2, self.mu)
-            pn = pt = 0.0
-            if kinds[0] == "normal":
-                pn, pt = impulses
-            (g1, g2), (h1, h2) = rows[0][:2], rows[-1][:2]
-            f1 = g1 * impulses[0] + (h1 * impulses[1] if len(rows) == 2 else 0.0)
-            f2 = g2 * impulses[0] + (h2 * impulses[1] if len(rows) == 2 else 0.0)
-            v1 += i11 * f1 + i12 * f2
-            v2 += i12 * f1 + i22 * f2
-            return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (pn, pt)
-        minv = np.array([[i11, i12], [i12, i22]])
-        G = np.array([r[:2] for r in rows])
-        impulses = _solve(
-            G @ minv @ G.T,
-            np.array([r[2] for r in rows]) - G @ np.array((v1, v2)),
-            np.array([r[3] for r in rows]),
-            [r[4] for r in rows],
-            self.mu,
-        )
-        v1, v2 = (np.array((v1, v2)) + minv @ (G.T @ impulses)).tolist()
-        pn = float(impulses[kinds.index("normal")]) if "normal" in kinds else 0.0
-        pt = float(impulses[kinds.index("friction")]) if "friction" in kinds else 0.0
-        return np.array((q1 + dt * v1, q2 + dt * v2)), np.array((v1, v2)), (pn, pt)
+    @property
+    def q_m(self) -> np.ndarray:
+        return self._s[0:2].copy()
 
-    def _wall_rows(self, params: ArmParams, q: np.ndarray) -> list:
-        n = self.wall_normal
-        pen = float(n @ forward_kinematics(params, q)) + self.tip_radius - self.wall_distance
-        if pen <= -CONTACT_MARGIN:
-            return []
-        # penetrating: push out at erp * depth per tick; within the margin: a speculative row
-        # that lets the tip close the gap in this tick but not pass the surface (Bullet's)
-        target = self._erp * pen / self.dt if pen >= 0.0 else pen / self.dt
-        J = jacobian(params, q)
-        gn = -(n @ J)  # separating velocity of the tip centre along -n
-        t = np.array([-n[1], n[0]])
-        gt = t @ J + self.tip_radius  # slip of the surface point in contact, along t
-        return [
-            (float(gn[0]), float(gn[1]), target, self._cfm, "normal"),
-            (float(gt[0]), float(gt[1]), 0.0, 0.0, "friction"),
-        ]
+    @property
+    def dq_m(self) -> np.ndarray:
+        return self._s[2:4].copy()
+
+    @property
+    def q_s(self) -> np.ndarray:
+        return self._s[4:6].copy()
+
+    @property
+    def dq_s(self) -> np.ndarray:
+        return self._s[6:8].copy()
 
     def state(self) -> PlantState:
         """``(q_m, dq_m, q_s, dq_s)`` in rad and rad/s."""
-        return PlantState(self.q_m.copy(), self.dq_m.copy(), self.q_s.copy(), self.dq_s.copy())
+        s = self._s
+        return PlantState(s[0:2].copy(), s[2:4].copy(), s[4:6].copy(), s[6:8].copy())
 
     def contact_force(self) -> np.ndarray:
         """Force the wall exerted on the slave tip in the last step (N, world frame, (3,))."""
-        return self._force.copy()
+        return np.array([self._wrench[0], self._wrench[1], 0.0])
 
     def tau_env(self, q_s: np.ndarray | None = None) -> np.ndarray:
         """``J_s(q_s)^T F_env`` plus the friction moment (N m), as ``TeleopSim.tau_env``.
@@ -226,11 +170,11 @@ class AnalyticPlant:
         ``F_env = -contact_force()[:2]`` acted over the last step; ``J_s`` is taken at the
         current ``q_s`` (an O(dt |dq_s|) lag, like PyBullet's contact report and a sensor).
         """
-        f1, f2, _ = self._force.tolist()
+        f1, f2, moment = self._wrench.tolist()
         if not (f1 or f2):
             return np.zeros(2)
         q = self.q_s if q_s is None else np.asarray(q_s, dtype=float)
-        return jacobian(self.slave_params, q).T @ np.array((-f1, -f2)) - self._moment
+        return jacobian(self.slave_params, q).T @ np.array((-f1, -f2)) - moment
 
     def render_rgb(
         self,
@@ -279,100 +223,6 @@ class AnalyticPlant:
 
     def close(self) -> None:
         """Nothing to release; present for the plant contract."""
-
-
-def _unit(i: int, sign: float) -> tuple[float, float]:
-    return (sign, 0.0) if i == 0 else (0.0, sign)
-
-
-def _solve_scalar(rows, i11, i12, i22, v1, v2, mu) -> tuple[float, ...]:
-    """:func:`_solve` for one stop row, or for the wall's normal and friction rows, in scalars
-    (the same solution: stick if it is inside the cone, else slip on it, else no contact)."""
-
-    def a(g, h):  # g M^-1 h^T
-        return g[0] * (i11 * h[0] + i12 * h[1]) + g[1] * (i12 * h[0] + i22 * h[1])
-
-    g = rows[0][:2]
-    b_g = rows[0][2] - (g[0] * v1 + g[1] * v2)
-    k_gg = a(g, g) + rows[0][3]
-    if len(rows) == 1:
-        return (max(0.0, b_g / k_gg),)
-    h = rows[1][:2]
-    b_h = -(h[0] * v1 + h[1] * v2)
-    k_gh, k_hh = a(g, h), a(h, h)
-    det = k_gg * k_hh - k_gh * k_gh
-    pn = (k_hh * b_g - k_gh * b_h) / det  # stick: both rows as equalities
-    pt = (k_gg * b_h - k_gh * b_g) / det
-    if pn >= 0.0 and abs(pt) <= mu * pn:
-        return pn, pt
-    for sigma in (1.0, -1.0):  # slip: P_t = sigma mu P_n, slip velocity against it
-        pn = b_g / (k_gg + sigma * mu * k_gh)
-        if pn >= 0.0 and sigma * ((k_gh * pn + k_hh * sigma * mu * pn) - b_h) <= 1e-12 * (
-            1.0 + abs(b_h)
-        ):
-            return pn, sigma * mu * pn
-    return 0.0, 0.0  # separating: no impulse
-
-
-def _solve(A, b, cfm, kinds, mu) -> np.ndarray:
-    """Impulses ``P`` of the constraint rows: ``w = (A + diag(cfm)) P - b``.
-
-    Stops and the normal are unilateral (``P >= 0``, ``w >= 0``, ``P w = 0``); friction
-    (``kinds`` ``"friction"``, right after ``"normal"``) sticks (``w = 0``, ``|P| <= mu P_n``)
-    or slips (``P = +-mu P_n``, ``w`` of the opposite sign). Every combination of active rows
-    is tried, fewest first; the first consistent one is the solution (unique here: the
-    matrix is positive definite and friction enters only through its cone).
-    """
-    m = len(kinds)
-    K = A + np.diag(cfm)
-    uni = [i for i, k in enumerate(kinds) if k != "friction"]
-    fric = kinds.index("friction") if "friction" in kinds else None
-    normal = kinds.index("normal") if "normal" in kinds else None
-    tol = 1e-12 * (1.0 + float(np.max(np.abs(b))))
-    best = None
-    for n_active in range(len(uni), -1, -1):  # most rows active first: contact usually holds
-        for active in itertools.combinations(uni, n_active):
-            modes = [_FREE]
-            if fric is not None and normal in active:
-                modes = [_STICK, _SLIP_POS, _SLIP_NEG]
-            for mode in modes:
-                P = _try(K, b, active, fric, normal, mode, mu)
-                if P is None:
-                    continue
-                w = K @ P - b
-                ok = all(P[i] >= -tol for i in active) and all(
-                    w[i] >= -tol for i in uni if i not in active
-                )
-                if mode == _STICK:
-                    ok = ok and abs(P[fric]) <= mu * P[normal] + tol
-                elif mode in (_SLIP_POS, _SLIP_NEG):
-                    sigma = 1.0 if mode == _SLIP_POS else -1.0
-                    ok = ok and sigma * w[fric] <= tol
-                if ok:
-                    return P
-                best = P if best is None else best
-    return np.zeros(m) if best is None else best  # not reached for a positive-definite K
-
-
-def _try(K, b, active, fric, normal, mode, mu) -> np.ndarray | None:
-    """Solve the rows ``active`` (plus friction by ``mode``) as equalities; others at 0."""
-    m = K.shape[0]
-    P = np.zeros(m)
-    unknowns = list(active) + ([fric] if mode == _STICK else [])
-    if not unknowns:
-        return P
-    cols = K[:, unknowns].copy()
-    if mode in (_SLIP_POS, _SLIP_NEG):
-        sigma = 1.0 if mode == _SLIP_POS else -1.0
-        cols[:, unknowns.index(normal)] += sigma * mu * K[:, fric]
-    try:
-        x = np.linalg.solve(cols[unknowns], b[unknowns])
-    except np.linalg.LinAlgError:
-        return None
-    P[unknowns] = x
-    if mode in (_SLIP_POS, _SLIP_NEG):
-        P[fric] = (1.0 if mode == _SLIP_POS else -1.0) * mu * P[normal]
-    return P
 
 
 def _torque(value, name: str) -> np.ndarray:

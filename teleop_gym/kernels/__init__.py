@@ -1,0 +1,13 @@
+# Compiled per-tick math (numba), shared by the per-env objects and the batched engine.
+"""The per-tick math of the built-in pieces, written once and compiled with numba
+(docs/design.md section 14).
+
+Each kernel works on scalars and small arrays, so the per-env objects call it as a batch of
+one (``AnalyticPlant.step`` calls :func:`teleop_gym.kernels.plant.arm_step`) and the batched
+engine calls it in a ``prange`` loop over environments: one implementation, no second copy
+that could drift. Kernels are compiled on first use and cached on disk (``cache=True``).
+
+Done so far: the analytic plant (joint stops, the soft wall with Coulomb friction), per env
+and batched (:func:`teleop_gym.kernels.plant.step_batch`). The channel, the controllers and the
+operators still run as Python objects.
+"""

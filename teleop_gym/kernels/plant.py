@@ -1,0 +1,325 @@
+# One tick of the analytic plant, compiled: the physics of plants/analytic.py, written once.
+"""One tick of one arm of :class:`teleop_gym.plants.analytic.AnalyticPlant`, in numba.
+
+The model is the design document's section 4.3: a free step with the torques, constraint
+rows for the joint stops (unilateral, ``erp = STOP_ERP``, no compliance) and the wall (Bullet's
+soft contact: normal row with ``erp = k dt / (k dt + c)`` and compliance ``cfm``, friction row
+bounded by ``mu P_n``), solved exactly as a small LCP, then semi-implicit Euler. ``arm_step``
+is that tick for one arm; ``step_batch`` steps both arms of ``N`` environments in parallel
+(``prange``), each with its own parameters.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+STOP_ERP = 0.2  # Bullet's default error reduction of joint-limit rows (btContactSolverInfo)
+CONTACT_MARGIN = 0.02  # m, Bullet's contact breaking threshold: gaps below it make a row
+_STOP, _NORMAL, _FRICTION = 0, 1, 2
+_FREE, _STICK, _SLIP_POS, _SLIP_NEG = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _try(K, b, m, active, n_active, fric, normal, mode, mu, P):
+    """Solve the rows ``active`` (plus friction by ``mode``) as equalities, others at 0; False
+    if singular. ``P`` (length ``m``) receives the impulses."""
+    for i in range(m):
+        P[i] = 0.0
+    unknowns = np.empty(4, dtype=np.int64)
+    n = 0
+    for i in range(n_active):
+        unknowns[n] = active[i]
+        n += 1
+    if mode == _STICK:
+        unknowns[n] = fric
+        n += 1
+    if n == 0:
+        return True
+    sigma = 1.0 if mode == _SLIP_POS else -1.0
+    A = np.empty((n, n))
+    rhs = np.empty(n)
+    for r in range(n):
+        row = unknowns[r]
+        rhs[r] = b[row]
+        for c in range(n):
+            A[r, c] = K[row, unknowns[c]]
+            if (mode == _SLIP_POS or mode == _SLIP_NEG) and unknowns[c] == normal:
+                A[r, c] += sigma * mu * K[row, fric]
+    x = _gauss(A, rhs, n)
+    if x is None:
+        return False
+    for r in range(n):
+        P[unknowns[r]] = x[r]
+    if mode == _SLIP_POS or mode == _SLIP_NEG:
+        P[fric] = sigma * mu * P[normal]
+    return True
+
+
+@njit(cache=True)
+def _gauss(A, b, n):
+    """``A x = b`` by Gaussian elimination with partial pivoting (n <= 4); None if singular."""
+    A = A.copy()
+    x = b.copy()
+    for col in range(n):
+        pivot = col
+        for r in range(col + 1, n):
+            if abs(A[r, col]) > abs(A[pivot, col]):
+                pivot = r
+        if A[pivot, col] == 0.0:
+            return None
+        if pivot != col:
+            for c in range(n):
+                A[col, c], A[pivot, c] = A[pivot, c], A[col, c]
+            x[col], x[pivot] = x[pivot], x[col]
+        for r in range(col + 1, n):
+            f = A[r, col] / A[col, col]
+            for c in range(col, n):
+                A[r, c] -= f * A[col, c]
+            x[r] -= f * x[col]
+    for r in range(n - 1, -1, -1):
+        s = x[r]
+        for c in range(r + 1, n):
+            s -= A[r, c] * x[c]
+        x[r] = s / A[r, r]
+    return x
+
+
+@njit(cache=True)
+def _solve_general(G, target, cfm, kinds, m, i11, i12, i22, v1, v2, mu, P):
+    """The impulses of ``m`` rows: ``w = (G M^-1 G^T + diag(cfm)) P - b``, stops and the
+    normal unilateral, friction in its cone (stick or slip); every combination of active rows
+    is tried, most first; the first consistent one is the solution (unique: K is positive
+    definite and friction enters only through its cone)."""
+    K = np.empty((m, m))
+    b = np.empty(m)
+    for r in range(m):
+        b[r] = target[r] - (G[r, 0] * v1 + G[r, 1] * v2)
+        a1 = i11 * G[r, 0] + i12 * G[r, 1]
+        a2 = i12 * G[r, 0] + i22 * G[r, 1]
+        for c in range(m):
+            K[r, c] = G[c, 0] * a1 + G[c, 1] * a2
+        K[r, r] += cfm[r]
+    uni = np.empty(4, dtype=np.int64)
+    n_uni = 0
+    fric, normal = -1, -1
+    for r in range(m):
+        if kinds[r] == _FRICTION:
+            fric = r
+        else:
+            uni[n_uni] = r
+            n_uni += 1
+            if kinds[r] == _NORMAL:
+                normal = r
+    big = 0.0
+    for r in range(m):
+        big = max(big, abs(b[r]))
+    tol = 1e-12 * (1.0 + big)
+    active = np.empty(4, dtype=np.int64)
+    w = np.empty(m)
+    for n_active in range(n_uni, -1, -1):
+        for mask in range(1 << n_uni):  # subsets of n_active rows, in lexicographic order
+            count = 0
+            for i in range(n_uni):
+                if mask & (1 << i):
+                    count += 1
+            if count != n_active:
+                continue
+            k = 0
+            normal_active = False
+            for i in range(n_uni):
+                if mask & (1 << i):
+                    active[k] = uni[i]
+                    k += 1
+                    if uni[i] == normal:
+                        normal_active = True
+            n_modes = 3 if fric >= 0 and normal_active else 1
+            for mi in range(n_modes):
+                mode = _FREE if n_modes == 1 else mi + 1
+                if not _try(K, b, m, active, n_active, fric, normal, mode, mu, P):
+                    continue
+                for r in range(m):
+                    s = -b[r]
+                    for c in range(m):
+                        s += K[r, c] * P[c]
+                    w[r] = s
+                ok = True
+                for i in range(n_uni):
+                    row = uni[i]
+                    if mask & (1 << i):
+                        ok = ok and P[row] >= -tol
+                    else:
+                        ok = ok and w[row] >= -tol
+                if mode == _STICK:
+                    ok = ok and abs(P[fric]) <= mu * P[normal] + tol
+                elif mode == _SLIP_POS:
+                    ok = ok and w[fric] <= tol
+                elif mode == _SLIP_NEG:
+                    ok = ok and -w[fric] <= tol
+                if ok:
+                    return
+    for r in range(m):  # not reached for a positive-definite K
+        P[r] = 0.0
+
+
+@njit(cache=True)
+def _a(g1, g2, h1, h2, i11, i12, i22):
+    """``g M^-1 h^T``."""
+    return g1 * (i11 * h1 + i12 * h2) + g2 * (i12 * h1 + i22 * h2)
+
+
+@njit(cache=True)
+def _solve_scalar(G, target, cfm, m, i11, i12, i22, v1, v2, mu, P):
+    """:func:`_solve_general` for one stop row, or for the wall's normal and friction rows
+    alone, in closed form (the same solution: stick if it is inside the cone, else slip on
+    it, else no contact)."""
+    g1, g2 = G[0, 0], G[0, 1]
+    b_g = target[0] - (g1 * v1 + g2 * v2)
+    k_gg = _a(g1, g2, g1, g2, i11, i12, i22) + cfm[0]
+    if m == 1:
+        P[0] = max(0.0, b_g / k_gg)
+        return
+    h1, h2 = G[1, 0], G[1, 1]
+    b_h = -(h1 * v1 + h2 * v2)
+    k_gh = _a(g1, g2, h1, h2, i11, i12, i22)
+    k_hh = _a(h1, h2, h1, h2, i11, i12, i22)
+    det = k_gg * k_hh - k_gh * k_gh
+    pn = (k_hh * b_g - k_gh * b_h) / det  # stick: both rows as equalities
+    pt = (k_gg * b_h - k_gh * b_g) / det
+    if pn >= 0.0 and abs(pt) <= mu * pn:
+        P[0], P[1] = pn, pt
+        return
+    for sigma in (1.0, -1.0):  # slip: P_t = sigma mu P_n, slip velocity against it
+        pn = b_g / (k_gg + sigma * mu * k_gh)
+        if pn >= 0.0 and sigma * ((k_gh * pn + k_hh * sigma * mu * pn) - b_h) <= 1e-12 * (
+            1.0 + abs(b_h)
+        ):
+            P[0], P[1] = pn, sigma * mu * pn
+            return
+    P[0], P[1] = 0.0, 0.0  # separating: no impulse
+
+
+@njit(cache=True)
+def arm_step(out, th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2,
+             wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu):  # fmt: skip
+    """One tick of one arm; ``out[:6] = q1', q2', dq1', dq2', P_n, P_t`` (the wall's normal
+    and friction impulses, N s; zero without ``wall`` or contact)."""
+    c2 = math.cos(q2)
+    s2 = math.sin(q2)
+    m11 = th1 + 2.0 * th2 * c2
+    m12 = th3 + th2 * c2
+    h = th2 * s2  # C dq = h [-(2 w1 w2 + w2^2), w1^2]
+    b1 = tau1 + h * (2.0 * w1 * w2 + w2 * w2)
+    b2 = tau2 - h * w1 * w1
+    det = m11 * th3 - m12 * m12
+    v1 = w1 + dt * (th3 * b1 - m12 * b2) / det
+    v2 = w2 + dt * (m11 * b2 - m12 * b1) / det
+    G = np.zeros((4, 2))
+    target = np.zeros(4)
+    cfms = np.zeros(4)
+    kinds = np.zeros(4, dtype=np.int64)
+    m = 0
+    if q1 >= hi1:
+        G[m, 0], target[m], kinds[m] = -1.0, STOP_ERP * (q1 - hi1) / dt, _STOP
+        m += 1
+    elif q1 <= lo1:
+        G[m, 0], target[m], kinds[m] = 1.0, STOP_ERP * (lo1 - q1) / dt, _STOP
+        m += 1
+    if q2 >= hi2:
+        G[m, 1], target[m], kinds[m] = -1.0, STOP_ERP * (q2 - hi2) / dt, _STOP
+        m += 1
+    elif q2 <= lo2:
+        G[m, 1], target[m], kinds[m] = 1.0, STOP_ERP * (lo2 - q2) / dt, _STOP
+        m += 1
+    has_wall = False
+    if wall:
+        q12 = q1 + q2
+        s1, c1 = math.sin(q1), math.cos(q1)
+        s12, c12 = math.sin(q12), math.cos(q12)
+        x = l1 * c1 + l2 * c12
+        y = l1 * s1 + l2 * s12
+        pen = (n1 * x + n2 * y) + tip_radius - wall_distance
+        if pen > -CONTACT_MARGIN:
+            has_wall = True
+            # penetrating: push out at erp * depth per tick; within the margin: a speculative
+            # row that lets the tip close the gap in this tick but not pass the surface
+            tgt = erp * pen / dt if pen >= 0.0 else pen / dt
+            j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+            j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+            G[m, 0], G[m, 1] = -(n1 * j11 + n2 * j21), -(n1 * j12 + n2 * j22)
+            target[m], cfms[m], kinds[m] = tgt, cfm, _NORMAL
+            m += 1
+            # slip of the surface point in contact along t = (-n2, n1)
+            G[m, 0] = (-n2 * j11 + n1 * j21) + tip_radius
+            G[m, 1] = (-n2 * j12 + n1 * j22) + tip_radius
+            kinds[m] = _FRICTION
+            m += 1
+    pn = 0.0
+    pt = 0.0
+    if m > 0:
+        i11, i12, i22 = th3 / det, -m12 / det, m11 / det  # M^-1
+        P = np.zeros(4)
+        if m == 1 and kinds[0] == _STOP or m == 2 and kinds[0] == _NORMAL:
+            _solve_scalar(G, target, cfms, m, i11, i12, i22, v1, v2, mu, P)  # the usual cases
+        else:
+            _solve_general(G, target, cfms, kinds, m, i11, i12, i22, v1, v2, mu, P)
+        f1 = G[0, 0] * P[0]
+        f2 = G[0, 1] * P[0]
+        for r in range(1, m):
+            f1 += G[r, 0] * P[r]
+            f2 += G[r, 1] * P[r]
+        v1 += i11 * f1 + i12 * f2
+        v2 += i12 * f1 + i22 * f2
+        if has_wall:
+            pn, pt = P[m - 2], P[m - 1]
+    out[0] = q1 + dt * v1
+    out[1] = q2 + dt * v2
+    out[2] = v1
+    out[3] = v2
+    out[4] = pn
+    out[5] = pt
+
+
+@njit(cache=True)
+def step_env(s, tau, theta_m, theta_s, limits, dt, wall, geometry, contact, force):
+    """Both arms of one environment, one tick (the per-env plant calls this directly).
+
+    ``s`` (8,): ``q_m, dq_m, q_s, dq_s``, updated in place; ``tau`` (4,): ``tau_m + tau_op,
+    tau_s`` (N m); ``theta_m``, ``theta_s`` (3,); ``limits`` (4,): the joint stops ``lo1, hi1,
+    lo2, hi2`` (rad); ``wall``: whether the wall exists; ``geometry`` (6,): the slave's ``l1,
+    l2`` (m), the wall normal ``n1, n2``, its distance and the tip radius (m); ``contact`` (3,):
+    ``erp, cfm, mu`` of the wall; ``force`` (3,): written, the wall's force on the tip (N,
+    world frame, x and y) and the friction moment about the tip centre (N m).
+    """
+    out = np.empty(6)
+    arm_step(out, theta_m[0], theta_m[1], theta_m[2], s[0], s[1], s[2], s[3], tau[0], tau[1],
+             dt, limits[0], limits[1], limits[2], limits[3], False, 0.0, 0.0, 1.0, 0.0, 0.0,
+             0.0, 0.0, 0.0, 0.0)  # fmt: skip
+    s[0], s[1], s[2], s[3] = out[0], out[1], out[2], out[3]
+    g = geometry
+    arm_step(out, theta_s[0], theta_s[1], theta_s[2], s[4], s[5], s[6], s[7], tau[2], tau[3],
+             dt, limits[0], limits[1], limits[2], limits[3], wall, g[0], g[1], g[2], g[3],
+             g[4], g[5], contact[0], contact[1], contact[2])  # fmt: skip
+    s[4], s[5], s[6], s[7] = out[0], out[1], out[2], out[3]
+    pn, pt = out[4], out[5]
+    if pn != 0.0 or pt != 0.0:
+        n1, n2 = g[2], g[3]
+        force[0] = (-n1 * pn - n2 * pt) / dt  # -n Pn + t Pt, t = (-n2, n1)
+        force[1] = (-n2 * pn + n1 * pt) / dt
+        force[2] = g[5] * pt / dt  # r (n x f), about the tip centre
+    else:
+        force[0] = 0.0
+        force[1] = 0.0
+        force[2] = 0.0
+
+
+@njit(cache=True, parallel=True)
+def step_batch(state, tau, theta_m, theta_s, limits, dt, wall, geometry, contact, force):
+    """:func:`step_env` for ``N`` environments in parallel (``prange``), each with its own
+    parameters: ``state`` (N, 8), ``tau`` (N, 4), ``theta_m``, ``theta_s`` (N, 3), ``wall``
+    (N,) bool, ``geometry`` (N, 6), ``contact`` (N, 3), ``force`` (N, 3); ``limits`` (4,)."""
+    for e in prange(state.shape[0]):
+        step_env(state[e], tau[e], theta_m[e], theta_s[e], limits, dt, wall[e], geometry[e],
+                 contact[e], force[e])  # fmt: skip

@@ -1,0 +1,66 @@
+# The compiled kernels: the batched plant equals the per-env plant, env by env, tick by tick.
+"""teleop_gym.kernels.plant: one implementation of the analytic plant's tick, run per env by
+AnalyticPlant and batched over environments by step_batch (each env its own parameters)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from teleop_gym.arm import ArmParams
+from teleop_gym.kernels.plant import step_batch
+from teleop_gym.plants.analytic import AnalyticPlant
+
+
+def _plants(n: int, rng: np.random.Generator) -> list[AnalyticPlant]:
+    plants = []
+    for i in range(n):
+        scale = rng.uniform(0.6, 1.6)
+        plants.append(AnalyticPlant(
+            master_params=ArmParams().scaled(rng.uniform(0.6, 1.6)),
+            slave_params=ArmParams().scaled(scale),
+            wall=bool(i % 4 != 3),
+            wall_distance=rng.uniform(0.35, 0.5),
+            wall_stiffness=rng.uniform(500.0, 20000.0),
+            wall_damping=rng.uniform(5.0, 100.0),
+            wall_friction=rng.uniform(0.0, 1.2),
+        ))  # fmt: skip
+    return plants
+
+
+def _pack(plants: list[AnalyticPlant]):
+    return (
+        np.array([p._s for p in plants]),
+        np.array([p.theta_m for p in plants]),
+        np.array([p.theta_s for p in plants]),
+        plants[0]._limits.copy(),
+        np.array([p.wall_enabled for p in plants]),
+        np.array([p._geometry for p in plants]),
+        np.array([p._contact for p in plants]),
+    )
+
+
+def test_the_batch_equals_each_env_of_the_per_env_plant_bit_for_bit() -> None:
+    """64 envs, each with its own masses, wall (or none), stiffness, damping and friction,
+    driven by random torques that push slaves into the wall and arms onto their stops: the
+    batched kernel gives the per-env plant's states, contact forces and moments exactly."""
+    rng = np.random.default_rng(7)
+    n, ticks = 64, 1500
+    plants = _plants(n, rng)
+    for p in plants:
+        p.reset(rng.uniform(-0.5, 0.5, 2) + [0.0, 1.0], rng.uniform(-0.5, 0.5, 2) + [0.0, 0.8])
+    state, theta_m, theta_s, limits, wall, geometry, contact = _pack(plants)
+    force = np.zeros((n, 3))
+    drive = rng.normal(0.0, 1.5, size=(n, 4))
+    kinds = set()
+    for k in range(ticks):
+        tau = drive * np.sin(0.004 * k + np.arange(4))
+        for e, p in enumerate(plants):
+            p.step(tau[e, :2], tau[e, 2:])
+        step_batch(state, tau, theta_m, theta_s, limits, 1e-3, wall, geometry, contact, force)
+        np.testing.assert_array_equal(state, np.array([p._s for p in plants]))
+        np.testing.assert_array_equal(force, np.array([p._wrench for p in plants]))
+        kinds |= {"contact" for f in force if f[0] != 0.0}
+        for s in state:
+            if np.any(np.abs(s[[0, 1, 4, 5]]) >= [2.7, 2.6, 2.7, 2.6]):
+                kinds.add("stop")
+    assert kinds == {"contact", "stop"}  # both kinds of constraint rows were exercised
