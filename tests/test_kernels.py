@@ -64,3 +64,37 @@ def test_the_batch_equals_each_env_of_the_per_env_plant_bit_for_bit() -> None:
             if np.any(np.abs(s[[0, 1, 4, 5]]) >= [2.7, 2.6, 2.7, 2.6]):
                 kinds.add("stop")
     assert kinds == {"contact", "stop"}  # both kinds of constraint rows were exercised
+
+
+def test_the_impedance_kernel_is_eqs_6_to_13() -> None:
+    """kernels.impedance.impedance_step against the equations in matrix form (arm.regressor):
+    tau = -sign tau_ext + Y theta_hat - K r, theta_hat+ = theta_hat - dt Gam Y^T r,
+    z_d+ = Phi z_d + Gam_u u, with u = tau_c + sign tau_ext."""
+    from teleop_gym.arm import regressor
+    from teleop_gym.control import Gains
+    from teleop_gym.control.impedance import ImpedanceLayer
+
+    rng = np.random.default_rng(11)
+    gains = Gains()
+    for side, sign, s in (("master", 1.0, "m"), ("slave", -1.0, "s")):
+        layer = ImpedanceLayer(side, gains, ArmParams().theta * 0.8, 1e-3)
+        layer.reset(rng.normal(size=2), rng.normal(size=2))
+        for _ in range(200):
+            q, dq, tau_ext, tau_c = (rng.normal(size=2) for _ in range(4))
+            zd, th = layer.z_d, layer.theta_hat
+            u = tau_c + sign * tau_ext
+            Minv = np.linalg.inv(gains.Mbar(s))
+            ddqd = Minv @ (u - gains.Bbar(s) @ zd[2:])
+            lam = gains.Lam_m if s == "m" else gains.Lam_s
+            e, de = q - zd[:2], dq - zd[2:]
+            dqr, ddqr, r = zd[2:] - lam @ e, ddqd - lam @ de, de + lam @ e
+            Y = regressor(q, dq, dqr, ddqr)
+            K = gains.K_m if s == "m" else gains.K_s
+            Gam = gains.Gam_m if s == "m" else gains.Gam_s
+            expected = -sign * tau_ext + Y @ th - K @ r
+            tau = layer.torque(q, dq, tau_ext, tuple(tau_c))
+            np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(layer.theta_hat, th - 1e-3 * Gam @ Y.T @ r, rtol=1e-12,
+                                       atol=1e-15)  # fmt: skip
+            np.testing.assert_allclose(layer.z_d, layer.Phi @ zd + layer.Gam_u @ u, rtol=1e-12,
+                                       atol=1e-15)  # fmt: skip

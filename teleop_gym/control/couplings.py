@@ -149,7 +149,7 @@ class _CouplingHalf(Half):
 
     def _pd(self, zr) -> tuple[float, float]:
         """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` against a remote (or predicted) state ``zr``."""
-        qd1, qd2, vd1, vd2 = self.layer._zd
+        qd1, qd2, vd1, vd2 = self.layer._zd.tolist()
         p11, p12, p21, p22 = self._Kp
         d11, d12, d21, d22 = self._Kd
         e1, e2, v1, v2 = zr[0] - qd1, zr[1] - qd2, zr[2] - vd1, zr[3] - vd2
@@ -254,7 +254,7 @@ class PredictivePDHalf(_CouplingHalf):
         self._v = np.empty(self.L.shape[1])  # the predictor's input, rebuilt every tick
 
     def emit(self, view: SideView) -> np.ndarray:
-        payload = np.array(self.layer._zd + view.tau_ext.tolist())
+        payload = np.concatenate((self.layer._zd, view.tau_ext))
         self.own.put(view.tick, payload)
         self.zhat_hist.put(view.tick, self.zhat)
         return payload

@@ -8,6 +8,7 @@ engine calls it in a ``prange`` loop over environments: one implementation, no s
 that could drift. Kernels are compiled on first use and cached on disk (``cache=True``).
 
 Done so far: the analytic plant (joint stops, the soft wall with Coulomb friction), per env
-and batched (:func:`teleop_gym.kernels.plant.step_batch`). The channel, the controllers and the
+and batched (:func:`teleop_gym.kernels.plant.step_batch`), and the adaptive impedance layer
+(:func:`teleop_gym.kernels.impedance.impedance_step`). The channel, the couplings and the
 operators still run as Python objects.
 """
