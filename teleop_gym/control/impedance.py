@@ -14,7 +14,6 @@ import numpy as np
 from scipy.linalg import expm
 
 from .. import checks
-from ..kernels.impedance import impedance_step
 from .gains import Gains
 
 __all__ = ["ImpedanceLayer", "zoh"]
@@ -30,6 +29,17 @@ def zoh(Mbar: np.ndarray, Bbar: np.ndarray, dt: float) -> tuple[np.ndarray, np.n
     a[n : 2 * n, 2 * n :] = minv
     big = expm(a * dt)
     return big[: 2 * n, : 2 * n].copy(), big[: 2 * n, 2 * n :].copy()
+
+
+_STEP = None  # kernels.impedance.impedance_step, once loaded
+
+
+def _load_kernel() -> None:
+    global _STEP
+    if _STEP is None:
+        from ..kernels.impedance import impedance_step
+
+        _STEP = impedance_step
 
 
 class ImpedanceLayer:
@@ -51,7 +61,9 @@ class ImpedanceLayer:
         s = "m" if side == "master" else "s"
         self.sign = 1.0 if s == "m" else -1.0
         self.Phi, self.Gam_u = zoh(gains.Mbar(s), gains.Bbar(s), dt)
-        # the kernel's arguments (kernels.impedance.impedance_step), built once
+        # the kernel's arguments, built once; the kernel (numba) is loaded when the first layer
+        # is built, not when the package is imported
+        _load_kernel()
         self._Minv = np.linalg.inv(gains.Mbar(s)).ravel()
         self._Bbar = gains.Bbar(s).ravel().astype(float)
         self._K = (gains.K_m if s == "m" else gains.K_s).ravel().astype(float)
@@ -84,7 +96,7 @@ class ImpedanceLayer:
         (the compiled kernel :func:`teleop_gym.kernels.impedance.impedance_step`)."""
         c1, c2 = tau_c
         tau = self._tau
-        impedance_step(self._zd, self._th, q, dq, tau_ext, float(c1), float(c2), self.sign,
+        _STEP(self._zd, self._th, q, dq, tau_ext, float(c1), float(c2), self.sign,
                        self._Minv, self._Bbar, self._K, self._Gam, self._Lam, self._PhiG,
                        tau)  # fmt: skip
         return tau.copy()
