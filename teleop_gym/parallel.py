@@ -50,7 +50,8 @@ RAY_MISSING = "Ray is not installed: pip install 'teleop_gym[cluster]' (ray[tune
 _THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 # what a cluster's workers get of the repository: its code, not its results, logs or history
 _EXCLUDES = [".git", "**/__pycache__", "benchmarks/results", "baselines/logs", "*.egg-info",
-             ".venv", "venv", ".pytest_cache", ".ruff_cache", "build", "dist"]  # fmt: skip
+             ".hypothesis", ".venv", "venv", ".pytest_cache", ".ruff_cache", "build",
+             "dist"]  # fmt: skip
 _REPO = Path(__file__).resolve().parent.parent
 
 
