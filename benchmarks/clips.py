@@ -61,7 +61,3 @@ def run(cfg: ClipConfig, out: Path, workers: int, ray: str | None = None) -> lis
             for name, data in files.items():
                 (folder / name).write_bytes(data)
     return done
-
-
-def failures(done: list) -> list[TaskFailure]:
-    return [d for d in done if isinstance(d, TaskFailure)]

@@ -51,6 +51,7 @@ from typing import Any
 
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import SUMMARY_KEYS, UNITS
+from teleop_gym.parallel import failures as parallel_failures
 from teleop_gym.parallel import ray_available
 
 from . import clips, cross_backend, report, scaling, sweep
@@ -665,7 +666,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{len(results)} runs, {simulated:.0f} s simulated in {wall:.1f} s wall "
         f"({simulated / wall:.1f} simulated s per wall s, {where}) -> {out}"
     )
-    return report_failures(out, failures(results) + clips.failures(clip_results))
+    return report_failures(out, failures(results) + parallel_failures(clip_results))
 
 
 def report_failures(out: Path, found: Sequence) -> int:

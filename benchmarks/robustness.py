@@ -32,7 +32,7 @@ from teleop_gym import defaults, metrics
 from teleop_gym.config import TeleopConfig, build_system
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.operator import Phase
-from teleop_gym.parallel import TaskFailure, run_tasks
+from teleop_gym.parallel import failures, run_tasks
 from teleop_gym.scenarios import get_scenario
 from teleop_gym.system import Unstable
 
@@ -369,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
 
     done = run_tasks(_job, tasks, labels, workers=args.jobs, ray=args.ray, progress=progress)
     print(file=sys.stderr)
-    problems = [r for r in done if isinstance(r, TaskFailure)]
+    problems = failures(done)
     if problems:  # a robustness report with holes would read as a result: report, write nothing
         for failure in problems:
             print(f"failed: {failure}", file=sys.stderr)

@@ -74,6 +74,7 @@ __all__ = [
     "SinusoidalDelay",
     "TraceDelay",
     "TriangleDelay",
+    "delay_argument",
     "make_channel",
     "make_loss",
     "make_profile",
@@ -499,6 +500,18 @@ _PROFILE_TYPES: dict[str, type[DelayProfile]] = {
     "trace": TraceDelay,
     "triangle": TriangleDelay,
 }
+
+
+def delay_argument(text: str | None) -> Any:
+    """A delay spec from a command line: a number of seconds (``"0.3"`` -> 0.3), else the text
+    itself (a name such as ``"case2"`` or a trace path), checked later by :func:`make_channel`;
+    None stays None (the scenario's delay)."""
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def make_profile(spec: Any) -> DelayProfile:

@@ -39,6 +39,7 @@ __all__ = [
     "RAY_MISSING",
     "TaskFailure",
     "connect",
+    "failures",
     "ray_available",
     "run_tasks",
     "shipped_code",
@@ -66,6 +67,11 @@ class TaskFailure:
 
     def __str__(self) -> str:
         return f"{self.label}: {self.error}"
+
+
+def failures(done: list) -> list[TaskFailure]:
+    """The :class:`TaskFailure` slots of a :func:`run_tasks` result, in task order."""
+    return [d for d in done if isinstance(d, TaskFailure)]
 
 
 def worker_context():

@@ -37,6 +37,7 @@ import numpy as np
 
 from . import checks, views
 from .arm import ArmParams, forward_kinematics, jacobian
+from .channel import delay_argument
 from .config import TeleopConfig
 
 __all__ = ["HumanOperator", "main", "read_session", "score", "write_session"]
@@ -208,12 +209,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if reason:
         print(reason, file=sys.stderr)
         return 1
-    delay: Any = args.delay
-    if delay is not None:
-        try:
-            delay = float(delay)
-        except ValueError:
-            pass
+    delay = delay_argument(args.delay)
     try:
         if not (math.isfinite(args.seconds) and args.seconds > 0):
             raise ValueError(f"--seconds must be > 0, actual value: {args.seconds!r}")

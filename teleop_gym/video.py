@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import checks, views
+from .channel import delay_argument
 from .config import TeleopConfig
 from .plants import top_view_extent
 
@@ -277,12 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("clip.mp4"))
     parser.add_argument("--still", type=Path, default=None, help="also write the middle frame")
     args = parser.parse_args(argv)
-    delay = args.delay
-    if delay is not None:
-        try:
-            delay = float(delay)
-        except ValueError:
-            pass
+    delay = delay_argument(args.delay)
     try:
         configs = [TeleopConfig.make(args.scenario, delay=delay, controller=c, backend=args.backend)
                    for c in (args.controller, *args.compare)]  # fmt: skip

@@ -221,18 +221,14 @@ def arm_step(out, th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, 
     cfms = np.zeros(4)
     kinds = np.zeros(4, dtype=np.int64)
     m = 0
-    if q1 >= hi1:
-        G[m, 0], target[m], kinds[m] = -1.0, STOP_ERP * (q1 - hi1) / dt, _STOP
-        m += 1
-    elif q1 <= lo1:
-        G[m, 0], target[m], kinds[m] = 1.0, STOP_ERP * (lo1 - q1) / dt, _STOP
-        m += 1
-    if q2 >= hi2:
-        G[m, 1], target[m], kinds[m] = -1.0, STOP_ERP * (q2 - hi2) / dt, _STOP
-        m += 1
-    elif q2 <= lo2:
-        G[m, 1], target[m], kinds[m] = 1.0, STOP_ERP * (lo2 - q2) / dt, _STOP
-        m += 1
+    for joint in range(2):  # a stop row per joint at or past a limit: it may only push back
+        value, lo, hi = (q1, lo1, hi1) if joint == 0 else (q2, lo2, hi2)
+        if value >= hi:
+            G[m, joint], target[m], kinds[m] = -1.0, STOP_ERP * (value - hi) / dt, _STOP
+            m += 1
+        elif value <= lo:
+            G[m, joint], target[m], kinds[m] = 1.0, STOP_ERP * (lo - value) / dt, _STOP
+            m += 1
     has_wall = False
     if wall:
         q12 = q1 + q2

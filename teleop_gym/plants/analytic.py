@@ -139,26 +139,15 @@ class AnalyticPlant:
         step_env(self._s, tau, self.theta_m, self.theta_s, self._limits, self.dt,
                  self.wall_enabled, self._geometry, self._contact, self._wrench)  # fmt: skip
 
-    @property
-    def q_m(self) -> np.ndarray:
-        return self._s[0:2].copy()
-
-    @property
-    def dq_m(self) -> np.ndarray:
-        return self._s[2:4].copy()
-
-    @property
-    def q_s(self) -> np.ndarray:
-        return self._s[4:6].copy()
-
-    @property
-    def dq_s(self) -> np.ndarray:
-        return self._s[6:8].copy()
+    # copies of the state the kernel steps in place (rad, rad/s)
+    q_m = property(lambda self: self._s[0:2].copy(), doc="master joint angles (rad)")
+    dq_m = property(lambda self: self._s[2:4].copy(), doc="master joint velocities (rad/s)")
+    q_s = property(lambda self: self._s[4:6].copy(), doc="slave joint angles (rad)")
+    dq_s = property(lambda self: self._s[6:8].copy(), doc="slave joint velocities (rad/s)")
 
     def state(self) -> PlantState:
         """``(q_m, dq_m, q_s, dq_s)`` in rad and rad/s."""
-        s = self._s
-        return PlantState(s[0:2].copy(), s[2:4].copy(), s[4:6].copy(), s[6:8].copy())
+        return PlantState(self.q_m, self.dq_m, self.q_s, self.dq_s)
 
     def contact_force(self) -> np.ndarray:
         """Force the wall exerted on the slave tip in the last step (N, world frame, (3,))."""
