@@ -104,6 +104,10 @@ def main(argv: list[str] | None = None) -> dict | list[dict]:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     if args.seeds is not None or args.grid or args.ray is not None:
+        try:
+            trials(args)  # a malformed grid is a usage error, before anything runs
+        except ValueError as err:
+            _parser().error(str(err))
         return run_grid(args, argv)
     return train(args, argv)
 

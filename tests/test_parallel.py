@@ -207,6 +207,9 @@ def test_grid_values_are_numbers_and_each_appears_once() -> None:
     same = train._parser().parse_args(["--algo", "ppo", "--grid", "n_steps=64,64"])
     with pytest.raises(ValueError, match="--grid n_steps: each value once"):
         train.trials(same)
+    with pytest.raises(SystemExit) as exc:  # on the command line: a usage error, status 2
+        train.main(["--algo", "ppo", "--seeds", "0", "0"])
+    assert exc.value.code == 2
 
 
 def test_a_failed_sweep_cell_reads_as_degraded() -> None:
