@@ -1,0 +1,612 @@
+# The whole closed-loop tick of N teleoperators, compiled: operator, halves, channel, plant.
+"""One tick of :class:`teleop_gym.system.TeleopSystem` for ``N`` environments, in numba.
+
+The batched engine (:mod:`teleop_gym.batch`, docs/design.md section 15) keeps the state of
+``N`` teleoperators in arrays and steps them here, ``prange`` over environments. A tick is the
+system's order (its module docstring): the sides measure, the scripted operator (or the agent)
+gives ``tau_op``, each half emits its packet, the two links carry them (delay profile, loss,
+jitter, newest packet held), each half acts on its side's view and the newest packet, and the
+plant steps (:func:`teleop_gym.kernels.plant.step_env`, the numpy plant's own kernel). The
+impedance layer is :func:`teleop_gym.kernels.impedance.impedance_step`, the per-env halves'
+own kernel. Parameters and every random draw come from a per-env system that the engine
+builds and resets in Python (:func:`teleop_gym.batch.pack`), so the engine parses no
+configuration and draws no random number of its own: the loss and jitter variates are the
+links' own generators' streams, copied into ring buffers between calls.
+
+Indices: side ``h`` is 0 (master) or 1 (slave); link ``l`` is 0 (forward, sent by the master,
+received by the slave) or 1 (backward), so link ``l`` is sent by side ``l`` and received by
+side ``1 - l``. Controller kinds: :data:`PREDICTIVE`, :data:`PD`, :data:`WAVE`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .impedance import impedance_step
+from .plant import step_env
+
+PREDICTIVE, PD, WAVE = 0, 1, 2
+CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
+NO_LOSS, BERNOULLI, GILBERT = 0, 1, 2
+HOLD, SINE_REF, MINJERK = 0, 1, 2
+ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
+TASK_NONE, TASK_REACH, TASK_PRESS = 0, 1, 2
+# status of an environment: running, or why it stopped
+RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES = 0, 1, 2, 3, 4, 5
+TOL = 1e-9  # s, the links' arrival tolerance (channel._TOL)
+PAYLOAD = 6  # widest packet (predictive PD: z_d, tau_ext)
+# columns of a recorded tick (rec[e, i, :]), the runner's series
+REC_COLUMNS = (
+    "t", "q_m1", "q_m2", "dq_m1", "dq_m2", "q_s1", "q_s2", "dq_s1", "dq_s2",
+    "tau_op1", "tau_op2", "tau_env1", "tau_env2", "tau_m1", "tau_m2", "tau_s1", "tau_s2",
+    "z_md1", "z_md2", "z_md3", "z_md4", "z_sd1", "z_sd2", "z_sd3", "z_sd4",
+    "zhat1", "zhat2", "zhat3", "zhat4", "zhat5", "zhat6", "zhat7", "zhat8",
+    "age_m", "age_s", "delay_forward", "delay_backward",
+)  # fmt: skip
+N_REC = len(REC_COLUMNS)
+# per-env accumulators of one agent step (acc[e, :])
+ACC_COORD, ACC_FORCE, ACC_TASK, ACC_N, ACC_COORD_SQ, ACC_TICKS, ACC_STOP_M, ACC_STOP_S = range(8)
+N_ACC = 8
+
+# --- layouts of the per-env rows (each env is a row of every array) -----------------------
+# F, float state (N, NF): the plant's q_m, dq_m, q_s, dq_s, the wall's wrench, two sides, two
+# links, the tick's torques and the stop's time and value
+F_S, F_WRENCH, F_SIDE = 0, 8, 11
+ZD, TH, ZHAT, REM, WOUT, ENERGY, AGE, INIT_OWN, INIT_ZHAT, INIT_REC, SIDE_W = (
+    0, 4, 7, 15, 19, 21, 22, 23, 29, 37, 43)  # within a side; REM: PD's remote z (4), or the
+# wave's incoming wave (2) and remote q_d (2)
+F_LINK = F_SIDE + 2 * SIDE_W
+HORIZON, HELD, DELAY, LINK_W = 0, 1, 7, 8  # within a link: horizon, held payload (6), delay
+F_TAU_OP = F_LINK + 2 * LINK_W  # (2)
+F_TAU_REF = F_TAU_OP + 2  # (2, 2): each half's own torque
+F_TAU_OUT = F_TAU_REF + 4  # (2, 2): each side's torque after the agent's
+F_STATUS_T = F_TAU_OUT + 4
+F_STATUS_V = F_STATUS_T + 1
+NF = F_STATUS_V + 1
+# I, int state (N, NI): tick, status, per side newest own and received stamp and stale count,
+# per link held stamp, counts, ring buffer, Gilbert state and variate counters, operator counts
+I_K, I_STATUS, I_SIDE = 0, 1, 2
+OWN_NEWEST, REC_NEWEST, STALE, ISIDE_W = 0, 1, 2, 3
+I_LINK = I_SIDE + 2 * ISIDE_W
+HELD_STAMP, N_SENT, N_LOST, HEAD, LEN, BAD, UREAD, UWRITE, ILINK_W = 0, 1, 2, 3, 4, 5, 6, 8, 10
+I_OP_ACTIVE = I_LINK + 2 * ILINK_W
+I_OP_SATURATED = I_OP_ACTIVE + 1
+I_OP_LAST = I_OP_SATURATED + 1
+NI = I_OP_LAST + 1
+# PF, float parameters (N, NPF)
+P_THETA_M, P_THETA_S, P_WALL, P_GEOMETRY, P_CONTACT, P_SIDE = 0, 3, 6, 7, 13, 16
+MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN, PSIDE_W = 0, 4, 8, 12, 21, 25, 49, 50
+P_KP = P_SIDE + 2 * PSIDE_W  # (4)
+P_KD = P_KP + 4  # (4)
+P_WB = P_KD + 4  # (2)
+P_WSQRT2B = P_WB + 2  # (2)
+P_WKW = P_WSQRT2B + 2  # (2)
+P_WSCALE = P_WKW + 2
+P_LINK = P_WSCALE + 1
+PROFILE_WIDTH = 4 + 3 * 32  # a smooth random delay of up to 32 terms
+PROF, BOUND, JITTER, LOSS, PLINK_W = 0, PROFILE_WIDTH, PROFILE_WIDTH + 1, PROFILE_WIDTH + 2, (
+    PROFILE_WIDTH + 6)
+SEGMENTS, PHASES = 4, 8
+P_OP_K = P_LINK + 2 * PLINK_W  # (4)
+P_OP_B = P_OP_K + 4  # (4)
+P_OP_TMAX = P_OP_B + 4  # (2)
+P_OP_NGAIN = P_OP_TMAX + 2  # (2)
+P_OP_L = P_OP_NGAIN + 2  # (2)
+P_SEG_START = P_OP_L + 2  # (SEGMENTS)
+P_SEG = P_SEG_START + SEGMENTS  # (SEGMENTS, 8)
+P_PH_START = P_SEG + 8 * SEGMENTS  # (PHASES)
+P_TARGET = P_PH_START + PHASES  # (2)
+P_BOUND = P_TARGET + 2
+NPF = P_BOUND + 1
+# PI, int parameters (N, NPI)
+Q_KIND, Q_MEASURED, Q_KMAX, Q_HLEN, Q_PROF, Q_LOSS, Q_TRACE_N = 0, 1, 2, 3, 4, 6, 8
+Q_OP_ON, Q_OP_SPACE, Q_NOISE_ON, Q_NOISE_N, Q_SEG_KIND = 10, 11, 12, 13, 14
+Q_N_SEG = Q_SEG_KIND + SEGMENTS
+Q_PH_RELEASE = Q_N_SEG + 1
+Q_N_PH = Q_PH_RELEASE + PHASES
+Q_TASK = Q_N_PH + 1
+NPI = Q_TASK + 1
+# G, constants of the batch (NG,): joint stops, the off-stop bands, the contact threshold
+G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
+# other arrays: hist (N, 2, H, 20): per side and tick the own payload (6), the prediction (8)
+# and the received payload (6); rstamp (N, 2, H) the received stamps; buf (N, 2, B, 8) the
+# links' packets in flight (arrival key, stamp, payload); ub (N, 2, 2, U) the loss and jitter
+# variates; lmat (N, 8, 28) the predictor maps; noise (N, n, 4) the operator's noise
+# (omega, phase per joint); trace (N, 2, 3, n) trace delays (times, delays, slopes)
+H_OWN, H_ZHAT, H_REC, H_W = 0, 6, 14, 20
+
+
+@njit(cache=True)
+def _profile(pf, pi, trace, l, t):
+    """The delay (s) of link ``l`` at receive time ``t`` (channel.DelayProfile.__call__)."""
+    kind = pi[Q_PROF + l]
+    p = pf[P_LINK + l * PLINK_W + PROF : P_LINK + l * PLINK_W + PROF + PROFILE_WIDTH]
+    if kind == CONSTANT:
+        return p[0]
+    if kind == SINUSOID:
+        return p[0] + p[1] * math.sin(p[2] * t + p[3])
+    if kind == SMOOTH:
+        value = p[0]
+        for i in range(int(p[3])):
+            value += p[4 + 3 * i] * math.sin(p[5 + 3 * i] * t + p[6 + 3 * i])
+        return min(max(value, p[1]), p[2])
+    if kind == TRIANGLE:
+        span = p[1]
+        rise = (p[2] * (t + p[3])) % (2.0 * span)
+        if rise > span:
+            rise = 2.0 * span - rise
+        return p[0] + rise
+    # TRACE: linear between samples, held outside
+    n = pi[Q_TRACE_N + l]
+    times, delays, slopes = trace[l, 0], trace[l, 1], trace[l, 2]
+    if t <= times[0]:
+        return delays[0]
+    if t >= times[n - 1]:
+        return delays[n - 1]
+    lo, hi = 0, n - 1  # times[lo] <= t < times[hi]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if times[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    return delays[lo] + (t - times[lo]) * slopes[lo]
+
+
+@njit(cache=True)
+def _uniform(st, ub, l, stream):
+    """The next variate of link ``l``'s loss (0) or jitter (1) stream; NaN when exhausted."""
+    base = I_LINK + l * ILINK_W
+    i = st[base + UREAD + stream]
+    if i >= st[base + UWRITE + stream]:
+        st[I_STATUS] = NO_VARIATES
+        return math.nan
+    st[base + UREAD + stream] = i + 1
+    return ub[l, stream, i % ub.shape[2]]
+
+
+@njit(cache=True)
+def _send(f, st, pf, pi, buf, ub, l, k, dt, payload):
+    """Link ``l`` sends ``payload`` stamped ``k`` (channel.Link.send)."""
+    base = I_LINK + l * ILINK_W
+    pbase = P_LINK + l * PLINK_W
+    st[base + N_SENT] += 1
+    loss = pi[Q_LOSS + l]
+    if loss == BERNOULLI:
+        if _uniform(st, ub, l, 0) < pf[pbase + LOSS]:
+            st[base + N_LOST] += 1
+            return
+    elif loss == GILBERT:  # p_gb, p_bg, loss_good, loss_bad
+        bad = st[base + BAD] != 0
+        lost = _uniform(st, ub, l, 0) < (pf[pbase + LOSS + 3] if bad else pf[pbase + LOSS + 2])
+        u = _uniform(st, ub, l, 0)
+        st[base + BAD] = (u >= pf[pbase + LOSS + 1]) if bad else (u < pf[pbase + LOSS])
+        if lost:
+            st[base + N_LOST] += 1
+            return
+    key = k * dt
+    cap = buf.shape[1]
+    head = st[base + HEAD]
+    jitter = pf[pbase + JITTER]
+    if jitter != 0.0:
+        key += jitter * _uniform(st, ub, l, 1)
+        while st[base + LEN] > 0 and buf[l, (head + st[base + LEN] - 1) % cap, 0] >= key:
+            st[base + LEN] -= 1
+    n = st[base + LEN]
+    if n >= cap:  # cannot happen when receive runs every tick (the buffer's bound)
+        st[I_STATUS] = DELAY_RANGE
+        return
+    row = buf[l, (head + n) % cap]
+    row[0] = key
+    row[1] = k
+    for i in range(PAYLOAD):
+        row[2 + i] = payload[i]
+    st[base + LEN] = n + 1
+
+
+@njit(cache=True)
+def _receive(f, st, pf, pi, buf, trace, hist, rstamp, l, k, dt):
+    """Link ``l`` at tick ``k``: the arrival horizon and every packet that arrived, held
+    newest-by-stamp (channel.Link.receive); a receiving predictive half in ``"max"`` mode
+    keeps each arrival by stamp (PredictivePDHalf.deliver)."""
+    base = I_LINK + l * ILINK_W
+    fbase = F_LINK + l * LINK_W
+    t = k * dt
+    delay = _profile(pf, pi, trace, l, t)
+    f[fbase + DELAY] = delay
+    if not (0.0 <= delay <= pf[P_LINK + l * PLINK_W + BOUND]):
+        st[I_STATUS] = DELAY_RANGE
+        f[F_STATUS_V] = delay
+        return
+    horizon = t - delay + TOL
+    if horizon < f[fbase + HORIZON] - TOL:
+        st[I_STATUS] = DELAY_RATE
+        f[F_STATUS_V] = horizon - TOL
+        return
+    if horizon > f[fbase + HORIZON]:
+        f[fbase + HORIZON] = horizon
+    else:
+        horizon = f[fbase + HORIZON]
+    h = 1 - l  # the receiving side
+    keep = pi[Q_KIND] == PREDICTIVE and pi[Q_MEASURED] == 0
+    length = pi[Q_HLEN]
+    cap = buf.shape[1]
+    newest = I_SIDE + h * ISIDE_W + REC_NEWEST
+    while st[base + LEN] > 0 and buf[l, st[base + HEAD], 0] <= horizon:
+        row = buf[l, st[base + HEAD]]
+        stamp = np.int64(row[1])
+        st[base + HELD_STAMP] = stamp
+        for i in range(PAYLOAD):
+            f[fbase + HELD + i] = row[2 + i]
+        st[base + HEAD] = (st[base + HEAD] + 1) % cap
+        st[base + LEN] -= 1
+        if keep and stamp > st[newest]:
+            r = stamp % length
+            for i in range(PAYLOAD):
+                hist[h, r, H_REC + i] = row[2 + i]
+            rstamp[h, r] = stamp
+            st[newest] = stamp
+
+
+@njit(cache=True)
+def _reference(pf, pi, t, out):
+    """The operator's reference value and rate at ``t`` into ``out`` (4,) (operator.Piecewise
+    of Hold, Sinusoid and MinJerk)."""
+    index = 0
+    for i in range(pi[Q_N_SEG]):
+        if t >= pf[P_SEG_START + i]:
+            index = i
+    kind = pi[Q_SEG_KIND + index]
+    p = pf[P_SEG + 8 * index : P_SEG + 8 * index + 8]
+    if kind == HOLD:
+        out[0], out[1], out[2], out[3] = p[0], p[1], 0.0, 0.0
+    elif kind == SINE_REF:  # center (2), amplitude (2), omega (2), phase (2)
+        a1 = p[4] * t + p[6]
+        a2 = p[5] * t + p[7]
+        out[0] = p[0] + p[2] * math.sin(a1)
+        out[1] = p[1] + p[3] * math.sin(a2)
+        out[2] = p[2] * p[4] * math.cos(a1)
+        out[3] = p[3] * p[5] * math.cos(a2)
+    else:  # MINJERK: start (2), goal (2), t0, duration
+        s = min(max((t - p[4]) / p[5], 0.0), 1.0)
+        pp = s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+        dp = 30.0 * s**2 * (1.0 - s) ** 2 / p[5]
+        d1, d2 = p[2] - p[0], p[3] - p[1]
+        out[0], out[1] = p[0] + d1 * pp, p[1] + d2 * pp
+        out[2], out[3] = d1 * dp, d2 * dp
+
+
+@njit(cache=True)
+def _operator(st, pf, pi, noise, t, q, dq, ref, out):
+    """The scripted operator's ``tau_op`` (operator.ImpedanceOperator.torque) into ``out``."""
+    index = 0
+    for i in range(pi[Q_N_PH]):
+        if t >= pf[P_PH_START + i]:
+            index = i
+    if pi[Q_PH_RELEASE + index]:
+        st[I_OP_LAST] = 0
+        out[0], out[1] = 0.0, 0.0
+        return
+    _reference(pf, pi, t, ref)
+    q1, q2, w1, w2 = q[0], q[1], dq[0], dq[1]
+    j11 = j12 = j21 = j22 = 0.0
+    task = pi[Q_OP_SPACE] != 0
+    if not task:  # joint space
+        e1, e2, de1, de2 = ref[0] - q1, ref[1] - q2, ref[2] - w1, ref[3] - w2
+    else:  # task space: the tip in the master base frame
+        l1, l2 = pf[P_OP_L], pf[P_OP_L + 1]
+        q12 = q1 + q2
+        s1, c1 = math.sin(q1), math.cos(q1)
+        s12, c12 = math.sin(q12), math.cos(q12)
+        j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+        j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+        x1 = l1 * math.cos(q1) + l2 * math.cos(q12)
+        x2 = l1 * math.sin(q1) + l2 * math.sin(q12)
+        e1, e2 = ref[0] - x1, ref[1] - x2
+        de1, de2 = ref[2] - (j11 * w1 + j12 * w2), ref[3] - (j21 * w1 + j22 * w2)
+    K, B = P_OP_K, P_OP_B
+    u1 = pf[K] * e1 + pf[K + 1] * e2 + pf[B] * de1 + pf[B + 1] * de2
+    u2 = pf[K + 2] * e1 + pf[K + 3] * e2 + pf[B + 2] * de1 + pf[B + 3] * de2
+    if task:
+        u1, u2 = j11 * u1 + j21 * u2, j12 * u1 + j22 * u2  # J^T force
+    if pi[Q_NOISE_ON]:
+        n1 = 0.0
+        n2 = 0.0
+        for n in range(pi[Q_NOISE_N]):
+            n1 += pf[P_OP_NGAIN] * math.sin(noise[n, 0] * t + noise[n, 2])
+            n2 += pf[P_OP_NGAIN + 1] * math.sin(noise[n, 1] * t + noise[n, 3])
+        u1 += n1
+        u2 += n2
+    m1, m2 = pf[P_OP_TMAX], pf[P_OP_TMAX + 1]
+    c1 = min(max(u1, -m1), m1)
+    c2 = min(max(u2, -m2), m2)
+    saturated = c1 != u1 or c2 != u2
+    st[I_OP_LAST] = saturated
+    st[I_OP_ACTIVE] += 1
+    st[I_OP_SATURATED] += saturated
+    out[0], out[1] = c1, c2
+
+
+@njit(cache=True)
+def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
+    """Side ``h``'s packet at tick ``k`` (each half's ``emit``) into ``payload`` (6,)."""
+    b = F_SIDE + h * SIDE_W
+    kind = pi[Q_KIND]
+    for i in range(PAYLOAD):
+        payload[i] = 0.0
+    if kind == PREDICTIVE:
+        for i in range(4):
+            payload[i] = f[b + ZD + i]
+        payload[4], payload[5] = tau_ext[0], tau_ext[1]
+        row = hist[h, k % pi[Q_HLEN]]
+        for i in range(PAYLOAD):
+            row[H_OWN + i] = payload[i]
+        for i in range(8):
+            row[H_ZHAT + i] = f[b + ZHAT + i]
+        st[I_SIDE + h * ISIDE_W + OWN_NEWEST] = k
+    elif kind == PD:
+        for i in range(4):
+            payload[i] = f[b + ZD + i]
+    else:  # WAVE: u_m = sqrt(2b) dq_md - v_m (and its mirror at the slave), then q_d
+        for j in range(2):
+            out = pf[P_WSQRT2B + j] * f[b + ZD + 2 + j] - f[b + REM + j]
+            f[b + WOUT + j] = out
+            payload[j] = out
+            payload[2 + j] = f[b + ZD + j]
+
+
+@njit(cache=True)
+def _pd(pf, f, b, r0, r1, r2, r3):
+    """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` (couplings._CouplingHalf._pd)."""
+    e1, e2 = r0 - f[b + ZD], r1 - f[b + ZD + 1]
+    v1, v2 = r2 - f[b + ZD + 2], r3 - f[b + ZD + 3]
+    p, d = P_KP, P_KD
+    return (
+        pf[p] * e1 + pf[p + 1] * e2 + pf[d] * v1 + pf[d + 1] * v2,
+        pf[p + 2] * e1 + pf[p + 3] * e2 + pf[d + 2] * v1 + pf[d + 3] * v2,
+    )
+
+
+@njit(cache=True)
+def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out):
+    """Side ``h``'s torque at tick ``k`` from its view and the newest packet (each half's
+    ``act``) into ``out`` (2,)."""
+    kind = pi[Q_KIND]
+    l = 1 - h  # the link this side receives on
+    stamp = st[I_LINK + l * ILINK_W + HELD_STAMP]
+    held = F_LINK + l * LINK_W + HELD
+    b = F_SIDE + h * SIDE_W
+    ib = I_SIDE + h * ISIDE_W
+    if kind == PREDICTIVE:
+        length = pi[Q_HLEN]
+        remote_row = -1  # -1: the initial value; -2: the held packet; else a history row
+        if pi[Q_MEASURED]:
+            j = -1
+            if stamp >= 0:
+                j = stamp
+                remote_row = -2
+        else:
+            if stamp >= 0 and stamp > st[ib + REC_NEWEST]:  # a packet deliver did not keep
+                r = stamp % length
+                for i in range(PAYLOAD):
+                    hist[h, r, H_REC + i] = f[held + i]
+                rstamp[h, r] = stamp
+                st[ib + REC_NEWEST] = stamp
+            j = k - pi[Q_KMAX]
+            if j >= 0:
+                found = False
+                s = j
+                while s > max(-1, j - length):
+                    if rstamp[h, s % length] == s:
+                        remote_row = s % length
+                        found = True
+                        break
+                    s -= 1
+                if not found:
+                    st[ib + STALE] += 1
+                    newest = st[ib + REC_NEWEST]
+                    remote_row = -1 if newest < 0 else newest % length
+        newest_own = st[ib + OWN_NEWEST]
+        if 0 <= j <= newest_own - length:  # older than the history
+            st[ib + STALE] += 1
+            j = max(0, newest_own - length + 1)
+        f[b + AGE] = (k - j) * dt
+        for i in range(8):
+            v[i] = f[b + ZHAT + i]
+        own_at = 8 if h == 0 else 14  # master: [zhat, own, remote, zhat(j)]
+        rem_at = 14 if h == 0 else 8  # slave: [zhat, remote, own, zhat(j)]
+        jr = j % length
+        for i in range(PAYLOAD):
+            v[own_at + i] = f[b + INIT_OWN + i] if j < 0 else hist[h, jr, H_OWN + i]
+            if remote_row == -1:
+                v[rem_at + i] = f[b + INIT_REC + i]
+            elif remote_row == -2:
+                v[rem_at + i] = f[held + i]
+            else:
+                v[rem_at + i] = hist[h, remote_row, H_REC + i]
+        for i in range(8):
+            v[20 + i] = f[b + INIT_ZHAT + i] if j < 0 else hist[h, jr, H_ZHAT + i]
+        first = 4 if h == 0 else 0  # the predicted remote state used in (16)/(17)
+        for i in range(4):
+            zr[i] = f[b + ZHAT + first + i]
+        for r in range(8):  # the predictors (22)/(23), one tick
+            acc = 0.0
+            for c in range(28):
+                acc += lmat[r, c] * v[c]
+            f[b + ZHAT + r] = acc
+        c1, c2 = _pd(pf, f, b, zr[0], zr[1], zr[2], zr[3])
+    elif kind == PD:
+        if stamp >= 0:
+            for i in range(4):
+                f[b + REM + i] = f[held + i]
+            f[b + AGE] = k * dt - stamp * dt
+        c1, c2 = _pd(pf, f, b, f[b + REM], f[b + REM + 1], f[b + REM + 2], f[b + REM + 3])
+    else:  # WAVE
+        w = b + REM  # incoming wave (2), remote q_d (2)
+        if stamp >= 0:
+            for j in range(2):
+                f[w + j] = pf[P_WSCALE] * f[held + j]
+                f[w + 2 + j] = f[held + 2 + j]
+            f[b + AGE] = k * dt - stamp * dt
+        o1, o2, i1, i2 = f[b + WOUT], f[b + WOUT + 1], f[w], f[w + 1]
+        f[b + ENERGY] += 0.5 * dt * ((o1 * o1 + o2 * o2) - (i1 * i1 + i2 * i2))
+        c1 = (pf[P_WSQRT2B] * i1 - pf[P_WB] * f[b + ZD + 2]
+              + pf[P_WKW] * (f[w + 2] - f[b + ZD]))  # fmt: skip
+        c2 = (pf[P_WSQRT2B + 1] * i2 - pf[P_WB + 1] * f[b + ZD + 3]
+              + pf[P_WKW + 1] * (f[w + 3] - f[b + ZD + 1]))  # fmt: skip
+    pb = P_SIDE + h * PSIDE_W
+    impedance_step(f[b + ZD : b + ZD + 4], f[b + TH : b + TH + 3], q, dq, tau_ext, c1, c2,
+                   pf[pb + SIGN], pf[pb + MINV : pb + MINV + 4], pf[pb + BBAR : pb + BBAR + 4],
+                   pf[pb + GAIN : pb + GAIN + 4], pf[pb + GAM : pb + GAM + 9],
+                   pf[pb + LAM : pb + LAM + 4], pf[pb + PHIG : pb + PHIG + 24].reshape((4, 6)),
+                   out)  # fmt: skip
+
+
+@njit(cache=True)
+def _tau_env(pf, q1, q2, f1, f2, moment, out):
+    """``J_s(q_s)^T F_env`` minus the friction moment (AnalyticPlant.tau_env)."""
+    if f1 == 0.0 and f2 == 0.0:
+        out[0], out[1] = 0.0, 0.0
+        return
+    l1, l2 = pf[P_GEOMETRY], pf[P_GEOMETRY + 1]
+    q12 = q1 + q2
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s12, c12 = math.sin(q12), math.cos(q12)
+    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+    out[0] = (j11 * -f1 + j21 * -f2) - moment
+    out[1] = (j12 * -f1 + j22 * -f2) - moment
+
+
+@njit(cache=True)
+def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
+          role_side, accumulate, acc, recording, rec, work):  # fmt: skip
+    """One tick of one env in the system's order; False once the env has stopped."""
+    k = st[I_K]
+    t = k * dt
+    x = work[0, 0:8]  # q_m, dq_m, q_s, dq_s at the start of the tick
+    for i in range(8):
+        x[i] = f[F_S + i]
+    q_m, dq_m, q_s, dq_s = x[0:2], x[2:4], x[4:6], x[6:8]
+    tau_env = work[1, 0:2]
+    w = F_WRENCH
+    _tau_env(pf, x[4], x[5], f[w], f[w + 1], f[w + 2], tau_env)
+    tau_op = f[F_TAU_OP : F_TAU_OP + 2]
+    if role == ROLE_OPERATOR:
+        tau_op[0], tau_op[1] = action[0], action[1]
+    elif pi[Q_OP_ON]:
+        _operator(st, pf, pi, noise, t, q_m, dq_m, work[2, 0:4], tau_op)
+    else:
+        tau_op[0], tau_op[1] = 0.0, 0.0
+    if recording:  # the desired states and the master's prediction at the start of the tick
+        for i in range(4):
+            rec[17 + i] = f[F_SIDE + ZD + i]
+            rec[21 + i] = f[F_SIDE + SIDE_W + ZD + i]
+        for i in range(8):
+            rec[25 + i] = f[F_SIDE + ZHAT + i]
+    payload = work[3, 0:6]
+    _emit(f, st, pf, pi, hist, 0, k, tau_op, payload)
+    _send(f, st, pf, pi, buf, ub, 0, k, dt, payload)
+    _emit(f, st, pf, pi, hist, 1, k, tau_env, payload)
+    _send(f, st, pf, pi, buf, ub, 1, k, dt, payload)
+    _receive(f, st, pf, pi, buf, trace, hist, rstamp, 0, k, dt)
+    _receive(f, st, pf, pi, buf, trace, hist, rstamp, 1, k, dt)
+    if st[I_STATUS] != RUNNING:
+        f[F_STATUS_T] = t
+        return False
+    v, zr = work[4, 0:28], work[5, 0:4]
+    tau_m = f[F_TAU_REF : F_TAU_REF + 2]
+    tau_s = f[F_TAU_REF + 2 : F_TAU_REF + 4]
+    _act(f, st, pf, pi, hist, rstamp, lmat, 0, k, dt, q_m, dq_m, tau_op, v, zr, tau_m)
+    _act(f, st, pf, pi, hist, rstamp, lmat, 1, k, dt, q_s, dq_s, tau_env, v, zr, tau_s)
+    out = f[F_TAU_OUT : F_TAU_OUT + 4]  # tau_m, tau_s after the agent's torque
+    out[0], out[1], out[2], out[3] = tau_m[0], tau_m[1], tau_s[0], tau_s[1]
+    if role == ROLE_RESIDUAL or role == ROLE_CONTROLLER:
+        o = 2 * role_side
+        for i in range(2):
+            out[o + i] = action[i] + (out[o + i] if role == ROLE_RESIDUAL else 0.0)
+    tau = work[6, 0:4]
+    tau[0], tau[1] = out[0] + tau_op[0], out[1] + tau_op[1]
+    tau[2], tau[3] = out[2], out[3]
+    if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])
+            and math.isfinite(tau[3])):  # fmt: skip
+        st[I_STATUS] = UNSTABLE_TORQUE
+        f[F_STATUS_T] = t
+        return False
+    step_env(f[F_S : F_S + 8], tau, pf[P_THETA_M : P_THETA_M + 3], pf[P_THETA_S : P_THETA_S + 3],
+             g[G_LIMITS : G_LIMITS + 4], dt, pf[P_WALL] != 0.0,
+             pf[P_GEOMETRY : P_GEOMETRY + 6], pf[P_CONTACT : P_CONTACT + 3],
+             f[F_WRENCH : F_WRENCH + 3])  # fmt: skip
+    st[I_K] = k + 1
+    # the tick's |X|^2 (eq 31) from the state at its start, as the runner and the env
+    e1, e2 = q_m[0] - q_s[0], q_m[1] - q_s[1]
+    e_sq = e1 * e1 + e2 * e2
+    norm_sq = e_sq + dq_m[0] * dq_m[0] + dq_m[1] * dq_m[1] + dq_s[0] * dq_s[0] + dq_s[1] * dq_s[1]
+    if recording:
+        rec[0] = t
+        for i in range(8):
+            rec[1 + i] = x[i]
+        rec[9], rec[10], rec[11], rec[12] = tau_op[0], tau_op[1], tau_env[0], tau_env[1]
+        rec[13], rec[14], rec[15], rec[16] = out[0], out[1], out[2], out[3]
+        st_m = st[I_LINK + ILINK_W + HELD_STAMP]  # the master receives on the backward link
+        st_s = st[I_LINK + HELD_STAMP]
+        rec[33] = t - st_m * dt if st_m >= 0 else math.nan
+        rec[34] = t - st_s * dt if st_s >= 0 else math.nan
+        rec[35], rec[36] = f[F_LINK + DELAY], f[F_LINK + LINK_W + DELAY]
+    bound = pf[P_BOUND]
+    if not (math.isfinite(norm_sq) and norm_sq < bound * bound):
+        st[I_STATUS] = UNSTABLE_STATE
+        f[F_STATUS_T] = t
+        f[F_STATUS_V] = norm_sq
+        return False
+    if accumulate:  # the env's reward terms (env.PredPDTeleopEnv._accumulate)
+        bands = g[G_BANDS : G_BANDS + 4]
+        if not (bands[0] < q_m[0] < bands[1] and bands[2] < q_m[1] < bands[3]):
+            acc[ACC_STOP_M] += 1.0
+        if not (bands[0] < q_s[0] < bands[1] and bands[2] < q_s[1] < bands[3]):
+            acc[ACC_STOP_S] += 1.0
+        acc[ACC_COORD] += math.sqrt(e_sq)
+        acc[ACC_COORD_SQ] += e_sq
+        acc[ACC_TICKS] += 1.0
+        acc[ACC_N] += 1.0
+        if pf[P_WALL] != 0.0 and max(abs(tau_env[0]), abs(tau_env[1])) > g[G_CONTACT]:
+            acc[ACC_FORCE] += math.hypot(tau_op[0] - tau_env[0], tau_op[1] - tau_env[1])
+        task = pi[Q_TASK]
+        if task == TASK_REACH:
+            l1, l2 = pf[P_GEOMETRY], pf[P_GEOMETRY + 1]
+            q12 = q_s[0] + q_s[1]
+            d1 = l1 * math.cos(q_s[0]) + l2 * math.cos(q12) - pf[P_TARGET]
+            d2 = l1 * math.sin(q_s[0]) + l2 * math.sin(q12) - pf[P_TARGET + 1]
+            acc[ACC_TASK] += math.sqrt(d1 * d1 + d2 * d2)
+        elif task == TASK_PRESS:
+            fx, fy = f[F_WRENCH], f[F_WRENCH + 1]
+            acc[ACC_TASK] += abs(math.sqrt(fx * fx + fy * fy) - pf[P_TARGET]) / pf[P_TARGET]
+    return True
+
+
+@njit(cache=True, parallel=True)
+def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt, actions,
+        role, role_side, active, accumulate, acc, record, rec):  # fmt: skip
+    """Advance every env with ``active[e]`` by up to ``n_ticks`` ticks, ``prange`` over envs.
+
+    ``actions`` (N, 2): the agent's torque (N m), held over the ticks; ``role``: a ROLE_*
+    code, ``role_side``: 0 master, 1 slave; ``acc`` (N, N_ACC): the env's reward sums, added
+    to if ``accumulate``; ``rec`` (N, n_ticks, N_REC): every tick's signals, if ``record``
+    (else any (N, 1, N_REC)). An env stops at
+    the tick that ends it (``I[e, I_STATUS]``); its ticks played are ``I[e, I_K]``.
+    """
+    for e in prange(F.shape[0]):
+        if not active[e] or I[e, I_STATUS] != RUNNING:
+            continue
+        work = np.empty((7, 28))
+        f, st, pf, pi = F[e], I[e], PF[e], PI[e]
+        a = acc[e]
+        for i in range(n_ticks):
+            r = rec[e, i if record else 0]
+            if not _tick(f, st, pf, pi, G, hist[e], rstamp[e], buf[e], ub[e], lmat[e],
+                         noise[e], trace[e], dt, actions[e], role, role_side, accumulate, a,
+                         record, r, work):
+                break  # fmt: skip
