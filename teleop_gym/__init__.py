@@ -30,6 +30,7 @@ for _env_id, (_kwargs, _seconds) in _VARIANTS.items():
         register(
             id=_env_id,
             entry_point="teleop_gym.env:PredPDTeleopEnv",
+            vector_entry_point="teleop_gym.vector:TeleopVectorEnv",
             kwargs=_kwargs,
             max_episode_steps=int(round(_seconds / AGENT_DT)),
         )

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from teleop_gym import arm, defaults
+from teleop_gym import arm, checks, defaults
 from teleop_gym.arm import ArmParams, forward_kinematics, jacobian
 from teleop_gym.channel import make_channel
 from teleop_gym.operator import (
@@ -241,6 +241,8 @@ def _free_motion_operator(
 ) -> ImpedanceOperator:
     q0 = np.array(scenario.q0_master)
     amplitude = np.array(FREE_AMPLITUDE)
+    if "amplitude_scale" in kwargs:  # the operator's amplitude, e.g. randomised per episode
+        amplitude = amplitude * checks.positive("amplitude_scale", kwargs.pop("amplitude_scale"))
     reference = Sinusoid(q0 + amplitude, amplitude, FREE_PERIOD, -math.pi / 2)
     return ImpedanceOperator(reference, "joint", phases=scenario.phases, params=params, **kwargs)
 

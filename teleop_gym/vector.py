@@ -1,0 +1,482 @@
+# The vector env over the batched engine, and its adapter to stable-baselines3's VecEnv.
+"""``gymnasium.make_vec("PredPDTeleop-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
+
+:class:`TeleopVectorEnv` is a :class:`gymnasium.vector.VectorEnv` of ``N`` copies of
+:class:`~teleop_gym.env.PredPDTeleopEnv` stepped together by the batched engine
+(:mod:`teleop_gym.batch`, docs/design.md section 15). It takes the single env's keywords and
+gives env ``i`` what the single env gives with the same seed and keywords, step by step
+(observations, rewards, terminations; ``tests/test_vector.py``), on the analytic plant
+(``backend="numpy"``: the engine has no PyBullet; use ``vectorization_mode="sync"`` for
+PyBullet envs). Gymnasium 1.x semantics: ``reset(seed=s)`` seeds env ``i`` with ``s + i``;
+autoreset is ``NEXT_STEP`` (the step after an episode ends resets that env and returns its
+first observation, reward 0); an env that turns unstable terminates alone, with
+``info["termination_reason"]``, and the others go on.
+
+Domain randomisation, per env and episode, drawn from the env's own generator at its reset
+(in this order, before the task target):
+
+| keyword | distribution | what it changes |
+|---|---|---|
+| `delay_choices` | uniform over the list | the channel spec (anything `make_channel` takes) |
+| `wall_stiffness_range` | log-uniform on `(lo, hi)` N/m | the wall's contact stiffness |
+| `mass_scale_range` | uniform on `(lo, hi)` | the true slave's masses and inertias (`m1, m2, I1, I2`); the controllers keep their estimate |
+| `operator_noise_range` | uniform on `(lo, hi)` N m | the scripted operator's torque noise std |
+| `operator_amplitude_range` | uniform on `(lo, hi)` | the free-motion reference's amplitude (cases x.1) |
+
+:class:`SB3VecEnv` adapts it to stable-baselines3's ``VecEnv`` (autoreset in the same step,
+``info["terminal_observation"]``, ``TimeLimit.truncated``), so PPO and SAC train on it directly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from . import checks, metrics
+from .arm import ArmParams
+from .batch import BatchEngine
+from .env import PredPDTeleopEnv
+
+__all__ = ["RANDOMIZE", "SB3VecEnv", "TeleopVectorEnv"]
+
+RANDOMIZE = (
+    "delay_choices",
+    "wall_stiffness_range",
+    "mass_scale_range",
+    "operator_noise_range",
+    "operator_amplitude_range",
+)
+_ENV_KEYWORDS = tuple(inspect.signature(PredPDTeleopEnv.__init__).parameters)[1:]
+
+
+class TeleopVectorEnv(VectorEnv):
+    """``num_envs`` teleoperators on the batched engine, with the single env's keywords."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any):
+        unknown = sorted(set(kwargs) - set(_ENV_KEYWORDS) - set(RANDOMIZE))
+        if unknown:
+            raise ValueError(
+                f"unknown keyword(s) {unknown} for the vector env; it takes the env's "
+                f"{list(_ENV_KEYWORDS)} and the randomisations {list(RANDOMIZE)}"
+            )
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, actual value: {num_envs!r}")
+        randomize = {k: kwargs.pop(k) for k in RANDOMIZE if k in kwargs}
+        backend = kwargs.pop("backend", "numpy")
+        if backend != "numpy":
+            raise ValueError(
+                "the vector env runs the batched engine on the analytic plant: backend must be "
+                f"'numpy' (for PyBullet use vectorization_mode='sync'), actual value: {backend!r}"
+            )
+        if kwargs.get("render_mode") is not None:
+            raise ValueError(f"the vector env does not render, actual render_mode: "
+                             f"{kwargs['render_mode']!r}")  # fmt: skip
+        # the single env parses and checks every keyword; it is the template of each env
+        self.template = PredPDTeleopEnv(backend="numpy", **kwargs)
+        env = self.template
+        if env.twin is not None:
+            raise ValueError(
+                "reward_weights['delay_free'] needs the delay-free twin, which the vector env "
+                "does not run; use gymnasium.make for it"
+            )
+        self.num_envs = int(num_envs)
+        self.role, self.side = env.role, env.side
+        self.n_sub, self.agent_dt = env.n_sub, env.agent_dt
+        self.n_steps = env.n_steps
+        if max_episode_steps is not None:
+            self.n_steps = min(self.n_steps, checks.count("max_episode_steps", max_episode_steps))
+        self.scales, self.weights = env.scales, env.weights
+        self.task, self.scenario = env.task, env.scenario
+        self.obs_layout = env.obs_layout
+        self._randomize = _check_randomize(randomize, env.config)
+        base = env.config
+        capacity = [base.replace(delay=d) for d in self._randomize.get("delay_choices", ())]
+        self.engine = BatchEngine(
+            base, self.num_envs, role=env.role, side=env.side, accumulate=True,
+            stability_bound=env.stability_bound, capacity=capacity,
+        )  # fmt: skip
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        n = self.num_envs
+        shape = (n, *env.observation_space.shape)
+        self.observation_space = spaces.Box(
+            np.broadcast_to(env.observation_space.low, shape),
+            np.broadcast_to(env.observation_space.high, shape),
+            dtype=np.float32,
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (n, 2), np.float32)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._needs_reset = np.ones(n, dtype=bool)
+        self._last_obs = np.zeros((n, len(self.obs_layout)), dtype=np.float32)
+        self._sum_sq = np.zeros(n)
+        self._ticks = np.zeros(n)
+        self._stops = np.zeros((n, 2))
+        self.render_mode = None
+        self._ready = False
+
+    # ---------------------------------------------------------------- gym API
+
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        options = dict(options or {})
+        checks.keys("reset option", options, ["target", "reset_mask"])
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be an int, None or {n} seeds, actual value: {seed!r}")
+        mask = options.pop("reset_mask", None)
+        ids = range(n) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        for i in ids:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+        self._reset_envs(list(ids), options.get("target"))
+        self._ready = True
+        return self._observe(), self._reset_info()
+
+    def step(self, actions):
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        a = _actions(actions, self.num_envs)
+        resetting = self._needs_reset.copy()
+        if resetting.any():  # NEXT_STEP autoreset: these envs restart and ignore their action
+            self._reset_envs(list(np.flatnonzero(resetting)), None)
+        obs, reward, terminated, truncated, info = self._advance(a, ~resetting)
+        reward[resetting] = 0.0
+        terminated[resetting] = False
+        truncated[resetting] = False
+        self._needs_reset = terminated | truncated
+        return obs, reward, terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.template.close()
+
+    # ---------------------------------------------------------------- engine
+
+    def _reset_envs(self, ids: list[int], target: Any) -> None:
+        engine, env = self.engine, self.template
+        for i in ids:
+            rng = self._rngs[i]
+            config = self._draw_config(rng)
+            if target is not None:
+                tgt = env.task.check_target(target, config.slave_params or ArmParams())
+            elif self.scenario.target_sampler is not None:
+                tgt = self.scenario.sample_target(rng)
+            else:
+                tgt = self.scenario.target
+            engine.reset([i], [rng.spawn(1)[0]], targets=[tgt], configs=[config])
+            self._sum_sq[i] = 0.0
+            self._ticks[i] = 0.0
+            self._stops[i] = 0.0
+            self._needs_reset[i] = False
+            self._last_obs[i] = self._observe(i)[0]
+        if target is not None and env.task is None:
+            raise ValueError(
+                f"reset option 'target' is for the reach and press tasks; scenario "
+                f"{self.scenario.name!r} has none, actual value: {target!r}"
+            )
+
+    def _draw_config(self, rng: np.random.Generator):
+        r = self._randomize
+        config = self.template.config
+        if not r:
+            return config
+        changes: dict[str, Any] = {}
+        if "delay_choices" in r:
+            choices = r["delay_choices"]
+            changes["delay"] = choices[int(rng.integers(len(choices)))]
+        if "wall_stiffness_range" in r:
+            lo, hi = r["wall_stiffness_range"]
+            changes["wall_stiffness"] = float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        if "mass_scale_range" in r:
+            scale = float(rng.uniform(*r["mass_scale_range"]))
+            p = config.slave_params or ArmParams()
+            changes["slave_params"] = dataclasses.replace(
+                p, m1=p.m1 * scale, m2=p.m2 * scale, I1=p.I1 * scale, I2=p.I2 * scale
+            )
+        op = dict(config.operator_kwargs)
+        if "operator_noise_range" in r:
+            op["noise_std"] = float(rng.uniform(*r["operator_noise_range"]))
+        if "operator_amplitude_range" in r:
+            op["amplitude_scale"] = float(rng.uniform(*r["operator_amplitude_range"]))
+        if op != dict(config.operator_kwargs):
+            changes["operator_kwargs"] = op
+        return config.replace(**changes)
+
+    def _advance(self, a: np.ndarray, active: np.ndarray):
+        engine, w, n_sub = self.engine, self.weights, self.n_sub
+        from .kernels import loop as L
+
+        engine.acc[:] = 0.0
+        engine.step(n_sub, actions=a * self.scales, active=active)
+        acc = engine.acc
+        n = np.maximum(acc[:, L.ACC_N], 1.0)
+        terms = {
+            "coordination": -w["coordination"] * acc[:, L.ACC_COORD] / n,
+            "force": -w["force"] * acc[:, L.ACC_FORCE] / n,
+            "task": -w["task"] * acc[:, L.ACC_TASK] / n,
+            "delay_free": np.zeros(self.num_envs) * w["delay_free"],
+            "action": -w["action"] * np.einsum("ij,ij->i", a, a),
+        }
+        reward = terms["coordination"] + terms["force"] + terms["task"] + terms["delay_free"]
+        reward = reward + terms["action"]
+        self._sum_sq += acc[:, L.ACC_COORD_SQ]
+        self._ticks += acc[:, L.ACC_TICKS]
+        self._stops += acc[:, [L.ACC_STOP_M, L.ACC_STOP_S]]
+        reasons = engine.reasons()
+        # the end of the step: |X| of the state the next step starts from (as the env)
+        x = engine.F[:, L.F_S : L.F_S + 8]
+        e = x[:, 0:2] - x[:, 4:6]
+        norm_sq = (e * e).sum(axis=1) + (x[:, 2:4] ** 2).sum(axis=1) + (x[:, 6:8] ** 2).sum(axis=1)
+        t = engine.t
+        for i in np.flatnonzero(active):
+            if reasons[i] is None:
+                reasons[i] = metrics.instability(float(norm_sq[i]), float(t[i]), engine.bound)
+        terminated = np.array([r is not None for r in reasons]) & active
+        truncated = ~terminated & (engine.ticks >= self.n_steps * n_sub) & active
+        obs = self._observe()
+        obs[terminated] = self._last_obs[terminated]  # the last finite observation
+        self._last_obs[~terminated] = obs[~terminated]
+        info = self._step_info(terms, reasons, terminated)
+        return obs, reward.astype(np.float64), terminated, truncated, info
+
+    # ---------------------------------------------------------------- views
+
+    def _observe(self, env: int | None = None) -> np.ndarray:
+        """Each env's observation (the single env's ``_observe``), all envs or one."""
+        from .control import bounded_observation
+        from .kernels import loop as L
+
+        eng = self.engine
+        rows = slice(None) if env is None else slice(env, env + 1)
+        F, I, PI = eng.F[rows], eng.I[rows], eng.PI[rows]
+        dt = eng.dt
+        t = I[:, L.I_K] * dt
+        x = F[:, L.F_S : L.F_S + 8]
+        kind = int(PI[0, L.Q_KIND])
+        size = {L.PREDICTIVE: 6, L.PD: 4, L.WAVE: 4}[kind]
+        if self.role == "operator":
+            h = 0
+        else:
+            h = 0 if self.side == "master" else 1
+        link = 1 - h
+        stamp = I[:, L.I_LINK + link * L.ILINK_W + L.HELD_STAMP]
+        held = F[:, L.F_LINK + link * L.LINK_W + L.HELD :][:, :size]
+        none = stamp < 0
+        rx = np.where(none[:, None], 0.0, held)
+        age = np.where(none, -1.0, t - stamp * dt)
+        if self.role == "operator":
+            target = np.zeros((len(t), 2))
+            ids = range(eng.n) if env is None else [env]
+            if self.task is not None:
+                target = np.array([self.task.vector(eng.targets[i]) for i in ids])
+            params = self.template.master_params
+            q = x[:, 0:2]
+            q12 = q[:, 0] + q[:, 1]
+            tip = np.stack([params.l1 * np.cos(q[:, 0]) + params.l2 * np.cos(q12),
+                            params.l1 * np.sin(q[:, 0]) + params.l2 * np.sin(q12)], axis=1)  # fmt: skip
+            obs = np.concatenate([x[:, 0:4], rx, age[:, None], target, tip], axis=1)
+        else:
+            if h == 0:
+                q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
+            else:
+                q, tau_ext = x[:, 4:8], _tau_env(eng.PF[rows], F, x)
+            b = L.F_SIDE + h * L.SIDE_W
+            zd, th = F[:, b + L.ZD : b + L.ZD + 4], F[:, b + L.TH : b + L.TH + 3]
+            if kind == L.PREDICTIVE:
+                state = [zd, F[:, b + L.ZHAT : b + L.ZHAT + 8], th]
+            else:
+                state = [zd, F[:, b + L.REM : b + L.REM + 4], th]
+            obs = np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
+        return np.stack([bounded_observation(row) for row in obs])
+
+    def _reset_info(self) -> dict[str, Any]:
+        eng = self.engine
+        return {"t": eng.t.copy()}
+
+    def _step_info(self, terms, reasons, terminated) -> dict[str, Any]:
+        from .kernels import loop as L
+
+        eng = self.engine
+        ticks = np.maximum(self._ticks, 1.0)
+        info: dict[str, Any] = {
+            "t": eng.t.copy(),
+            "reward_terms": {k: np.asarray(v, dtype=float) for k, v in terms.items()},
+            "rms_coordination_error": np.where(self._ticks > 0, np.sqrt(self._sum_sq / ticks),
+                                               0.0),  # fmt: skip
+            "time_on_stop": {"master": self._stops[:, 0] * eng.dt,
+                             "slave": self._stops[:, 1] * eng.dt},  # fmt: skip
+            "tau_op": eng.F[:, L.F_TAU_OP : L.F_TAU_OP + 2].copy(),
+            "tau_m_ref": eng.F[:, L.F_TAU_REF : L.F_TAU_REF + 2].copy(),
+            "tau_s_ref": eng.F[:, L.F_TAU_REF + 2 : L.F_TAU_REF + 4].copy(),
+            "delay_forward": eng.F[:, L.F_LINK + L.DELAY].copy(),
+            "delay_backward": eng.F[:, L.F_LINK + L.LINK_W + L.DELAY].copy(),
+        }
+        if terminated.any():
+            info["termination_reason"] = np.array(
+                [r if r is not None else "" for r in reasons], dtype=object
+            )
+            info["_termination_reason"] = terminated.copy()
+        return info
+
+
+def _tau_env(PF: np.ndarray, F: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The slave's ``tau_env`` at the start of the next tick (AnalyticPlant.tau_env), vectorised."""
+    from .kernels import loop as L
+
+    w = F[:, L.F_WRENCH : L.F_WRENCH + 3]
+    out = np.zeros((len(F), 2))
+    on = (w[:, 0] != 0.0) | (w[:, 1] != 0.0)
+    if on.any():
+        l1, l2 = PF[on, L.P_GEOMETRY], PF[on, L.P_GEOMETRY + 1]
+        q1, q2 = x[on, 4], x[on, 5]
+        q12 = q1 + q2
+        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+        j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+        j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+        f1, f2, moment = -w[on, 0], -w[on, 1], w[on, 2]
+        out[on, 0] = (j11 * f1 + j21 * f2) - moment
+        out[on, 1] = (j12 * f1 + j22 * f2) - moment
+    return out
+
+
+def _actions(actions: Any, n: int) -> np.ndarray:
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"actions must be {n} x 2 numbers in [-1, 1], actual value: "
+                         f"{actions!r}") from None  # fmt: skip
+    if a.shape != (n, 2):
+        raise ValueError(f"actions must have shape ({n}, 2), actual shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = sorted({int(i) for i in np.argwhere(~np.isfinite(a))[:, 0]})
+        raise ValueError(f"actions must be finite, actual value: non-finite in env(s) {bad}")
+    if np.any(np.abs(a) > 1.0 + 1e-6):
+        bad = sorted({int(i) for i in np.argwhere(np.abs(a) > 1.0 + 1e-6)[:, 0]})
+        raise ValueError(f"actions must lie in [-1, 1], actual value: out of range in env(s) "
+                         f"{bad}: {a[bad].tolist()}")  # fmt: skip
+    return a
+
+
+def _check_randomize(randomize: dict, config) -> dict:
+    out: dict[str, Any] = {}
+    for key, value in randomize.items():
+        if value is None:
+            continue
+        if key == "delay_choices":
+            if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__") or not value:
+                raise ValueError(f"delay_choices must be a non-empty list of delay specs, "
+                                 f"actual value: {value!r}")  # fmt: skip
+            from .channel import make_channel
+
+            for spec in value:
+                make_channel(spec)  # a bad spec fails here, naming it
+            out[key] = list(value)
+            continue
+        try:
+            lo, hi = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{key} must be a pair (lo, hi), actual value: {value!r}") from None
+        positive = key in ("wall_stiffness_range", "mass_scale_range", "operator_amplitude_range")
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi and (lo > 0 or
+                                                                          not positive and lo >= 0)):
+            raise ValueError(f"{key} must be finite with {'0 <' if positive else '0 <='} lo <= "
+                             f"hi, actual value: {value!r}")  # fmt: skip
+        if key == "operator_amplitude_range" and (config.scenario.contact or
+                                                  config.scenario.target_sampler is not None):
+            raise ValueError(
+                "operator_amplitude_range scales the free-motion reference of cases x.1; "
+                f"scenario {config.scenario.name!r} has none"
+            )
+        out[key] = (lo, hi)
+    return out
+
+
+class SB3VecEnv:
+    """stable-baselines3 ``VecEnv`` over :class:`TeleopVectorEnv` (built lazily: SB3 is the
+    ``rl`` extra). ``SB3VecEnv(num_envs, seed=0, **keywords)`` or ``SB3VecEnv(vector_env)``."""
+
+    def __new__(cls, *args: Any, **kwargs: Any):
+        return _sb3_class()(*args, **kwargs)
+
+
+_SB3 = None
+
+
+def _sb3_class():
+    global _SB3
+    if _SB3 is not None:
+        return _SB3
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+    class _TeleopSB3VecEnv(VecEnv):
+        def __init__(self, env: Any = 1, seed: int | None = None, **kwargs: Any) -> None:
+            self.venv = env if isinstance(env, TeleopVectorEnv) else TeleopVectorEnv(env, **kwargs)
+            v = self.venv
+            super().__init__(v.num_envs, v.single_observation_space, v.single_action_space)
+            self._seed = seed
+            self._actions = np.zeros((v.num_envs, 2))
+
+        def reset(self):
+            obs, _ = self.venv.reset(seed=self._seed)
+            self._seed = None  # later resets continue each env's generator
+            self.reset_infos = [{} for _ in range(self.num_envs)]
+            return obs
+
+        def step_async(self, actions) -> None:
+            self._actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+
+        def step_wait(self):
+            v = self.venv
+            obs, reward, terminated, truncated, info = v._advance(
+                _actions(self._actions, v.num_envs), np.ones(v.num_envs, dtype=bool)
+            )
+            done = terminated | truncated
+            infos: list[dict[str, Any]] = [{} for _ in range(v.num_envs)]
+            reasons = info.get("termination_reason")
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                if reasons is not None and terminated[i]:
+                    infos[i]["termination_reason"] = reasons[i]
+            if done.any():  # SB3's autoreset: in the same step
+                v._reset_envs(list(np.flatnonzero(done)), None)
+                obs[done] = v._last_obs[done]
+            for i in range(v.num_envs):
+                infos[i]["rms_coordination_error"] = float(info["rms_coordination_error"][i])
+            return obs, reward.astype(np.float32), done, infos
+
+        def close(self) -> None:
+            self.venv.close()
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
+
+        def set_attr(self, attr_name, value, indices=None) -> None:
+            setattr(self.venv, attr_name, value)
+
+        def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
+            method = getattr(self.venv, method_name)
+            return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False for _ in self._get_indices(indices)]
+
+        def seed(self, seed: int | None = None):
+            self._seed = seed
+            return [None if seed is None else seed + i for i in range(self.num_envs)]
+
+    _SB3 = _TeleopSB3VecEnv
+    return _SB3
