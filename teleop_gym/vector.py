@@ -44,7 +44,7 @@ from .arm import ArmParams
 from .batch import BatchEngine
 from .env import PredPDTeleopEnv
 
-__all__ = ["RANDOMIZE", "SB3VecEnv", "TeleopVectorEnv"]
+__all__ = ["RANDOMIZE", "EngineEnv", "SB3VecEnv", "TeleopVectorEnv"]
 
 RANDOMIZE = (
     "delay_choices",
@@ -480,3 +480,62 @@ def _sb3_class():
 
     _SB3 = _TeleopSB3VecEnv
     return _SB3
+
+
+class EngineEnv:
+    """One env of the batched engine as a plain :class:`gymnasium.Env` (no autoreset): the
+    single env's keywords and numbers, the compiled tick (``gymnasium.utils.env_checker``
+    passes on it). Built lazily so that ``gymnasium.Env`` is its base."""
+
+    def __new__(cls, **kwargs: Any):
+        return _engine_env_class()(**kwargs)
+
+
+_ENGINE_ENV = None
+
+
+def _engine_env_class():
+    global _ENGINE_ENV
+    if _ENGINE_ENV is not None:
+        return _ENGINE_ENV
+    import gymnasium as gym
+
+    class _EngineEnv(gym.Env):
+        metadata = {"render_modes": []}
+
+        def __init__(self, **kwargs: Any) -> None:
+            self.venv = TeleopVectorEnv(1, **kwargs)
+            self.observation_space = self.venv.single_observation_space
+            self.action_space = self.venv.single_action_space
+            self.obs_layout = self.venv.obs_layout
+            self._ready = False
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None):
+            options = dict(options or {})
+            checks.keys("reset option", options, ["target"])
+            super().reset(seed=seed)
+            self.venv._rngs[0] = self.np_random  # the env's own generator, as the single env
+            self.venv._reset_envs([0], options.get("target"))
+            self._ready = True
+            return self.venv._last_obs[0].copy(), {"t": 0.0}
+
+        def step(self, action):
+            if not self._ready:
+                raise RuntimeError("call reset() before step(), and again after an episode ends")
+            a = _actions(np.asarray(action, dtype=np.float64).reshape(1, -1)
+                         if np.ndim(action) == 1 else action, 1)  # fmt: skip
+            obs, reward, terminated, truncated, info = self.venv._advance(a, np.ones(1, bool))
+            if terminated[0] or truncated[0]:
+                self._ready = False
+            out = {k: (v[0] if isinstance(v, np.ndarray) else
+                       {kk: vv[0] for kk, vv in v.items()}) for k, v in info.items()
+                   if not k.startswith("_")}  # fmt: skip
+            if not terminated[0]:
+                out.pop("termination_reason", None)
+            return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out
+
+        def close(self) -> None:
+            self.venv.close()
+
+    _ENGINE_ENV = _EngineEnv
+    return _ENGINE_ENV
