@@ -19,9 +19,9 @@ Domain randomisation, per env and episode, drawn from the env's own generator at
 |---|---|---|
 | `delay_choices` | uniform over the list | the channel spec (anything `make_channel` takes) |
 | `wall_stiffness_range` | log-uniform on `(lo, hi)` N/m | the wall's contact stiffness |
-| `mass_scale_range` | uniform on `(lo, hi)` | the true slave's masses and inertias (`m1, m2, I1, I2`); the controllers keep their estimate |
+| `mass_scale_range` | uniform, `(lo, hi)` | the true slave's `m1, m2, I1, I2` (not its estimate) |
 | `operator_noise_range` | uniform on `(lo, hi)` N m | the scripted operator's torque noise std |
-| `operator_amplitude_range` | uniform on `(lo, hi)` | the free-motion reference's amplitude (cases x.1) |
+| `operator_amplitude_range` | uniform on `(lo, hi)` | the free-motion amplitude (cases x.1) |
 
 :class:`SB3VecEnv` adapts it to stable-baselines3's ``VecEnv`` (autoreset in the same step,
 ``info["terminal_observation"]``, ``TimeLimit.truncated``), so PPO and SAC train on it directly.
@@ -68,7 +68,9 @@ class TeleopVectorEnv(VectorEnv):
                 f"unknown keyword(s) {unknown} for the vector env; it takes the env's "
                 f"{list(_ENV_KEYWORDS)} and the randomisations {list(RANDOMIZE)}"
             )
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an int >= 1, actual value: {num_envs!r}")
+        if num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, actual value: {num_envs!r}")
         randomize = {k: kwargs.pop(k) for k in RANDOMIZE if k in kwargs}
         backend = kwargs.pop("backend", "numpy")
@@ -285,8 +287,10 @@ class TeleopVectorEnv(VectorEnv):
             params = self.template.master_params
             q = x[:, 0:2]
             q12 = q[:, 0] + q[:, 1]
-            tip = np.stack([params.l1 * np.cos(q[:, 0]) + params.l2 * np.cos(q12),
-                            params.l1 * np.sin(q[:, 0]) + params.l2 * np.sin(q12)], axis=1)  # fmt: skip
+            tip = np.stack(
+                [params.l1 * np.cos(q[:, 0]) + params.l2 * np.cos(q12),
+                 params.l1 * np.sin(q[:, 0]) + params.l2 * np.sin(q12)], axis=1
+            )  # fmt: skip
             obs = np.concatenate([x[:, 0:4], rx, age[:, None], target, tip], axis=1)
         else:
             if h == 0:
@@ -314,10 +318,13 @@ class TeleopVectorEnv(VectorEnv):
         info: dict[str, Any] = {
             "t": eng.t.copy(),
             "reward_terms": {k: np.asarray(v, dtype=float) for k, v in terms.items()},
-            "rms_coordination_error": np.where(self._ticks > 0, np.sqrt(self._sum_sq / ticks),
-                                               0.0),  # fmt: skip
-            "time_on_stop": {"master": self._stops[:, 0] * eng.dt,
-                             "slave": self._stops[:, 1] * eng.dt},  # fmt: skip
+            "rms_coordination_error": np.where(
+                self._ticks > 0, np.sqrt(self._sum_sq / ticks), 0.0
+            ),  # fmt: skip
+            "time_on_stop": {
+                "master": self._stops[:, 0] * eng.dt,
+                "slave": self._stops[:, 1] * eng.dt,
+            },  # fmt: skip
             "tau_op": eng.F[:, L.F_TAU_OP : L.F_TAU_OP + 2].copy(),
             "tau_m_ref": eng.F[:, L.F_TAU_REF : L.F_TAU_REF + 2].copy(),
             "tau_s_ref": eng.F[:, L.F_TAU_REF + 2 : L.F_TAU_REF + 4].copy(),
@@ -390,12 +397,13 @@ def _check_randomize(randomize: dict, config) -> dict:
         except (TypeError, ValueError):
             raise ValueError(f"{key} must be a pair (lo, hi), actual value: {value!r}") from None
         positive = key in ("wall_stiffness_range", "mass_scale_range", "operator_amplitude_range")
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi and (lo > 0 or
-                                                                          not positive and lo >= 0)):
+        low_ok = lo > 0 if positive else lo >= 0
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi and low_ok):
             raise ValueError(f"{key} must be finite with {'0 <' if positive else '0 <='} lo <= "
                              f"hi, actual value: {value!r}")  # fmt: skip
-        if key == "operator_amplitude_range" and (config.scenario.contact or
-                                                  config.scenario.target_sampler is not None):
+        if key == "operator_amplitude_range" and (
+            config.scenario.contact or config.scenario.target_sampler is not None
+        ):
             raise ValueError(
                 "operator_amplitude_range scales the free-motion reference of cases x.1; "
                 f"scenario {config.scenario.name!r} has none"

@@ -106,8 +106,14 @@ def test_an_unstable_env_terminates_alone_with_its_reason() -> None:
     assert terminated.tolist() == [False, True, False]
     assert info["_termination_reason"].tolist() == [False, True, False]
     assert info["termination_reason"][1].startswith("unstable")
-    single = gym.make("PredPDTeleopContact-v0", scenario="case1.1", backend="numpy",
-                      role="controller", max_torque=(3000.0, 3000.0), duration=2.0).unwrapped
+    single = gym.make(
+        "PredPDTeleopContact-v0",
+        scenario="case1.1",
+        backend="numpy",
+        role="controller",
+        max_torque=(3000.0, 3000.0),
+        duration=2.0,
+    ).unwrapped
     single.reset(seed=1)
     while True:
         *_, t, _, sinfo = single.step(np.ones(2))

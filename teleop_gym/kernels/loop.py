@@ -56,7 +56,18 @@ N_ACC = 8
 # links, the tick's torques and the stop's time and value
 F_S, F_WRENCH, F_SIDE = 0, 8, 11
 ZD, TH, ZHAT, REM, WOUT, ENERGY, AGE, INIT_OWN, INIT_ZHAT, INIT_REC, SIDE_W = (
-    0, 4, 7, 15, 19, 21, 22, 23, 29, 37, 43)  # within a side; REM: PD's remote z (4), or the
+    0,
+    4,
+    7,
+    15,
+    19,
+    21,
+    22,
+    23,
+    29,
+    37,
+    43,
+)  # within a side; REM: PD's remote z (4), or the
 # wave's incoming wave (2) and remote q_d (2)
 F_LINK = F_SIDE + 2 * SIDE_W
 HORIZON, HELD, DELAY, LINK_W = 0, 1, 7, 8  # within a link: horizon, held payload (6), delay
@@ -87,8 +98,13 @@ P_WKW = P_WSQRT2B + 2  # (2)
 P_WSCALE = P_WKW + 2
 P_LINK = P_WSCALE + 1
 PROFILE_WIDTH = 4 + 3 * 32  # a smooth random delay of up to 32 terms
-PROF, BOUND, JITTER, LOSS, PLINK_W = 0, PROFILE_WIDTH, PROFILE_WIDTH + 1, PROFILE_WIDTH + 2, (
-    PROFILE_WIDTH + 6)
+PROF, BOUND, JITTER, LOSS, PLINK_W = (
+    0,
+    PROFILE_WIDTH,
+    PROFILE_WIDTH + 1,
+    PROFILE_WIDTH + 2,
+    (PROFILE_WIDTH + 6),
+)
 SEGMENTS, PHASES = 4, 8
 P_OP_K = P_LINK + 2 * PLINK_W  # (4)
 P_OP_B = P_OP_K + 4  # (4)
@@ -606,7 +622,27 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
         a = acc[e]
         for i in range(n_ticks):
             r = rec[e, i if record else 0]
-            if not _tick(f, st, pf, pi, G, hist[e], rstamp[e], buf[e], ub[e], lmat[e],
-                         noise[e], trace[e], dt, actions[e], role, role_side, accumulate, a,
-                         record, r, work):
+            if not _tick(
+                f,
+                st,
+                pf,
+                pi,
+                G,
+                hist[e],
+                rstamp[e],
+                buf[e],
+                ub[e],
+                lmat[e],
+                noise[e],
+                trace[e],
+                dt,
+                actions[e],
+                role,
+                role_side,
+                accumulate,
+                a,
+                record,
+                r,
+                work,
+            ):
                 break  # fmt: skip
