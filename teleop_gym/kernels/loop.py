@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from .impedance import impedance_step
-from .plant import step_env
+from .plant import SCRATCH, step_env
 
 PREDICTIVE, PD, WAVE = 0, 1, 2
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
@@ -135,7 +135,7 @@ G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
 H_OWN, H_ZHAT, H_REC, H_W = 0, 6, 14, 20
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _profile(pf, pi, trace, l, t):
     """The delay (s) of link ``l`` at receive time ``t`` (channel.DelayProfile.__call__)."""
     kind = pi[Q_PROF + l]
@@ -172,7 +172,7 @@ def _profile(pf, pi, trace, l, t):
     return delays[lo] + (t - times[lo]) * slopes[lo]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _uniform(st, ub, l, stream):
     """The next variate of link ``l``'s loss (0) or jitter (1) stream; NaN when exhausted."""
     base = I_LINK + l * ILINK_W
@@ -184,7 +184,7 @@ def _uniform(st, ub, l, stream):
     return ub[l, stream, i % ub.shape[2]]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _send(f, st, pf, pi, buf, ub, l, k, dt, payload):
     """Link ``l`` sends ``payload`` stamped ``k`` (channel.Link.send)."""
     base = I_LINK + l * ILINK_W
@@ -215,15 +215,15 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, payload):
     if n >= cap:  # cannot happen when receive runs every tick (the buffer's bound)
         st[I_STATUS] = DELAY_RANGE
         return
-    row = buf[l, (head + n) % cap]
-    row[0] = key
-    row[1] = k
+    slot = (head + n) % cap  # (scalar indexing: no views of the shared arrays per tick)
+    buf[l, slot, 0] = key
+    buf[l, slot, 1] = k
     for i in range(PAYLOAD):
-        row[2 + i] = payload[i]
+        buf[l, slot, 2 + i] = payload[i]
     st[base + LEN] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _receive(f, st, pf, pi, buf, trace, hist, rstamp, l, k, dt):
     """Link ``l`` at tick ``k``: the arrival horizon and every packet that arrived, held
     newest-by-stamp (channel.Link.receive); a receiving predictive half in ``"max"`` mode
@@ -252,22 +252,22 @@ def _receive(f, st, pf, pi, buf, trace, hist, rstamp, l, k, dt):
     cap = buf.shape[1]
     newest = I_SIDE + h * ISIDE_W + REC_NEWEST
     while st[base + LEN] > 0 and buf[l, st[base + HEAD], 0] <= horizon:
-        row = buf[l, st[base + HEAD]]
-        stamp = np.int64(row[1])
+        slot = st[base + HEAD]
+        stamp = np.int64(buf[l, slot, 1])
         st[base + HELD_STAMP] = stamp
         for i in range(PAYLOAD):
-            f[fbase + HELD + i] = row[2 + i]
+            f[fbase + HELD + i] = buf[l, slot, 2 + i]
         st[base + HEAD] = (st[base + HEAD] + 1) % cap
         st[base + LEN] -= 1
         if keep and stamp > st[newest]:
             r = stamp % length
             for i in range(PAYLOAD):
-                hist[h, r, H_REC + i] = row[2 + i]
+                hist[h, r, H_REC + i] = buf[l, slot, 2 + i]
             rstamp[h, r] = stamp
             st[newest] = stamp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _reference(pf, pi, t, out):
     """The operator's reference value and rate at ``t`` into ``out`` (4,) (operator.Piecewise
     of Hold, Sinusoid and MinJerk)."""
@@ -295,7 +295,7 @@ def _reference(pf, pi, t, out):
         out[2], out[3] = d1 * dp, d2 * dp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _operator(st, pf, pi, noise, t, q, dq, ref, out):
     """The scripted operator's ``tau_op`` (operator.ImpedanceOperator.torque) into ``out``."""
     index = 0
@@ -346,7 +346,7 @@ def _operator(st, pf, pi, noise, t, q, dq, ref, out):
     out[0], out[1] = c1, c2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
     """Side ``h``'s packet at tick ``k`` (each half's ``emit``) into ``payload`` (6,)."""
     b = F_SIDE + h * SIDE_W
@@ -357,11 +357,11 @@ def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
         for i in range(4):
             payload[i] = f[b + ZD + i]
         payload[4], payload[5] = tau_ext[0], tau_ext[1]
-        row = hist[h, k % pi[Q_HLEN]]
+        r = k % pi[Q_HLEN]
         for i in range(PAYLOAD):
-            row[H_OWN + i] = payload[i]
+            hist[h, r, H_OWN + i] = payload[i]
         for i in range(8):
-            row[H_ZHAT + i] = f[b + ZHAT + i]
+            hist[h, r, H_ZHAT + i] = f[b + ZHAT + i]
         st[I_SIDE + h * ISIDE_W + OWN_NEWEST] = k
     elif kind == PD:
         for i in range(4):
@@ -374,7 +374,7 @@ def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
             payload[2 + j] = f[b + ZD + j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pd(pf, f, b, r0, r1, r2, r3):
     """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` (couplings._CouplingHalf._pd)."""
     e1, e2 = r0 - f[b + ZD], r1 - f[b + ZD + 1]
@@ -386,7 +386,7 @@ def _pd(pf, f, b, r0, r1, r2, r3):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out):
     """Side ``h``'s torque at tick ``k`` from its view and the newest packet (each half's
     ``act``) into ``out`` (2,)."""
@@ -481,7 +481,7 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out
                    out)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tau_env(pf, q1, q2, f1, f2, moment, out):
     """``J_s(q_s)^T F_env`` minus the friction moment (AnalyticPlant.tau_env)."""
     if f1 == 0.0 and f2 == 0.0:
@@ -497,9 +497,9 @@ def _tau_env(pf, q1, q2, f1, f2, moment, out):
     out[1] = (j12 * -f1 + j22 * -f2) - moment
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
-          role_side, accumulate, acc, recording, rec, work):  # fmt: skip
+          role_side, accumulate, acc, recording, rec, i_rec, work):  # fmt: skip
     """One tick of one env in the system's order; False once the env has stopped."""
     k = st[I_K]
     t = k * dt
@@ -519,10 +519,10 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         tau_op[0], tau_op[1] = 0.0, 0.0
     if recording:  # the desired states and the master's prediction at the start of the tick
         for i in range(4):
-            rec[17 + i] = f[F_SIDE + ZD + i]
-            rec[21 + i] = f[F_SIDE + SIDE_W + ZD + i]
+            rec[i_rec, 17 + i] = f[F_SIDE + ZD + i]
+            rec[i_rec, 21 + i] = f[F_SIDE + SIDE_W + ZD + i]
         for i in range(8):
-            rec[25 + i] = f[F_SIDE + ZHAT + i]
+            rec[i_rec, 25 + i] = f[F_SIDE + ZHAT + i]
     payload = work[3, 0:6]
     _emit(f, st, pf, pi, hist, 0, k, tau_op, payload)
     _send(f, st, pf, pi, buf, ub, 0, k, dt, payload)
@@ -555,23 +555,26 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     step_env(f[F_S : F_S + 8], tau, pf[P_THETA_M : P_THETA_M + 3], pf[P_THETA_S : P_THETA_S + 3],
              g[G_LIMITS : G_LIMITS + 4], dt, pf[P_WALL] != 0.0,
              pf[P_GEOMETRY : P_GEOMETRY + 6], pf[P_CONTACT : P_CONTACT + 3],
-             f[F_WRENCH : F_WRENCH + 3])  # fmt: skip
+             f[F_WRENCH : F_WRENCH + 3], work[7])  # fmt: skip
     st[I_K] = k + 1
     # the tick's |X|^2 (eq 31) from the state at its start, as the runner and the env
     e1, e2 = q_m[0] - q_s[0], q_m[1] - q_s[1]
     e_sq = e1 * e1 + e2 * e2
     norm_sq = e_sq + dq_m[0] * dq_m[0] + dq_m[1] * dq_m[1] + dq_s[0] * dq_s[0] + dq_s[1] * dq_s[1]
     if recording:
-        rec[0] = t
+        rec[i_rec, 0] = t
         for i in range(8):
-            rec[1 + i] = x[i]
-        rec[9], rec[10], rec[11], rec[12] = tau_op[0], tau_op[1], tau_env[0], tau_env[1]
-        rec[13], rec[14], rec[15], rec[16] = out[0], out[1], out[2], out[3]
+            rec[i_rec, 1 + i] = x[i]
+        for i in range(2):
+            rec[i_rec, 9 + i] = tau_op[i]
+            rec[i_rec, 11 + i] = tau_env[i]
+        for i in range(4):
+            rec[i_rec, 13 + i] = out[i]
         st_m = st[I_LINK + ILINK_W + HELD_STAMP]  # the master receives on the backward link
         st_s = st[I_LINK + HELD_STAMP]
-        rec[33] = t - st_m * dt if st_m >= 0 else math.nan
-        rec[34] = t - st_s * dt if st_s >= 0 else math.nan
-        rec[35], rec[36] = f[F_LINK + DELAY], f[F_LINK + LINK_W + DELAY]
+        rec[i_rec, 33] = t - st_m * dt if st_m >= 0 else math.nan
+        rec[i_rec, 34] = t - st_s * dt if st_s >= 0 else math.nan
+        rec[i_rec, 35], rec[i_rec, 36] = f[F_LINK + DELAY], f[F_LINK + LINK_W + DELAY]
     bound = pf[P_BOUND]
     if not (math.isfinite(norm_sq) and norm_sq < bound * bound):
         st[I_STATUS] = UNSTABLE_STATE
@@ -603,7 +606,7 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     return True
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt, actions,
         role, role_side, active, accumulate, acc, record, rec):  # fmt: skip
     """Advance every env with ``active[e]`` by up to ``n_ticks`` ticks, ``prange`` over envs.
@@ -617,32 +620,39 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
     for e in prange(F.shape[0]):
         if not active[e] or I[e, I_STATUS] != RUNNING:
             continue
-        work = np.empty((7, 28))
-        f, st, pf, pi = F[e], I[e], PF[e], PI[e]
-        a = acc[e]
+        work = np.empty((8, SCRATCH))
+        # the env's rows as private copies: views of the shared arrays inside the tick would
+        # count references on one shared counter from every thread
+        f, st, pf, pi, a = F[e].copy(), I[e].copy(), PF[e].copy(), PI[e].copy(), acc[e].copy()
+        g, action, r = G.copy(), actions[e].copy(), rec[e]
+        h, rs, b, u, lm = hist[e], rstamp[e], buf[e], ub[e], lmat[e]
+        nz, tr = noise[e], trace[e]
         for i in range(n_ticks):
-            r = rec[e, i if record else 0]
             if not _tick(
                 f,
                 st,
                 pf,
                 pi,
-                G,
-                hist[e],
-                rstamp[e],
-                buf[e],
-                ub[e],
-                lmat[e],
-                noise[e],
-                trace[e],
+                g,
+                h,
+                rs,
+                b,
+                u,
+                lm,
+                nz,
+                tr,
                 dt,
-                actions[e],
+                action,
                 role,
                 role_side,
                 accumulate,
                 a,
                 record,
                 r,
+                i if record else 0,
                 work,
             ):
                 break  # fmt: skip
+        F[e] = f
+        I[e] = st
+        acc[e] = a

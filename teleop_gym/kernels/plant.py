@@ -19,6 +19,7 @@ from numba import njit, prange
 STOP_ERP = 0.2  # Bullet's default error reduction of joint-limit rows (btContactSolverInfo)
 CONTACT_MARGIN = 0.02  # m, Bullet's contact breaking threshold: gaps below it make a row
 _STOP, _NORMAL, _FRICTION = 0, 1, 2
+SCRATCH = 30  # floats of workspace a tick needs (constraint rows, impulses, one arm's result)
 _FREE, _STICK, _SLIP_POS, _SLIP_NEG = 0, 1, 2, 3
 
 
@@ -203,9 +204,11 @@ def _solve_scalar(G, target, cfm, m, i11, i12, i22, v1, v2, mu, P):
 
 @njit(cache=True)
 def arm_step(out, th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2,
-             wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu):  # fmt: skip
+             wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu, scratch):  # fmt: skip
     """One tick of one arm; ``out[:6] = q1', q2', dq1', dq2', P_n, P_t`` (the wall's normal
-    and friction impulses, N s; zero without ``wall`` or contact)."""
+    and friction impulses, N s; zero without ``wall`` or contact). ``scratch``: a float
+    workspace of :data:`SCRATCH` entries (the constraint rows), so that a tick allocates
+    nothing."""
     c2 = math.cos(q2)
     s2 = math.sin(q2)
     m11 = th1 + 2.0 * th2 * c2
@@ -216,10 +219,12 @@ def arm_step(out, th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, 
     det = m11 * th3 - m12 * m12
     v1 = w1 + dt * (th3 * b1 - m12 * b2) / det
     v2 = w2 + dt * (m11 * b2 - m12 * b1) / det
-    G = np.zeros((4, 2))
-    target = np.zeros(4)
-    cfms = np.zeros(4)
-    kinds = np.zeros(4, dtype=np.int64)
+    for i in range(24):
+        scratch[i] = 0.0
+    G = scratch[0:8].reshape((4, 2))
+    target = scratch[8:12]
+    cfms = scratch[12:16]
+    kinds = scratch[16:20]  # row kinds (_STOP, _NORMAL, _FRICTION) as floats
     m = 0
     for joint in range(2):  # a stop row per joint at or past a limit: it may only push back
         value, lo, hi = (q1, lo1, hi1) if joint == 0 else (q2, lo2, hi2)
@@ -256,7 +261,7 @@ def arm_step(out, th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, 
     pt = 0.0
     if m > 0:
         i11, i12, i22 = th3 / det, -m12 / det, m11 / det  # M^-1
-        P = np.zeros(4)
+        P = scratch[20:24]
         if m == 1 and kinds[0] == _STOP or m == 2 and kinds[0] == _NORMAL:
             _solve_scalar(G, target, cfms, m, i11, i12, i22, v1, v2, mu, P)  # the usual cases
         else:
@@ -279,7 +284,7 @@ def arm_step(out, th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, 
 
 
 @njit(cache=True)
-def step_env(s, tau, theta_m, theta_s, limits, dt, wall, geometry, contact, force):
+def step_env(s, tau, theta_m, theta_s, limits, dt, wall, geometry, contact, force, scratch):
     """Both arms of one environment, one tick (the per-env plant calls this directly).
 
     ``s`` (8,): ``q_m, dq_m, q_s, dq_s``, updated in place; ``tau`` (4,): ``tau_m + tau_op,
@@ -287,17 +292,18 @@ def step_env(s, tau, theta_m, theta_s, limits, dt, wall, geometry, contact, forc
     lo2, hi2`` (rad); ``wall``: whether the wall exists; ``geometry`` (6,): the slave's ``l1,
     l2`` (m), the wall normal ``n1, n2``, its distance and the tip radius (m); ``contact`` (3,):
     ``erp, cfm, mu`` of the wall; ``force`` (3,): written, the wall's force on the tip (N,
-    world frame, x and y) and the friction moment about the tip centre (N m).
+    world frame, x and y) and the friction moment about the tip centre (N m); ``scratch``: a
+    float workspace of at least :data:`SCRATCH` entries.
     """
-    out = np.empty(6)
+    out = scratch[SCRATCH - 6 : SCRATCH]
     arm_step(out, theta_m[0], theta_m[1], theta_m[2], s[0], s[1], s[2], s[3], tau[0], tau[1],
              dt, limits[0], limits[1], limits[2], limits[3], False, 0.0, 0.0, 1.0, 0.0, 0.0,
-             0.0, 0.0, 0.0, 0.0)  # fmt: skip
+             0.0, 0.0, 0.0, 0.0, scratch)  # fmt: skip
     s[0], s[1], s[2], s[3] = out[0], out[1], out[2], out[3]
     g = geometry
     arm_step(out, theta_s[0], theta_s[1], theta_s[2], s[4], s[5], s[6], s[7], tau[2], tau[3],
              dt, limits[0], limits[1], limits[2], limits[3], wall, g[0], g[1], g[2], g[3],
-             g[4], g[5], contact[0], contact[1], contact[2])  # fmt: skip
+             g[4], g[5], contact[0], contact[1], contact[2], scratch)  # fmt: skip
     s[4], s[5], s[6], s[7] = out[0], out[1], out[2], out[3]
     pn, pt = out[4], out[5]
     if pn != 0.0 or pt != 0.0:
@@ -317,5 +323,6 @@ def step_batch(state, tau, theta_m, theta_s, limits, dt, wall, geometry, contact
     parameters: ``state`` (N, 8), ``tau`` (N, 4), ``theta_m``, ``theta_s`` (N, 3), ``wall``
     (N,) bool, ``geometry`` (N, 6), ``contact`` (N, 3), ``force`` (N, 3); ``limits`` (4,)."""
     for e in prange(state.shape[0]):
+        scratch = np.empty(SCRATCH)
         step_env(state[e], tau[e], theta_m[e], theta_s[e], limits, dt, wall[e], geometry[e],
-                 contact[e], force[e])  # fmt: skip
+                 contact[e], force[e], scratch)  # fmt: skip

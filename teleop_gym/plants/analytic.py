@@ -54,7 +54,7 @@ import numpy as np
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
-from ..kernels.plant import CONTACT_MARGIN, STOP_ERP, step_env
+from ..kernels.plant import CONTACT_MARGIN, SCRATCH, STOP_ERP, step_env
 from . import PlantState, checked_world, top_view_extent
 
 __all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
@@ -121,6 +121,7 @@ class AnalyticPlant:
                                    self.tip_radius], dtype=float)  # fmt: skip
         self._contact = np.array([self._erp, self._cfm, self.mu], dtype=float)
         self._wrench = np.zeros(3)  # the wall's force on the tip (x, y) and its moment
+        self._scratch = np.zeros(SCRATCH)  # the kernel's workspace
         self.reset(np.zeros(2), np.zeros(2))
 
     def reset(self, q_master, q_slave, dq_master=None, dq_slave=None) -> None:
@@ -137,7 +138,8 @@ class AnalyticPlant:
         tau[:2] = _torque(tau_master, "tau_master")
         tau[2:] = _torque(tau_slave, "tau_slave")
         step_env(self._s, tau, self.theta_m, self.theta_s, self._limits, self.dt,
-                 self.wall_enabled, self._geometry, self._contact, self._wrench)  # fmt: skip
+                 self.wall_enabled, self._geometry, self._contact, self._wrench,
+                 self._scratch)  # fmt: skip
 
     # copies of the state the kernel steps in place (rad, rad/s)
     q_m = property(lambda self: self._s[0:2].copy(), doc="master joint angles (rad)")

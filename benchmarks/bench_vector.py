@@ -1,0 +1,186 @@
+# Env-ticks per second of the batched engine against N, beside the per-env path of the same run.
+"""Throughput of the batched engine: ``python -m benchmarks.bench_vector [--quick]``.
+
+Every figure is printed beside its baseline measured in the same run, on this machine:
+
+1. env-ticks/s of case 1.1 with predictive PD, its channel (``0.25 + 0.1 sin t``) and the
+   scripted operator, for N = 1, 16, 256, 1024, 4096 envs (:class:`teleop_gym.batch.BatchEngine`,
+   one kernel call per 1024 ticks), beside the per-env Python path (``TeleopSystem.tick`` on
+   the numpy plant, and on PyBullet), and the memory the batch holds per env;
+2. the same per-env cost split: the closed-loop PyBullet tick beside the raw PyBullet plant
+   tick (``bench_plant``);
+3. ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` at a 10 ms agent step and
+   N = 256: agent steps/s, and the share of SB3 PPO's wall time spent in the env;
+4. the JIT: a fresh interpreter that builds an engine and runs one tick, with an empty numba
+   cache (cold) and with the cache (warm).
+
+Writes ``benchmarks/results/vector.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from teleop_gym.batch import BatchEngine
+from teleop_gym.config import TeleopConfig, build_system
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SIZES = (1, 16, 256, 1024, 4096)
+
+
+def _config(backend: str = "numpy") -> TeleopConfig:
+    return TeleopConfig.make("case1.1", backend=backend, operator_noise=0.1)
+
+
+def per_env(ticks: int, backend: str) -> float:
+    """Env-ticks/s of one per-env system (the env's and the runner's path)."""
+    config = _config(backend)
+    system = build_system(config)
+    sc = config.scenario
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    for _ in range(100):
+        system.tick()
+    start = time.perf_counter()
+    for _ in range(ticks):
+        system.tick()
+    elapsed = time.perf_counter() - start
+    system.close()
+    return ticks / elapsed
+
+
+def raw_pybullet(ticks: int) -> float:
+    from .bench_plant import measure_plant_tick
+
+    return 1.0 / measure_plant_tick(ticks)
+
+
+def batched(n: int, ticks: int) -> tuple[float, float]:
+    """Env-ticks/s of ``n`` envs over ``ticks`` ticks, and the batch's bytes per env."""
+    engine = BatchEngine(_config(), n)
+    engine.reset(range(n), [np.random.default_rng(s) for s in range(n)])
+    engine.step(50)  # compiled already; touch the arrays
+    start = time.perf_counter()
+    engine.step(ticks)
+    elapsed = time.perf_counter() - start
+    assert (engine.status == 0).all(), engine.reasons()
+    arrays = (engine.F, engine.I, engine.PF, engine.PI, engine.hist, engine.rstamp, engine.buf,
+              engine.ub, engine.lmat, engine.noise, engine.trace_table)  # fmt: skip
+    return n * ticks / elapsed, sum(a.nbytes for a in arrays) / n
+
+
+def vector_env(n: int, steps: int) -> float:
+    """Agent steps/s (summed over envs) of gym.make_vec at a 10 ms agent step."""
+    import gymnasium as gym
+
+    venv = gym.make_vec("PredPDTeleop-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    action = np.zeros((n, 2))
+    venv.step(action)
+    start = time.perf_counter()
+    for _ in range(steps):
+        venv.step(action)
+    elapsed = time.perf_counter() - start
+    venv.close()
+    return n * steps / elapsed
+
+
+def ppo_share(n: int, rollouts: int) -> dict[str, float]:
+    """SB3 PPO on the adapter: total wall time, time inside the env, agent steps/s."""
+    from stable_baselines3 import PPO
+
+    from teleop_gym.vector import SB3VecEnv
+
+    venv = SB3VecEnv(n, seed=0)
+    spent = [0.0]
+    step_wait = venv.step_wait
+
+    def timed():
+        start = time.perf_counter()
+        out = step_wait()
+        spent[0] += time.perf_counter() - start
+        return out
+
+    venv.step_wait = timed
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=4096, n_epochs=4, device="cpu", seed=0)
+    steps = n * 64 * rollouts
+    start = time.perf_counter()
+    model.learn(steps)
+    total = time.perf_counter() - start
+    return {"agent_steps": steps, "seconds": total, "env_seconds": spent[0],
+            "env_share": spent[0] / total, "agent_steps_per_s": steps / total}  # fmt: skip
+
+
+def jit_seconds(cold: bool) -> float:
+    """A fresh interpreter: build an engine and run one tick (cold: an empty numba cache)."""
+    code = (
+        "import time; t = time.perf_counter(); import numpy as np; "
+        "from teleop_gym.batch import BatchEngine; from teleop_gym.config import TeleopConfig; "
+        "e = BatchEngine(TeleopConfig.make('case1.1', backend='numpy'), 2); "
+        "e.reset([0, 1], [np.random.default_rng(0)] * 2); e.step(1); "
+        "print(time.perf_counter() - t)"
+    )
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as cache:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = cache
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True)  # fmt: skip
+    return float(out.stdout.split()[-1])
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer ticks, no PPO run")
+    parser.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT figures")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    base_ticks = 2000 if quick else 5000
+    out: dict = {"machine": f"{os.cpu_count()} cores", "scenario": "case1.1 predictive_pd"}
+    out["per_env_numpy_ticks_per_s"] = per_env(base_ticks, "numpy")
+    out["per_env_pybullet_ticks_per_s"] = per_env(base_ticks, "pybullet")
+    out["raw_pybullet_plant_ticks_per_s"] = raw_pybullet(base_ticks)
+    base = out["per_env_numpy_ticks_per_s"]
+    print(f"per-env path, numpy plant:    {base:12,.0f} env-ticks/s")
+    print(f"per-env path, PyBullet:       {out['per_env_pybullet_ticks_per_s']:12,.0f} env-ticks/s"
+          f"  (closed-loop tick {1e6 / out['per_env_pybullet_ticks_per_s']:.1f} us, raw "
+          f"PyBullet plant tick {1e6 / out['raw_pybullet_plant_ticks_per_s']:.1f} us: "
+          f"{out['raw_pybullet_plant_ticks_per_s'] / out['per_env_pybullet_ticks_per_s']:.2f}x)")
+    rows = []
+    print(f"{'N':>6} {'env-ticks/s':>14} {'x per-env':>10} {'MiB/env':>8}")
+    for n in SIZES:
+        ticks = max(200, min(4000, 4_000_000 // n)) if not quick else max(100, 400_000 // n)
+        rate, per = batched(n, ticks)
+        rows.append({"N": n, "ticks": ticks, "env_ticks_per_s": rate, "bytes_per_env": per,
+                     "speedup_vs_per_env": rate / base})  # fmt: skip
+        print(f"{n:>6} {rate:>14,.0f} {rate / base:>9.0f}x {per / 2**20:>8.2f}")
+    out["batched"] = rows
+    out["vector_env_agent_steps_per_s_N256"] = vector_env(256, 20 if quick else 100)
+    print(f"gym.make_vec, N = 256, 10 ms agent step: "
+          f"{out['vector_env_agent_steps_per_s_N256']:,.0f} agent steps/s")  # fmt: skip
+    if not quick:
+        ppo = ppo_share(256, 3)
+        out["ppo_N256"] = ppo
+        print(f"SB3 PPO on the adapter, N = 256, {ppo['agent_steps']} steps: "
+              f"{ppo['agent_steps_per_s']:,.0f} agent steps/s, env {ppo['env_share']:.0%} of "
+              f"the wall time")  # fmt: skip
+    if not args.no_jit:
+        out["jit_cold_s"] = jit_seconds(cold=True)
+        out["jit_warm_s"] = jit_seconds(cold=False)
+        print(f"JIT: cold (empty cache) {out['jit_cold_s']:.1f} s, warm {out['jit_warm_s']:.2f} s")
+    if not quick:
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "vector.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()
