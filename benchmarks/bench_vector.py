@@ -150,10 +150,12 @@ def main(argv=None) -> dict:
     out["raw_pybullet_plant_ticks_per_s"] = raw_pybullet(base_ticks)
     base = out["per_env_numpy_ticks_per_s"]
     print(f"per-env path, numpy plant:    {base:12,.0f} env-ticks/s")
-    print(f"per-env path, PyBullet:       {out['per_env_pybullet_ticks_per_s']:12,.0f} env-ticks/s"
-          f"  (closed-loop tick {1e6 / out['per_env_pybullet_ticks_per_s']:.1f} us, raw "
-          f"PyBullet plant tick {1e6 / out['raw_pybullet_plant_ticks_per_s']:.1f} us: "
-          f"{out['raw_pybullet_plant_ticks_per_s'] / out['per_env_pybullet_ticks_per_s']:.2f}x)")
+    print(
+        f"per-env path, PyBullet:       {out['per_env_pybullet_ticks_per_s']:12,.0f} env-ticks/s"
+        f"  (closed-loop tick {1e6 / out['per_env_pybullet_ticks_per_s']:.1f} us, raw "
+        f"PyBullet plant tick {1e6 / out['raw_pybullet_plant_ticks_per_s']:.1f} us: "
+        f"{out['raw_pybullet_plant_ticks_per_s'] / out['per_env_pybullet_ticks_per_s']:.2f}x)"
+    )
     rows = []
     print(f"{'N':>6} {'env-ticks/s':>14} {'x per-env':>10} {'MiB/env':>8}")
     for n in SIZES:

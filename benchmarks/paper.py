@@ -45,7 +45,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +54,7 @@ from teleop_gym.metrics import SUMMARY_KEYS, UNITS
 from teleop_gym.parallel import failures as parallel_failures
 from teleop_gym.parallel import ray_available
 
-from . import clips, cross_backend, report, scaling, sweep
+from . import clips, cross_backend, report, scaling, stats, sweep
 from ._common import (
     LEARNED,
     NOISE_STD,
@@ -76,7 +76,7 @@ CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 # the shipped residuals were trained on free motion under case-2-sized delays
 LEARNED_CASES = ("case2.1",)
 RESULTS = Path(__file__).resolve().parent / "results"
-STAGES = ("paper", "sweep", "scaling", "cross", "clips")
+STAGES = ("paper", "sweep", "scaling", "cross", "clips", "stats")
 
 COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
            *SUMMARY_KEYS, "lemma2_certified")  # fmt: skip
@@ -101,13 +101,19 @@ class Config:
     learned: bool = False  # rows for the shipped learned residuals (needs stable-baselines3)
     cross: cross_backend.CrossConfig = field(default_factory=cross_backend.CrossConfig)
     clips: clips.ClipConfig = field(default_factory=clips.ClipConfig)
+    stats: stats.StatsConfig = field(default_factory=stats.StatsConfig)
 
 
-def config(quick: bool, seeds: int | None, learned: bool = False) -> Config:
+def config(quick: bool, seeds: int | None, learned: bool = False,
+           stats_seeds: int | None = None) -> Config:  # fmt: skip
     if quick:
+        st = stats.QUICK if stats_seeds is None else replace(stats.QUICK, seeds=stats_seeds)
         return Config(1 if seeds is None else seeds, "numpy", 6.0, sweep.QUICK, scaling.QUICK,
-                      True, learned, cross_backend.QUICK, clips.QUICK)  # fmt: skip
-    return Config(learned=learned) if seeds is None else Config(seeds=seeds, learned=learned)
+                      True, learned, cross_backend.QUICK, clips.QUICK, st)  # fmt: skip
+    st = stats.StatsConfig() if stats_seeds is None else stats.StatsConfig(seeds=stats_seeds)
+    if seeds is None:
+        return Config(learned=learned, stats=st)
+    return Config(seeds=seeds, learned=learned, stats=st)
 
 
 # --- stage 1: paper cases ------------------------------------------------------------------
@@ -567,6 +573,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="parallel processes (default: all cores)")  # fmt: skip
     parser.add_argument("--seeds", type=int, default=None,
                         help="seeds per paper case (default 2; quick: 1)")  # fmt: skip
+    parser.add_argument("--stats-seeds", type=int, default=None,
+                        help="operators per cell of the statistical rows (default 32; quick: "
+                             "4)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=RESULTS, help="output folder")
     parser.add_argument("--only", choices=STAGES, action="append",
                         help="run only these stages (repeatable; default: all)")  # fmt: skip
@@ -587,7 +596,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     missing = None if args.no_learned else learned_available()
     if missing:
         print(f"learned residual rows left out: {missing}")
-    cfg = config(args.quick, args.seeds, learned=not args.no_learned and missing is None)
+    if args.stats_seeds is not None and args.stats_seeds < 2:
+        parser.error(f"--stats-seeds must be >= 2 (an interval), actual value: {args.stats_seeds}")
+    cfg = config(args.quick, args.seeds, learned=not args.no_learned and missing is None,
+                 stats_seeds=args.stats_seeds)  # fmt: skip
     stages = tuple(args.only or STAGES)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -618,6 +630,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         t0 = time.perf_counter()
         clip_results = clips.run(cfg.clips, out, args.workers, args.ray)
         clips_s = time.perf_counter() - t0
+    stats_s = 0.0
+    if "stats" in stages:  # the batched engine: both cores in one process
+        t0 = time.perf_counter()
+        stats.write(out, stats.run(cfg.stats, progress=not args.no_progress), cfg.stats)
+        stats_s = time.perf_counter() - t0
 
     if "paper" in stages:
         write_paper(out, cfg, paper_rows(cfg, results))
@@ -648,6 +665,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "simulation_wall_s": sim_wall,
         "lemma2_certificates_s": cert_s,
         "clips_s": clips_s,
+        "stats_s": stats_s,
         "simulated_s": simulated,
         "simulated_s_per_wall_s": simulated / wall,
         "runs": len(results),

@@ -259,3 +259,31 @@ def test_bench_env_breakdown_charges_each_part_its_own_calls(monkeypatch) -> Non
     total = sum(measured.values())  # two reads per timed call, and the loop's own two
     assert stages["total (with timers)"] == pytest.approx((2 * total + 1) / ticks, rel=1e-12)
     assert stages["tick loop (the rest)"] == pytest.approx((total + 1) / ticks, rel=1e-9)
+
+
+def test_statistical_rows_on_the_batched_engine(quick_out: Path) -> None:
+    """The stats stage: every cell with its seeds, means inside their 95 % intervals, and a
+    run of the batched engine equal to the per-env runner's run of the same config and seed
+    (metrics to 1e-9), amplitude factors drawn in the stated range."""
+    from benchmarks import stats
+    from teleop_gym.runner import run_config
+
+    runs = report.read_csv(quick_out / "stats_runs.csv")
+    cells = report.read_csv(quick_out / "stats.csv")
+    assert len(runs) == len(CASES) * len(CONTROLLERS) * stats.QUICK.seeds
+    assert {(r["scenario"], r["controller"]) for r in cells} == {
+        (c, k) for c in CASES for k in CONTROLLERS
+    }
+    for r in cells:
+        m = "rms_coordination_error"
+        assert r["seeds"] == stats.QUICK.seeds and r[f"{m}_n"] == stats.QUICK.seeds
+        assert r[f"{m}_ci_low"] <= r[m] <= r[f"{m}_ci_high"]
+    free = [r for r in runs if r["scenario"] == "case2.1"]
+    assert all(0.8 <= r["amplitude_scale"] <= 1.2 for r in free)
+    assert len({r["amplitude_scale"] for r in free}) == stats.QUICK.seeds
+    row = next(r for r in runs if (r["scenario"], r["controller"], r["seed"])
+               == ("case2.1", "predictive_pd", 2))  # fmt: skip
+    ref = run_config(stats._config(stats.QUICK, "case2.1", "predictive_pd", 2), 2).metrics
+    for key in ("rms_coordination_error", "rms_delay_free_deviation", "rms_prediction_error"):
+        assert row[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), key
+    assert "95 % confidence interval" in (quick_out / "stats.md").read_text()

@@ -1,0 +1,187 @@
+# Statistical rows of the paper cases: 32 seeds per cell on the batched engine, 95 % intervals.
+"""The paper's four cases x {predictive_pd, pd, wave, delay_free}, each cell with ``seeds``
+operators, run on the batched engine (:mod:`teleop_gym.batch`, the analytic plant).
+
+Seed ``s`` of a cell is the scripted operator with band-limited torque noise of std
+:data:`~benchmarks._common.NOISE_STD` N m (drawn from ``s``, as every run of the project) and,
+in the free-motion cases, a reference amplitude scaled by a factor drawn uniformly from
+``amplitude`` with the generator ``default_rng([AMPLITUDE_STREAM, s])`` (the contact cases
+push for the designed force: their amplitude is not randomised). Each run is paired with its
+delay-free partner (same controller, operator and seed at ``T = 0``, in the same batch) for
+the delay-free deviation. Every metric of the per-env path (:func:`teleop_gym.runner.
+summarize_series` of the engine's series) is written per run (``stats_runs.csv``) and per
+cell as mean with a 95 % confidence interval (Student's t over the seeds, ``stats.csv``,
+``stats.md``). PyBullet stays the physics of record: the rows of ``paper_cases.csv`` are
+PyBullet's; these rows measure the spread over operators on the analytic twin, which agrees
+with PyBullet to 1e-3 rad in the paper cases (``cross_backend.md``).
+
+    python -m benchmarks.stats [--quick] [--seeds 32]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teleop_gym.batch import BatchEngine, batch_series
+from teleop_gym.config import TeleopConfig, delay_free_twin
+from teleop_gym.control import CONTROLLERS
+from teleop_gym.metrics import SUMMARY_KEYS, UNITS
+from teleop_gym.runner import summarize_series
+
+from . import report
+from ._common import NOISE_STD
+
+__all__ = ["QUICK", "StatsConfig", "interval", "main", "run", "write"]
+
+CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
+AMPLITUDE_STREAM = 7021  # the amplitude factors' stream, apart from every other draw
+METRICS = ("rms_coordination_error", "final_coordination_error", "rms_delay_free_deviation",
+           "static_force_reflection_error", "rms_prediction_error")  # fmt: skip
+RUN_COLUMNS = ("scenario", "controller", "seed", "amplitude_scale", "operator_noise_std",
+               "backend", "duration_s", *SUMMARY_KEYS)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class StatsConfig:
+    seeds: int = 32
+    duration: float | None = None  # s; None: the scenario's
+    amplitude: tuple[float, float] = (0.8, 1.2)
+    batch_seeds: int = 16  # seeds per kernel batch (with their partners: twice the envs)
+
+
+QUICK = StatsConfig(seeds=4, duration=6.0)
+
+
+def amplitude_scale(cfg: StatsConfig, case: str, seed: int) -> float:
+    if case not in ("case1.1", "case2.1"):
+        return 1.0
+    return float(np.random.default_rng([AMPLITUDE_STREAM, seed]).uniform(*cfg.amplitude))
+
+
+def _config(cfg: StatsConfig, case: str, controller: str, seed: int) -> TeleopConfig:
+    scale = amplitude_scale(cfg, case, seed)
+    kwargs = {"amplitude_scale": scale} if scale != 1.0 else {}
+    return TeleopConfig.make(case, controller=controller, backend="numpy",
+                             operator_noise=NOISE_STD, operator_kwargs=kwargs,
+                             duration=cfg.duration)  # fmt: skip
+
+
+def run(cfg: StatsConfig, progress: bool = True) -> list[dict[str, Any]]:
+    """Every run of every cell: the per-run rows (sorted by cell and seed)."""
+    rows: list[dict[str, Any]] = []
+    cells = [(case, c) for case in CASES for c in CONTROLLERS]
+    start = time.perf_counter()
+    for n_cell, (case, controller) in enumerate(cells):
+        for first in range(0, cfg.seeds, cfg.batch_seeds):
+            seeds = list(range(first, min(cfg.seeds, first + cfg.batch_seeds)))
+            configs = [_config(cfg, case, controller, s) for s in seeds]
+            partners = [delay_free_twin(c) for c in configs]
+            engine = BatchEngine(configs + partners)
+            engine.reset(range(2 * len(seeds)), [np.random.default_rng(s) for s in seeds * 2])
+            n = configs[0].n_ticks
+            series = batch_series(engine, n)
+            for i, (s, config) in enumerate(zip(seeds, configs, strict=True)):
+                free = series[len(seeds) + i]
+                summary = summarize_series(case, series[i], free, config.duration)
+                rows.append({
+                    "scenario": case, "controller": controller, "seed": s,
+                    "amplitude_scale": amplitude_scale(cfg, case, s),
+                    "operator_noise_std": NOISE_STD, "backend": "numpy (batched)",
+                    "duration_s": config.duration, **summary,
+                })  # fmt: skip
+        if progress:
+            elapsed = time.perf_counter() - start
+            print(f"\rstats: {n_cell + 1}/{len(cells)} cells, {elapsed:.0f} s", end="", flush=True)
+    if progress:
+        print()
+    return rows
+
+
+def interval(values: Sequence[float]) -> tuple[float, float, float, int]:
+    """Mean and 95 % confidence interval (Student's t) of the finite ``values``; NaN if fewer
+    than two."""
+    from scipy import stats as st
+
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return math.nan, math.nan, math.nan, 0
+    mean = float(x.mean())
+    if x.size < 2:
+        return mean, math.nan, math.nan, int(x.size)
+    half = float(st.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return mean, mean - half, mean + half, int(x.size)
+
+
+def cells(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    out = []
+    keys = sorted({(r["scenario"], r["controller"]) for r in rows},
+                  key=lambda k: (CASES.index(k[0]), CONTROLLERS.index(k[1])))  # fmt: skip
+    for case, controller in keys:
+        mine = [r for r in rows if r["scenario"] == case and r["controller"] == controller]
+        row: dict[str, Any] = {"scenario": case, "controller": controller, "seeds": len(mine),
+                               "stable": sum(bool(r["stable"]) for r in mine)}  # fmt: skip
+        for m in METRICS:
+            mean, lo, hi, n = interval([r[m] for r in mine])
+            row.update({m: mean, f"{m}_ci_low": lo, f"{m}_ci_high": hi, f"{m}_n": n})
+        out.append(row)
+    return out
+
+
+def markdown(table: Sequence[dict[str, Any]], cfg: StatsConfig) -> str:
+    head = ["scenario", "controller", "stable"] + [f"{m} ({UNITS.get(m, '')})" for m in METRICS]
+    lines = [
+        f"Mean and 95 % confidence interval over {cfg.seeds} operators per cell (torque noise "
+        f"{NOISE_STD} N m; free-motion amplitude x U{cfg.amplitude}), batched engine on the "
+        "analytic plant. Generated by `python -m benchmarks.paper` (stage `stats`) from "
+        "`benchmarks/results/stats.csv`.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for r in table:
+        cols = [r["scenario"], r["controller"], f"{r['stable']}/{r['seeds']}"]
+        for m in METRICS:
+            if not math.isfinite(r[m]):
+                cols.append("n/a")
+            elif not math.isfinite(r[f"{m}_ci_low"]):
+                cols.append(f"{r[m]:.3g}")
+            else:
+                cols.append(f"{r[m]:.3g} [{r[f'{m}_ci_low']:.3g}, {r[f'{m}_ci_high']:.3g}]")
+        lines.append("| " + " | ".join(cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write(out: Path, rows: Sequence[dict[str, Any]], cfg: StatsConfig) -> list[dict[str, Any]]:
+    report.write_csv(out / "stats_runs.csv", rows, RUN_COLUMNS)
+    table = cells(rows)
+    columns = ["scenario", "controller", "seeds", "stable"]
+    for m in METRICS:
+        columns += [m, f"{m}_ci_low", f"{m}_ci_high", f"{m}_n"]
+    report.write_csv(out / "stats.csv", table, columns)
+    (out / "stats.md").write_text(markdown(table, cfg))
+    return table
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from .paper import main as paper_main
+
+    parser = argparse.ArgumentParser(description="the paper's statistical rows")
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--stats-seeds", type=int, default=None)
+    args, rest = parser.parse_known_args(argv)
+    extra = ["--quick"] if args.quick else []
+    if args.stats_seeds is not None:
+        extra += ["--stats-seeds", str(args.stats_seeds)]
+    return paper_main([*extra, "--only", "stats", *rest])
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
