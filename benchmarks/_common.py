@@ -33,7 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop_gym import defaults
-from teleop_gym.control import Gains
+from teleop_gym.control import CONTROLLERS, Gains
 from teleop_gym.metrics import SUMMARY_KEYS
 from teleop_gym.parallel import TaskFailure, run_tasks
 from teleop_gym.runner import delay_free_deviation, run_scenario
@@ -197,6 +197,58 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
     }
 
 
+def batchable(p: Play) -> bool:
+    """Whether the batched engine runs ``p``: the numpy plant and a built-in controller."""
+    return p.backend == "numpy" and p.controller in CONTROLLERS
+
+
+def play_batch(plays: Sequence[Play], chunk: int = 64) -> list[dict[str, Any]]:
+    """:func:`play` for many numpy plays at once, on the batched engine (both cores in this
+    process): the same configs (``TeleopConfig.make`` with ``play``'s arguments), seeds and
+    metrics; an env of a batch equals its per-env run to 1e-9 (``tests/test_batch.py``)."""
+    from teleop_gym.batch import BatchEngine, batch_series
+    from teleop_gym.config import TeleopConfig
+    from teleop_gym.runner import summarize_series
+    from teleop_gym.stability import channel_certificate
+
+    configs = []
+    for p in plays:
+        gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
+        configs.append(TeleopConfig.make(
+            p.scenario, controller=p.controller, delay=p.delay_spec(), backend=p.backend,
+            gains=gains, duration=p.duration,
+            operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
+        ))  # fmt: skip
+    out: list[dict[str, Any]] = [{} for _ in plays]
+    order = sorted(range(len(plays)), key=lambda i: configs[i].n_ticks)  # like lengths together
+    for first in range(0, len(order), chunk):
+        ids = order[first : first + chunk]
+        start, cpu = time.perf_counter(), time.process_time()
+        engine = BatchEngine([configs[i] for i in ids])
+        engine.reset(range(len(ids)), [np.random.default_rng(plays[i].seed) for i in ids])
+        series = batch_series(engine, max(configs[i].n_ticks for i in ids))
+        wall, cpu_s = (
+            (time.perf_counter() - start) / len(ids),
+            (time.process_time() - cpu) / len(ids),
+        )
+        for e, i in enumerate(ids):
+            config = configs[i]
+            s = {k: v[: config.n_ticks] for k, v in series[e].items()}
+            metrics = summarize_series(config.scenario, s, None, config.duration)
+            system = engine.systems[e]
+            metrics["lemma2_certified"] = channel_certificate(
+                system.channel, system.controller.master.gains)["certified"]  # fmt: skip
+            out[i] = {
+                "figures": {},
+                "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
+                "simulated_s": float(metrics["simulated_s"]),
+                "series": {k: s[k] for k in ("t", "q_m", "q_s")},
+                "wall_s": wall,
+                "cpu_s": cpu_s,
+            }
+    return out
+
+
 def deviation(p: Play, results: dict[Play, dict]) -> float:
     """``rms_delay_free_deviation`` (rad) of ``p`` against its ``T = 0`` twin; 0 for a twin."""
     own, free = canonical(p), twin(p)
@@ -227,6 +279,7 @@ def run_plays(
     side_work=None,
     progress: bool = True,
     ray: str | None = None,
+    batch: bool = True,
 ) -> tuple[dict[Play, dict], Any]:
     """Run every distinct canonical play of ``plays``; returns ``{canonical play: result}``.
 
@@ -237,23 +290,36 @@ def run_plays(
     while the workers work; its return value is returned second. Longest plays are submitted
     first, so the tail stays short; results do not depend on ``workers`` or ``ray``. A play
     that raises does not stop the others: its result holds NaN metrics and the failure
-    (:func:`failures`).
+    (:func:`failures`). ``batch``: run the numpy plays of built-in controllers that draw no
+    figure on the batched engine in this process (:func:`play_batch`), the rest as above.
     """
     drawings: dict[Play, list[tuple[str, Play]]] = {}
     for shown, path in figures:
         drawings.setdefault(canonical(shown), []).append((path, shown))
     todo = sorted({canonical(p) for p in plays}, key=lambda p: (-_cost(p), repr(p)))
     bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, smoothing=0)
-    tasks = [(p, drawings.get(p, ())) for p in todo]
-    labels = [_label(p) for p in todo]
+    # numpy plays of built-in controllers (no figure to draw) run on the batched engine
+    batched = [p for p in todo if batchable(p) and p not in drawings] if batch else []
+    pooled = [p for p in todo if p not in set(batched)]
+    tasks = [(p, drawings.get(p, ())) for p in pooled]
+    labels = [_label(p) for p in pooled]
     with ThreadPoolExecutor(max_workers=1) as thread:
         side_future = thread.submit(side_work) if side_work and (workers > 1 or ray) else None
         side = side_work() if side_work and side_future is None else None
         done = run_tasks(play, tasks, labels, workers=workers, ray=ray, progress=bar.update)
+        if batched:
+            try:
+                done += play_batch(batched)
+            except Exception as err:  # noqa: BLE001 - every play of the batch fails, reported
+                import traceback
+
+                done += [TaskFailure(_label(p), repr(err), traceback.format_exc())
+                         for p in batched]  # fmt: skip
+            bar.update(len(batched))
         side = side_future.result() if side_future else side
     bar.close()
     results: dict[Play, dict] = {}
-    for p, result in zip(todo, done, strict=True):
+    for p, result in zip(pooled + batched, done, strict=True):
         results[p] = failed(p, result) if isinstance(result, TaskFailure) else result
         for path, png in results[p]["figures"].items():
             Path(path).write_bytes(png)

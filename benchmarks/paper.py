@@ -476,6 +476,19 @@ _EXTRA_UNITS = {
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 _TABLE_MARKERS = ("<!-- benchmark-table:start -->", "<!-- benchmark-table:end -->")
+_STATS_MARKERS = ("<!-- stats-table:start -->", "<!-- stats-table:end -->")
+
+
+def update_readme_stats(readme: Path, out: Path) -> None:
+    """Put ``stats.md`` (the statistical rows) between the README's stats markers."""
+    text = readme.read_text()
+    start, end = _STATS_MARKERS
+    if start not in text or end not in text:
+        print(f"{readme}: no stats-table markers, table not updated")
+        return
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    readme.write_text(f"{head}{start}\n{(out / 'stats.md').read_text().strip()}\n{end}{tail}")
 
 
 def update_readme(readme: Path, out: Path, cfg: Config) -> None:
@@ -516,6 +529,9 @@ def results_readme(cfg: Config) -> str:
         f"(`{sweep.SCENARIO}` with the delay overridden), mean delays {list(cfg.sweep.means)} s.",
         f"- Scaling: {cfg.scaling.backend} plant, seed {cfg.scaling.seed}, factors "
         f"{list(cfg.scaling.factors)} on Mbar, Bbar.",
+        f"- Statistical rows: the batched engine (numpy plant), {cfg.stats.seeds} operators per "
+        f"cell, torque noise std {NOISE_STD} N m, free-motion amplitude scaled by "
+        f"U{cfg.stats.amplitude}; mean and 95 % Student-t interval per cell.",
         "- The `T = 0` partner of a run: predictive PD's is the `delay_free` run itself (the "
         "oracle is predictive PD over a zero-delay channel); cases 1.1 and 2.1 (1.2 and 2.2) "
         "share their partners, since they differ only in the delay.",
@@ -538,6 +554,10 @@ def results_readme(cfg: Config) -> str:
         "side by side: top view with overlays (ghost of the remote arm as each side last "
         "received it, force arrows, delays, packet ages, phase) over a strip of the coordination "
         "error and the forces; the still is the middle frame of case 2.2 |",
+        "| `stats_runs.csv` | statistical rows: one row per (scenario, controller, seed) on the "
+        "batched engine, with the seed's amplitude factor |",
+        "| `stats.csv`, `stats.md` | per cell: mean, 95 % interval (`_ci_low`, `_ci_high`) and "
+        "count of each metric over the seeds |",
         "| `timing.json` | wall time, simulated seconds per wall second |",
         "",
         "## Columns and units",
@@ -635,6 +655,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         t0 = time.perf_counter()
         stats.write(out, stats.run(cfg.stats, progress=not args.no_progress), cfg.stats)
         stats_s = time.perf_counter() - t0
+        if out.resolve() == RESULTS.resolve() and not cfg.quick:
+            update_readme_stats(README, out)
 
     if "paper" in stages:
         write_paper(out, cfg, paper_rows(cfg, results))
