@@ -6,7 +6,8 @@ table. In free motion the two plants integrate the same equations with the same 
 (the joint stops included), so they agree to rounding; in contact the numpy plant solves the
 contact rows exactly where PyBullet runs Gauss-Seidel, and PyBullet's speculative contact row
 applies a smaller impulse on the tick of an impact: the table says how much that moves each
-metric (in the committed run: at most 3.1e-3 relative in contact, 4e-13 in free motion).
+metric (in the committed run: at most 3.1e-3 relative in contact, 1.1e-9 in free motion,
+where the numpy runs are the batched engine's).
 
 Run on its own: ``python -m benchmarks.cross_backend [--quick] [--workers N] [--out DIR]``.
 """

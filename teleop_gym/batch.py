@@ -16,7 +16,8 @@ generators' streams, fed to the kernel in blocks between calls. So an env of the
 per-env path with the same seed and configuration, tick by tick (to rounding: the kernel sums
 in its own order; ``tests/test_batch.py`` checks 1e-9 over the paper's scenarios).
 
-What the kernel cannot run is refused at reset with a ``ValueError`` that says so: a user's
+What the kernel cannot run is refused (when the engine is built, or at a reset with a new
+config) with a ``ValueError`` that says so: a user's
 ``Controller`` or ``Half`` (it runs on the per-env path, ``gym.make``), faults, and operator
 references other than ``Hold``, ``Sinusoid`` and ``MinJerk`` (in a ``Piecewise``).
 """
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics
+from . import checks, metrics
 from .channel import (
     BernoulliLoss,
     ConstantDelay,
@@ -113,7 +114,7 @@ class BatchEngine:
         self.history = max(s[0] for s in sizes)
         self.buffer = max(s[1] for s in sizes)
         self.trace = max(s[2] for s in sizes)
-        self.bound = float(stability_bound)
+        self.bound = checks.positive("stability_bound", stability_bound)
         self.noise_terms = max(s[3] for s in sizes)
         L = loop
         z = np.zeros
@@ -138,6 +139,7 @@ class BatchEngine:
         self.systems: list[Any] = [None] * n
         self._built_for: list[Any] = [None] * n
         self.targets: list[Any] = [None] * n
+        self.ready = np.zeros(n, dtype=bool)  # reset and packed: only these may step
 
     # ------------------------------------------------------------------ reset
 
@@ -146,15 +148,35 @@ class BatchEngine:
         reset with it (``TeleopSystem.reset``) and copied into the arrays. ``targets``: the task
         target of each (reach, press) or None; ``configs``: a new config for each (or None)."""
         ids = [int(i) for i in env_ids]
+        bad = [i for i in ids if not 0 <= i < self.n]
+        if bad:
+            raise ValueError(f"env ids must lie in [0, {self.n}), actual value(s): {bad}")
         rngs = list(rngs)
         if len(rngs) != len(ids):
             raise ValueError(f"need one generator per env, got {len(rngs)} for {len(ids)} envs")
         targets = [None] * len(ids) if targets is None else list(targets)
         configs = [None] * len(ids) if configs is None else list(configs)
+        for config in configs:
+            if config is not None and not isinstance(config, TeleopConfig):
+                raise ValueError(f"configs must be TeleopConfig objects, actual value: {config!r}")
+            if config is not None and config.dt != self.dt:
+                raise ValueError(f"every env of a batch needs dt = {self.dt} s, actual value: "
+                                 f"{config.dt!r}")  # fmt: skip
         for e, rng, target, config in zip(ids, rngs, targets, configs, strict=True):
+            self.ready[e] = False  # until packed: a failed pack leaves the env unusable
             if config is not None:
+                history, buffer, trace, noise = _sizes(config)
+                if (history > self.history or buffer > self.buffer or trace > self.trace
+                        or noise > self.noise_terms):  # fmt: skip
+                    raise ValueError(
+                        f"env {e}: the config needs (history, buffer, trace, noise) = "
+                        f"{(history, buffer, trace, noise)}, the batch holds "
+                        f"{(self.history, self.buffer, self.trace, self.noise_terms)}: pass it "
+                        "in capacity= when the engine is built"
+                    )
                 self.configs[e] = config
             self._reset_one(e, rng, target)
+            self.ready[e] = True
 
     def _reset_one(self, e: int, rng: np.random.Generator, target: Any) -> None:
         config = self.configs[e]
@@ -243,7 +265,10 @@ class BatchEngine:
         if self.role == "operator" and target is not None:
             pi[L.Q_TASK] = task
         if target is not None:
-            flat = np.atleast_1d(np.asarray(target, dtype=float))
+            flat = np.atleast_1d(np.asarray(target, dtype=float)).ravel()
+            if flat.size > 2 or not np.all(np.isfinite(flat)):
+                raise ValueError(f"a task target is 1 or 2 finite numbers, actual value: "
+                                 f"{target!r}")  # fmt: skip
             pf[L.P_TARGET : L.P_TARGET + flat.size] = flat
         self.acc[e] = 0.0
 
@@ -411,10 +436,19 @@ class BatchEngine:
         ``actions`` (N, 2) N m held over them; returns the recorded ticks (N, n, N_REC) if
         ``record``, else None. Envs that stop keep their status (:meth:`reasons`)."""
         loop = _kernel()
+        n_ticks = checks.count("n_ticks", n_ticks)
         active = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, bool)
+        if active.shape != (self.n,):
+            raise ValueError(f"active must have shape ({self.n},), actual shape {active.shape}")
+        if (active & ~self.ready).any():
+            raise ValueError(f"envs {np.flatnonzero(active & ~self.ready).tolist()} were never "
+                             "reset: call reset() for them first")  # fmt: skip
         if actions is None:
             actions = np.zeros((self.n, 2))
         actions = np.ascontiguousarray(actions, dtype=float)
+        if actions.shape != (self.n, 2):
+            raise ValueError(f"actions must have shape ({self.n}, 2) (N m), actual shape "
+                             f"{actions.shape}")  # fmt: skip
         rec = np.full((self.n, n_ticks, loop.N_REC), np.nan) if record else self._no_rec
         done = 0
         while done < n_ticks:
@@ -428,7 +462,15 @@ class BatchEngine:
             if record:
                 rec[:, done : done + chunk] = part
             done += chunk
+            self._raise_channel_errors()
         return rec if record else None
+
+    def _raise_channel_errors(self) -> None:
+        """A delay outside its declared range or against Assumption 1 is a ``ValueError``, as
+        on the per-env path (``Link._advance``), not an env's termination."""
+        loop = _kernel()
+        for e in np.flatnonzero(self.status >= loop.DELAY_RANGE):
+            raise ValueError(f"env {e}: {self.reasons()[e]}")
 
     def reasons(self) -> list[str | None]:
         """Why each env stopped (the per-env path's words), or None while it runs."""
@@ -443,9 +485,12 @@ class BatchEngine:
             elif code == loop.UNSTABLE_TORQUE:
                 out.append(f"unstable: non-finite torque at t = {t:.3f} s")
             elif code == loop.DELAY_RANGE:
-                out.append(f"delay at t={t!r} s out of its declared range: {value!r} s")
+                out.append(f"delay at t={t!r} s must be in [0, t_max] s, actual value: {value!r}")
             elif code == loop.DELAY_RATE:
-                out.append(f"delay profile violates Assumption 1 (|dT/dt| < 1) at t={t!r} s")
+                out.append(f"delay profile violates Assumption 1 (|dT/dt| < 1) at t={t!r} s: "
+                           f"t - T(t) went back to {value!r} s")  # fmt: skip
+            elif code == loop.OVERFLOW:
+                out.append(f"internal error: a link's packet buffer overflowed at t={t!r} s")
             else:
                 out.append("internal error: the loss or jitter variates ran out")
         return out
@@ -471,8 +516,11 @@ def system_task(config: TeleopConfig) -> str | None:
 
 
 def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray]]:
-    """Run every env of ``engine`` for ``n_ticks`` and return the runner's series of each
-    (``runner._record``'s names and NaN rules), for :func:`teleop_gym.runner.summarize_series`."""
+    """Run every env of ``engine``, just reset, for ``n_ticks`` and return the runner's series
+    of each (``runner._record``'s names and NaN rules), for
+    :func:`teleop_gym.runner.summarize_series`."""
+    if (engine.ticks != 0).any():
+        raise ValueError("batch_series records from the start of an episode: reset every env")
     loop = _kernel()
     rec = engine.step(n_ticks, record=True)
     col = {name: i for i, name in enumerate(loop.REC_COLUMNS)}
@@ -481,10 +529,8 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
         r = rec[e]
         code = int(engine.status[e])
         played = int(engine.ticks[e])
-        if code == loop.UNSTABLE_STATE:
-            r[played:] = np.nan  # the tick that crossed the bound is recorded, not the next
-        elif code != loop.RUNNING:
-            r[played:] = np.nan
+        if code != loop.RUNNING:  # the runner's rule: NaN from the first tick not played
+            r[played:] = np.nan  # (the tick that crossed |X|'s bound was played and is kept)
         series = {"t": r[:, col["t"]].copy()}
         for name in ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s"):
             series[name] = r[:, [col[name + "1"], col[name + "2"]]].copy()

@@ -4,8 +4,8 @@
 :class:`TeleopVectorEnv` is a :class:`gymnasium.vector.VectorEnv` of ``N`` copies of
 :class:`~teleop_gym.env.PredPDTeleopEnv` stepped together by the batched engine
 (:mod:`teleop_gym.batch`, docs/design.md section 15). It takes the single env's keywords and
-gives env ``i`` what the single env gives with the same seed and keywords, step by step
-(observations, rewards, terminations; ``tests/test_vector.py``), on the analytic plant
+gives env ``i`` what the single env gives with the same seed and keywords, step by step, to
+1e-9 (observations, rewards, terminations, delays; ``tests/test_vector.py``), on the analytic plant
 (``backend="numpy"``: the engine has no PyBullet; use ``vectorization_mode="sync"`` for
 PyBullet envs). Gymnasium 1.x semantics: ``reset(seed=s)`` seeds env ``i`` with ``s + i``;
 autoreset is ``NEXT_STEP`` (the step after an episode ends resets that env and returns its
@@ -133,14 +133,19 @@ class TeleopVectorEnv(VectorEnv):
         n = self.num_envs
         if seed is None:
             seeds = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        elif _is_int(seed):
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed must be an int, None or {n} seeds, actual value: {seed!r}")
+            seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else []
+            if len(seeds) != n or not all(s is None or _is_int(s) for s in seeds):
+                raise ValueError(f"seed must be an int, None or a list of {n} ints (or None), "
+                                 f"actual value: {seed!r}")  # fmt: skip
         mask = options.pop("reset_mask", None)
-        ids = range(n) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != bool:
+                raise ValueError(f"reset_mask must be {n} booleans, actual value: {mask!r}")
+        ids = range(n) if mask is None else np.flatnonzero(mask)
         for i in ids:
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
@@ -169,6 +174,11 @@ class TeleopVectorEnv(VectorEnv):
 
     def _reset_envs(self, ids: list[int], target: Any) -> None:
         engine, env = self.engine, self.template
+        if target is not None and env.task is None:
+            raise ValueError(
+                f"reset option 'target' is for the reach and press tasks; scenario "
+                f"{self.scenario.name!r} has none, actual value: {target!r}"
+            )
         for i in ids:
             rng = self._rngs[i]
             config = self._draw_config(rng)
@@ -184,11 +194,6 @@ class TeleopVectorEnv(VectorEnv):
             self._stops[i] = 0.0
             self._needs_reset[i] = False
             self._last_obs[i] = self._observe(i)[0]
-        if target is not None and env.task is None:
-            raise ValueError(
-                f"reset option 'target' is for the reach and press tasks; scenario "
-                f"{self.scenario.name!r} has none, actual value: {target!r}"
-            )
 
     def _draw_config(self, rng: np.random.Generator):
         r = self._randomize
@@ -328,9 +333,10 @@ class TeleopVectorEnv(VectorEnv):
             "tau_op": eng.F[:, L.F_TAU_OP : L.F_TAU_OP + 2].copy(),
             "tau_m_ref": eng.F[:, L.F_TAU_REF : L.F_TAU_REF + 2].copy(),
             "tau_s_ref": eng.F[:, L.F_TAU_REF + 2 : L.F_TAU_REF + 4].copy(),
-            "delay_forward": eng.F[:, L.F_LINK + L.DELAY].copy(),
-            "delay_backward": eng.F[:, L.F_LINK + L.LINK_W + L.DELAY].copy(),
         }
+        delays = np.empty((eng.n, 2))  # the nominal delays at the next tick, as the env
+        L.delays_at(eng.PF, eng.PI, eng.trace_table, eng.ticks.copy(), eng.dt, delays)
+        info["delay_forward"], info["delay_backward"] = delays[:, 0], delays[:, 1]
         if terminated.any():
             info["termination_reason"] = np.array(
                 [r if r is not None else "" for r in reasons], dtype=object
@@ -357,6 +363,10 @@ def _tau_env(PF: np.ndarray, F: np.ndarray, x: np.ndarray) -> np.ndarray:
         out[on, 0] = (j11 * f1 + j21 * f2) - moment
         out[on, 1] = (j12 * f1 + j22 * f2) - moment
     return out
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def _actions(actions: Any, n: int) -> np.ndarray:

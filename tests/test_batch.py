@@ -105,6 +105,7 @@ def test_reach_and_press_operators_and_plant_parameters() -> None:
         ref, _ = runner._play(config.replace(), seed, operator=config.make_operator(target))
         for name, value in ref.items():
             mine = series[name][: len(value)]
+            np.testing.assert_array_equal(np.isnan(mine), np.isnan(value), err_msg=name)
             assert np.nanmax(np.abs(mine - value)) <= TOL, name
 
 
@@ -149,5 +150,19 @@ def test_what_the_engine_cannot_run_is_refused_with_the_reason() -> None:
             BatchEngine(bad)
     with pytest.raises(ValueError, match="num_envs"):
         BatchEngine(config, 0)
+    engine = BatchEngine(config, 2)
+    with pytest.raises(ValueError, match=r"never reset"):
+        engine.step(1)
+    engine.reset([0, 1], [np.random.default_rng(0)] * 2)
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 2\)"):
+        engine.step(1, actions=np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="n_ticks"):
+        engine.step(0)
+    with pytest.raises(ValueError, match="env ids"):
+        engine.reset([2], [np.random.default_rng(0)])
+    with pytest.raises(ValueError, match="capacity"):  # a longer delay needs a longer history
+        engine.reset([0], [np.random.default_rng(0)], configs=[config.replace(delay=2.0)])
+    with pytest.raises(ValueError, match="stability_bound"):
+        BatchEngine(config, 1, stability_bound=float("nan"))
     with pytest.raises(ValueError, match="role"):
         BatchEngine(config, 2, role="pilot")

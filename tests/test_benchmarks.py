@@ -274,10 +274,16 @@ def test_statistical_rows_on_the_batched_engine(quick_out: Path) -> None:
     assert {(r["scenario"], r["controller"]) for r in cells} == {
         (c, k) for c in CASES for k in CONTROLLERS
     }
-    for r in cells:
-        m = "rms_coordination_error"
+    from scipy.stats import t as student
+
+    m = "rms_coordination_error"
+    for r in cells:  # mean and t interval recomputed from the per-run rows
         assert r["seeds"] == stats.QUICK.seeds and r[f"{m}_n"] == stats.QUICK.seeds
-        assert r[f"{m}_ci_low"] <= r[m] <= r[f"{m}_ci_high"]
+        x = np.array([q[m] for q in runs if (q["scenario"], q["controller"]) ==
+                      (r["scenario"], r["controller"])])  # fmt: skip
+        half = student.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size)
+        assert r[m] == pytest.approx(x.mean(), rel=1e-12)
+        assert r[f"{m}_ci_high"] - r[m] == pytest.approx(half, rel=1e-9)
     free = [r for r in runs if r["scenario"] == "case2.1"]
     assert all(0.8 <= r["amplitude_scale"] <= 1.2 for r in free)
     assert len({r["amplitude_scale"] for r in free}) == stats.QUICK.seeds

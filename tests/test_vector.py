@@ -25,14 +25,16 @@ def _compare(env_id: str, n: int, steps: int, seed: int = 5, **kw) -> int:
     resets = 0
     for _ in range(steps):
         a = rng.uniform(-1, 1, (n, 2))
-        obs, reward, terminated, truncated, _ = venv.step(a)
+        obs, reward, terminated, truncated, vinfo = venv.step(a)
         assert venv.observation_space.contains(obs)
         for i, env in enumerate(singles):
             if done[i]:  # NEXT_STEP autoreset: the vector env restarts this env now
                 o, r, t, tr = env.reset()[0], 0.0, False, False
                 resets += 1
             else:
-                o, r, t, tr, _ = env.step(a[i])
+                o, r, t, tr, info = env.step(a[i])
+                for key in ("delay_forward", "delay_backward", "rms_coordination_error"):
+                    assert abs(vinfo[key][i] - info[key]) <= 1e-9, key
             np.testing.assert_allclose(obs[i], o, rtol=0, atol=1e-9)
             assert abs(reward[i] - r) <= 1e-9
             assert (terminated[i], truncated[i]) == (t, tr)
@@ -92,6 +94,15 @@ def test_bad_input_names_the_value() -> None:
         TeleopVectorEnv(2, mass_scale_range=(1.2, 0.8))
     with pytest.raises(ValueError, match="free-motion"):
         TeleopVectorEnv(2, scenario="case1.2", operator_amplitude_range=(0.5, 1.5))
+    for seed in (1.5, [0, 1], "3"):
+        with pytest.raises(ValueError, match="seed must be"):
+            venv.reset(seed=seed)
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": [True, False]})
+    with pytest.raises(ValueError, match="reach and press"):
+        venv.reset(options={"target": [0.3, 0.2]})
+    with pytest.raises(ValueError, match="stability_bound"):
+        TeleopVectorEnv(2, stability_bound=-1.0)
 
 
 def test_an_unstable_env_terminates_alone_with_its_reason() -> None:
@@ -120,6 +131,10 @@ def test_an_unstable_env_terminates_alone_with_its_reason() -> None:
         if t:
             break
     assert sinfo["termination_reason"] == info["termination_reason"][1]
+    # the step that ends it: the same reward (the tick that crossed the bound counts, empty)
+    assert (
+        abs(sinfo["reward_terms"]["coordination"] - info["reward_terms"]["coordination"][1]) <= 1e-9
+    )
     obs, reward, terminated, truncated, _ = venv.step(np.zeros((3, 2)))  # env 1 restarts
     assert not terminated.any() and reward[1] == 0.0 and np.isfinite(obs).all()
 
@@ -147,10 +162,14 @@ def test_domain_randomisation_draws_each_env_and_episode_from_its_seed() -> None
     from teleop_gym.kernels import loop as L
 
     for e, c in enumerate(configs):
-        np.testing.assert_array_equal(a.engine.PF[e, L.P_THETA_S : L.P_THETA_S + 3],
-                                      c.slave_params.theta)  # fmt: skip
+        pf = a.engine.PF[e]
+        np.testing.assert_array_equal(pf[L.P_THETA_S : L.P_THETA_S + 3], c.slave_params.theta)
         assert 0.5 <= c.operator_kwargs["amplitude_scale"] <= 1.5
-        assert a.engine.systems[e].plant.k == c.wall_stiffness
+        k, b, dt = c.wall_stiffness, c.wall_damping, c.dt  # Bullet's erp and cfm of this wall
+        assert pf[L.P_CONTACT] == pytest.approx(k * dt / (k * dt + b), rel=1e-15)
+        assert pf[L.P_CONTACT + 1] == pytest.approx(1.0 / ((k * dt + b) * dt), rel=1e-15)
+        noise = c.operator_kwargs["noise_std"] * np.sqrt(2.0 / 16)
+        np.testing.assert_allclose(pf[L.P_OP_NGAIN : L.P_OP_NGAIN + 2], [noise, noise])
 
 
 def test_ppo_trains_on_the_sb3_adapter_saves_and_reloads(tmp_path) -> None:

@@ -35,7 +35,15 @@ HOLD, SINE_REF, MINJERK = 0, 1, 2
 ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
 TASK_NONE, TASK_REACH, TASK_PRESS = 0, 1, 2
 # status of an environment: running, or why it stopped
-RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES = 0, 1, 2, 3, 4, 5
+RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES, OVERFLOW = (
+    0,
+    1,
+    2,
+    3,
+    4,
+    5,
+    6,
+)
 TOL = 1e-9  # s, the links' arrival tolerance (channel._TOL)
 PAYLOAD = 6  # widest packet (predictive PD: z_d, tau_ext)
 # columns of a recorded tick (rec[e, i, :]), the runner's series
@@ -213,7 +221,7 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, payload):
             st[base + LEN] -= 1
     n = st[base + LEN]
     if n >= cap:  # cannot happen when receive runs every tick (the buffer's bound)
-        st[I_STATUS] = DELAY_RANGE
+        st[I_STATUS] = OVERFLOW
         return
     slot = (head + n) % cap  # (scalar indexing: no views of the shared arrays per tick)
     buf[l, slot, 0] = key
@@ -577,6 +585,8 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         rec[i_rec, 35], rec[i_rec, 36] = f[F_LINK + DELAY], f[F_LINK + LINK_W + DELAY]
     bound = pf[P_BOUND]
     if not (math.isfinite(norm_sq) and norm_sq < bound * bound):
+        if accumulate:  # the env counts the tick that crossed the bound, with no terms
+            acc[ACC_N] += 1.0
         st[I_STATUS] = UNSTABLE_STATE
         f[F_STATUS_T] = t
         f[F_STATUS_V] = norm_sq
@@ -656,3 +666,12 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
         F[e] = f
         I[e] = st
         acc[e] = a
+
+
+@njit(cache=True, error_model="numpy")
+def delays_at(PF, PI, trace, ticks, dt, out):
+    """Each env's nominal delay of both links at its tick ``ticks[e]`` into ``out`` (N, 2)
+    (``Link.delay``: the profile without jitter)."""
+    for e in range(PF.shape[0]):
+        for l in range(2):
+            out[e, l] = _profile(PF[e], PI[e], trace[e], l, ticks[e] * dt)
