@@ -93,6 +93,22 @@ def vector_env(n: int, steps: int) -> float:
     return n * steps / elapsed
 
 
+def single_env(steps: int, backend: str = "numpy") -> float:
+    """Agent steps/s of one ``gym.make`` env at a 10 ms agent step (the per-env baseline)."""
+    import gymnasium as gym
+
+    env = gym.make("PredPDTeleop-v0", backend=backend)
+    env.reset(seed=0)
+    action = np.zeros(2, dtype=np.float32)
+    env.step(action)
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(action)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
 def ppo_share(n: int, rollouts: int) -> dict[str, float]:
     """SB3 PPO on the adapter: total wall time, time inside the env, agent steps/s."""
     from stable_baselines3 import PPO
@@ -166,8 +182,10 @@ def main(argv=None) -> dict:
         print(f"{n:>6} {rate:>14,.0f} {rate / base:>9.0f}x {per / 2**20:>8.2f}")
     out["batched"] = rows
     out["vector_env_agent_steps_per_s_N256"] = vector_env(256, 20 if quick else 100)
+    out["single_env_agent_steps_per_s"] = single_env(100 if quick else 500)
     print(f"gym.make_vec, N = 256, 10 ms agent step: "
-          f"{out['vector_env_agent_steps_per_s_N256']:,.0f} agent steps/s")  # fmt: skip
+          f"{out['vector_env_agent_steps_per_s_N256']:,.0f} agent steps/s (one gym.make env, "
+          f"numpy plant: {out['single_env_agent_steps_per_s']:,.0f})")  # fmt: skip
     if not quick:
         ppo = ppo_share(256, 3)
         out["ppo_N256"] = ppo

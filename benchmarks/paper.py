@@ -558,6 +558,8 @@ def results_readme(cfg: Config) -> str:
         "batched engine, with the seed's amplitude factor |",
         "| `stats.csv`, `stats.md` | per cell: mean, 95 % interval (`_ci_low`, `_ci_high`) and "
         "count of each metric over the seeds |",
+        "| `stats_paired.csv` | paired by seed: predictive PD minus PD and minus the oracle, per "
+        "case, for the coordination and force errors, mean and 95 % interval |",
         "| `timing.json` | wall time, simulated seconds per wall second |",
         "",
         "## Columns and units",

@@ -135,7 +135,33 @@ def cells(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def markdown(table: Sequence[dict[str, Any]], cfg: StatsConfig) -> str:
+PAIRED = (("predictive_pd", "pd"), ("predictive_pd", "delay_free"))  # (a, b): a - b by seed
+PAIRED_METRICS = ("rms_coordination_error", "static_force_reflection_error")
+
+
+def paired(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``a - b`` per seed (the same operator) for each case, pair and metric, with its mean
+    and 95 % interval: the paired effect, tighter than comparing the cells' intervals."""
+    out = []
+    for case in CASES:
+        for a, b in PAIRED:
+            for m in PAIRED_METRICS:
+                va = {
+                    r["seed"]: r[m] for r in rows if (r["scenario"], r["controller"]) == (case, a)
+                }
+                vb = {
+                    r["seed"]: r[m] for r in rows if (r["scenario"], r["controller"]) == (case, b)
+                }
+                diff = [va[s] - vb[s] for s in sorted(set(va) & set(vb))]
+                mean, lo, hi, n = interval(diff)
+                if n == 0:
+                    continue
+                out.append({"scenario": case, "a": a, "b": b, "metric": m, "mean_difference": mean,
+                            "ci_low": lo, "ci_high": hi, "n": n})  # fmt: skip
+    return out
+
+
+def markdown(table: Sequence[dict[str, Any]], cfg: StatsConfig, pairs=()) -> str:
     head = ["scenario", "controller", "stable"] + [f"{m} ({UNITS.get(m, '')})" for m in METRICS]
     lines = [
         f"Mean and 95 % confidence interval over {cfg.seeds} operators per cell (torque noise "
@@ -156,6 +182,19 @@ def markdown(table: Sequence[dict[str, Any]], cfg: StatsConfig) -> str:
             else:
                 cols.append(f"{r[m]:.3g} [{r[f'{m}_ci_low']:.3g}, {r[f'{m}_ci_high']:.3g}]")
         lines.append("| " + " | ".join(cols) + " |")
+    if pairs:
+        lines += [
+            "",
+            "Paired by seed (the same operator under both controllers): mean difference a - b "
+            "and its 95 % interval; an interval that excludes 0 is a difference.",
+            "",
+            "| scenario | a - b | metric | mean difference [95 % interval] |",
+            "|---|---|---|---|",
+        ]
+        for r in pairs:
+            effect = f"{r['mean_difference']:.3g} [{r['ci_low']:.3g}, {r['ci_high']:.3g}]"
+            cols = [r["scenario"], f"{r['a']} - {r['b']}", r["metric"], effect]
+            lines.append("| " + " | ".join(cols) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -166,7 +205,10 @@ def write(out: Path, rows: Sequence[dict[str, Any]], cfg: StatsConfig) -> list[d
     for m in METRICS:
         columns += [m, f"{m}_ci_low", f"{m}_ci_high", f"{m}_n"]
     report.write_csv(out / "stats.csv", table, columns)
-    (out / "stats.md").write_text(markdown(table, cfg))
+    pairs = paired(rows)
+    columns = ("scenario", "a", "b", "metric", "mean_difference", "ci_low", "ci_high", "n")
+    report.write_csv(out / "stats_paired.csv", pairs, columns)
+    (out / "stats.md").write_text(markdown(table, cfg, pairs))
     return table
 
 

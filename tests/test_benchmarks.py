@@ -293,3 +293,10 @@ def test_statistical_rows_on_the_batched_engine(quick_out: Path) -> None:
     for key in ("rms_coordination_error", "rms_delay_free_deviation", "rms_prediction_error"):
         assert row[key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), key
     assert "95 % confidence interval" in (quick_out / "stats.md").read_text()
+    pairs = report.read_csv(quick_out / "stats_paired.csv")
+    pair = next(r for r in pairs if (r["scenario"], r["b"], r["metric"])
+                == ("case2.1", "pd", "rms_coordination_error"))  # fmt: skip
+    by = {(q["controller"], q["seed"]): q[m] for q in runs if q["scenario"] == "case2.1"}
+    diff = [by["predictive_pd", s] - by["pd", s] for s in range(stats.QUICK.seeds)]
+    assert pair["n"] == stats.QUICK.seeds
+    assert pair["mean_difference"] == pytest.approx(np.mean(diff), rel=1e-12)
