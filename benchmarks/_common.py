@@ -36,7 +36,7 @@ from teleop_gym import defaults
 from teleop_gym.control import CONTROLLERS, Gains
 from teleop_gym.metrics import SUMMARY_KEYS
 from teleop_gym.parallel import TaskFailure, run_tasks
-from teleop_gym.runner import delay_free_deviation, run_scenario
+from teleop_gym.runner import delay_free_deviation, run_config
 from teleop_gym.scenarios import get_scenario
 
 __all__ = [
@@ -169,18 +169,7 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
     on another machine cannot write into the caller's folder.
     """
     start, cpu = time.perf_counter(), time.process_time()
-    gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
-    res = run_scenario(
-        p.scenario,
-        _controller(p.controller),
-        p.seed,
-        delay=p.delay_spec(),
-        backend=p.backend,
-        gains=gains,
-        duration=p.duration,
-        delay_free_partner=False,
-        operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
-    )
+    res = run_config(play_config(p), p.seed, delay_free_partner=False)
     drawn = {}
     for path, shown in figures:
         buffer = io.BytesIO()
@@ -202,25 +191,39 @@ def batchable(p: Play) -> bool:
     return p.backend == "numpy" and p.controller in CONTROLLERS
 
 
-def play_batch(plays: Sequence[Play], chunk: int = 64) -> list[dict[str, Any]]:
-    """:func:`play` for many numpy plays at once, on the batched engine (both cores in this
-    process): the same configs (``TeleopConfig.make`` with ``play``'s arguments), seeds and
-    metrics; an env of a batch equals its per-env run to 1e-9 (``tests/test_batch.py``)."""
-    from teleop_gym.batch import BatchEngine, batch_series
+def play_config(p: Play):
+    """The :class:`~teleop_gym.config.TeleopConfig` that :func:`play` runs for ``p``."""
     from teleop_gym.config import TeleopConfig
+
+    gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
+    return TeleopConfig.make(
+        p.scenario, controller=_controller(p.controller), delay=p.delay_spec(), backend=p.backend,
+        gains=gains, duration=p.duration,
+        operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
+    )  # fmt: skip
+
+
+def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64) -> list[Any]:
+    """:func:`play` for many numpy plays at once, on the batched engine (both cores in this
+    process): the same configs (:func:`play_config`), seeds, metrics and figures
+    (``drawings``: ``{play: [(path, shown), ...]}``); an env of a batch equals its per-env run
+    to 1e-9 (``tests/test_batch.py``). A play whose config cannot be built gets its
+    :class:`~teleop_gym.parallel.TaskFailure`; the others run."""
+    import traceback
+
+    from teleop_gym.batch import BatchEngine, batch_series
     from teleop_gym.runner import summarize_series
     from teleop_gym.stability import channel_certificate
 
-    configs = []
-    for p in plays:
-        gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
-        configs.append(TeleopConfig.make(
-            p.scenario, controller=p.controller, delay=p.delay_spec(), backend=p.backend,
-            gains=gains, duration=p.duration,
-            operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
-        ))  # fmt: skip
-    out: list[dict[str, Any]] = [{} for _ in plays]
-    order = sorted(range(len(plays)), key=lambda i: configs[i].n_ticks)  # like lengths together
+    drawings = drawings or {}
+    out: list[Any] = [None] * len(plays)
+    configs = {}
+    for i, p in enumerate(plays):
+        try:
+            configs[i] = play_config(p)
+        except Exception as err:  # noqa: BLE001 - reported in the play's slot
+            out[i] = TaskFailure(_label(p), f"{type(err).__name__}: {err}", traceback.format_exc())
+    order = sorted(configs, key=lambda i: configs[i].n_ticks)  # like lengths together
     for first in range(0, len(order), chunk):
         ids = order[first : first + chunk]
         start, cpu = time.perf_counter(), time.process_time()
@@ -234,12 +237,17 @@ def play_batch(plays: Sequence[Play], chunk: int = 64) -> list[dict[str, Any]]:
         for e, i in enumerate(ids):
             config = configs[i]
             s = {k: v[: config.n_ticks] for k, v in series[e].items()}
+            drawn = {}
+            for path, shown in drawings.get(plays[i], ()):
+                buffer = io.BytesIO()
+                case_figure(buffer, shown, s)
+                drawn[path] = buffer.getvalue()
             metrics = summarize_series(config.scenario, s, None, config.duration)
             system = engine.systems[e]
             metrics["lemma2_certified"] = channel_certificate(
                 system.channel, system.controller.master.gains)["certified"]  # fmt: skip
             out[i] = {
-                "figures": {},
+                "figures": drawn,
                 "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
                 "simulated_s": float(metrics["simulated_s"]),
                 "series": {k: s[k] for k in ("t", "q_m", "q_s")},
@@ -298,8 +306,9 @@ def run_plays(
         drawings.setdefault(canonical(shown), []).append((path, shown))
     todo = sorted({canonical(p) for p in plays}, key=lambda p: (-_cost(p), repr(p)))
     bar = tqdm(total=len(todo), desc="runs", unit="run", disable=not progress, smoothing=0)
-    # numpy plays of built-in controllers (no figure to draw) run on the batched engine
-    batched = [p for p in todo if batchable(p) and p not in drawings] if batch else []
+    # numpy plays of built-in controllers run on the batched engine (figures included), so
+    # a play's numbers do not depend on which stages ran
+    batched = [p for p in todo if batchable(p)] if batch else []
     pooled = [p for p in todo if p not in set(batched)]
     tasks = [(p, drawings.get(p, ())) for p in pooled]
     labels = [_label(p) for p in pooled]
@@ -309,7 +318,7 @@ def run_plays(
         done = run_tasks(play, tasks, labels, workers=workers, ray=ray, progress=bar.update)
         if batched:
             try:
-                done += play_batch(batched)
+                done += play_batch(batched, drawings)
             except Exception as err:  # noqa: BLE001 - every play of the batch fails, reported
                 import traceback
 

@@ -15,12 +15,11 @@ cell as mean with a 95 % confidence interval (Student's t over the seeds, ``stat
 PyBullet's; these rows measure the spread over operators on the analytic twin, which agrees
 with PyBullet to 1e-3 rad in the paper cases (``cross_backend.md``).
 
-    python -m benchmarks.stats [--quick] [--seeds 32]
+    python -m benchmarks.stats [--quick] [--stats-seeds 32]
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections.abc import Sequence
@@ -39,7 +38,7 @@ from teleop_gym.runner import summarize_series
 from . import report
 from ._common import NOISE_STD
 
-__all__ = ["QUICK", "StatsConfig", "interval", "main", "run", "write"]
+__all__ = ["QUICK", "StatsConfig", "interval", "paired", "run", "write"]
 
 CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 AMPLITUDE_STREAM = 7021  # the amplitude factors' stream, apart from every other draw
@@ -212,18 +211,11 @@ def write(out: Path, rows: Sequence[dict[str, Any]], cfg: StatsConfig) -> list[d
     return table
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from .paper import main as paper_main
-
-    parser = argparse.ArgumentParser(description="the paper's statistical rows")
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--stats-seeds", type=int, default=None)
-    args, rest = parser.parse_known_args(argv)
-    extra = ["--quick"] if args.quick else []
-    if args.stats_seeds is not None:
-        extra += ["--stats-seeds", str(args.stats_seeds)]
-    return paper_main([*extra, "--only", "stats", *rest])
-
-
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # The program ``python -m benchmarks.stats``: the benchmark's main with this stage only
+    # (same options). Imported here, never at import time: paper imports this module.
+    import sys
+
+    from .paper import main
+
+    sys.exit(main(["--only", "stats", *sys.argv[1:]]))

@@ -311,9 +311,9 @@ def _third_party(paths: list[Path], local: set[str]) -> dict[str, list[str]]:
     [
         (
             "teleop_gym",
-            ("certificates", "render", "cluster", "video"),
-        ),  # imported on first use only
-        ("benchmarks", ("bench",)),
+            ("certificates", "render", "cluster", "video", "rl"),
+        ),  # imported on first use only (rl: the SB3 adapter of teleop_gym.vector)
+        ("benchmarks", ("bench", "rl")),  # rl: the learned rows, PPO in bench_vector
         ("baselines", ("rl", "cluster")),
         ("tests", ("test",)),
     ],

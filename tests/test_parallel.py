@@ -50,14 +50,14 @@ def test_bad_arguments_are_named() -> None:
 def test_a_failed_run_leaves_nan_rows_and_is_reported(monkeypatch, tmp_path: Path) -> None:
     """One scaling run raises: the stage still writes every row (that one NaN), the run is
     listed with its cell in failures.json and the exit status is 1."""
-    real = _common.play
+    real = _common.play_config  # the quick run's numpy plays run on the batched engine
 
-    def flaky(p: Play, figures=()):
+    def flaky(p: Play):
         if p.impedance == 4.0:
             raise RuntimeError("the plant caught fire")
-        return real(p, figures)
+        return real(p)
 
-    monkeypatch.setattr(_common, "play", flaky)
+    monkeypatch.setattr(_common, "play_config", flaky)
     argv = ["--quick", "--workers", "1", "--only", "scaling", "--no-progress", "--no-learned",
             "--out", str(tmp_path)]  # fmt: skip
     assert paper.main(argv) == 1
@@ -68,7 +68,7 @@ def test_a_failed_run_leaves_nan_rows_and_is_reported(monkeypatch, tmp_path: Pat
     found = json.loads((tmp_path / "failures.json").read_text())
     assert found and all("impedance 4 " in f["cell"] for f in found)
     assert all(f["error"] == "RuntimeError: the plant caught fire" for f in found)
-    monkeypatch.setattr(_common, "play", real)
+    monkeypatch.setattr(_common, "play_config", real)
     assert paper.main(argv) == 0
     assert not (tmp_path / "failures.json").exists()  # a clean rerun removes the stale list
 
