@@ -52,13 +52,16 @@ def batched(n: int, ticks: int) -> float:
     return n * ticks / (time.perf_counter() - start)
 
 
-def import_seconds(cold: bool) -> float:
-    """Wall seconds of a fresh interpreter that imports the plant and runs one tick; ``cold``
-    with an empty numba cache (NUMBA_CACHE_DIR pointed at an empty folder)."""
-    code = (
-        "import time; t = time.perf_counter(); from teleop_gym.plants.analytic import "
-        "AnalyticPlant; AnalyticPlant().step([0, 0], [0, 0]); print(time.perf_counter() - t)"
-    )
+PLANT_TICK = (
+    "import time; t = time.perf_counter(); from teleop_gym.plants.analytic import "
+    "AnalyticPlant; AnalyticPlant().step([0, 0], [0, 0]); print(time.perf_counter() - t)"
+)
+
+
+def import_seconds(cold: bool, code: str = PLANT_TICK) -> float:
+    """Wall seconds of a fresh interpreter that runs ``code`` (which prints its own seconds:
+    by default, import the plant and run one tick); ``cold`` with an empty numba cache
+    (NUMBA_CACHE_DIR pointed at an empty folder)."""
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as empty:
         if cold:

@@ -22,9 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -135,22 +132,20 @@ def ppo_share(n: int, rollouts: int) -> dict[str, float]:
             "env_share": spent[0] / total, "agent_steps_per_s": steps / total}  # fmt: skip
 
 
+ENGINE_TICK = (
+    "import time; t = time.perf_counter(); import numpy as np; "
+    "from teleop_gym.batch import BatchEngine; from teleop_gym.config import TeleopConfig; "
+    "e = BatchEngine(TeleopConfig.make('case1.1', backend='numpy'), 2); "
+    "e.reset([0, 1], [np.random.default_rng(0)] * 2); e.step(1); "
+    "print(time.perf_counter() - t)"
+)
+
+
 def jit_seconds(cold: bool) -> float:
     """A fresh interpreter: build an engine and run one tick (cold: an empty numba cache)."""
-    code = (
-        "import time; t = time.perf_counter(); import numpy as np; "
-        "from teleop_gym.batch import BatchEngine; from teleop_gym.config import TeleopConfig; "
-        "e = BatchEngine(TeleopConfig.make('case1.1', backend='numpy'), 2); "
-        "e.reset([0, 1], [np.random.default_rng(0)] * 2); e.step(1); "
-        "print(time.perf_counter() - t)"
-    )
-    env = dict(os.environ)
-    with tempfile.TemporaryDirectory() as cache:
-        if cold:
-            env["NUMBA_CACHE_DIR"] = cache
-        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                             text=True, check=True)  # fmt: skip
-    return float(out.stdout.split()[-1])
+    from .bench_batch_plant import import_seconds
+
+    return import_seconds(cold, ENGINE_TICK)
 
 
 def main(argv=None) -> dict:

@@ -304,6 +304,18 @@ def _reference(pf, pi, t, out):
 
 
 @njit(cache=True, error_model="numpy")
+def _tip(l1, l2, q1, q2):
+    """The tip ``(x, y)`` and Jacobian ``j11, j12, j21, j22`` of a 2-link arm (arm.py's
+    forward_kinematics and jacobian, in the same operations)."""
+    q12 = q1 + q2
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s12, c12 = math.sin(q12), math.cos(q12)
+    x = l1 * c1 + l2 * c12
+    y = l1 * s1 + l2 * s12
+    return x, y, -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
+
+
+@njit(cache=True, error_model="numpy")
 def _operator(st, pf, pi, noise, t, q, dq, ref, out):
     """The scripted operator's ``tau_op`` (operator.ImpedanceOperator.torque) into ``out``."""
     index = 0
@@ -321,14 +333,7 @@ def _operator(st, pf, pi, noise, t, q, dq, ref, out):
     if not task:  # joint space
         e1, e2, de1, de2 = ref[0] - q1, ref[1] - q2, ref[2] - w1, ref[3] - w2
     else:  # task space: the tip in the master base frame
-        l1, l2 = pf[P_OP_L], pf[P_OP_L + 1]
-        q12 = q1 + q2
-        s1, c1 = math.sin(q1), math.cos(q1)
-        s12, c12 = math.sin(q12), math.cos(q12)
-        j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
-        j21, j22 = l1 * c1 + l2 * c12, l2 * c12
-        x1 = l1 * math.cos(q1) + l2 * math.cos(q12)
-        x2 = l1 * math.sin(q1) + l2 * math.sin(q12)
+        x1, x2, j11, j12, j21, j22 = _tip(pf[P_OP_L], pf[P_OP_L + 1], q1, q2)
         e1, e2 = ref[0] - x1, ref[1] - x2
         de1, de2 = ref[2] - (j11 * w1 + j12 * w2), ref[3] - (j21 * w1 + j22 * w2)
     K, B = P_OP_K, P_OP_B
@@ -495,12 +500,7 @@ def _tau_env(pf, q1, q2, f1, f2, moment, out):
     if f1 == 0.0 and f2 == 0.0:
         out[0], out[1] = 0.0, 0.0
         return
-    l1, l2 = pf[P_GEOMETRY], pf[P_GEOMETRY + 1]
-    q12 = q1 + q2
-    s1, c1 = math.sin(q1), math.cos(q1)
-    s12, c12 = math.sin(q12), math.cos(q12)
-    j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
-    j21, j22 = l1 * c1 + l2 * c12, l2 * c12
+    _, _, j11, j12, j21, j22 = _tip(pf[P_GEOMETRY], pf[P_GEOMETRY + 1], q1, q2)
     out[0] = (j11 * -f1 + j21 * -f2) - moment
     out[1] = (j12 * -f1 + j22 * -f2) - moment
 
@@ -605,10 +605,8 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
             acc[ACC_FORCE] += math.hypot(tau_op[0] - tau_env[0], tau_op[1] - tau_env[1])
         task = pi[Q_TASK]
         if task == TASK_REACH:
-            l1, l2 = pf[P_GEOMETRY], pf[P_GEOMETRY + 1]
-            q12 = q_s[0] + q_s[1]
-            d1 = l1 * math.cos(q_s[0]) + l2 * math.cos(q12) - pf[P_TARGET]
-            d2 = l1 * math.sin(q_s[0]) + l2 * math.sin(q12) - pf[P_TARGET + 1]
+            x, y, _, _, _, _ = _tip(pf[P_GEOMETRY], pf[P_GEOMETRY + 1], q_s[0], q_s[1])
+            d1, d2 = x - pf[P_TARGET], y - pf[P_TARGET + 1]
             acc[ACC_TASK] += math.sqrt(d1 * d1 + d2 * d2)
         elif task == TASK_PRESS:
             fx, fy = f[F_WRENCH], f[F_WRENCH + 1]
