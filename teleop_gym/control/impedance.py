@@ -32,14 +32,15 @@ def zoh(Mbar: np.ndarray, Bbar: np.ndarray, dt: float) -> tuple[np.ndarray, np.n
 
 
 _STEP = None  # kernels.impedance.impedance_step, once loaded
+_K = None  # the kernels.impedance module (its layout constants)
 
 
 def _load_kernel() -> None:
-    global _STEP
+    global _STEP, _K
     if _STEP is None:
-        from ..kernels.impedance import impedance_step
+        from ..kernels import impedance
 
-        _STEP = impedance_step
+        _STEP, _K = impedance.impedance_step, impedance
 
 
 class ImpedanceLayer:
@@ -72,8 +73,24 @@ class ImpedanceLayer:
         self._PhiG = np.ascontiguousarray(np.hstack([self.Phi, self.Gam_u]), dtype=float)
         self.dt = dt
         self.theta_hat0 = theta_hat0.copy()
-        self._zd = np.zeros(4)
-        self._th = theta_hat0.astype(float).copy()
+        # the kernel's rows (kernels.impedance's layout): the parameters and the state, of which
+        # _zd and _th are views
+        k = _K
+        self._params = np.zeros(k.PARAMS)
+        for at, value in (
+            (k.MINV, self._Minv),
+            (k.BBAR, self._Bbar),
+            (k.GAIN, self._K),
+            (k.GAM, self._Gam),
+            (k.LAM, self._Lam),
+            (k.PHIG, self._PhiG.ravel()),
+        ):
+            self._params[at : at + value.size] = value  # fmt: skip
+        self._params[k.SIGN] = self.sign
+        self._state = np.zeros(k.STATE)
+        self._zd = self._state[k.ZD : k.ZD + 4]
+        self._th = self._state[k.TH : k.TH + 3]
+        self._th[:] = theta_hat0
         self._tau = np.empty(2)
 
     @property
@@ -96,7 +113,7 @@ class ImpedanceLayer:
         (the compiled kernel :func:`teleop_gym.kernels.impedance.impedance_step`)."""
         c1, c2 = tau_c
         tau = self._tau
-        _STEP(self._zd, self._th, q, dq, tau_ext, float(c1), float(c2), self.sign,
-                       self._Minv, self._Bbar, self._K, self._Gam, self._Lam, self._PhiG,
-                       tau)  # fmt: skip
+        (q1, q2), (w1, w2), (x1, x2) = q.tolist(), dq.tolist(), tau_ext.tolist()
+        _STEP(self._state, 0, self._params, 0, q1, q2, w1, w2, x1, x2, float(c1), float(c2),
+              tau)  # fmt: skip
         return tau.copy()

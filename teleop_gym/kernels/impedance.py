@@ -14,29 +14,33 @@ import math
 
 from numba import njit
 
+# the layouts both callers keep: the state (z_d, theta_hat) and the parameters of one side
+ZD, TH, STATE = 0, 4, 7  # state: q_d, dq_d (4), theta_hat (3)
+MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN, PARAMS = 0, 4, 8, 12, 21, 25, 49, 50
+# params: Mbar^-1, Bbar, K, -dt Gamma (row by row), Lambda, [Phi | Gam_u] (4 x 6), sign
 
-@njit(cache=True)
-def impedance_step(zd, th, q, dq, tau_ext, c1, c2, sign, minv, bbar, gain, gam, lam, phig,
-                   out):  # fmt: skip
+
+@njit(cache=True, error_model="numpy")
+def impedance_step(x, xo, p, po, q1, q2, w1, w2, x1, x2, c1, c2, out):
     """Joint torque ``out`` (N m, (2,)) for coupling torque ``(c1, c2)``; advances the desired
-    state ``zd`` (4,) and the estimate ``th`` (3,) in place.
+    state and the estimate in place.
 
-    ``minv``, ``bbar``, ``gain`` (K), ``lam`` (Lambda): 2x2 matrices row by row (4,); ``gam``:
-    ``-dt Gamma`` row by row (9,); ``phig``: ``[Phi | Gam_u]`` (4, 6); ``sign``: +1 master, -1
-    slave.
+    ``x[xo:xo + STATE]``: ``q_d, dq_d`` and ``theta_hat``; ``p[po:po + PARAMS]``: the side's
+    parameters (the layout above; 2x2 matrices row by row); ``q1, q2, w1, w2``: the joint
+    angles and rates; ``x1, x2``: the measured external torque. Rows and offsets, not views, so
+    that a call from the batched kernel makes no array (the per-env layer passes offset 0).
     """
-    q1, q2 = q[0], q[1]
-    w1, w2 = dq[0], dq[1]
-    x1, x2 = tau_ext[0], tau_ext[1]
-    sg = sign
+    sg = p[po + SIGN]
     u1 = c1 + sg * x1
     u2 = c2 + sg * x2
-    qd1, qd2, vd1, vd2 = zd[0], zd[1], zd[2], zd[3]
-    f1 = u1 - (bbar[0] * vd1 + bbar[1] * vd2)
-    f2 = u2 - (bbar[2] * vd1 + bbar[3] * vd2)
-    ad1 = minv[0] * f1 + minv[1] * f2  # ddq_d of (12)/(13)
-    ad2 = minv[2] * f1 + minv[3] * f2
-    l11, l12, l21, l22 = lam[0], lam[1], lam[2], lam[3]
+    qd1, qd2, vd1, vd2 = x[xo + ZD], x[xo + ZD + 1], x[xo + ZD + 2], x[xo + ZD + 3]
+    b, m = po + BBAR, po + MINV
+    f1 = u1 - (p[b] * vd1 + p[b + 1] * vd2)
+    f2 = u2 - (p[b + 2] * vd1 + p[b + 3] * vd2)
+    ad1 = p[m] * f1 + p[m + 1] * f2  # ddq_d of (12)/(13)
+    ad2 = p[m + 2] * f1 + p[m + 3] * f2
+    lm = po + LAM
+    l11, l12, l21, l22 = p[lm], p[lm + 1], p[lm + 2], p[lm + 3]
     e1, e2 = q1 - qd1, q2 - qd2
     de1, de2 = w1 - vd1, w2 - vd2
     le1, le2 = l11 * e1 + l12 * e2, l21 * e1 + l22 * e2
@@ -51,15 +55,19 @@ def impedance_step(zd, th, q, dq, tau_ext, c1, c2, sign, minv, bbar, gain, gam, 
     y21 = 0.0
     y22 = cq * ddqr1 + sq * w1 * dqr1
     y23 = ddqr1 + ddqr2
-    th1, th2, th3 = th[0], th[1], th[2]
-    out[0] = -sg * x1 + (y11 * th1 + y12 * th2 + y13 * th3) - (gain[0] * r1 + gain[1] * r2)
-    out[1] = -sg * x2 + (y21 * th1 + y22 * th2 + y23 * th3) - (gain[2] * r1 + gain[3] * r2)
+    t = xo + TH
+    th1, th2, th3 = x[t], x[t + 1], x[t + 2]
+    k = po + GAIN
+    out[0] = -sg * x1 + (y11 * th1 + y12 * th2 + y13 * th3) - (p[k] * r1 + p[k + 1] * r2)
+    out[1] = -sg * x2 + (y21 * th1 + y22 * th2 + y23 * th3) - (p[k + 2] * r1 + p[k + 3] * r2)
     g1 = y11 * r1 + y21 * r2  # Y^T r
     g2 = y12 * r1 + y22 * r2
     g3 = y13 * r1 + y23 * r2
-    th[0] = th1 + gam[0] * g1 + gam[1] * g2 + gam[2] * g3  # (7)/(9)
-    th[1] = th2 + gam[3] * g1 + gam[4] * g2 + gam[5] * g3
-    th[2] = th3 + gam[6] * g1 + gam[7] * g2 + gam[8] * g3
+    g = po + GAM
+    x[t] = th1 + p[g] * g1 + p[g + 1] * g2 + p[g + 2] * g3  # (7)/(9)
+    x[t + 1] = th2 + p[g + 3] * g1 + p[g + 4] * g2 + p[g + 5] * g3
+    x[t + 2] = th3 + p[g + 6] * g1 + p[g + 7] * g2 + p[g + 8] * g3
     for i in range(4):
-        p = phig[i]
-        zd[i] = p[0] * qd1 + p[1] * qd2 + p[2] * vd1 + p[3] * vd2 + p[4] * u1 + p[5] * u2
+        r = po + PHIG + 6 * i
+        x[xo + ZD + i] = (p[r] * qd1 + p[r + 1] * qd2 + p[r + 2] * vd1 + p[r + 3] * vd2
+                          + p[r + 4] * u1 + p[r + 5] * u2)  # fmt: skip

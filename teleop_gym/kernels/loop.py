@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from . import impedance as _imp
 from .impedance import impedance_step
 from .plant import SCRATCH, step_env
 
@@ -141,6 +142,17 @@ G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
 # variates; lmat (N, 8, 28) the predictor maps; noise (N, n, 4) the operator's noise
 # (omega, phase per joint); trace (N, 2, 3, n) trace delays (times, delays, slopes)
 H_OWN, H_ZHAT, H_REC, H_W = 0, 6, 14, 20
+# a side's z_d, theta_hat and its parameters are kernels.impedance's rows, in place
+assert (TH - ZD, MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN) == (
+    _imp.TH,
+    _imp.MINV,
+    _imp.BBAR,
+    _imp.GAIN,
+    _imp.GAM,
+    _imp.LAM,
+    _imp.PHIG,
+    _imp.SIGN,
+)
 
 
 @njit(cache=True, error_model="numpy")
@@ -487,10 +499,8 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out
         c2 = (pf[P_WSQRT2B + 1] * i2 - pf[P_WB + 1] * f[b + ZD + 3]
               + pf[P_WKW + 1] * (f[w + 3] - f[b + ZD + 1]))  # fmt: skip
     pb = P_SIDE + h * PSIDE_W
-    impedance_step(f[b + ZD : b + ZD + 4], f[b + TH : b + TH + 3], q, dq, tau_ext, c1, c2,
-                   pf[pb + SIGN], pf[pb + MINV : pb + MINV + 4], pf[pb + BBAR : pb + BBAR + 4],
-                   pf[pb + GAIN : pb + GAIN + 4], pf[pb + GAM : pb + GAM + 9],
-                   pf[pb + LAM : pb + LAM + 4], pf[pb + PHIG : pb + PHIG + 24].reshape((4, 6)),
+    # the side's state (z_d, theta_hat) and parameters in kernels.impedance's layouts
+    impedance_step(f, b + ZD, pf, pb, q[0], q[1], dq[0], dq[1], tau_ext[0], tau_ext[1], c1, c2,
                    out)  # fmt: skip
 
 
