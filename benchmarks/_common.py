@@ -170,19 +170,25 @@ def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
     """
     start, cpu = time.perf_counter(), time.process_time()
     res = run_config(play_config(p), p.seed, delay_free_partner=False)
+    return _result(res.series, res.metrics, figures, time.perf_counter() - start,
+                   time.process_time() - cpu)  # fmt: skip
+
+
+def _result(series, metrics, figures, wall_s: float, cpu_s: float) -> dict[str, Any]:
+    """A play's result slot: the case figures drawn from ``series`` (PNG bytes by path), the
+    metrics, the joint series needed for pairing and the run's wall and CPU seconds."""
     drawn = {}
     for path, shown in figures:
         buffer = io.BytesIO()
-        case_figure(buffer, shown, res.series)
+        case_figure(buffer, shown, series)
         drawn[path] = buffer.getvalue()
-    keep = {k: res.series[k] for k in ("t", "q_m", "q_s")}
     return {
         "figures": drawn,
-        "metrics": {k: res.metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
-        "simulated_s": float(res.metrics["simulated_s"]),
-        "series": keep,
-        "wall_s": time.perf_counter() - start,
-        "cpu_s": time.process_time() - cpu,
+        "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
+        "simulated_s": float(metrics["simulated_s"]),
+        "series": {k: series[k] for k in ("t", "q_m", "q_s")},
+        "wall_s": wall_s,
+        "cpu_s": cpu_s,
     }
 
 
@@ -237,23 +243,11 @@ def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64) -> list[An
         for e, i in enumerate(ids):
             config = configs[i]
             s = {k: v[: config.n_ticks] for k, v in series[e].items()}
-            drawn = {}
-            for path, shown in drawings.get(plays[i], ()):
-                buffer = io.BytesIO()
-                case_figure(buffer, shown, s)
-                drawn[path] = buffer.getvalue()
             metrics = summarize_series(config.scenario, s, None, config.duration)
             system = engine.systems[e]
             metrics["lemma2_certified"] = channel_certificate(
                 system.channel, system.controller.master.gains)["certified"]  # fmt: skip
-            out[i] = {
-                "figures": drawn,
-                "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
-                "simulated_s": float(metrics["simulated_s"]),
-                "series": {k: s[k] for k in ("t", "q_m", "q_s")},
-                "wall_s": wall,
-                "cpu_s": cpu_s,
-            }
+            out[i] = _result(s, metrics, drawings.get(plays[i], ()), wall, cpu_s)
     return out
 
 
@@ -298,8 +292,8 @@ def run_plays(
     while the workers work; its return value is returned second. Longest plays are submitted
     first, so the tail stays short; results do not depend on ``workers`` or ``ray``. A play
     that raises does not stop the others: its result holds NaN metrics and the failure
-    (:func:`failures`). ``batch``: run the numpy plays of built-in controllers that draw no
-    figure on the batched engine in this process (:func:`play_batch`), the rest as above.
+    (:func:`failures`). ``batch``: run the numpy plays of built-in controllers on the batched
+    engine in this process (:func:`play_batch`, figures included), the rest as above.
     """
     drawings: dict[Play, list[tuple[str, Play]]] = {}
     for shown, path in figures:
@@ -309,7 +303,7 @@ def run_plays(
     # numpy plays of built-in controllers run on the batched engine (figures included), so
     # a play's numbers do not depend on which stages ran
     batched = [p for p in todo if batchable(p)] if batch else []
-    pooled = [p for p in todo if p not in set(batched)]
+    pooled = [p for p in todo if not (batch and batchable(p))]
     tasks = [(p, drawings.get(p, ())) for p in pooled]
     labels = [_label(p) for p in pooled]
     with ThreadPoolExecutor(max_workers=1) as thread:

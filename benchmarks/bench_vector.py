@@ -79,15 +79,7 @@ def vector_env(n: int, steps: int) -> float:
     import gymnasium as gym
 
     venv = gym.make_vec("PredPDTeleop-v0", num_envs=n, vectorization_mode="vector_entry_point")
-    venv.reset(seed=0)
-    action = np.zeros((n, 2))
-    venv.step(action)
-    start = time.perf_counter()
-    for _ in range(steps):
-        venv.step(action)
-    elapsed = time.perf_counter() - start
-    venv.close()
-    return n * steps / elapsed
+    return n * _steps_per_s(venv, np.zeros((n, 2)), steps)
 
 
 def single_env(steps: int, backend: str = "numpy") -> float:
@@ -95,8 +87,12 @@ def single_env(steps: int, backend: str = "numpy") -> float:
     import gymnasium as gym
 
     env = gym.make("PredPDTeleop-v0", backend=backend)
+    return _steps_per_s(env, np.zeros(2, dtype=np.float32), steps)
+
+
+def _steps_per_s(env, action, steps: int) -> float:
+    """Calls of ``env.step(action)`` per second after a reset and one step; closes ``env``."""
     env.reset(seed=0)
-    action = np.zeros(2, dtype=np.float32)
     env.step(action)
     start = time.perf_counter()
     for _ in range(steps):

@@ -24,6 +24,7 @@ references other than ``Hold``, ``Sinusoid`` and ``MinJerk`` (in a ``Piecewise``
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -39,9 +40,11 @@ from .channel import (
     SinusoidalDelay,
     TraceDelay,
     TriangleDelay,
+    make_channel,
 )
 from .config import TeleopConfig, build_system
 from .control import PDHalf, PredictivePDHalf, WaveHalf
+from .control.base import history_ticks
 from .operator import Hold, ImpedanceOperator, MinJerk, Piecewise, Sinusoid
 
 __all__ = ["BatchEngine", "UNSUPPORTED", "batch_series"]
@@ -553,13 +556,18 @@ def _count(n: Any) -> int:
     return int(n)
 
 
-def _system(config: TeleopConfig):
-    """The per-env system the engine copies an env from (numpy plant, no faults)."""
+def _refuse_unsupported(config: TeleopConfig) -> None:
+    """The engine's refusals that a config alone decides: faults, a controller not by name."""
     if config.faults:
         raise ValueError(UNSUPPORTED.format(what=f"a config with faults ({config.faults!r})"))
     spec = config.controller
     if not isinstance(spec, str):
         raise ValueError(UNSUPPORTED.format(what=f"the controller {spec!r}"))
+
+
+def _system(config: TeleopConfig):
+    """The per-env system the engine copies an env from (numpy plant, no faults)."""
+    _refuse_unsupported(config)
     return build_system(config.replace(backend="numpy", gui=False), operator=None)
 
 
@@ -578,13 +586,14 @@ def _limits() -> list[float]:
 
 
 def _sizes(config: TeleopConfig) -> tuple[int, int, int, int]:
-    """History ticks, link buffer, trace length and operator noise terms ``config`` needs."""
-    system = _system(config)
-    t_max = system.channel.t_max
-    history = int(math.ceil((t_max + 3.0) / config.dt - 1e-9)) + 2  # Handshake.history_ticks
+    """History ticks, link buffer, trace length and operator noise terms ``config`` needs
+    (from its channel alone: a whole system is built only at reset)."""
+    _refuse_unsupported(config)
+    channel = make_channel(copy.deepcopy(config.delay), dt=config.dt)
+    history = history_ticks(channel.t_max, config.dt)
     if config.controller not in ("predictive_pd", "delay_free"):
         history = 1
-    links = (system.channel.forward, system.channel.backward)
+    links = (channel.forward, channel.backward)
     buffer = max(link.max_buffer for link in links) + 1
     trace = max((len(link.profile._times) for link in links if type(link.profile) is TraceDelay),
                 default=1)  # fmt: skip

@@ -301,7 +301,8 @@ class TeleopVectorEnv(VectorEnv):
             if h == 0:
                 q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
             else:
-                q, tau_ext = x[:, 4:8], _tau_env(eng.PF[rows], F, x)
+                q, tau_ext = x[:, 4:8], np.empty((len(F), 2))
+                L.tau_env_rows(F, eng.PF[rows], tau_ext)
             b = L.F_SIDE + h * L.SIDE_W
             zd, th = F[:, b + L.ZD : b + L.ZD + 4], F[:, b + L.TH : b + L.TH + 3]
             if kind == L.PREDICTIVE:
@@ -309,7 +310,7 @@ class TeleopVectorEnv(VectorEnv):
             else:
                 state = [zd, F[:, b + L.REM : b + L.REM + 4], th]
             obs = np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
-        return np.stack([bounded_observation(row) for row in obs])
+        return bounded_observation(obs)
 
     def _reset_info(self) -> dict[str, Any]:
         eng = self.engine
@@ -343,26 +344,6 @@ class TeleopVectorEnv(VectorEnv):
             )
             info["_termination_reason"] = terminated.copy()
         return info
-
-
-def _tau_env(PF: np.ndarray, F: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The slave's ``tau_env`` at the start of the next tick (AnalyticPlant.tau_env), vectorised."""
-    from .kernels import loop as L
-
-    w = F[:, L.F_WRENCH : L.F_WRENCH + 3]
-    out = np.zeros((len(F), 2))
-    on = (w[:, 0] != 0.0) | (w[:, 1] != 0.0)
-    if on.any():
-        l1, l2 = PF[on, L.P_GEOMETRY], PF[on, L.P_GEOMETRY + 1]
-        q1, q2 = x[on, 4], x[on, 5]
-        q12 = q1 + q2
-        s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
-        j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
-        j21, j22 = l1 * c1 + l2 * c12, l2 * c12
-        f1, f2, moment = -w[on, 0], -w[on, 1], w[on, 2]
-        out[on, 0] = (j11 * f1 + j21 * f2) - moment
-        out[on, 1] = (j12 * f1 + j22 * f2) - moment
-    return out
 
 
 def _is_int(value: Any) -> bool:

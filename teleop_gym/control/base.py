@@ -106,12 +106,15 @@ class Handshake:
 
     @property
     def history_ticks(self) -> int:
-        """Ticks of history a side keeps: the longest delay plus :data:`HISTORY_MARGIN`.
+        """Ticks of history a side keeps: :func:`history_ticks` of this handshake's bound."""
+        return history_ticks(self.t_max, self.dt)
 
-        The margin lets both predictor copies stay consistent through delay spikes and
-        outages of up to that many seconds beyond the declared bound.
-        """
-        return int(math.ceil((self.t_max + HISTORY_MARGIN) / self.dt - 1e-9)) + 2
+
+def history_ticks(t_max: float, dt: float) -> int:
+    """Ticks of history a side keeps for a delay bound ``t_max`` (s): the longest delay plus
+    :data:`HISTORY_MARGIN`, which lets both predictor copies stay consistent through delay
+    spikes and outages of up to that many seconds beyond the declared bound."""
+    return int(math.ceil((t_max + HISTORY_MARGIN) / dt - 1e-9)) + 2
 
 
 class Half(ABC):

@@ -677,6 +677,15 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
 
 
 @njit(cache=True, error_model="numpy")
+def tau_env_rows(F, PF, out):
+    """Each env's measured ``tau_env`` at the start of its next tick (what the tick computes
+    from the wall's wrench and ``q_s``) into ``out`` (N, 2)."""
+    for e in range(F.shape[0]):
+        w = F_WRENCH
+        _tau_env(PF[e], F[e, F_S + 4], F[e, F_S + 5], F[e, w], F[e, w + 1], F[e, w + 2], out[e])
+
+
+@njit(cache=True, error_model="numpy")
 def delays_at(PF, PI, trace, ticks, dt, out):
     """Each env's nominal delay of both links at its tick ``ticks[e]`` into ``out`` (N, 2)
     (``Link.delay``: the profile without jitter)."""
