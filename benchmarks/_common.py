@@ -243,7 +243,7 @@ def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64) -> list[An
         for e, i in enumerate(ids):
             config = configs[i]
             s = {k: v[: config.n_ticks] for k, v in series[e].items()}
-            metrics = summarize_series(config.scenario, s, None, config.duration)
+            metrics = summarize_series(config.scenario, s, None, config.duration, config=config)
             system = engine.systems[e]
             metrics["lemma2_certified"] = channel_certificate(
                 system.channel, system.controller.master.gains)["certified"]  # fmt: skip

@@ -89,7 +89,7 @@ def run(cfg: StatsConfig, progress: bool = True) -> list[dict[str, Any]]:
             series = batch_series(engine, n)
             for i, (s, config) in enumerate(zip(seeds, configs, strict=True)):
                 free = series[len(seeds) + i]
-                summary = summarize_series(case, series[i], free, config.duration)
+                summary = summarize_series(case, series[i], free, config.duration, config=config)
                 rows.append({
                     "scenario": case, "controller": controller, "seed": s,
                     "amplitude_scale": amplitude_scale(cfg, case, s),

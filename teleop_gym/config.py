@@ -199,6 +199,7 @@ class TeleopConfig:
             dt=self.dt,
             compensation=self.compensation,
             rate_max=rate,
+            delay_bounds=(channel.forward.t_max, channel.backward.t_max),
         )
 
 

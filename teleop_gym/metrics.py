@@ -24,6 +24,20 @@ quantity                           unit         meaning
 ``time_on_stop_master``           s            time a master joint is within ``STOP_TOLERANCE``
                                                 of a joint stop (``time_on_stop_slave``: slave)
 ``min_stop_margin``                rad          smallest distance of any joint to its stop
+``*_position_error_free``           rad          RMS / peak of ``|q_m - q_s|``, driven, no contact
+``*_position_error_contact``        rad          the same over the contact window, in contact
+``rms_force_error_free``           N m          RMS of ``|tau_op - tau_env|`` driven, no contact
+``*_force_error_contact``           N m          RMS / peak of it in contact
+``energy_operator``                J            ``int tau_op . dq_m``: what the operator put in
+``energy_environment``             J            ``int tau_env . dq_s``: what the wall received
+``energy_network_*``               J            the communication block's stored energy
+                                                ``-sum dt (tau_md . dq_md + tau_sd . dq_sd)``:
+                                                final and minimum (< 0: not passive)
+``felt_stiffness``                 N/m          hand force over the master's depth past the
+                                                wall face, static contact (least squares)
+``environment_stiffness``          N/m          the same at the slave: the wall it pushes
+``transparency_static``            1            ``felt / environment`` stiffness (1: transparent)
+``transparency_lowfreq``           1            the same over the whole contact, 1 Hz low-pass
 operator power                     W            ``tau_op . dq_m``
 energy                             J            trapezoidal integral of a power
 =================================  ===========  ===============================================
@@ -53,9 +67,13 @@ __all__ = [
     "DelayFreeDeviation",
     "ForceReflectionError",
     "coordination_error",
+    "coupling_torque",
     "delay_free_deviation",
     "energy",
     "final_coordination_error",
+    "network_energy",
+    "stiffness",
+    "transparency",
     "instability",
     "operator_power",
     "prediction_error_rms",
@@ -94,6 +112,22 @@ SUMMARY_KEYS = (
     "time_on_stop_master",
     "time_on_stop_slave",
     "min_stop_margin",
+    # the literature's measures (docs/design.md section 16)
+    "rms_position_error_free",
+    "peak_position_error_free",
+    "rms_position_error_contact",
+    "peak_position_error_contact",
+    "rms_force_error_free",
+    "rms_force_error_contact",
+    "peak_force_error_contact",
+    "energy_operator",
+    "energy_environment",
+    "energy_network_final",
+    "energy_network_min",
+    "felt_stiffness",
+    "environment_stiffness",
+    "transparency_static",
+    "transparency_lowfreq",
 )
 
 UNITS = {
@@ -107,6 +141,21 @@ UNITS = {
     "time_on_stop_master": "s",
     "time_on_stop_slave": "s",
     "min_stop_margin": "rad",
+    "rms_position_error_free": "rad",
+    "peak_position_error_free": "rad",
+    "rms_position_error_contact": "rad",
+    "peak_position_error_contact": "rad",
+    "rms_force_error_free": "N m",
+    "rms_force_error_contact": "N m",
+    "peak_force_error_contact": "N m",
+    "energy_operator": "J",
+    "energy_environment": "J",
+    "energy_network_final": "J",
+    "energy_network_min": "J",
+    "felt_stiffness": "N/m",
+    "environment_stiffness": "N/m",
+    "transparency_static": "1",
+    "transparency_lowfreq": "1",
 }
 
 # Slack when comparing times built as k * dt, so that 40.000000000000004 - 35 counts as 5.
@@ -448,6 +497,140 @@ def stop_margin(q: Any, limits=JOINT_LIMITS) -> float:
     return float(np.min(margins)) if q.shape[0] else math.nan
 
 
+def coupling_torque(z_d: Any, tau_ext: Any, Mbar: Any, Bbar: Any, dt: float,
+                    sign: float) -> np.ndarray:  # fmt: skip
+    """The coupling torque ``tau_c`` (N m, (N, 2)) that drove a side's target dynamics
+    ``Mbar ddq_d + Bbar dq_d = tau_c + sign tau_ext`` from sample k to k + 1, recovered exactly
+    from the zero-order-hold step of the impedance layer: ``dq_d+ = Phi dq_d + Gam u``, so
+    ``u = Gam^-1 (dq_d+ - Phi dq_d)``. ``z_d`` (N, 4) the desired states at each tick's
+    start; ``sign`` +1 at the master, -1 at the slave. The last row is NaN (no next state)."""
+    from scipy.linalg import expm
+
+    z_d = _series("z_d", z_d, ncols=(4,))
+    tau_ext = _series("tau_ext", tau_ext, ncols=(2,))
+    _same_length(z_d=z_d, tau_ext=tau_ext)
+    dt = checks.positive("dt", dt, "s")
+    minv = np.linalg.inv(np.asarray(Mbar, dtype=float))
+    a = np.zeros((4, 4))
+    a[:2, :2] = -minv @ np.asarray(Bbar, dtype=float)
+    a[:2, 2:] = minv
+    big = expm(a * dt)  # [[Phi, Gam], [0, I]] of the velocity subsystem
+    phi, gam = big[:2, :2], big[:2, 2:]
+    out = np.full_like(tau_ext, np.nan)
+    dq = z_d[:, 2:]
+    u = np.linalg.solve(gam, (dq[1:] - dq[:-1] @ phi.T).T).T
+    out[:-1] = u - sign * tau_ext[:-1]
+    return out
+
+
+def network_energy(dt: float, dq_md: Any, tau_md: Any, dq_sd: Any, tau_sd: Any) -> np.ndarray:
+    """Energy (J) stored in the communication block (couplings and channel) after each tick,
+    ``E(k) = -sum_{i<=k} dt (tau_md . dq_md + tau_sd . dq_sd)``: what the two sides' target
+    dynamics put into it minus what they took out (the discrete observer of the TDPA). A
+    passive block keeps ``E >= 0``. NaN rows (the last) count as 0."""
+    dt = checks.positive("dt", dt, "s")
+    p = np.sum(np.asarray(tau_md) * np.asarray(dq_md), axis=1) + np.sum(
+        np.asarray(tau_sd) * np.asarray(dq_sd), axis=1
+    )
+    return -dt * np.cumsum(np.nan_to_num(p, nan=0.0))
+
+
+def stiffness(force: Any, depth: Any, mask: Any = None) -> float:
+    """Least-squares stiffness ``sum F d / sum d^2`` (N/m) through the contact point, over the
+    samples of ``mask`` where the depth ``d`` (m) past the contact point is positive; NaN if
+    there are none."""
+    f = np.asarray(force, dtype=float)
+    d = np.asarray(depth, dtype=float)
+    keep = d > 0 if mask is None else _mask(mask, d.size) & (d > 0)
+    if not keep.any():
+        return math.nan
+    return float(np.sum(f[keep] * d[keep]) / np.sum(d[keep] ** 2))
+
+
+def transparency(
+    q_m: Any, tau_op: Any, q_s: Any, tau_env: Any, wall_distance: float, mask: Any,
+    params=None, tip_radius: float | None = None,
+) -> tuple[float, float]:  # fmt: skip
+    """``(felt, environment)`` stiffness (N/m) along the wall normal ``x`` over ``mask``: the
+    hand force ``F_x`` (from ``tau = J^T F``) against the tip's depth past the contact point
+    ``x = wall_distance - tip_radius``, the operator's at the master, the wall's at the slave.
+    Their ratio is the transparency (Lawrence 1993: the impedance transmitted to the operator
+    against the environment's; 1 is transparent). Master and slave arms share ``params``."""
+    from .arm import ArmParams
+    from .defaults import TIP_RADIUS
+
+    params = ArmParams() if params is None else params
+    contact_x = float(wall_distance) - (TIP_RADIUS if tip_radius is None else tip_radius)
+    l1, l2 = params.l1, params.l2
+    out = []
+    for q, tau in ((q_m, tau_op), (q_s, tau_env)):
+        q = _series("q", q, ncols=(2,))
+        tau = _series("tau", tau, ncols=(2,))
+        keep = _mask(mask, q.shape[0])
+        q1, q12 = q[:, 0], q[:, 0] + q[:, 1]
+        j11, j12 = -l1 * np.sin(q1) - l2 * np.sin(q12), -l2 * np.sin(q12)
+        j21, j22 = l1 * np.cos(q1) + l2 * np.cos(q12), l2 * np.cos(q12)
+        with np.errstate(divide="ignore", invalid="ignore"):  # singular poses: not in contact
+            force = (j22 * tau[:, 0] - j21 * tau[:, 1]) / (j11 * j22 - j12 * j21)  # J^-T tau, x
+        depth = l1 * np.cos(q1) + l2 * np.cos(q12) - contact_x
+        out.append(stiffness(force, depth, keep))
+    return out[0], out[1]
+
+
+def _lowpass(t: np.ndarray, x: np.ndarray, width: float) -> np.ndarray:
+    """Centred moving average of ``x`` (N, k) over ``width`` s (a ~1/width Hz low-pass)."""
+    n = max(1, int(round(width / float(np.median(np.diff(t)))))) if t.size > 1 else 1
+    kernel = np.ones(n) / n
+    return np.stack([np.convolve(x[:, j], kernel, mode="same") for j in range(x.shape[1])], 1)
+
+
+def _rms_peak(x: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    if not mask.any():
+        return math.nan, math.nan
+    n = _norms(x[mask])
+    return float(np.sqrt(np.mean(n * n))), float(np.max(n))
+
+
+def _literature(series, t, driven, contact_window, static, contact_threshold, wall_distance,
+                params, dt) -> dict[str, float]:  # fmt: skip
+    """The literature's measures of :func:`summarize` (docs/design.md section 16)."""
+    q_m, q_s = np.asarray(series["q_m"]), np.asarray(series["q_s"])
+    tau_op, tau_env = np.asarray(series["tau_op"]), np.asarray(series["tau_env"])
+    touching = _norms(tau_env) > contact_threshold
+    free = driven & ~touching
+    contact = touching & (
+        np.ones_like(touching) if contact_window is None else window_mask(t, *contact_window)
+    )
+    e = q_m - q_s
+    f = tau_op - tau_env
+    out = {}
+    out["rms_position_error_free"], out["peak_position_error_free"] = _rms_peak(e, free)
+    out["rms_position_error_contact"], out["peak_position_error_contact"] = _rms_peak(e, contact)
+    out["rms_force_error_free"] = _rms_peak(f, free)[0]
+    out["rms_force_error_contact"], out["peak_force_error_contact"] = _rms_peak(f, contact)
+    out["energy_operator"] = float(energy(t, operator_power(tau_op, series["dq_m"]))[-1])
+    out["energy_environment"] = float(energy(t, operator_power(tau_env, series["dq_s"]))[-1])
+    out["energy_network_final"] = out["energy_network_min"] = math.nan
+    if "tau_md" in series and dt is not None:
+        e_net = network_energy(dt, np.asarray(series["z_md"])[:, 2:], series["tau_md"],
+                               np.asarray(series["z_sd"])[:, 2:], series["tau_sd"])  # fmt: skip
+        if np.isfinite(e_net).all() and e_net.size:
+            out["energy_network_final"] = float(e_net[-1])
+            out["energy_network_min"] = float(min(0.0, e_net.min()))
+    felt = env = low = math.nan
+    if wall_distance is not None and contact.any():
+        felt, env = transparency(q_m, tau_op, q_s, tau_env, wall_distance, static, params)
+        lp = {k: _lowpass(t, np.asarray(series[k]), 1.0) for k in ("q_m", "tau_op", "q_s")}
+        lp_env = _lowpass(t, tau_env, 1.0)
+        lf_felt, lf_env = transparency(lp["q_m"], lp["tau_op"], lp["q_s"], lp_env,
+                                       wall_distance, contact, params)  # fmt: skip
+        low = lf_felt / lf_env if lf_env and math.isfinite(lf_env) else math.nan
+    out["felt_stiffness"], out["environment_stiffness"] = felt, env
+    out["transparency_static"] = felt / env if env and math.isfinite(env) else math.nan
+    out["transparency_lowfreq"] = low
+    return out
+
+
 def summarize(
     series: Mapping[str, Any],
     *,
@@ -459,6 +642,9 @@ def summarize(
     min_duration: float = 0.5,
     contact_threshold: float = CONTACT_THRESHOLD,
     bound: float = STABILITY_BOUND,
+    wall_distance: float | None = None,
+    params=None,
+    dt: float | None = None,
 ) -> dict[str, float | bool]:
     """Every scalar metric of one run, keyed by :data:`SUMMARY_KEYS` (units in :data:`UNITS`).
 
@@ -468,6 +654,13 @@ def summarize(
     delay-free RMS; ``t_release`` (s) the time the operator lets go, None if never;
     ``contact_window`` (s) limits the static-contact search, default the whole run (free motion
     finds none, as ``|tau_env|`` stays below ``contact_threshold``).
+
+    The literature's measures (``*_position_error_*``, ``*_force_error_*``, energies,
+    transparency; docs/design.md section 16) split the driven window into samples without
+    contact and the contact window's samples in contact (``|tau_env| > contact_threshold``).
+    The network energy needs ``z_md``, ``z_sd``, ``tau_md``, ``tau_sd`` in ``series``
+    (:func:`coupling_torque`) and ``dt``; the stiffnesses need ``wall_distance`` (m, the wall
+    face in the slave's base frame) and the arms' ``params`` (default ``ArmParams()``).
 
     NaN marks a metric that does not apply: ``final_coordination_error`` without a release,
     ``rms_delay_free_deviation`` without the free run, ``rms_prediction_error`` without a
@@ -521,6 +714,9 @@ def summarize(
         "time_on_stop_master": time_on_stop(t, q_m),
         "time_on_stop_slave": time_on_stop(t, q_s),
         "min_stop_margin": min(stop_margin(q_m), stop_margin(q_s)),
+        **_literature(
+            series, t, driven, contact_window, static, contact_threshold, wall_distance, params, dt
+        ),
     }
 
 

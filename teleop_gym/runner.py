@@ -107,7 +107,7 @@ def run_config(
     free = None
     if delay_free_partner and isinstance(controller, str):
         free = series if name == "delay_free" else _play(delay_free_twin(config), seed)[0]
-    summary = summarize_series(config.scenario, series, free, config.duration)
+    summary = summarize_series(config.scenario, series, free, config.duration, config=config)
     # whether the run's declared delay bounds (T*, T+) lie where Lemma 2 certifies predictive
     # PD's prediction error (None: the solvers failed); info["lemma2"] says why
     summary["lemma2_certified"] = info["lemma2"]["certified"]
@@ -230,12 +230,15 @@ def _record(
 
 
 def summarize_series(
-    sc: str | Scenario, series, free, duration: float, whole: bool = False
+    sc: str | Scenario, series, free, duration: float, whole: bool = False, config=None
 ) -> dict[str, Any]:
     """The metrics of one run's ``series`` (and its ``T = 0`` partner ``free``, or None) with
     the scenario's windows: the row :func:`run_scenario` reports, for other recorders.
     ``whole``: measure over the whole series instead (driven and, with a wall, contact window;
-    no release), for a run that follows no script, e.g. a person's (:mod:`teleop_gym.play`)."""
+    no release), for a run that follows no script, e.g. a person's (:mod:`teleop_gym.play`).
+    ``config``: the run's :class:`~teleop_gym.config.TeleopConfig`, whose gains, tick, wall
+    and arms the network energy and the stiffnesses need (NaN without it; the wall and arms
+    default to the scenario's and the nominal arm)."""
     sc = get_scenario(sc)
     s = dict(series)
     keep = np.isfinite(s["q_s"]).all(axis=1)
@@ -258,11 +261,24 @@ def summarize_series(
     if whole:
         driven, t_release = (float(s["t"][0]), end), None
         contact = driven if sc.contact else None
+    wall_distance, params, dt = (sc.wall_distance if sc.contact else None), None, None
+    if config is not None:
+        wall_distance = config.wall_distance if config.wall else None
+        params, dt = config.master_params, config.dt
+        if "z_md" in s and np.isfinite(s["z_md"]).all() and np.isfinite(s["z_sd"]).all():
+            g = config.gains
+            s["tau_md"] = metrics.coupling_torque(s["z_md"], s["tau_op"], g.Mbar_m, g.Bbar_m,
+                                                  dt, 1.0)  # fmt: skip
+            s["tau_sd"] = metrics.coupling_torque(s["z_sd"], s["tau_env"], g.Mbar_s, g.Bbar_s,
+                                                  dt, -1.0)  # fmt: skip
     summary = metrics.summarize(
         {k: s[k] for k in _SUMMARY_INPUTS if k in s},
         window=driven,
         t_release=t_release,
         contact_window=contact,
+        wall_distance=wall_distance,
+        params=params,
+        dt=dt,
     )
     summary["stable"] = bool(summary["stable"]) and bool(keep.all())
     summary["simulated_s"] = float(duration)
@@ -271,4 +287,5 @@ def summarize_series(
 
 _SUMMARY_INPUTS = (
     "t", "q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "zhat", "z", "q_m_free", "q_s_free",
+    "z_md", "z_sd", "tau_md", "tau_sd",
 )  # fmt: skip

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -19,14 +20,32 @@ from .base import (
     bounded_observation,
     side_observation,
 )
+from .classics import (
+    GainCondition,
+    PDDampingHalf,
+    SmithMasterHalf,
+    SmithSlaveHalf,
+    TDPAHalf,
+    WaveIntegralHalf,
+    pd_damping_condition,
+)
 from .couplings import COMPENSATION_MODES, PDHalf, PredictivePDHalf, WaveHalf, resolve_compensation
 from .gains import PAPER_E, Gains
 from .impedance import ImpedanceLayer
 from .residual import ResidualHalf, with_residual
 
 __all__ = [
+    "ALL_CONTROLLERS",
+    "CLASSICS",
     "COMPENSATION_MODES",
     "CONTROLLERS",
+    "GainCondition",
+    "PDDampingHalf",
+    "SmithMasterHalf",
+    "SmithSlaveHalf",
+    "TDPAHalf",
+    "WaveIntegralHalf",
+    "pd_damping_condition",
     "OBS_BOUND",
     "ResidualHalf",
     "bounded_observation",
@@ -46,7 +65,10 @@ __all__ = [
     "resolve_compensation",
 ]
 
+# the paper's comparison (its benchmark tables) and the literature's classics (the grid)
 CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free")
+CLASSICS = ("pd_damping", "tdpa", "smith", "wave_matched")
+ALL_CONTROLLERS = CONTROLLERS + CLASSICS
 
 
 def make_controller(
@@ -58,6 +80,8 @@ def make_controller(
     rate_max: float = 0.0,
     wave: dict | None = None,
     symmetric: bool | None = None,
+    delay_bounds: tuple[float, float] | None = None,
+    options: dict | None = None,
 ) -> Controller:
     """Build a controller by name, or pass a user's :class:`Controller` through.
 
@@ -73,6 +97,11 @@ def make_controller(
     if symmetric, else ``"max"``) and a ``"measured"`` forced onto an asymmetric channel warns;
     ``None`` leaves ``"auto"`` to :class:`~teleop_gym.system.TeleopSystem`, which resolves it
     from the channel it runs (see :func:`resolve_compensation`).
+
+    The classics (:data:`CLASSICS`, docs/design.md section 16): ``"pd_damping"`` (options
+    ``{"damping": D}``; its gain condition is checked against ``delay_bounds = (T*_f, T*_b)``
+    (s), stored as ``controller.gain_condition`` and warned about when it fails),
+    ``"tdpa"``, ``"smith"`` and ``"wave_matched"`` (options ``{"b": ...}``).
     """
     checks.choice("compensation", compensation, COMPENSATION_MODES)
     if symmetric is not None:
@@ -81,9 +110,9 @@ def make_controller(
         if symmetric is None:
             return spec
         return resolve_compensation(spec, bool(symmetric) or spec.zero_delay)
-    if spec not in CONTROLLERS:
+    if spec not in ALL_CONTROLLERS:
         raise ValueError(
-            f"controller must be one of {CONTROLLERS} or a Controller object, actual value: "
+            f"controller must be one of {ALL_CONTROLLERS} or a Controller object, actual value: "
             f"{spec!r}"
         )
     gains = Gains.from_spec(gains)
@@ -95,8 +124,14 @@ def make_controller(
             f"compensation={compensation!r} applies to 'predictive_pd' only, not {spec!r}"
         )
 
+    if options is not None and spec not in ("pd_damping", "wave_matched"):
+        raise ValueError(f"options given for controller {spec!r}; it takes none")
+
     def half(cls, side, **kw):
         return cls(side, gains=gains, theta_hat0=theta[side], dt=dt, **kw)
+
+    if spec in CLASSICS:
+        return _classic(spec, half, options or {}, delay_bounds)
 
     if spec in ("predictive_pd", "delay_free"):
         kw = {"compensation": compensation}
@@ -114,6 +149,31 @@ def make_controller(
         return Controller(half(PDHalf, "master"), half(PDHalf, "slave"), spec)
     kw = {"rate_max": rate_max, **(wave or {})}
     return Controller(half(WaveHalf, "master", **kw), half(WaveHalf, "slave", **kw), spec)
+
+
+def _classic(spec: str, half, options: dict, delay_bounds) -> Controller:
+    if spec == "pd_damping":
+        checks.keys("pd_damping options", options, ("damping",))
+        ctrl = Controller(half(PDDampingHalf, "master", **options),
+                          half(PDDampingHalf, "slave", **options), spec)  # fmt: skip
+        if delay_bounds is not None:
+            condition = pd_damping_condition(
+                ctrl.master.gains.Kp,
+                ctrl.master.total_damping(),
+                ctrl.slave.total_damping(),
+                delay_bounds,
+            )
+            ctrl.gain_condition = condition
+            if not condition.holds:
+                warnings.warn(str(condition), UserWarning, stacklevel=4)
+        return ctrl
+    if spec == "tdpa":
+        return Controller(half(TDPAHalf, "master"), half(TDPAHalf, "slave"), spec)
+    if spec == "smith":
+        return Controller(half(SmithMasterHalf, "master"), half(SmithSlaveHalf, "slave"), spec)
+    checks.keys("wave_matched options", options, ("b",))
+    return Controller(half(WaveIntegralHalf, "master", **options),
+                      half(WaveIntegralHalf, "slave", **options), spec)  # fmt: skip
 
 
 def _theta_per_side(theta_hat: Any) -> dict[str, np.ndarray]:
