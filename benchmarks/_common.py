@@ -69,7 +69,8 @@ _DECIMATE = 10  # plot every 10th tick (10 ms): smooth at the figures' size, 10x
 class Play:
     """One simulation. ``delay``: None (the scenario's), a constant (s), or
     ``(mean, amplitude)`` (s) of ``T(t) = mean + amplitude sin t``. ``impedance``: the factor
-    on Mbar, Bbar of eq (40). ``noise_std`` (N m): the operator's torque noise."""
+    on Mbar, Bbar of eq (40). ``noise_std`` (N m): the operator's torque noise. ``loss``: the
+    probability that a packet is lost, each way (Bernoulli; needs a ``delay``)."""
 
     scenario: str
     controller: str
@@ -79,17 +80,22 @@ class Play:
     backend: str = "pybullet"
     duration: float | None = None
     noise_std: float = 0.0
+    loss: float = 0.0
 
     def delay_spec(self) -> Any:
-        if isinstance(self.delay, tuple):
-            mean, amplitude = self.delay
-            if amplitude == 0:
-                return float(mean)
-            return {"type": "sinusoid", "mean": mean, "amplitude": amplitude}
-        return self.delay
+        delay = self.delay
+        if isinstance(delay, tuple):
+            mean, amplitude = delay
+            delay = float(mean) if amplitude == 0 else {
+                "type": "sinusoid", "mean": mean, "amplitude": amplitude}  # fmt: skip
+        if self.loss:
+            if delay is None:
+                raise ValueError(f"a play with loss {self.loss!r} needs an explicit delay")
+            return {"delay": delay, "loss": float(self.loss)}
+        return delay
 
     def is_delay_free(self) -> bool:
-        return self.controller == "delay_free" or self.delay_spec() == 0.0
+        return self.controller == "delay_free" or (self.delay_spec() == 0.0 and not self.loss)
 
 
 # Learned residuals shipped in baselines/models (seed 0 of each): benchmark label -> model.
@@ -136,7 +142,11 @@ def canonical(p: Play) -> Play:
         return p
     controller = "delay_free" if p.controller in ("predictive_pd", "delay_free") else p.controller
     return dataclasses.replace(
-        p, scenario=_FAMILY.get(p.scenario, p.scenario), controller=controller, delay=0.0
+        p,
+        scenario=_FAMILY.get(p.scenario, p.scenario),
+        controller=controller,
+        delay=0.0,
+        loss=0.0,
     )
 
 
@@ -147,7 +157,7 @@ def twin(p: Play) -> Play:
     dynamics the residual is meant to bring the delayed system towards (objective 4).
     """
     base = p.controller.split("+")[0]
-    return canonical(dataclasses.replace(p, controller=base, delay=0.0))
+    return canonical(dataclasses.replace(p, controller=base, delay=0.0, loss=0.0))
 
 
 def sweep_delay(mean: float, ratio: float, cap: float) -> tuple[float, float]:
@@ -160,23 +170,26 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def play(p: Play, figures: Sequence[tuple[str, Play]] = ()) -> dict[str, Any]:
+def play(p: Play, figures: Sequence[tuple[str, Play]] = (), series: bool = True) -> dict[str, Any]:
     """Simulate ``p``; return its metrics and the joint series needed for pairing.
 
     ``figures``: ``(path, shown)`` pairs; a case figure (paper Figs. 3-7 style) titled after
     the play ``shown`` (one that :func:`canonical` maps to ``p``) is drawn for each path and
     returned as PNG bytes (``"figures"``: ``{path: bytes}``), for the caller to write: a worker
-    on another machine cannot write into the caller's folder.
+    on another machine cannot write into the caller's folder. ``series``: False leaves the
+    joint series out of the result (no pairing; a grid of thousands of runs keeps its memory).
     """
     start, cpu = time.perf_counter(), time.process_time()
     res = run_config(play_config(p), p.seed, delay_free_partner=False)
     return _result(res.series, res.metrics, figures, time.perf_counter() - start,
-                   time.process_time() - cpu)  # fmt: skip
+                   time.process_time() - cpu, series)  # fmt: skip
 
 
-def _result(series, metrics, figures, wall_s: float, cpu_s: float) -> dict[str, Any]:
+def _result(series, metrics, figures, wall_s: float, cpu_s: float,
+            keep: bool = True) -> dict[str, Any]:  # fmt: skip
     """A play's result slot: the case figures drawn from ``series`` (PNG bytes by path), the
-    metrics, the joint series needed for pairing and the run's wall and CPU seconds."""
+    metrics, the joint series needed for pairing (None unless ``keep``) and the run's wall and
+    CPU seconds."""
     drawn = {}
     for path, shown in figures:
         buffer = io.BytesIO()
@@ -186,15 +199,17 @@ def _result(series, metrics, figures, wall_s: float, cpu_s: float) -> dict[str, 
         "figures": drawn,
         "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
         "simulated_s": float(metrics["simulated_s"]),
-        "series": {k: series[k] for k in ("t", "q_m", "q_s")},
+        "series": {k: series[k] for k in ("t", "q_m", "q_s")} if keep else None,
         "wall_s": wall_s,
         "cpu_s": cpu_s,
     }
 
 
 def batchable(p: Play) -> bool:
-    """Whether the batched engine runs ``p``: the numpy plant and a built-in controller."""
-    return p.backend == "numpy" and p.controller in CONTROLLERS
+    """Whether the batched engine runs ``p``: the numpy plant and a controller of its kernel."""
+    from teleop_gym.batch import ENGINE_CONTROLLERS
+
+    return p.backend == "numpy" and p.controller in ENGINE_CONTROLLERS
 
 
 def play_config(p: Play):
@@ -209,7 +224,8 @@ def play_config(p: Play):
     )  # fmt: skip
 
 
-def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64) -> list[Any]:
+def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64,
+               series: bool = True) -> list[Any]:  # fmt: skip
     """:func:`play` for many numpy plays at once, on the batched engine (both cores in this
     process): the same configs (:func:`play_config`), seeds, metrics and figures
     (``drawings``: ``{play: [(path, shown), ...]}``); an env of a batch equals its per-env run
@@ -247,7 +263,7 @@ def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64) -> list[An
             system = engine.systems[e]
             metrics["lemma2_certified"] = channel_certificate(
                 system.channel, system.controller.master.gains)["certified"]  # fmt: skip
-            out[i] = _result(s, metrics, drawings.get(plays[i], ()), wall, cpu_s)
+            out[i] = _result(s, metrics, drawings.get(plays[i], ()), wall, cpu_s, series)
     return out
 
 
@@ -282,6 +298,7 @@ def run_plays(
     progress: bool = True,
     ray: str | None = None,
     batch: bool = True,
+    series: bool = True,
 ) -> tuple[dict[Play, dict], Any]:
     """Run every distinct canonical play of ``plays``; returns ``{canonical play: result}``.
 
@@ -294,6 +311,7 @@ def run_plays(
     that raises does not stop the others: its result holds NaN metrics and the failure
     (:func:`failures`). ``batch``: run the numpy plays of built-in controllers on the batched
     engine in this process (:func:`play_batch`, figures included), the rest as above.
+    ``series``: False keeps only the metrics of each play (see :func:`play`).
     """
     drawings: dict[Play, list[tuple[str, Play]]] = {}
     for shown, path in figures:
@@ -304,7 +322,7 @@ def run_plays(
     # a play's numbers do not depend on which stages ran
     batched = [p for p in todo if batchable(p)] if batch else []
     pooled = [p for p in todo if not (batch and batchable(p))]
-    tasks = [(p, drawings.get(p, ())) for p in pooled]
+    tasks = [(p, drawings.get(p, ()), series) for p in pooled]
     labels = [_label(p) for p in pooled]
     with ThreadPoolExecutor(max_workers=1) as thread:
         side_future = thread.submit(side_work) if side_work and (workers > 1 or ray) else None
@@ -312,7 +330,7 @@ def run_plays(
         done = run_tasks(play, tasks, labels, workers=workers, ray=ray, progress=bar.update)
         if batched:
             try:
-                done += play_batch(batched, drawings)
+                done += play_batch(batched, drawings, series=series)
             except Exception as err:  # noqa: BLE001 - every play of the batch fails, reported
                 import traceback
 
@@ -332,6 +350,8 @@ def run_plays(
 def _label(p: Play) -> str:
     """The benchmark cell of a play, as a failure report names it."""
     delay = "scenario delay" if p.delay is None else f"delay {p.delay!r}"
+    if p.loss:
+        delay += f" / loss {p.loss:g}"
     return (f"{p.scenario} / {p.controller} / seed {p.seed} / {delay} / impedance "
             f"{p.impedance:g} / {p.backend}")  # fmt: skip
 

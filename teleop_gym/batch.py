@@ -43,14 +43,18 @@ from .channel import (
     make_channel,
 )
 from .config import TeleopConfig, build_system
-from .control import PDHalf, PredictivePDHalf, WaveHalf
+from .control import PDDampingHalf, PDHalf, PredictivePDHalf, TDPAHalf, WaveHalf
 from .control.base import history_ticks
 from .operator import Hold, ImpedanceOperator, MinJerk, Piecewise, Sinusoid
 
-__all__ = ["BatchEngine", "UNSUPPORTED", "batch_series"]
+__all__ = ["BatchEngine", "ENGINE_CONTROLLERS", "UNSUPPORTED", "batch_series"]
+
+# the controllers the kernel runs (kernels.loop's kinds); smith and wave_matched run per env
+ENGINE_CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free", "pd_damping", "tdpa")
 
 UNSUPPORTED = (
-    "the batched engine runs the built-in controllers (predictive_pd, pd, wave, delay_free) "
+    "the batched engine runs the built-in controllers (predictive_pd, pd, wave, delay_free, "
+    "pd_damping, tdpa) "
     "with the scenarios' scripted operators, without faults; {what} runs on the per-env path "
     "(gymnasium.make('PredPDTeleop-v0', ...) or teleop_gym.runner.run_config)"
 )
@@ -236,8 +240,14 @@ class BatchEngine:
                 f[b + L.INIT_ZHAT : b + L.INIT_ZHAT + 8] = half.zhat_hist.initial
                 f[b + L.INIT_REC : b + L.INIT_REC + 6] = half.received.initial
                 self.rstamp[e, h] = -1
-            elif kind == L.PD:
+            elif kind in (L.PD, L.TDPA):
                 f[b + L.REM : b + L.REM + 4] = half.remote_z
+                if kind == L.TDPA:
+                    f[b + L.T_EIN], f[b + L.T_EOUT] = half.energy_in, half.energy_out
+                    f[b + L.T_ERX], f[b + L.T_DISS] = half.remote_energy_in, half.dissipated
+                    f[b + L.T_MINW] = half.min_observer
+            elif kind == L.PD_DAMPING:
+                f[b + L.REM : b + L.REM + 2] = half.remote_q
             else:
                 f[b + L.REM + 2 : b + L.REM + 4] = half.remote_q
         pf[L.P_KP : L.P_KP + 4] = master._Kp
@@ -254,6 +264,12 @@ class BatchEngine:
                     f"env {e} needs {master.own.length} ticks of history, the batch holds "
                     f"{self.history}: pass its config in capacity="
                 )
+        elif kind == L.PD_DAMPING:
+            if not np.array_equal(master.damping, slave.damping):
+                raise ValueError(UNSUPPORTED.format(
+                    what=f"pd_damping with different damping per side ({master.damping}, "
+                    f"{slave.damping})"))  # fmt: skip
+            pf[L.P_DAMP : L.P_DAMP + 2] = master.damping
         elif kind == L.WAVE:
             pf[L.P_WB : L.P_WB + 2] = master.b
             pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
@@ -573,7 +589,8 @@ def _system(config: TeleopConfig):
 
 def _kind(loop, master, slave) -> int:
     for cls, kind in ((PredictivePDHalf, loop.PREDICTIVE), (PDHalf, loop.PD),
-                      (WaveHalf, loop.WAVE)):  # fmt: skip
+                      (WaveHalf, loop.WAVE), (PDDampingHalf, loop.PD_DAMPING),
+                      (TDPAHalf, loop.TDPA)):  # fmt: skip
         if type(master) is cls and type(slave) is cls:
             return kind
     raise ValueError(UNSUPPORTED.format(what=f"the halves {master!r}, {slave!r}"))

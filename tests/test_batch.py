@@ -166,3 +166,19 @@ def test_what_the_engine_cannot_run_is_refused_with_the_reason() -> None:
         BatchEngine(config, 1, stability_bound=float("nan"))
     with pytest.raises(ValueError, match="role"):
         BatchEngine(config, 2, role="pilot")
+
+
+@pytest.mark.parametrize("controller", ["pd_damping", "tdpa"])
+def test_classics_on_the_engine_equal_the_per_env_path(controller) -> None:
+    """PD + damping and TDPA (control.classics) on the kernel: free motion and contact, a
+    constant, a time-varying and a lossy (50 %, the grid's worst) delay, 8 s with operator
+    noise; TDPA's energies (observer, dissipation) are part of its state, so every series
+    agreeing means its passivity controller acted on the same ticks."""
+    delays = (0.3, {"type": "sinusoid", "mean": 0.55, "amplitude": 0.22},
+              {"delay": {"type": "sinusoid", "mean": 0.55, "amplitude": 0.22}, "loss": 0.5})  # fmt: skip
+    entries = [(case, {"controller": controller, "delay": d, "duration": 8.0,
+                       "operator_noise": 0.05})
+               for case in ("case1.1", "case1.2") for d in delays]  # fmt: skip
+    configs = _configs(entries)
+    worst = _assert_batch_equals_per_env(configs, range(len(configs)))
+    assert max(worst) <= TOL

@@ -119,7 +119,7 @@ class PDDampingHalf(_CouplingHalf):
                  damping=DEFAULT_DAMPING) -> None:  # fmt: skip
         super().__init__(side, gains, theta_hat0, dt)
         self.damping = checks.nonnegative_vector("damping D", damping, 2, "N m s/rad")
-        self._kp = np.asarray(self.gains.Kp, dtype=float)
+        self._damping = self.damping.tolist()
 
     def total_damping(self) -> np.ndarray:
         """``Bbar_i + D`` (N m s/rad, 2x2): the side's whole damping in the condition."""
@@ -136,9 +136,13 @@ class PDDampingHalf(_CouplingHalf):
         if packet is not None:
             self.remote_q = packet.payload
             self.last_age = view.t - packet.time
-        z_d = self.layer._zd
-        tau_c = self._kp @ (self.remote_q - z_d[:2]) - self.damping * z_d[2:]
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c.tolist())
+        qd1, qd2, vd1, vd2 = self.layer._zd.tolist()
+        r1, r2 = self.remote_q.tolist()
+        p11, p12, p21, p22 = self._Kp
+        d1, d2 = self._damping
+        e1, e2 = r1 - qd1, r2 - qd2
+        tau_c = (p11 * e1 + p12 * e2 - d1 * vd1, p21 * e1 + p22 * e2 - d2 * vd2)
+        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
 
     def state(self) -> np.ndarray:
         return np.concatenate([self.layer.z_d, self.remote_q, self.layer.theta_hat])

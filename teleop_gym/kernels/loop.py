@@ -15,7 +15,8 @@ links' own generators' streams, copied into ring buffers between calls.
 
 Indices: side ``h`` is 0 (master) or 1 (slave); link ``l`` is 0 (forward, sent by the master,
 received by the slave) or 1 (backward), so link ``l`` is sent by side ``l`` and received by
-side ``1 - l``. Controller kinds: :data:`PREDICTIVE`, :data:`PD`, :data:`WAVE`.
+side ``1 - l``. Controller kinds: :data:`PREDICTIVE`, :data:`PD`, :data:`WAVE`,
+:data:`PD_DAMPING` and :data:`TDPA` (control.classics).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from . import impedance as _imp
 from .impedance import impedance_step
 from .plant import SCRATCH, step_env
 
-PREDICTIVE, PD, WAVE = 0, 1, 2
+PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA = 0, 1, 2, 3, 4
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
 NO_LOSS, BERNOULLI, GILBERT = 0, 1, 2
 HOLD, SINE_REF, MINJERK = 0, 1, 2
@@ -77,7 +78,10 @@ ZD, TH, ZHAT, REM, WOUT, ENERGY, AGE, INIT_OWN, INIT_ZHAT, INIT_REC, SIDE_W = (
     37,
     43,
 )  # within a side; REM: PD's remote z (4), or the
-# wave's incoming wave (2) and remote q_d (2)
+# wave's incoming wave (2) and remote q_d (2), or pd_damping's remote q_d (2)
+# TDPA's energies (J) sit in the predictor's slots, which only PREDICTIVE uses: put in, taken
+# out, the newest remote E_in received, dissipated by the passivity controller, smallest W
+T_EIN, T_EOUT, T_ERX, T_DISS, T_MINW = ZHAT, ZHAT + 1, ZHAT + 2, ZHAT + 3, ZHAT + 4
 F_LINK = F_SIDE + 2 * SIDE_W
 HORIZON, HELD, DELAY, LINK_W = 0, 1, 7, 8  # within a link: horizon, held payload (6), delay
 F_TAU_OP = F_LINK + 2 * LINK_W  # (2)
@@ -105,6 +109,7 @@ P_WB = P_KD + 4  # (2)
 P_WSQRT2B = P_WB + 2  # (2)
 P_WKW = P_WSQRT2B + 2  # (2)
 P_WSCALE = P_WKW + 2
+P_DAMP = P_WB  # pd_damping's D (2) in the wave's b slots, which only WAVE uses
 P_LINK = P_WSCALE + 1
 PROFILE_WIDTH = 4 + 3 * 32  # a smooth random delay of up to 32 terms
 PROF, BOUND, JITTER, LOSS, PLINK_W = (
@@ -391,6 +396,12 @@ def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
     elif kind == PD:
         for i in range(4):
             payload[i] = f[b + ZD + i]
+    elif kind == PD_DAMPING:  # q_d
+        payload[0], payload[1] = f[b + ZD], f[b + ZD + 1]
+    elif kind == TDPA:  # z_d, E_in
+        for i in range(4):
+            payload[i] = f[b + ZD + i]
+        payload[4] = f[b + T_EIN]
     else:  # WAVE: u_m = sqrt(2b) dq_md - v_m (and its mirror at the slave), then q_d
         for j in range(2):
             out = pf[P_WSQRT2B + j] * f[b + ZD + 2 + j] - f[b + REM + j]
@@ -485,6 +496,33 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out
                 f[b + REM + i] = f[held + i]
             f[b + AGE] = k * dt - stamp * dt
         c1, c2 = _pd(pf, f, b, f[b + REM], f[b + REM + 1], f[b + REM + 2], f[b + REM + 3])
+    elif kind == PD_DAMPING:  # Kp (q_rd - q_d) - D dq_d
+        if stamp >= 0:
+            f[b + REM], f[b + REM + 1] = f[held], f[held + 1]
+            f[b + AGE] = k * dt - stamp * dt
+        e1, e2 = f[b + REM] - f[b + ZD], f[b + REM + 1] - f[b + ZD + 1]
+        c1 = pf[P_KP] * e1 + pf[P_KP + 1] * e2 - pf[P_DAMP] * f[b + ZD + 2]
+        c2 = pf[P_KP + 2] * e1 + pf[P_KP + 3] * e2 - pf[P_DAMP + 1] * f[b + ZD + 3]
+    elif kind == TDPA:  # PD, then the passivity observer and controller (TDPAHalf.act)
+        if stamp >= 0:
+            for i in range(4):
+                f[b + REM + i] = f[held + i]
+            f[b + T_ERX] = max(f[b + T_ERX], f[held + 4])
+            f[b + AGE] = k * dt - stamp * dt
+        c1, c2 = _pd(pf, f, b, f[b + REM], f[b + REM + 1], f[b + REM + 2], f[b + REM + 3])
+        v1, v2 = f[b + ZD + 2], f[b + ZD + 3]
+        flow = dt * (c1 * v1 + c2 * v2)
+        if flow > 0.0:
+            allowed = max(f[b + T_ERX] - f[b + T_EOUT], 0.0)
+            if flow > allowed:
+                alpha = (flow - allowed) / (dt * (v1 * v1 + v2 * v2))
+                c1, c2 = c1 - alpha * v1, c2 - alpha * v2
+                f[b + T_DISS] += flow - allowed
+                flow = allowed
+            f[b + T_EOUT] += flow
+        else:
+            f[b + T_EIN] -= flow
+        f[b + T_MINW] = min(f[b + T_MINW], f[b + T_ERX] - f[b + T_EOUT])
     else:  # WAVE
         w = b + REM  # incoming wave (2), remote q_d (2)
         if stamp >= 0:
