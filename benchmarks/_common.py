@@ -33,7 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop_gym import defaults
-from teleop_gym.control import CONTROLLERS, Gains
+from teleop_gym.control import Gains
 from teleop_gym.metrics import SUMMARY_KEYS
 from teleop_gym.parallel import TaskFailure, run_tasks
 from teleop_gym.runner import delay_free_deviation, run_config

@@ -174,8 +174,8 @@ def test_classics_on_the_engine_equal_the_per_env_path(controller) -> None:
     constant, a time-varying and a lossy (50 %, the grid's worst) delay, 8 s with operator
     noise; TDPA's energies (observer, dissipation) are part of its state, so every series
     agreeing means its passivity controller acted on the same ticks."""
-    delays = (0.3, {"type": "sinusoid", "mean": 0.55, "amplitude": 0.22},
-              {"delay": {"type": "sinusoid", "mean": 0.55, "amplitude": 0.22}, "loss": 0.5})  # fmt: skip
+    varying = {"type": "sinusoid", "mean": 0.55, "amplitude": 0.22}
+    delays = (0.3, varying, {"delay": varying, "loss": 0.5})
     entries = [(case, {"controller": controller, "delay": d, "duration": 8.0,
                        "operator_noise": 0.05})
                for case in ("case1.1", "case1.2") for d in delays]  # fmt: skip
