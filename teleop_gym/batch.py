@@ -43,18 +43,28 @@ from .channel import (
     make_channel,
 )
 from .config import TeleopConfig, build_system
-from .control import PDDampingHalf, PDHalf, PredictivePDHalf, TDPAHalf, WaveHalf
+from .control import (
+    PDDampingHalf,
+    PDHalf,
+    PredictivePDHalf,
+    SmithMasterHalf,
+    SmithSlaveHalf,
+    TDPAHalf,
+    WaveHalf,
+    WaveIntegralHalf,
+)
 from .control.base import history_ticks
 from .operator import Hold, ImpedanceOperator, MinJerk, Piecewise, Sinusoid
 
 __all__ = ["BatchEngine", "ENGINE_CONTROLLERS", "UNSUPPORTED", "batch_series"]
 
-# the controllers the kernel runs (kernels.loop's kinds); smith and wave_matched run per env
-ENGINE_CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free", "pd_damping", "tdpa")
+# the controllers the kernel runs (kernels.loop's kinds): every built-in one
+ENGINE_CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free", "pd_damping", "tdpa", "smith",
+                      "wave_matched")  # fmt: skip
 
 UNSUPPORTED = (
     "the batched engine runs the built-in controllers (predictive_pd, pd, wave, delay_free, "
-    "pd_damping, tdpa) "
+    "pd_damping, tdpa, smith, wave_matched) "
     "with the scenarios' scripted operators, without faults; {what} runs on the per-env path "
     "(gymnasium.make('PredPDTeleop-v0', ...) or teleop_gym.runner.run_config)"
 )
@@ -134,7 +144,7 @@ class BatchEngine:
         self.G = np.array([*_limits(), *bands[0], *bands[1], metrics.CONTACT_THRESHOLD])
         self.hist = np.zeros((n, 2, self.history, L.H_W))
         self.rstamp = np.full((n, 2, self.history), -1, i8)
-        self.buf = z((n, 2, self.buffer, 8))
+        self.buf = z((n, 2, self.buffer, 2 + L.PAYLOAD))
         self.ub = z((n, 2, 2, _U))
         self.lmat = z((n, 8, 28))
         self.noise = z((n, self.noise_terms, 4))
@@ -248,6 +258,22 @@ class BatchEngine:
                     f[b + L.T_MINW] = half.min_observer
             elif kind == L.PD_DAMPING:
                 f[b + L.REM : b + L.REM + 2] = half.remote_q
+            elif kind == L.SMITH:
+                if h == 0:
+                    f[b + L.S_ZM : b + L.S_ZM + 4] = half.zm
+                    f[b + L.S_ZHAT : b + L.S_ZHAT + 4] = half.zhat
+                    f[b + L.INIT_OWN : b + L.INIT_OWN + 4] = half.own.initial
+                else:
+                    f[b + L.REM : b + L.REM + 4] = half.remote_z
+            elif kind == L.WAVE_INT:
+                f[b + L.REM : b + L.REM + 2] = half.wave_in
+                f[b + L.W_SENT : b + L.W_SENT + 2] = half.sent_integral
+                f[b + L.W_SENT_E] = half.sent_energy
+                f[b + L.W_RX : b + L.W_RX + 2] = half.rx_integral
+                f[b + L.W_RX_E] = half.rx_energy
+                f[b + L.W_APPLIED : b + L.W_APPLIED + 2] = half.applied_integral
+                f[b + L.W_TAKEN] = half.taken_energy
+                f[b + L.ENERGY] = half.energy_in
             else:
                 f[b + L.REM + 2 : b + L.REM + 4] = half.remote_q
         pf[L.P_KP : L.P_KP + 4] = master._Kp
@@ -270,6 +296,27 @@ class BatchEngine:
                     what=f"pd_damping with different damping per side ({master.damping}, "
                     f"{slave.damping})"))  # fmt: skip
             pf[L.P_DAMP : L.P_DAMP + 2] = master.damping
+        elif kind == L.SMITH:
+            length = master.own.length
+            if length > self.history:
+                raise ValueError(
+                    f"env {e} needs {length} ticks of history, the batch holds "
+                    f"{self.history}: pass its config in capacity="
+                )
+            pi[L.Q_HLEN] = length
+            pi[L.Q_KMAX] = master.delay_ticks
+            self.lmat[e] = 0.0
+            self.lmat[e, :4, :4] = master.A
+            self.lmat[e, :4, 4:8] = master.B
+            self.lmat[e, :4, 8:10] = master.G
+            self.hist[e, 0, 0, L.H_ZHAT : L.H_ZHAT + 4] = master.model.get(0)
+            self.hist[e, 1, :length, :16] = master._powers[:length].reshape(length, 16)
+        elif kind == L.WAVE_INT:
+            if not np.array_equal(master.b, slave.b):
+                raise ValueError(UNSUPPORTED.format(
+                    what=f"wave_matched with a different b per side ({master.b}, {slave.b})"))  # fmt: skip
+            pf[L.P_WB : L.P_WB + 2] = master.b
+            pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
         elif kind == L.WAVE:
             pf[L.P_WB : L.P_WB + 2] = master.b
             pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
@@ -590,9 +637,11 @@ def _system(config: TeleopConfig):
 def _kind(loop, master, slave) -> int:
     for cls, kind in ((PredictivePDHalf, loop.PREDICTIVE), (PDHalf, loop.PD),
                       (WaveHalf, loop.WAVE), (PDDampingHalf, loop.PD_DAMPING),
-                      (TDPAHalf, loop.TDPA)):  # fmt: skip
+                      (TDPAHalf, loop.TDPA), (WaveIntegralHalf, loop.WAVE_INT)):  # fmt: skip
         if type(master) is cls and type(slave) is cls:
             return kind
+    if type(master) is SmithMasterHalf and type(slave) is SmithSlaveHalf:
+        return loop.SMITH
     raise ValueError(UNSUPPORTED.format(what=f"the halves {master!r}, {slave!r}"))
 
 
@@ -608,7 +657,7 @@ def _sizes(config: TeleopConfig) -> tuple[int, int, int, int]:
     _refuse_unsupported(config)
     channel = make_channel(copy.deepcopy(config.delay), dt=config.dt)
     history = history_ticks(channel.t_max, config.dt)
-    if config.controller not in ("predictive_pd", "delay_free"):
+    if config.controller not in ("predictive_pd", "delay_free", "smith"):
         history = 1
     links = (channel.forward, channel.backward)
     buffer = max(link.max_buffer for link in links) + 1

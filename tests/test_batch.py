@@ -168,9 +168,9 @@ def test_what_the_engine_cannot_run_is_refused_with_the_reason() -> None:
         BatchEngine(config, 2, role="pilot")
 
 
-@pytest.mark.parametrize("controller", ["pd_damping", "tdpa"])
+@pytest.mark.parametrize("controller", ["pd_damping", "tdpa", "smith", "wave_matched"])
 def test_classics_on_the_engine_equal_the_per_env_path(controller) -> None:
-    """PD + damping and TDPA (control.classics) on the kernel: free motion and contact, a
+    """The classics (control.classics) on the kernel: free motion and contact, a
     constant, a time-varying and a lossy (50 %, the grid's worst) delay, 8 s with operator
     noise; TDPA's energies (observer, dissipation) are part of its state, so every series
     agreeing means its passivity controller acted on the same ticks."""

@@ -484,3 +484,28 @@ def test_bounded_observation_matches_nan_to_num_then_clip():
         want = np.clip(np.nan_to_num(other, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
         got = bounded_observation(other)
         assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_a_copied_or_pickled_controller_runs_like_one_built_by_name() -> None:
+    """A Controller object given to a config is deep-copied per system (and pickled to worker
+    processes): the copy's impedance layers must keep ``_zd``/``_th`` as views of their own
+    state row, or the desired trajectory that is sent and read freezes at q0 while the kernel
+    updates the row (a bug of 7e54609). Same series as the controller built by name."""
+    import copy
+    import pickle
+
+    from teleop_gym.config import TeleopConfig
+    from teleop_gym.control import make_controller
+    from teleop_gym.runner import run_config
+
+    ref = run_config(TeleopConfig.make("case1.2", controller="predictive_pd", backend="numpy",
+                                       duration=3.0), 0, delay_free_partner=False)  # fmt: skip
+    for clone in (copy.deepcopy, lambda c: pickle.loads(pickle.dumps(c))):
+        ctrl = clone(make_controller("predictive_pd"))
+        layer = ctrl.master.layer
+        assert np.shares_memory(layer._zd, layer._state)
+        assert np.shares_memory(layer._th, layer._state)
+        cfg = TeleopConfig.make("case1.2", controller=ctrl, backend="numpy", duration=3.0)
+        got = run_config(cfg, 0, delay_free_partner=False)
+        for name in ("q_m", "q_s", "z_md", "z_sd", "tau_m", "tau_s"):
+            np.testing.assert_array_equal(got.series[name], ref.series[name], err_msg=name)

@@ -368,7 +368,7 @@ class WaveIntegralHalf(_CouplingHalf):
         wave = (self.rx_integral - self.applied_integral) / self.dt
         cost = 0.5 * self.dt * float(wave @ wave)
         available = self.rx_energy - self.taken_energy
-        if cost > available:  # energy limiter: never take out more than was sent
+        if cost > available and cost > 0.0:  # energy limiter: never take out more than sent
             wave = wave * math.sqrt(max(available, 0.0) / cost)
             cost = max(available, 0.0)
         self.taken_energy += cost

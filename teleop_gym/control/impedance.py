@@ -93,6 +93,16 @@ class ImpedanceLayer:
         self._th[:] = theta_hat0
         self._tau = np.empty(2)
 
+    def __setstate__(self, state: dict) -> None:
+        # a copy or an unpickled layer: _zd and _th must be views of *its* state row again
+        # (deepcopy and pickle copy each array on its own, so the views would come back as
+        # detached arrays that the kernel never updates)
+        self.__dict__.update(state)
+        _load_kernel()
+        k = _K
+        self._zd = self._state[k.ZD : k.ZD + 4]
+        self._th = self._state[k.TH : k.TH + 3]
+
     @property
     def z_d(self) -> np.ndarray:
         """Desired state ``[q_d; dq_d]`` (rad, rad/s) at the start of the current tick."""

@@ -15,8 +15,9 @@ links' own generators' streams, copied into ring buffers between calls.
 
 Indices: side ``h`` is 0 (master) or 1 (slave); link ``l`` is 0 (forward, sent by the master,
 received by the slave) or 1 (backward), so link ``l`` is sent by side ``l`` and received by
-side ``1 - l``. Controller kinds: :data:`PREDICTIVE`, :data:`PD`, :data:`WAVE`,
-:data:`PD_DAMPING` and :data:`TDPA` (control.classics).
+side ``1 - l``. Controller kinds: :data:`PREDICTIVE`, :data:`PD`, :data:`WAVE`, and the
+classics of control.classics: :data:`PD_DAMPING`, :data:`TDPA`, :data:`SMITH`,
+:data:`WAVE_INT`.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from . import impedance as _imp
 from .impedance import impedance_step
 from .plant import SCRATCH, step_env
 
-PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA = 0, 1, 2, 3, 4
+PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA, SMITH, WAVE_INT = 0, 1, 2, 3, 4, 5, 6
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
 NO_LOSS, BERNOULLI, GILBERT = 0, 1, 2
 HOLD, SINE_REF, MINJERK = 0, 1, 2
@@ -47,7 +48,8 @@ RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES, 
     6,
 )
 TOL = 1e-9  # s, the links' arrival tolerance (channel._TOL)
-PAYLOAD = 6  # widest packet (predictive PD: z_d, tau_ext)
+PAYLOAD = 7  # widest packet (the Smith predictor's slave: z_d, tau_ext, the stamp it used)
+PRED = 6  # predictive PD's packet: z_d, tau_ext
 # columns of a recorded tick (rec[e, i, :]), the runner's series
 REC_COLUMNS = (
     "t", "q_m1", "q_m2", "dq_m1", "dq_m2", "q_s1", "q_s2", "dq_s1", "dq_s2",
@@ -82,8 +84,17 @@ ZD, TH, ZHAT, REM, WOUT, ENERGY, AGE, INIT_OWN, INIT_ZHAT, INIT_REC, SIDE_W = (
 # TDPA's energies (J) sit in the predictor's slots, which only PREDICTIVE uses: put in, taken
 # out, the newest remote E_in received, dissipated by the passivity controller, smallest W
 T_EIN, T_EOUT, T_ERX, T_DISS, T_MINW = ZHAT, ZHAT + 1, ZHAT + 2, ZHAT + 3, ZHAT + 4
+# The Smith master: the model zm (4) and the prediction zhat (4) in the predictor's slots, its
+# own z_md history in H_OWN and the model's in H_ZHAT; A^m (16) in the slave's history rows;
+# the model's A, B, G in the predictor map's rows 0-3 (columns 0-3, 4-7, 8-9)
+S_ZM, S_ZHAT = ZHAT, ZHAT + 4
+# The matched wave: wave_in in REM, wave_out in WOUT, the port's energy in ENERGY, the rest in
+# the predictor's slots: sent integral (2), sent energy, received integral (2), received
+# energy, applied integral (2), and the energy taken out in INIT_OWN
+W_SENT, W_SENT_E, W_RX, W_RX_E = ZHAT, ZHAT + 2, ZHAT + 3, ZHAT + 5
+W_APPLIED, W_TAKEN = ZHAT + 6, INIT_OWN
 F_LINK = F_SIDE + 2 * SIDE_W
-HORIZON, HELD, DELAY, LINK_W = 0, 1, 7, 8  # within a link: horizon, held payload (6), delay
+HORIZON, HELD, DELAY, LINK_W = 0, 1, 8, 9  # within a link: horizon, held payload (7), delay
 F_TAU_OP = F_LINK + 2 * LINK_W  # (2)
 F_TAU_REF = F_TAU_OP + 2  # (2, 2): each half's own torque
 F_TAU_OUT = F_TAU_REF + 4  # (2, 2): each side's torque after the agent's
@@ -146,7 +157,7 @@ G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
 # links' packets in flight (arrival key, stamp, payload); ub (N, 2, 2, U) the loss and jitter
 # variates; lmat (N, 8, 28) the predictor maps; noise (N, n, 4) the operator's noise
 # (omega, phase per joint); trace (N, 2, 3, n) trace delays (times, delays, slopes)
-H_OWN, H_ZHAT, H_REC, H_W = 0, 6, 14, 20
+H_OWN, H_ZHAT, H_REC, H_W = 0, PAYLOAD, PAYLOAD + 8, 2 * PAYLOAD + 8
 # a side's z_d, theta_hat and its parameters are kernels.impedance's rows, in place
 assert (TH - ZD, MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN) == (
     _imp.TH,
@@ -377,7 +388,7 @@ def _operator(st, pf, pi, noise, t, q, dq, ref, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
+def _emit(f, st, pf, pi, hist, h, k, dt, tau_ext, payload):
     """Side ``h``'s packet at tick ``k`` (each half's ``emit``) into ``payload`` (6,)."""
     b = F_SIDE + h * SIDE_W
     kind = pi[Q_KIND]
@@ -402,6 +413,25 @@ def _emit(f, st, pf, pi, hist, h, k, tau_ext, payload):
         for i in range(4):
             payload[i] = f[b + ZD + i]
         payload[4] = f[b + T_EIN]
+    elif kind == SMITH:
+        r = k % pi[Q_HLEN]
+        for i in range(4):
+            payload[i] = f[b + ZD + i]
+        if h == 0:  # the master keeps its own z_md by tick
+            for i in range(4):
+                hist[0, r, H_OWN + i] = payload[i]
+            st[I_SIDE + OWN_NEWEST] = k
+        else:  # the slave: tau_env and the stamp of the master packet it used last tick
+            payload[4], payload[5] = tau_ext[0], tau_ext[1]
+            payload[6] = float(st[I_LINK + HELD_STAMP])  # link 0 (forward) is its inbox
+    elif kind == WAVE_INT:  # the wave integral and energy sent (WaveIntegralHalf.emit)
+        o1 = pf[P_WSQRT2B] * f[b + ZD + 2] - f[b + REM]
+        o2 = pf[P_WSQRT2B + 1] * f[b + ZD + 3] - f[b + REM + 1]
+        f[b + WOUT], f[b + WOUT + 1] = o1, o2
+        f[b + W_SENT] = f[b + W_SENT] + dt * o1
+        f[b + W_SENT + 1] = f[b + W_SENT + 1] + dt * o2
+        f[b + W_SENT_E] += 0.5 * dt * (o1 * o1 + o2 * o2)
+        payload[0], payload[1], payload[2] = f[b + W_SENT], f[b + W_SENT + 1], f[b + W_SENT_E]
     else:  # WAVE: u_m = sqrt(2b) dq_md - v_m (and its mirror at the slave), then q_d
         for j in range(2):
             out = pf[P_WSQRT2B + j] * f[b + ZD + 2 + j] - f[b + REM + j]
@@ -471,7 +501,7 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out
         own_at = 8 if h == 0 else 14  # master: [zhat, own, remote, zhat(j)]
         rem_at = 14 if h == 0 else 8  # slave: [zhat, remote, own, zhat(j)]
         jr = j % length
-        for i in range(PAYLOAD):
+        for i in range(PRED):
             v[own_at + i] = f[b + INIT_OWN + i] if j < 0 else hist[h, jr, H_OWN + i]
             if remote_row == -1:
                 v[rem_at + i] = f[b + INIT_REC + i]
@@ -523,6 +553,73 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out
         else:
             f[b + T_EIN] -= flow
         f[b + T_MINW] = min(f[b + T_MINW], f[b + T_ERX] - f[b + T_EOUT])
+    elif kind == SMITH and h == 1:  # the slave: PD on the held master z_md
+        if stamp >= 0:
+            for i in range(4):
+                f[b + REM + i] = f[held + i]
+            f[b + AGE] = k * dt - stamp * dt
+        c1, c2 = _pd(pf, f, b, f[b + REM], f[b + REM + 1], f[b + REM + 2], f[b + REM + 3])
+    elif kind == SMITH:  # the master (SmithMasterHalf.act)
+        length = pi[Q_HLEN]
+        d = pi[Q_KMAX]  # the forward delay (ticks) before the slave reports one
+        for i in range(4):
+            zr[i] = f[b + S_ZM + i]
+        if stamp >= 0:
+            f[b + AGE] = k * dt - stamp * dt
+            if f[held + 6] >= 0.0:
+                d = stamp - 1 - np.int64(f[held + 6])
+            m = k - stamp
+            if m < length:
+                jr = stamp % length
+                pr = m % length
+                for r in range(4):
+                    acc = 0.0
+                    for c in range(4):
+                        acc += hist[1, pr, 4 * r + c] * (f[held + c] - hist[0, jr, H_ZHAT + c])
+                    zr[r] = f[b + S_ZM + r] + acc
+            else:
+                st[ib + STALE] += 1
+        for i in range(4):
+            f[b + S_ZHAT + i] = zr[i]
+        c1, c2 = _pd(pf, f, b, zr[0], zr[1], zr[2], zr[3])
+        # the slave's tick k as the model expects it: master stamp k - d, tau_env held
+        u = k - d
+        ur = u % length
+        t1 = f[held + 4] if stamp >= 0 else 0.0
+        t2 = f[held + 5] if stamp >= 0 else 0.0
+        for r in range(4):
+            v[r] = f[b + INIT_OWN + r] if u < 0 else hist[0, ur, H_OWN + r]
+        for r in range(4):
+            a_z, b_u = 0.0, 0.0
+            for c in range(4):
+                a_z += lmat[r, c] * f[b + S_ZM + c]
+                b_u += lmat[r, 4 + c] * v[c]
+            v[4 + r] = a_z + b_u - (lmat[r, 8] * t1 + lmat[r, 9] * t2)
+        nr = (k + 1) % length
+        for r in range(4):
+            f[b + S_ZM + r] = v[4 + r]
+            hist[0, nr, H_ZHAT + r] = v[4 + r]
+    elif kind == WAVE_INT:  # WaveIntegralHalf.act
+        if stamp >= 0:
+            f[b + W_RX], f[b + W_RX + 1] = f[held], f[held + 1]
+            f[b + W_RX_E] = max(f[b + W_RX_E], f[held + 2])
+            f[b + AGE] = k * dt - stamp * dt
+        w1 = (f[b + W_RX] - f[b + W_APPLIED]) / dt
+        w2 = (f[b + W_RX + 1] - f[b + W_APPLIED + 1]) / dt
+        cost = 0.5 * dt * (w1 * w1 + w2 * w2)
+        available = f[b + W_RX_E] - f[b + W_TAKEN]
+        if cost > available and cost > 0.0:
+            scale = math.sqrt(max(available, 0.0) / cost)
+            w1, w2 = w1 * scale, w2 * scale
+            cost = max(available, 0.0)
+        f[b + W_TAKEN] += cost
+        f[b + W_APPLIED] = f[b + W_APPLIED] + dt * w1
+        f[b + W_APPLIED + 1] = f[b + W_APPLIED + 1] + dt * w2
+        f[b + REM], f[b + REM + 1] = w1, w2
+        o1, o2 = f[b + WOUT], f[b + WOUT + 1]
+        f[b + ENERGY] += 0.5 * dt * (o1 * o1 + o2 * o2) - cost
+        c1 = pf[P_WSQRT2B] * w1 - pf[P_WB] * f[b + ZD + 2]
+        c2 = pf[P_WSQRT2B + 1] * w2 - pf[P_WB + 1] * f[b + ZD + 3]
     else:  # WAVE
         w = b + REM  # incoming wave (2), remote q_d (2)
         if stamp >= 0:
@@ -580,9 +677,9 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         for i in range(8):
             rec[i_rec, 25 + i] = f[F_SIDE + ZHAT + i]
     payload = work[3, 0:6]
-    _emit(f, st, pf, pi, hist, 0, k, tau_op, payload)
+    _emit(f, st, pf, pi, hist, 0, k, dt, tau_op, payload)
     _send(f, st, pf, pi, buf, ub, 0, k, dt, payload)
-    _emit(f, st, pf, pi, hist, 1, k, tau_env, payload)
+    _emit(f, st, pf, pi, hist, 1, k, dt, tau_env, payload)
     _send(f, st, pf, pi, buf, ub, 1, k, dt, payload)
     _receive(f, st, pf, pi, buf, trace, hist, rstamp, 0, k, dt)
     _receive(f, st, pf, pi, buf, trace, hist, rstamp, 1, k, dt)
