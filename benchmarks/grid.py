@@ -78,7 +78,7 @@ class GridConfig:
     profiles: tuple[str, ...] = PROFILES
     tasks: tuple[str, ...] = ("free", "contact")
     seeds: int = 3
-    durations: tuple[tuple[str, float], ...] = (("free", 10.0), ("contact", 12.0))  # s
+    durations: tuple[tuple[str, float], ...] = (("free", 8.0), ("contact", 10.0))  # s
     controllers: tuple[str, ...] = GRID_CONTROLLERS
 
     def __post_init__(self) -> None:

@@ -313,8 +313,8 @@ class BatchEngine:
             self.hist[e, 1, :length, :16] = master._powers[:length].reshape(length, 16)
         elif kind == L.WAVE_INT:
             if not np.array_equal(master.b, slave.b):
-                raise ValueError(UNSUPPORTED.format(
-                    what=f"wave_matched with a different b per side ({master.b}, {slave.b})"))  # fmt: skip
+                what = f"wave_matched with a different b per side ({master.b}, {slave.b})"
+                raise ValueError(UNSUPPORTED.format(what=what))
             pf[L.P_WB : L.P_WB + 2] = master.b
             pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
         elif kind == L.WAVE:
