@@ -225,12 +225,13 @@ def play_config(p: Play):
 
 
 def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64,
-               series: bool = True) -> list[Any]:  # fmt: skip
+               series: bool = True, progress=None) -> list[Any]:  # fmt: skip
     """:func:`play` for many numpy plays at once, on the batched engine (both cores in this
     process): the same configs (:func:`play_config`), seeds, metrics and figures
     (``drawings``: ``{play: [(path, shown), ...]}``); an env of a batch equals its per-env run
     to 1e-9 (``tests/test_batch.py``). A play whose config cannot be built gets its
-    :class:`~teleop_gym.parallel.TaskFailure`; the others run."""
+    :class:`~teleop_gym.parallel.TaskFailure`; the others run. ``progress(n)`` is called after
+    each chunk of ``n`` plays (e.g. a tqdm bar's ``update``)."""
     import traceback
 
     from teleop_gym.batch import BatchEngine, batch_series
@@ -264,6 +265,8 @@ def play_batch(plays: Sequence[Play], drawings=None, chunk: int = 64,
             metrics["lemma2_certified"] = channel_certificate(
                 system.channel, system.controller.master.gains)["certified"]  # fmt: skip
             out[i] = _result(s, metrics, drawings.get(plays[i], ()), wall, cpu_s, series)
+        if progress is not None:
+            progress(len(ids))
     return out
 
 
@@ -330,13 +333,12 @@ def run_plays(
         done = run_tasks(play, tasks, labels, workers=workers, ray=ray, progress=bar.update)
         if batched:
             try:
-                done += play_batch(batched, drawings, series=series)
+                done += play_batch(batched, drawings, series=series, progress=bar.update)
             except Exception as err:  # noqa: BLE001 - every play of the batch fails, reported
                 import traceback
 
                 done += [TaskFailure(_label(p), repr(err), traceback.format_exc())
                          for p in batched]  # fmt: skip
-            bar.update(len(batched))
         side = side_future.result() if side_future else side
     bar.close()
     results: dict[Play, dict] = {}

@@ -22,7 +22,8 @@ every controller in one contact run) and ``grid.json`` (timing and certificates)
 
 The leaderboard ranks, per task, the controllers in every cell by the cell's mean score
 (free motion: ``rms_position_error_free``; contact: ``rms_force_error_contact``); a cell
-with an unstable seed ranks last. It reports each controller's mean rank over the cells.
+with an unstable seed ranks last and scores within 0.1 % tie. It reports each controller's
+mean rank over the cells.
 
 Bring your own controller: :func:`evaluate` runs a user's ``Controller`` (or factory) over
 the same grid, :func:`leaderboard` ranks it with the built-ins' rows of ``grid_runs.csv``.
@@ -64,20 +65,21 @@ RUN_COLUMNS = (
     "profile",
     "round_trip_s",
     "loss",
+    "duration_s",
     "seed",
     *SUMMARY_KEYS,
     "lemma2_certified",
 )
-CELL_KEYS = ("controller", "task", "profile", "round_trip_s", "loss")
+CELL_KEYS = ("controller", "task", "profile", "round_trip_s", "loss", "duration_s")
 
 
 @dataclass(frozen=True)
 class GridConfig:
-    round_trips: tuple[float, ...] = (0.008, 0.1, 0.3, 0.6, 1.1)  # s, 2 T
-    losses: tuple[float, ...] = (0.0, 0.2, 0.5)
+    round_trips: tuple[float, ...] = (0.008, 0.1, 0.2, 0.4, 0.6, 0.8, 1.1)  # s, 2 T
+    losses: tuple[float, ...] = (0.0, 0.1, 0.25, 0.5)
     profiles: tuple[str, ...] = PROFILES
     tasks: tuple[str, ...] = ("free", "contact")
-    seeds: int = 3
+    seeds: int = 5
     durations: tuple[tuple[str, float], ...] = (("free", 8.0), ("contact", 10.0))  # s
     controllers: tuple[str, ...] = GRID_CONTROLLERS
 
@@ -91,6 +93,10 @@ class GridConfig:
             checks.choice("profile", p, PROFILES)
         for t in self.tasks:
             checks.choice("task", t, tuple(TASKS))
+        from teleop_gym.control import ALL_CONTROLLERS
+
+        for c in self.controllers:
+            checks.choice("controller", c, ALL_CONTROLLERS)
         if not isinstance(self.seeds, int) or self.seeds < 2:
             raise ValueError(
                 f"seeds must be an int >= 2 (a confidence interval), got {self.seeds!r}"
@@ -140,18 +146,19 @@ def plays(cfg: GridConfig, controller: str) -> list[tuple[tuple, Play]]:
                 NOISE_STD,
                 loss,
             )
-            out.append(((controller, task, profile, rt, loss, seed), p))
+            out.append(((controller, task, profile, rt, loss, cfg.duration(task), seed), p))
     return out
 
 
 def _row(key: tuple, metrics: dict[str, Any]) -> dict[str, Any]:
-    controller, task, profile, rt, loss, seed = key
+    controller, task, profile, rt, loss, duration, seed = key
     return {
         "controller": controller,
         "task": task,
         "profile": profile,
         "round_trip_s": rt,
         "loss": loss,
+        "duration_s": duration,
         "seed": seed,
         **{k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
     }
@@ -190,7 +197,7 @@ def evaluate(
     in ``__main__``). Same cells, seeds, operator noise and loss draws as the built-ins::
 
         from benchmarks import grid
-        rows = grid.evaluate(make_controller("pd", gains={"Kd": [[8, 0], [0, 3]]}), "pd_kd8")
+        rows = grid.evaluate(make_controller("pd", gains={"Kd": [8.0, 3.0]}), "pd_kd8", workers=2)
         print(grid.leaderboard_markdown(grid.leaderboard(grid.load_runs() + rows)))
     """
     from teleop_gym.config import TeleopConfig
@@ -296,7 +303,8 @@ CELL_COLUMNS = (
 
 def leaderboard(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per task, each controller's mean rank over the cells every controller ran (1 is best;
-    ties share the mean of their ranks; a cell with an unstable seed ranks last), its stable
+    scores within :data:`TIE` tie and share the mean of their ranks; a cell with an unstable
+    seed ranks last), its stable
     cells and its median score."""
     table = cell_table(rows)
     out = []
@@ -307,18 +315,15 @@ def leaderboard(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         for c in mine:
             ok = c["stable"] == c["seeds"] and math.isfinite(c["score"])
             score = c["score"] if ok else math.inf
-            by_cell.setdefault((c["profile"], c["round_trip_s"], c["loss"]), {})[
-                c["controller"]
-            ] = score
+            cell = (c["profile"], c["round_trip_s"], c["loss"], c["duration_s"])
+            by_cell.setdefault(cell, {})[c["controller"]] = score
         shared = [v for v in by_cell.values() if len(v) == len(controllers)]
         if not shared:
             continue
         ranks = {c: [] for c in controllers}
         for scores in shared:
-            order = sorted(scores.values())
             for c, s in scores.items():
-                first = order.index(s)
-                ranks[c].append(first + 1 + (order.count(s) - 1) / 2)
+                ranks[c].append(_rank(s, list(scores.values())))
         for c in controllers:
             cell_rows = [x for x in mine if x["controller"] == c]
             stable = [x for x in cell_rows if x["stable"] == x["seeds"]]
@@ -336,6 +341,21 @@ def leaderboard(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             )
     out.sort(key=lambda r: (list(TASKS).index(r["task"]), r["mean_rank"], r["controller"]))
     return out
+
+
+TIE = 1e-3  # scores within 0.1 % of each other tie (TDPA is PD wherever its controller rests)
+
+
+def _rank(score: float, scores: Sequence[float]) -> float:
+    """1 + the scores better than ``score`` by more than :data:`TIE` (relative) + half the
+    others that tie with it; infinite scores (unstable cells) tie with each other, last."""
+    if math.isinf(score):
+        better = sum(math.isfinite(s) for s in scores)
+        ties = sum(math.isinf(s) for s in scores)
+    else:
+        better = sum(s < score * (1 - TIE) for s in scores)
+        ties = sum(abs(s - score) <= TIE * score for s in scores)
+    return better + 1 + (ties - 1) / 2
 
 
 LEADER_COLUMNS = (
@@ -356,7 +376,8 @@ def leaderboard_markdown(board: Sequence[dict[str, Any]], cfg: GridConfig | None
     lines = [
         f"Mean rank over the grid's cells (round trip {rts} s x loss {losses} x constant and "
         "time-varying "
-        f"delay; {cfg.seeds} operators per cell; a cell with an unstable seed ranks last). "
+        f"delay; {cfg.seeds} operators per cell; a cell with an unstable seed ranks last, "
+        "scores within 0.1 % tie). "
         "Free motion is scored by `rms_position_error_free` (rad), contact by "
         "`rms_force_error_contact` (N m). Generated by `python -m benchmarks.grid` from "
         "`benchmarks/results/grid_runs.csv`.",
@@ -414,6 +435,7 @@ def heatmaps(path: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig, certif
         len(controllers),
         len(cols),
         squeeze=False,
+        layout="constrained",
         figsize=(3.2 * len(cols) + 1, 1.9 * len(controllers) + 0.8),
     )
     rts, losses = list(cfg.round_trips), list(cfg.losses)
@@ -431,14 +453,16 @@ def heatmaps(path: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig, certif
             img = np.full((len(losses), len(rts)), np.nan)
             for a, loss in enumerate(losses):
                 for b, rt in enumerate(rts):
-                    c = table.get((controller, task, profile, rt, loss))
+                    c = table.get((controller, task, profile, rt, loss, cfg.duration(task)))
                     if c is None:
                         continue
                     if c["stable"] == c["seeds"] and math.isfinite(c["score"]):
                         img[a, b] = max(c["score"], 1e-12)
                     else:
                         ax.text(b, a, "x", ha="center", va="center", color="red", fontsize=12)
-            ax.imshow(img, origin="lower", aspect="auto", cmap="viridis", norm=norm)
+            im = ax.imshow(img, origin="lower", aspect="auto", cmap="viridis", norm=norm)
+            if i == len(controllers) - 1:
+                fig.colorbar(im, ax=axes[:, j].tolist(), shrink=0.5, pad=0.02)
             ax.set_xticks(range(len(rts)), [f"{r:g}" for r in rts], fontsize=7)
             ax.set_yticks(range(len(losses)), [f"{p:.0%}" for p in losses], fontsize=7)
             if controller == "predictive_pd" and profile in certified:
@@ -477,7 +501,6 @@ def heatmaps(path: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig, certif
             if i == len(controllers) - 1:
                 ax.set_xlabel("round trip (s)", fontsize=8)
     fig.suptitle("Stability regions and scores (x: a seed unstable; darker is better)", fontsize=10)
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -563,6 +586,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=default_workers())
     parser.add_argument("--seeds", type=int, default=None, help="operators per cell (>= 2)")
     parser.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+    parser.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="rewrite grid.csv, grid.md, fig_grid.png and the README table from "
+        "the --out folder's grid_runs.csv, without running",
+    )
     args = parser.parse_args(argv)
     cfg = QUICK if args.quick else GridConfig()
     if args.seeds is not None:
@@ -577,17 +606,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ["PYTHONWARNINGS"] = "ignore:PD + damping gain condition"
     warnings.filterwarnings("ignore", message="PD \\+ damping gain condition")
     start = time.perf_counter()
-    rows, failed = run(cfg, args.workers)
+    if args.tables_only:
+        rows, failed = load_runs(args.out / "grid_runs.csv"), []
+    else:
+        rows, failed = run(cfg, args.workers)
     runs_s = time.perf_counter() - start
     for f in failed:
         print(f"FAILED {f}", file=sys.stderr)
-    report.write_csv(args.out / "grid_runs.csv", rows, RUN_COLUMNS)
+    if not args.tables_only:
+        report.write_csv(args.out / "grid_runs.csv", rows, RUN_COLUMNS)
     report.write_csv(args.out / "grid.csv", cell_table(rows), CELL_COLUMNS)
     board = leaderboard(rows)
     table = leaderboard_markdown(board, cfg)
     (args.out / "grid.md").write_text(table)
     certified = certified_round_trips(cfg)
     heatmaps(args.out / "fig_grid.png", rows, cfg, certified)
+    if args.tables_only:
+        print(table)
+        if not args.quick and not args.no_readme and args.out == RESULTS:
+            update_readme(Path(__file__).resolve().parent.parent / "README.md", table)
+        return 0
     mins = passivity_record(args.out / "fig_passivity.png", cfg)
     report.write_json(
         args.out / "grid.json",

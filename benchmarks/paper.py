@@ -453,6 +453,27 @@ _METRIC_MEANING = {
     "time_on_stop_slave": "the same for the slave",
     "min_stop_margin": "smallest distance of any joint of either arm to its stop over the run "
     "(negative: past it)",
+    "rms_position_error_free": "RMS of |q_m - q_s| over the driven window's samples out of "
+    "contact (|tau_env| <= 0.05 N m)",
+    "peak_position_error_free": "largest |q_m - q_s| over those samples",
+    "rms_position_error_contact": "RMS of |q_m - q_s| over the contact window's samples in "
+    "contact",
+    "peak_position_error_contact": "largest |q_m - q_s| over those samples",
+    "rms_force_error_free": "RMS of |tau_op - tau_env| out of contact: the operator's effort",
+    "rms_force_error_contact": "RMS of |tau_op - tau_env| over the contact window's samples in "
+    "contact",
+    "peak_force_error_contact": "largest |tau_op - tau_env| over those samples",
+    "energy_operator": "int tau_op . dq_m dt over the run: energy the operator put in",
+    "energy_environment": "int tau_env . dq_s dt over the run: energy the wall received",
+    "energy_network_final": "energy stored in the couplings and channel at the end, "
+    "-sum dt (tau_md . dq_md + tau_sd . dq_sd) (docs/design.md section 16)",
+    "energy_network_min": "its minimum over the run, with 0 at t = 0 (< 0: the network "
+    "produced energy, not passive)",
+    "felt_stiffness": "hand force along the wall normal over the master tip's depth past the "
+    "contact plane, static contact, least squares",
+    "environment_stiffness": "the same at the slave: the wall it pushes",
+    "transparency_static": "felt_stiffness / environment_stiffness (1: transparent)",
+    "transparency_lowfreq": "the same over the whole contact after a 1 s moving average",
 }
 
 _EXTRA_UNITS = {
@@ -561,6 +582,14 @@ def results_readme(cfg: Config) -> str:
         "| `stats_paired.csv` | paired by seed: predictive PD minus PD and minus the oracle, per "
         "case, for the coordination and force errors, mean and 95 % interval |",
         "| `timing.json` | wall time, simulated seconds per wall second |",
+        "| `grid_runs.csv` | `python -m benchmarks.grid`: one row per (controller, task, delay "
+        "kind, round trip, loss, seed) with every metric |",
+        "| `grid.csv`, `grid.md`, `grid.json` | per cell: stable seeds, mean and 95 % interval of "
+        "the task's score, the network's minimum energy, the transparency; the leaderboard; "
+        "timing and certificates |",
+        "| `fig_grid.png`, `fig_passivity.png` | stability-region heat maps per controller with "
+        "the Lemma 2 and gain-condition boundaries; port and network energies of one contact "
+        "run per controller |",
         "",
         "## Columns and units",
         "",
