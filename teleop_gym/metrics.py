@@ -578,10 +578,14 @@ def transparency(
 
 
 def _lowpass(t: np.ndarray, x: np.ndarray, width: float) -> np.ndarray:
-    """Centred moving average of ``x`` (N, k) over ``width`` s (a ~1/width Hz low-pass)."""
+    """Centred moving average of ``x`` (N, k) over ``width`` s (a ~1/width Hz low-pass), by
+    cumulative sums; near the ends the box holds only the samples that exist (no padding)."""
     n = max(1, int(round(width / float(np.median(np.diff(t)))))) if t.size > 1 else 1
-    kernel = np.ones(n) / n
-    return np.stack([np.convolve(x[:, j], kernel, mode="same") for j in range(x.shape[1])], 1)
+    m = x.shape[0]
+    c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])  # c[i] = sum x[:i]
+    end = np.arange(m) + (n - 1) // 2 + 1  # the box of output i is x[end - n : end]
+    lo, hi = np.maximum(end - n, 0), np.minimum(end, m)
+    return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
 
 def _rms_peak(x: np.ndarray, mask: np.ndarray) -> tuple[float, float]:

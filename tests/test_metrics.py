@@ -399,3 +399,65 @@ def test_coordination_error_is_symmetric_and_zero_on_self(x):
 )
 def test_rms_neither_underflows_nor_overflows(x, expected):
     assert metrics.rms(x) == pytest.approx(expected, rel=1e-12)
+
+
+# --- the literature's measures (docs/design.md section 16) -----------------------------------
+
+
+def test_coupling_torque_recovers_the_torque_that_drove_the_layer() -> None:
+    """Drive the layer's zero-order-hold step with known coupling torques: recovered exactly."""
+    from teleop_gym.control.gains import Gains
+    from teleop_gym.control.impedance import zoh
+
+    g = Gains()
+    dt = 1e-3
+    phi, gam = zoh(g.Mbar_s, g.Bbar_s, dt)
+    rng = np.random.default_rng(3)
+    n = 400
+    u = rng.normal(size=(n, 2))
+    tau_ext = rng.normal(size=(n, 2))
+    z = np.zeros((n, 4))
+    for k in range(n - 1):
+        z[k + 1] = phi @ z[k] + gam @ (u[k] - tau_ext[k])  # the slave: sign -1
+    got = metrics.coupling_torque(z, tau_ext, g.Mbar_s, g.Bbar_s, dt, -1.0)
+    np.testing.assert_allclose(got[:-1], u[:-1], atol=1e-9)
+    assert np.isnan(got[-1]).all()
+    # energy into the network: a coupling that only takes energy out of the sides stores it
+    e = metrics.network_energy(dt, z[:, 2:], -z[:, 2:], z[:, 2:], -z[:, 2:])
+    assert (np.diff(e) >= 0).all() and e[-1] > 0
+
+
+def test_stiffness_and_lowpass() -> None:
+    depth = np.array([-0.01, 0.001, 0.002, 0.004])
+    force = 5000.0 * depth
+    assert metrics.stiffness(force, depth) == pytest.approx(5000.0)  # samples past the wall
+    assert math.isnan(metrics.stiffness(force, -np.abs(depth)))
+    t = np.arange(3000) * 1e-3
+    x = np.random.default_rng(0).normal(size=(3000, 2))
+    for width in (1.0, 0.01):
+        n = int(round(width / 1e-3))
+        ref = np.stack([np.convolve(x[:, j], np.ones(n) / n, mode="same") for j in range(2)], 1)
+        got = metrics._lowpass(t, x, width)
+        inner = slice(n, -n)  # where the box is whole
+        np.testing.assert_allclose(got[inner], ref[inner], atol=1e-12)
+        np.testing.assert_allclose(got[0], x[: (n - 1) // 2 + 1].mean(axis=0), atol=1e-12)
+
+
+def test_the_slave_meets_the_walls_stiffness_and_the_operator_a_softer_one() -> None:
+    """Physics: in static contact the slave's hand force over its depth past the wall face is
+    the wall's stiffness (F = k x penetration, 5000 N/m by default); the operator, coupled
+    through Kp, feels a much softer wall (transparency well below 1); the energy the wall
+    received is small and positive; PD's network stores energy (passive)."""
+    from teleop_gym.config import TeleopConfig
+    from teleop_gym.runner import run_config
+
+    cfg = TeleopConfig.make("case1.2", controller="pd", backend="numpy", delay=0.1,
+                            duration=14.0)  # fmt: skip
+    m = run_config(cfg, 0, delay_free_partner=False).metrics
+    assert m["environment_stiffness"] == pytest.approx(cfg.wall_stiffness, rel=0.02)
+    assert 0.0 < m["transparency_static"] < 0.1
+    assert m["transparency_lowfreq"] == pytest.approx(m["transparency_static"], rel=0.2)
+    assert m["energy_environment"] > 0 and m["energy_operator"] > m["energy_environment"]
+    assert m["energy_network_min"] == 0.0 and m["energy_network_final"] > 0
+    assert m["rms_force_error_contact"] < 0.1 and m["peak_force_error_contact"] > 0
+    assert m["rms_position_error_free"] > 0 and m["peak_position_error_free"] > 0
