@@ -456,8 +456,7 @@ _METRIC_MEANING = {
     "rms_position_error_free": "RMS of |q_m - q_s| over the driven window's samples out of "
     "contact (|tau_env| <= 0.05 N m)",
     "peak_position_error_free": "largest |q_m - q_s| over those samples",
-    "rms_position_error_contact": "RMS of |q_m - q_s| over the contact window's samples in "
-    "contact",
+    "rms_position_error_contact": "RMS of |q_m - q_s| over the contact window's samples in contact",
     "peak_position_error_contact": "largest |q_m - q_s| over those samples",
     "rms_force_error_free": "RMS of |tau_op - tau_env| out of contact: the operator's effort",
     "rms_force_error_contact": "RMS of |tau_op - tau_env| over the contact window's samples in "

@@ -44,6 +44,10 @@ CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 AMPLITUDE_STREAM = 7021  # the amplitude factors' stream, apart from every other draw
 METRICS = ("rms_coordination_error", "final_coordination_error", "rms_delay_free_deviation",
            "static_force_reflection_error", "rms_prediction_error")  # fmt: skip
+# stats.csv carries every measure (the README table shows METRICS): the literature's too
+CSV_METRICS = METRICS + tuple(
+    k for k in SUMMARY_KEYS if k not in METRICS and k != "stable" and not k.startswith("time_on")
+)
 RUN_COLUMNS = ("scenario", "controller", "seed", "amplitude_scale", "operator_noise_std",
                "backend", "duration_s", *SUMMARY_KEYS)  # fmt: skip
 
@@ -127,7 +131,7 @@ def cells(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         mine = [r for r in rows if r["scenario"] == case and r["controller"] == controller]
         row: dict[str, Any] = {"scenario": case, "controller": controller, "seeds": len(mine),
                                "stable": sum(bool(r["stable"]) for r in mine)}  # fmt: skip
-        for m in METRICS:
+        for m in CSV_METRICS:
             mean, lo, hi, n = interval([r[m] for r in mine])
             row.update({m: mean, f"{m}_ci_low": lo, f"{m}_ci_high": hi, f"{m}_n": n})
         out.append(row)
@@ -201,7 +205,7 @@ def write(out: Path, rows: Sequence[dict[str, Any]], cfg: StatsConfig) -> list[d
     report.write_csv(out / "stats_runs.csv", rows, RUN_COLUMNS)
     table = cells(rows)
     columns = ["scenario", "controller", "seeds", "stable"]
-    for m in METRICS:
+    for m in CSV_METRICS:
         columns += [m, f"{m}_ci_low", f"{m}_ci_high", f"{m}_n"]
     report.write_csv(out / "stats.csv", table, columns)
     pairs = paired(rows)

@@ -2,7 +2,8 @@
 """Thousands of teleoperators per core with the numbers of the per-env path (design section 15).
 
 :class:`BatchEngine` holds ``N`` environments of the built-in controllers (``predictive_pd``
-in ``"measured"`` and ``"max"`` mode, ``pd``, ``wave``, ``delay_free``) on the analytic plant
+in ``"measured"`` and ``"max"`` mode, ``pd``, ``wave``, ``delay_free`` and the classics
+``pd_damping``, ``tdpa``, ``smith``, ``wave_matched``) on the analytic plant
 and steps them with :func:`teleop_gym.kernels.loop.run`, ``prange`` over environments.
 
 It parses nothing and draws nothing itself. Each env is a :class:`~teleop_gym.config.TeleopConfig`;

@@ -90,7 +90,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     |---|---|---|---|
     | `scenario` | str or Scenario | `"case1.1"` | one of `SCENARIOS` (paper cases, `reach`, `press`) |
     | `delay` | spec | scenario's (`"case1"`) | anything `teleop_gym.channel.make_channel` takes, s |
-    | `controller` | str, Controller or callable | `"predictive_pd"` | `predictive_pd`, `pd`, `wave`, `delay_free`, a Controller, or a factory returning one |
+    | `controller` | str, Controller or callable | `"predictive_pd"` | `predictive_pd`, `pd`, `wave`, `delay_free`, the classics `pd_damping`, `tdpa`, `smith`, `wave_matched` (design section 16), a Controller, or a factory returning one |
     | `role` | str | `"residual"` | `residual`, `operator`, `controller` |
     | `side` | str | `"slave"` | side the agent acts on (residual, controller roles) |
     | `gains` | dict or Gains | eq (40) | overrides of the controller gains |
@@ -243,13 +243,13 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             half = ctrl.master
             return (
                 ["q_m1", "q_m2", "dq_m1", "dq_m2"]
-                + [f"rx_{f}" for f in half.packet_fields]
+                + [f"rx_{f}" for f in half.received_fields]
                 + ["rx_age", "target1", "target2", "x_m1", "x_m2"]
             )
         half = ctrl.half(self.side)
         return (
             ["q1", "q2", "dq1", "dq2", "tau_ext1", "tau_ext2"]
-            + [f"rx_{f}" for f in half.packet_fields]
+            + [f"rx_{f}" for f in half.received_fields]
             + ["rx_age"]
             + list(half.state_fields)
         )
@@ -402,7 +402,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
 
     def _packet_part(self, half, packet, system):
         if packet is None:
-            return np.zeros(half.packet_size), np.array([-1.0])  # age -1: nothing received yet
+            return np.zeros(len(half.received_fields)), np.array([-1.0])  # age -1: none yet
         return np.asarray(packet.payload, dtype=float), np.array([system.t - packet.time])
 
     def _info(self, tick, terms, reason) -> dict:

@@ -46,6 +46,9 @@ from .env import PredPDTeleopEnv
 
 __all__ = ["RANDOMIZE", "EngineEnv", "SB3VecEnv", "TeleopVectorEnv"]
 
+# per controller kind (kernels.loop), the payload width each side receives: (master, slave)
+_RECEIVED = {0: (6, 6), 1: (4, 4), 2: (4, 4), 3: (2, 2), 4: (5, 5), 5: (7, 4), 6: (3, 3)}
+
 RANDOMIZE = (
     "delay_choices",
     "wall_stiffness_range",
@@ -273,11 +276,11 @@ class TeleopVectorEnv(VectorEnv):
         t = I[:, L.I_K] * dt
         x = F[:, L.F_S : L.F_S + 8]
         kind = int(PI[0, L.Q_KIND])
-        size = {L.PREDICTIVE: 6, L.PD: 4, L.WAVE: 4}[kind]
         if self.role == "operator":
             h = 0
         else:
             h = 0 if self.side == "master" else 1
+        size = _RECEIVED[kind][h]  # the layout side h receives (its half's received_fields)
         link = 1 - h
         stamp = I[:, L.I_LINK + link * L.ILINK_W + L.HELD_STAMP]
         held = F[:, L.F_LINK + link * L.LINK_W + L.HELD :][:, :size]
@@ -307,7 +310,19 @@ class TeleopVectorEnv(VectorEnv):
             zd, th = F[:, b + L.ZD : b + L.ZD + 4], F[:, b + L.TH : b + L.TH + 3]
             if kind == L.PREDICTIVE:
                 state = [zd, F[:, b + L.ZHAT : b + L.ZHAT + 8], th]
-            else:
+            elif kind == L.PD_DAMPING:
+                state = [zd, F[:, b + L.REM : b + L.REM + 2], th]
+            elif kind == L.TDPA:  # remote z, the observer W = E_in,remote - E_out
+                w = F[:, b + L.T_ERX] - F[:, b + L.T_EOUT]
+                state = [zd, F[:, b + L.REM : b + L.REM + 4], w[:, None], th]
+            elif kind == L.SMITH and h == 0:
+                state = [zd, F[:, b + L.S_ZHAT : b + L.S_ZHAT + 4], th]
+            elif kind == L.WAVE_INT:  # wave_in, the wave not yet applied
+                debt = (
+                    F[:, b + L.W_RX : b + L.W_RX + 2] - F[:, b + L.W_APPLIED : b + L.W_APPLIED + 2]
+                )
+                state = [zd, F[:, b + L.REM : b + L.REM + 2], debt, th]
+            else:  # PD, WAVE and the Smith slave
                 state = [zd, F[:, b + L.REM : b + L.REM + 4], th]
             obs = np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
         return bounded_observation(obs)

@@ -1,7 +1,8 @@
 """The literature's classics (``teleop_gym/control/classics.py``) hold their defining properties.
 
 Every run is on the numpy plant with a fixed seed. ``WORST`` is the worst cell of the classics'
-grid: a time-varying delay ``0.55 + 0.2 sin t`` (T* = 0.75 s) with 50 % Bernoulli loss each way.
+grid: a time-varying delay ``0.55 + 0.22 sin t`` (T* = 0.77 s, the 1.1 s round trip of
+benchmarks.grid) with 50 % Bernoulli loss each way.
 Figures quoted in comments were measured with these exact runs.
 """
 
@@ -25,7 +26,7 @@ from teleop_gym.control import (
 from teleop_gym.runner import run_config
 
 THETA = ArmParams().theta
-WORST = {"delay": {"type": "sinusoid", "mean": 0.55, "amplitude": 0.2}, "loss": 0.5}
+WORST = {"delay": {"type": "sinusoid", "mean": 0.55, "amplitude": 0.22}, "loss": 0.5}
 TOL = 1e-12  # J: rounding of the energy sums
 
 

@@ -50,6 +50,21 @@ def _compare(env_id: str, n: int, steps: int, seed: int = 5, **kw) -> int:
         ("PredPDTeleop-v0", 300, {"side": "master", "controller": "wave"}),
         ("PredPDTeleopContact-v0", 600, {"role": "controller", "max_torque": (3.0, 1.0)}),
         ("PredPDTeleopPress-v0", 300, {"controller": "pd", "operator_noise": 0.2}),
+        # the classics (docs/design.md section 16), each side's view of each: observation
+        # layouts differ per scheme (the Smith master receives 7 numbers, its slave 4)
+        ("PredPDTeleopContact-v0", 150, {"controller": "pd_damping", "side": "master"}),
+        (
+            "PredPDTeleopContact-v0",
+            150,
+            {"controller": "tdpa", "delay": {"delay": 0.3, "loss": 0.3}},
+        ),
+        ("PredPDTeleop-v0", 150, {"controller": "smith", "side": "master"}),
+        ("PredPDTeleop-v0", 150, {"controller": "smith"}),
+        (
+            "PredPDTeleopContact-v0",
+            150,
+            {"controller": "wave_matched", "delay": {"delay": "case1", "loss": 0.2}},
+        ),
     ],
 )
 def test_each_env_of_the_vector_env_is_the_single_env_with_seed_s_plus_i(env_id, steps, kw):

@@ -126,6 +126,9 @@ class Half(ABC):
 
     packet_fields: tuple[str, ...] = ()
     state_fields: tuple[str, ...] = ()
+    # the layout of the packets this half *receives*, where it differs from its own (a scheme
+    # whose two sides send different things, e.g. the Smith predictor); None: packet_fields
+    remote_packet_fields: tuple[str, ...] | None = None
 
     def __init__(self, side: str) -> None:
         self.side = _check_side(side)
@@ -137,6 +140,13 @@ class Half(ABC):
     @property
     def packet_size(self) -> int:
         return len(self.packet_fields)
+
+    @property
+    def received_fields(self) -> tuple[str, ...]:
+        """The layout of the packets this half receives (its own unless declared)."""
+        return (
+            self.packet_fields if self.remote_packet_fields is None else self.remote_packet_fields
+        )
 
     @abstractmethod
     def reset(self, handshake: Handshake) -> None:
@@ -194,12 +204,13 @@ def _check_side(side: str) -> str:
 def side_observation(q, dq, tau_ext, packet, t: float, half: Half) -> np.ndarray:
     """One side's view as a flat float32 vector: what a learned residual or half may see.
 
-    Layout: ``q (2), dq (2), tau_ext (2)``, the newest received packet's payload (zeros
-    before the first one), its age in s (-1 before the first one) and ``half.state()``.
+    Layout: ``q (2), dq (2), tau_ext (2)``, the newest received packet's payload (layout
+    ``half.received_fields``; zeros before the first one), its age in s (-1 before the first
+    one) and ``half.state()``.
     NaN entries become 0 and entries are bounded by :data:`OBS_BOUND`.
     """
     if packet is None:
-        rx, age = np.zeros(half.packet_size), -1.0
+        rx, age = np.zeros(len(half.received_fields)), -1.0
     else:
         rx, age = packet.payload, t - packet.time
     obs = np.concatenate([q, dq, tau_ext, rx, (age,), half.state()])

@@ -216,6 +216,7 @@ class SmithSlaveHalf(PDHalf):
     """
 
     packet_fields = (*_Z_D, "tau_ext1", "tau_ext2", "used_stamp")
+    remote_packet_fields = _Z_D
 
     def __init__(self, side: str = "slave", gains: Gains | None = None, theta_hat0=None,
                  dt: float = DT) -> None:  # fmt: skip
@@ -249,6 +250,7 @@ class SmithMasterHalf(_CouplingHalf):
     """
 
     packet_fields = _Z_D
+    remote_packet_fields = SmithSlaveHalf.packet_fields
     state_fields = (*_Z_D, "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2", *_THETA_HAT)
 
     def __init__(self, side: str = "master", gains: Gains | None = None, theta_hat0=None,

@@ -40,6 +40,7 @@ class ResidualHalf(Half):
         self.scale = scale
         self.ticks_per_action = ticks_per_action
         self.packet_fields = base.packet_fields
+        self.remote_packet_fields = base.remote_packet_fields
         self.state_fields = base.state_fields
 
     def reset(self, handshake: Handshake) -> None:
