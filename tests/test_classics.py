@@ -52,7 +52,7 @@ def _halves(system):
 # --- layouts ------------------------------------------------------------------------------
 
 
-@pytest.mark.filterwarnings("ignore:PD \\+ damping gain condition")  # T* = 0.75 s: it fails
+@pytest.mark.filterwarnings("ignore:PD \\+ damping gain condition")  # T* = 0.77 s: it fails
 @pytest.mark.parametrize("name", CLASSICS)
 @pytest.mark.parametrize("delay", [0.0, WORST], ids=["zero_delay", "worst"])
 def test_packet_and_state_layouts_match_their_field_names(name, delay):
@@ -109,17 +109,17 @@ def test_tdpa_observer_never_negative_under_worst_cell(tdpa_runs, scenario):
     assert np.all(rec["E_out"][:, 0] <= rec["E_in"][:, 1] + TOL)
     assert np.all(rec["E_out"][:, 1] <= rec["E_in"][:, 0] + TOL)
     # energy did flow: the observer was exercised, not vacuously zero
-    # (measured: case1.1 master E_in 2.31 J, slave E_out 0.327 J; case1.2 0.234 / 0.032 J)
+    # (measured: case1.1 master E_in 2.31 J, slave E_out 0.328 J; case1.2 0.232 / 0.033 J)
     assert rec["E_in"][-1, 0] > 0.1 and rec["E_out"][-1, 1] > 0.01
 
 
 def test_tdpa_passivity_controller_acts_at_retract(tdpa_runs):
     contact = tdpa_runs["case1.2"]["diss"]
-    # measured: master dissipates 1.39e-3 J between 32.5 and 33 s of case1.2; before the
+    # measured: master dissipates 1.15e-3 J between 32.55 and 33 s of case1.2; before the
     # retract (and in all of the 10 s of case1.1) at most ~1e-23 J, rounding
     assert contact[-1, 0] > 1e-3
     assert contact[32_000, 0] < 1e-9  # nothing to do before the retract
-    # and it holds the master's observer at its limit: W = 6.7e-15 J at 33 s (E_out 4.95e-3 J)
+    # and it holds the master's observer at its limit: W = 1.2e-14 J at 33 s (E_out 5.1e-3 J)
     assert 0.0 <= tdpa_runs["case1.2"]["W"][-1, 0] < 1e-9
 
 
@@ -150,7 +150,7 @@ def test_plain_pd_observer_goes_negative_where_tdpa_acts():
         for i, packet in enumerate((tick.packet_m, tick.packet_s)):
             remote_in = 0.0 if packet is None else e_in[1 - i, packet.stamp]
             w[k, i] = remote_in - e_out[i, k + 1]
-    # measured: master min W = -1.14e-3 J at t = 32.66 s (slave -1e-23 J, rounding)
+    # measured: master min W = -0.95e-3 J at t = 32.66 s (slave -1e-23 J, rounding)
     assert w[:, 0].min() < -5e-4
     assert 32.0 < np.argmin(w[:, 0]) * cfg.dt < 33.0
     assert w[:32_000].min() > -1e-9
@@ -347,7 +347,7 @@ def test_wave_matched_receiver_takes_no_more_energy_than_was_sent(scenario):
         assert halves[0].energy_in + halves[1].energy_in >= -TOL  # the channel stores >= 0
     # the limiter did act (wave left for later ticks); measured 0.28 (case1.1), 0.12 (case1.2)
     assert largest_debt > 1e-2
-    # (and energy did flow: measured case1.1 received 1.04 / 1.58 J at master / slave)
+    # (and energy did flow: measured case1.1 received 0.68 / 1.08 J at master / slave)
     assert min(h.rx_energy for h in halves) > 0.05
 
 
