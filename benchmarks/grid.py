@@ -12,18 +12,21 @@ variables, and the classics of docs/design.md section 16) on one grid:
 - :attr:`GridConfig.seeds` operators per cell (torque noise ``NOISE_STD``; loss drawn from the
   seed).
 
-The paper's four controllers run on the batched engine, the classics in worker processes
-(:func:`benchmarks._common.run_plays`). Outputs in ``benchmarks/results/``:
-``grid_runs.csv`` (one row per run, every metric), ``grid.csv`` (per cell: stable seeds,
-mean and 95 % interval of the scores), ``grid.md`` (the leaderboard), ``fig_grid.png``
-(stability-region heat maps with the Lemma 2 certificate's boundary over predictive PD's and
-PD + damping's gain condition over its own), ``fig_passivity.png`` (the network energy of
-every controller in one contact run) and ``grid.json`` (timing and certificates).
+Every controller runs on the batched engine (:func:`benchmarks._common.run_plays`).
+Outputs in ``benchmarks/results/``:
+
+- ``grid_runs.csv``: one row per run, every metric;
+- ``grid.csv``: per cell, stable seeds and the mean and 95 % interval of the scores;
+- ``grid.md``: the leaderboard;
+- ``fig_grid.png``: stability-region heat maps, with the Lemma 2 certificate's boundary over
+  predictive PD's and PD + damping's gain condition over its own;
+- ``fig_passivity.png``: the port and network energies of one contact run per controller;
+- ``grid.json``: timing and certificates.
 
 The leaderboard ranks, per task, the controllers in every cell by the cell's mean score
 (free motion: ``rms_position_error_free``; contact: ``rms_force_error_contact``); a cell
-with an unstable seed ranks last and scores within 0.1 % tie. It reports each controller's
-mean rank over the cells.
+with an unstable seed ranks last and scores equal to 3 significant digits tie. It reports
+each controller's mean rank over the cells.
 
 Bring your own controller: :func:`evaluate` runs a user's ``Controller`` (or factory) over
 the same grid, :func:`leaderboard` ranks it with the built-ins' rows of ``grid_runs.csv``.
@@ -303,59 +306,59 @@ CELL_COLUMNS = (
 
 def leaderboard(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per task, each controller's mean rank over the cells every controller ran (1 is best;
-    scores within :data:`TIE` tie and share the mean of their ranks; a cell with an unstable
-    seed ranks last), its stable
-    cells and its median score."""
+    scores equal to :data:`TIE_DIGITS` significant digits tie and share the mean of their
+    ranks; a cell with an unstable seed ranks last), and over those same cells its stable
+    cells and median score. A task whose controllers share no cell (e.g. rows of grids with
+    other durations) is a ``ValueError``."""
     table = cell_table(rows)
     out = []
     for task in TASKS:
         mine = [c for c in table if c["task"] == task]
+        if not mine:
+            continue
         controllers = sorted({c["controller"] for c in mine})
-        by_cell: dict[tuple, dict[str, float]] = {}
+        by_cell: dict[tuple, dict[str, dict]] = {}
         for c in mine:
-            ok = c["stable"] == c["seeds"] and math.isfinite(c["score"])
-            score = c["score"] if ok else math.inf
             cell = (c["profile"], c["round_trip_s"], c["loss"], c["duration_s"])
-            by_cell.setdefault(cell, {})[c["controller"]] = score
+            by_cell.setdefault(cell, {})[c["controller"]] = c
         shared = [v for v in by_cell.values() if len(v) == len(controllers)]
         if not shared:
-            continue
-        ranks = {c: [] for c in controllers}
-        for scores in shared:
-            for c, s in scores.items():
-                ranks[c].append(_rank(s, list(scores.values())))
-        for c in controllers:
-            cell_rows = [x for x in mine if x["controller"] == c]
-            stable = [x for x in cell_rows if x["stable"] == x["seeds"]]
-            scores = [x["score"] for x in stable if math.isfinite(x["score"])]
-            out.append(
-                {
-                    "task": task,
-                    "controller": c,
-                    "mean_rank": float(np.mean(ranks[c])),
-                    "cells": len(shared),
-                    "stable_cells": len(stable),
-                    "median_score": float(np.median(scores)) if scores else math.nan,
-                    "score_metric": SCORES[task],
-                }
+            raise ValueError(
+                f"the {task} rows of {controllers} share no cell (task, delay kind, round trip, "
+                "loss and duration): run them on the same GridConfig"
             )
+        ranks = {c: [] for c in controllers}
+        for cells in shared:
+            scores = {c: _score(x) for c, x in cells.items()}
+            for c, score in scores.items():
+                ranks[c].append(_rank(score, list(scores.values())))
+        for c in controllers:
+            stable = [v[c] for v in shared if math.isfinite(_score(v[c]))]
+            scores = [x["score"] for x in stable]
+            out.append({"task": task, "controller": c, "mean_rank": float(np.mean(ranks[c])),
+                        "cells": len(shared), "stable_cells": len(stable),
+                        "median_score": float(np.median(scores)) if scores else math.nan,
+                        "score_metric": SCORES[task]})  # fmt: skip
     out.sort(key=lambda r: (list(TASKS).index(r["task"]), r["mean_rank"], r["controller"]))
     return out
 
 
-TIE = 1e-3  # scores within 0.1 % of each other tie (TDPA is PD wherever its controller rests)
+TIE_DIGITS = 3  # scores equal to 3 significant digits tie (TDPA is PD where its controller rests)
+
+
+def _score(cell: dict[str, Any]) -> float:
+    """A cell's score for ranking: its mean to :data:`TIE_DIGITS` significant digits; inf
+    when a seed was unstable or the score is undefined."""
+    ok = cell["stable"] == cell["seeds"] and math.isfinite(cell["score"])
+    return float(f"{cell['score']:.{TIE_DIGITS}g}") if ok else math.inf
 
 
 def _rank(score: float, scores: Sequence[float]) -> float:
-    """1 + the scores better than ``score`` by more than :data:`TIE` (relative) + half the
-    others that tie with it; infinite scores (unstable cells) tie with each other, last."""
-    if math.isinf(score):
-        better = sum(math.isfinite(s) for s in scores)
-        ties = sum(math.isinf(s) for s in scores)
-    else:
-        better = sum(s < score * (1 - TIE) for s in scores)
-        ties = sum(abs(s - score) <= TIE * score for s in scores)
-    return better + 1 + (ties - 1) / 2
+    """1 + the scores strictly better than ``score`` + half the others equal to it (NaN and
+    inf, unstable or undefined, tie with each other, last)."""
+    key = [math.inf if math.isnan(s) else s for s in scores]
+    score = math.inf if math.isnan(score) else score
+    return sum(s < score for s in key) + 1 + (sum(s == score for s in key) - 1) / 2
 
 
 LEADER_COLUMNS = (
@@ -377,7 +380,7 @@ def leaderboard_markdown(board: Sequence[dict[str, Any]], cfg: GridConfig | None
         f"Mean rank over the grid's cells (round trip {rts} s x loss {losses} x constant and "
         "time-varying "
         f"delay; {cfg.seeds} operators per cell; a cell with an unstable seed ranks last, "
-        "scores within 0.1 % tie). "
+        "scores equal to 3 significant digits tie). "
         "Free motion is scored by `rms_position_error_free` (rad), contact by "
         "`rms_force_error_contact` (N m). Generated by `python -m benchmarks.grid` from "
         "`benchmarks/results/grid_runs.csv`.",
@@ -386,8 +389,14 @@ def leaderboard_markdown(board: Sequence[dict[str, Any]], cfg: GridConfig | None
         "|---|---:|---|---:|---:|---:|",
     ]
     place: dict[str, int] = {}
-    for r in board:
-        place[r["task"]] = place.get(r["task"], 0) + 1
+    previous: dict[str, float] = {}
+    count = 0
+    for n, r in enumerate(board):
+        first = n == 0 or board[n - 1]["task"] != r["task"]
+        count = 1 if first else count + 1
+        if first or r["mean_rank"] != previous[r["task"]]:  # a tie keeps the place above
+            place[r["task"]] = count
+        previous[r["task"]] = r["mean_rank"]
         med = "n/a" if not math.isfinite(r["median_score"]) else f"{r['median_score']:.3g}"
         lines.append(
             f"| {r['task']} | {place[r['task']]} | `{r['controller']}` | "

@@ -472,7 +472,8 @@ _METRIC_MEANING = {
     "contact plane, static contact, least squares",
     "environment_stiffness": "the same at the slave: the wall it pushes",
     "transparency_static": "felt_stiffness / environment_stiffness (1: transparent)",
-    "transparency_lowfreq": "the same over the whole contact after a 1 s moving average",
+    "transparency_lowfreq": "the same over the whole contact after a 1 s centred moving "
+    "average (about 0.44 Hz at -3 dB)",
 }
 
 _EXTRA_UNITS = {

@@ -37,7 +37,7 @@ quantity                           unit         meaning
                                                 wall face, static contact (least squares)
 ``environment_stiffness``          N/m          the same at the slave: the wall it pushes
 ``transparency_static``            1            ``felt / environment`` stiffness (1: transparent)
-``transparency_lowfreq``           1            the same over the whole contact, 1 Hz low-pass
+``transparency_lowfreq``           1            the same over the whole contact, 1 s average
 operator power                     W            ``tau_op . dq_m``
 energy                             J            trapezoidal integral of a power
 =================================  ===========  ===============================================
@@ -529,9 +529,10 @@ def network_energy(dt: float, dq_md: Any, tau_md: Any, dq_sd: Any, tau_sd: Any) 
     dynamics put into it minus what they took out (the discrete observer of the TDPA). A
     passive block keeps ``E >= 0``. NaN rows (the last) count as 0."""
     dt = checks.positive("dt", dt, "s")
-    p = np.sum(np.asarray(tau_md) * np.asarray(dq_md), axis=1) + np.sum(
-        np.asarray(tau_sd) * np.asarray(dq_sd), axis=1
-    )
+    named = {"dq_md": dq_md, "tau_md": tau_md, "dq_sd": dq_sd, "tau_sd": tau_sd}
+    parts = [_series(n, x, ncols=(2,)) for n, x in named.items()]
+    _same_shape(**dict(zip(named, parts, strict=True)))
+    p = np.sum(parts[0] * parts[1], axis=1) + np.sum(parts[2] * parts[3], axis=1)
     return -dt * np.cumsum(np.nan_to_num(p, nan=0.0))
 
 
@@ -539,8 +540,9 @@ def stiffness(force: Any, depth: Any, mask: Any = None) -> float:
     """Least-squares stiffness ``sum F d / sum d^2`` (N/m) through the contact point, over the
     samples of ``mask`` where the depth ``d`` (m) past the contact point is positive; NaN if
     there are none."""
-    f = np.asarray(force, dtype=float)
-    d = np.asarray(depth, dtype=float)
+    f = _series("force", force)
+    d = _series("depth", depth)
+    _same_shape(force=f, depth=d)
     keep = d > 0 if mask is None else _mask(mask, d.size) & (d > 0)
     if not keep.any():
         return math.nan
@@ -555,15 +557,18 @@ def transparency(
     hand force ``F_x`` (from ``tau = J^T F``) against the tip's depth past the contact point
     ``x = wall_distance - tip_radius``, the operator's at the master, the wall's at the slave.
     Their ratio is the transparency (Lawrence 1993: the impedance transmitted to the operator
-    against the environment's; 1 is transparent). Master and slave arms share ``params``."""
+    against the environment's; 1 is transparent). ``params``: the arms' ``ArmParams``, one for
+    both or ``(master, slave)`` (None: the nominal arm). ``tau_env`` includes the wall's
+    friction moment at the tip, whose share of ``F_x`` is not separated out."""
     from .arm import ArmParams
     from .defaults import TIP_RADIUS
 
-    params = ArmParams() if params is None else params
+    pair = params if isinstance(params, tuple) else (params, params)
+    pair = tuple(ArmParams() if p is None else p for p in pair)
     contact_x = float(wall_distance) - (TIP_RADIUS if tip_radius is None else tip_radius)
-    l1, l2 = params.l1, params.l2
     out = []
-    for q, tau in ((q_m, tau_op), (q_s, tau_env)):
+    for (q, tau), arm in zip(((q_m, tau_op), (q_s, tau_env)), pair, strict=True):
+        l1, l2 = arm.l1, arm.l2
         q = _series("q", q, ncols=(2,))
         tau = _series("tau", tau, ncols=(2,))
         keep = _mask(mask, q.shape[0])
@@ -580,7 +585,8 @@ def transparency(
 def _lowpass(t: np.ndarray, x: np.ndarray, width: float) -> np.ndarray:
     """Centred moving average of ``x`` (N, k) over ``width`` s (a ~1/width Hz low-pass), by
     cumulative sums; near the ends the box holds only the samples that exist (no padding)."""
-    n = max(1, int(round(width / float(np.median(np.diff(t)))))) if t.size > 1 else 1
+    step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    n = max(1, int(round(width / step))) if step > 0 else 1
     m = x.shape[0]
     c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])  # c[i] = sum x[:i]
     end = np.arange(m) + (n - 1) // 2 + 1  # the box of output i is x[end - n : end]
@@ -664,7 +670,8 @@ def summarize(
     contact and the contact window's samples in contact (``|tau_env| > contact_threshold``).
     The network energy needs ``z_md``, ``z_sd``, ``tau_md``, ``tau_sd`` in ``series``
     (:func:`coupling_torque`) and ``dt``; the stiffnesses need ``wall_distance`` (m, the wall
-    face in the slave's base frame) and the arms' ``params`` (default ``ArmParams()``).
+    face in the slave's base frame) and the arms' ``params`` (one ``ArmParams`` or ``(master,
+    slave)``; None: the nominal arm).
 
     NaN marks a metric that does not apply: ``final_coordination_error`` without a release,
     ``rms_delay_free_deviation`` without the free run, ``rms_prediction_error`` without a

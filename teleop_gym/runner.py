@@ -107,7 +107,8 @@ def run_config(
     free = None
     if delay_free_partner and isinstance(controller, str):
         free = series if name == "delay_free" else _play(delay_free_twin(config), seed)[0]
-    summary = summarize_series(config.scenario, series, free, config.duration, config=config)
+    summary = summarize_series(config.scenario, series, free, config.duration, config=config,
+                               gains=info["gains"])  # fmt: skip
     # whether the run's declared delay bounds (T*, T+) lie where Lemma 2 certifies predictive
     # PD's prediction error (None: the solvers failed); info["lemma2"] says why
     summary["lemma2_certified"] = info["lemma2"]["certified"]
@@ -222,6 +223,9 @@ def _record(
     info = {
         "stopped_early": reason is not None,
         "termination_reason": reason or "",
+        # the halves' own gains (a user's Controller object may differ from the config's):
+        # the network energy inverts their target dynamics (summarize_series)
+        "gains": (getattr(ctrl.master, "gains", None), getattr(ctrl.slave, "gains", None)),
         "master": ctrl.master.info(),
         "slave": ctrl.slave.info(),
         "operator": system.operator.info() if hasattr(system.operator, "info") else {},
@@ -230,15 +234,18 @@ def _record(
 
 
 def summarize_series(
-    sc: str | Scenario, series, free, duration: float, whole: bool = False, config=None
-) -> dict[str, Any]:
+    sc: str | Scenario, series, free, duration: float, whole: bool = False, config=None,
+    gains=None,
+) -> dict[str, Any]:  # fmt: skip
     """The metrics of one run's ``series`` (and its ``T = 0`` partner ``free``, or None) with
     the scenario's windows: the row :func:`run_scenario` reports, for other recorders.
     ``whole``: measure over the whole series instead (driven and, with a wall, contact window;
     no release), for a run that follows no script, e.g. a person's (:mod:`teleop_gym.play`).
     ``config``: the run's :class:`~teleop_gym.config.TeleopConfig`, whose gains, tick, wall
     and arms the network energy and the stiffnesses need (NaN without it; the wall and arms
-    default to the scenario's and the nominal arm)."""
+    default to the scenario's and the nominal arm). ``gains``: ``(master, slave)``
+    :class:`~teleop_gym.control.Gains` of the halves that ran, when they are not the config's
+    (a user's Controller object); None entries: the network energy is NaN."""
     sc = get_scenario(sc)
     s = dict(series)
     keep = np.isfinite(s["q_s"]).all(axis=1)
@@ -264,12 +271,13 @@ def summarize_series(
     wall_distance, params, dt = (sc.wall_distance if sc.contact else None), None, None
     if config is not None:
         wall_distance = config.wall_distance if config.wall else None
-        params, dt = config.master_params, config.dt
-        if "z_md" in s and np.isfinite(s["z_md"]).all() and np.isfinite(s["z_sd"]).all():
-            g = config.gains
-            s["tau_md"] = metrics.coupling_torque(s["z_md"], s["tau_op"], g.Mbar_m, g.Bbar_m,
+        params, dt = (config.master_params, config.slave_params), config.dt
+        g_m, g_s = (config.gains, config.gains) if gains is None else gains
+        if ("z_md" in s and g_m is not None and g_s is not None
+                and np.isfinite(s["z_md"]).all() and np.isfinite(s["z_sd"]).all()):  # fmt: skip
+            s["tau_md"] = metrics.coupling_torque(s["z_md"], s["tau_op"], g_m.Mbar_m, g_m.Bbar_m,
                                                   dt, 1.0)  # fmt: skip
-            s["tau_sd"] = metrics.coupling_torque(s["z_sd"], s["tau_env"], g.Mbar_s, g.Bbar_s,
+            s["tau_sd"] = metrics.coupling_torque(s["z_sd"], s["tau_env"], g_s.Mbar_s, g_s.Bbar_s,
                                                   dt, -1.0)  # fmt: skip
     summary = metrics.summarize(
         {k: s[k] for k in _SUMMARY_INPUTS if k in s},

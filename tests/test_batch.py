@@ -168,6 +168,7 @@ def test_what_the_engine_cannot_run_is_refused_with_the_reason() -> None:
         BatchEngine(config, 2, role="pilot")
 
 
+@pytest.mark.filterwarnings("ignore:PD \\+ damping gain condition")  # T* = 0.77 s: it fails
 @pytest.mark.parametrize("controller", ["pd_damping", "tdpa", "smith", "wave_matched"])
 def test_classics_on_the_engine_equal_the_per_env_path(controller) -> None:
     """The classics (control.classics) on the kernel: free motion and contact, a

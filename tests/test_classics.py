@@ -225,7 +225,7 @@ def test_make_controller_checks_the_gain_condition():
     assert ok.gain_condition.ratio == pytest.approx((50.0, 50.0), rel=1e-12)
     assert wide.gain_condition.holds
     assert wide.gain_condition.max_delay == pytest.approx(4.5 * math.sqrt(2) / 6, rel=1e-12)
-    assert not hasattr(plain, "gain_condition")  # no bounds given: nothing checked
+    assert plain.gain_condition is None  # no bounds given: nothing checked
 
 
 def test_teleop_config_checks_the_condition_at_the_channel_bound():
@@ -392,7 +392,6 @@ def test_wave_matched_is_the_plain_wave_scheme_under_constant_delay(scenario):
         ({"spec": "pd_damping", "options": {"damping": (1.0, math.inf)}}, r"damping D.*inf"),
         ({"spec": "wave_matched", "options": {"b": (0.0, 1.0)}}, r"wave impedance b.*0\.0"),
         ({"spec": "pd_damping", "options": [1.0]}, r"pd_damping options must be a dict"),
-        ({"spec": "tdpa", "options": {}}, r"options given for controller 'tdpa'; it takes none"),
         ({"spec": "smith", "options": {"damping": 1}}, r"controller 'smith'; it takes none"),
         ({"spec": "pd", "options": {"damping": 1}}, r"controller 'pd'; it takes none"),
         ({"spec": "wave_matched", "wave": {"b": 1.0}}, r"'wave_matched'; they apply to 'wave'"),

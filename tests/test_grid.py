@@ -97,3 +97,11 @@ def test_bad_input_is_named() -> None:
         grid.evaluate(make_controller("pd"), "pd", TINY, progress=False)
     with pytest.raises(ValueError, match="controller"):
         grid.evaluate("pd", "mine", TINY, progress=False)
+
+
+def test_rows_of_grids_that_share_no_cell_are_refused() -> None:
+    rows = _rows("a", {(0.1, 0.0): 0.1}) + [
+        dict(r, controller="b", duration_s=4.0) for r in _rows("b", {(0.1, 0.0): 0.2})
+    ]
+    with pytest.raises(ValueError, match="share no cell"):
+        grid.leaderboard(rows)

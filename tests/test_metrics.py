@@ -461,3 +461,23 @@ def test_the_slave_meets_the_walls_stiffness_and_the_operator_a_softer_one() -> 
     assert m["energy_network_min"] == 0.0 and m["energy_network_final"] > 0
     assert m["rms_force_error_contact"] < 0.1 and m["peak_force_error_contact"] > 0
     assert m["rms_position_error_free"] > 0 and m["peak_position_error_free"] > 0
+
+
+def test_the_network_energy_of_a_controller_object_uses_its_own_gains() -> None:
+    """A user's Controller built with other target dynamics than the config's gains: the
+    network energy inverts the halves' own Mbar, Bbar (the run's), as the same controller
+    built by name from the config does."""
+    from teleop_gym.config import TeleopConfig
+    from teleop_gym.control import make_controller
+    from teleop_gym.runner import run_config
+
+    gains = {"Mbar_m": [3.0, 1.0], "Mbar_s": [3.0, 1.0], "Bbar_m": [2.0, 0.8],
+             "Bbar_s": [2.0, 0.8]}  # fmt: skip
+    kw = {"backend": "numpy", "delay": 0.2, "duration": 4.0}
+    by_name = run_config(TeleopConfig.make("case1.1", controller="pd", gains=gains, **kw), 0,
+                         delay_free_partner=False).metrics  # fmt: skip
+    obj = run_config(TeleopConfig.make("case1.1", controller=make_controller("pd", gains=gains),
+                                       **kw), 0, delay_free_partner=False).metrics  # fmt: skip
+    assert by_name["energy_network_final"] > 0
+    assert obj["energy_network_final"] == by_name["energy_network_final"]
+    assert obj["energy_network_min"] == by_name["energy_network_min"]

@@ -124,7 +124,7 @@ def make_controller(
             f"compensation={compensation!r} applies to 'predictive_pd' only, not {spec!r}"
         )
 
-    if options is not None and spec not in ("pd_damping", "wave_matched"):
+    if options and spec not in ("pd_damping", "wave_matched"):
         raise ValueError(f"options given for controller {spec!r}; it takes none")
 
     def half(cls, side, **kw):
@@ -156,16 +156,18 @@ def _classic(spec: str, half, options: dict, delay_bounds) -> Controller:
         checks.keys("pd_damping options", options, ("damping",))
         ctrl = Controller(half(PDDampingHalf, "master", **options),
                           half(PDDampingHalf, "slave", **options), spec)  # fmt: skip
+        ctrl.gain_condition = None  # not checked: no delay bounds, or gains not diagonal
         if delay_bounds is not None:
-            condition = pd_damping_condition(
-                ctrl.master.gains.Kp,
-                ctrl.master.total_damping(),
-                ctrl.slave.total_damping(),
-                delay_bounds,
-            )
-            ctrl.gain_condition = condition
-            if not condition.holds:
-                warnings.warn(str(condition), UserWarning, stacklevel=4)
+            kp, b_m, b_s = (ctrl.master.gains.Kp, ctrl.master.total_damping(),
+                            ctrl.slave.total_damping())  # fmt: skip
+            if all(np.count_nonzero(m - np.diag(np.diag(m))) == 0 for m in (kp, b_m, b_s)):
+                condition = pd_damping_condition(kp, b_m, b_s, delay_bounds)
+                ctrl.gain_condition = condition
+                if not condition.holds:
+                    warnings.warn(str(condition), UserWarning, stacklevel=4)
+            else:
+                warnings.warn("PD + damping gain condition not checked: it is stated for "
+                              "diagonal Kp, Bbar and D", UserWarning, stacklevel=4)  # fmt: skip
         return ctrl
     if spec == "tdpa":
         return Controller(half(TDPAHalf, "master"), half(TDPAHalf, "slave"), spec)

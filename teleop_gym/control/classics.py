@@ -309,7 +309,11 @@ class SmithMasterHalf(_CouplingHalf):
         self.zhat = zhat
         tau_c = self._pd(zhat.tolist())
         # the slave's tick k, as the model expects it: master stamp k - d, tau_env held
-        u = self.own.get(k - self.delay_ticks)
+        d = self.delay_ticks
+        if d >= self.own.length:  # an outage longer than the history: the oldest input kept
+            d = self.own.length - 1
+            self.stale_packets += 1
+        u = self.own.get(k - d)
         self.zm = self.A @ self.zm + self.B @ u - self.G @ self.tau_env
         self.model.put(k + 1, self.zm)
         return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)

@@ -389,7 +389,7 @@ def _operator(st, pf, pi, noise, t, q, dq, ref, out):
 
 @njit(cache=True, error_model="numpy")
 def _emit(f, st, pf, pi, hist, h, k, dt, tau_ext, payload):
-    """Side ``h``'s packet at tick ``k`` (each half's ``emit``) into ``payload`` (6,)."""
+    """Side ``h``'s packet at tick ``k`` (each half's ``emit``) into ``payload`` (PAYLOAD,)."""
     b = F_SIDE + h * SIDE_W
     kind = pi[Q_KIND]
     for i in range(PAYLOAD):
@@ -583,6 +583,9 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q, dq, tau_ext, v, zr, out
             f[b + S_ZHAT + i] = zr[i]
         c1, c2 = _pd(pf, f, b, zr[0], zr[1], zr[2], zr[3])
         # the slave's tick k as the model expects it: master stamp k - d, tau_env held
+        if d >= length:  # an outage longer than the history: the oldest input kept
+            d = length - 1
+            st[ib + STALE] += 1
         u = k - d
         ur = u % length
         t1 = f[held + 4] if stamp >= 0 else 0.0
@@ -676,7 +679,7 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
             rec[i_rec, 21 + i] = f[F_SIDE + SIDE_W + ZD + i]
         for i in range(8):
             rec[i_rec, 25 + i] = f[F_SIDE + ZHAT + i]
-    payload = work[3, 0:6]
+    payload = work[3, 0:PAYLOAD]
     _emit(f, st, pf, pi, hist, 0, k, dt, tau_op, payload)
     _send(f, st, pf, pi, buf, ub, 0, k, dt, payload)
     _emit(f, st, pf, pi, hist, 1, k, dt, tau_env, payload)
