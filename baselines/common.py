@@ -30,7 +30,7 @@ HYPERPARAMS = HERE / "hyperparams"
 MODELS = HERE / "models"
 RESULTS = HERE / "results"
 ALGOS = ("ppo", "sac")
-RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval")
+RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs")
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -179,6 +179,84 @@ def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = 
     if reward.get("termination_penalty"):
         env = TerminationPenalty(env, reward["termination_penalty"])
     return env
+
+
+def make_vec_env(
+    env_id: str,
+    n_envs: int,
+    seed: int,
+    env_kwargs: dict | None = None,
+    reward: dict | None = None,
+    monitor: str | None = None,
+):
+    """``n_envs`` envs of ``env_id`` on the batched engine as one stable-baselines3 ``VecEnv``
+    (``gym.make_vec`` with the vector entry point, :class:`teleop_gym.vector.SB3VecEnv`, a
+    ``VecMonitor`` writing ``monitor``), env ``i`` seeded ``seed + i``; ``reward`` as
+    :func:`make_env`, where ``termination_penalty`` is :class:`VecTerminationPenalty` and
+    ``delay_free_weight`` is refused (it needs a delay-free twin per env, a per-env feature)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from teleop_gym.vector import SB3VecEnv, TeleopVectorEnv
+
+    reward = dict(reward or {})
+    unknown = sorted(set(reward) - {"delay_free_weight", "termination_penalty"})
+    if unknown:
+        raise ValueError(f"unknown reward option(s) {unknown}")
+    if reward.get("delay_free_weight"):
+        raise ValueError(
+            "reward delay_free_weight needs a delay-free twin of every env, which the batched "
+            f"engine does not run: train with n_envs = 1, actual n_envs: {n_envs!r}"
+        )
+    venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point",
+                        **dict(env_kwargs or {}))  # fmt: skip
+    venv = venv if isinstance(venv, TeleopVectorEnv) else venv.unwrapped
+    env = VecMonitor(SB3VecEnv(venv, seed=seed), filename=monitor)
+    if reward.get("termination_penalty"):
+        env = VecTerminationPenalty(env, reward["termination_penalty"], venv.n_steps)
+    return env
+
+
+def _vec_wrapper_base():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    return VecEnvWrapper
+
+
+class VecTerminationPenalty:
+    """:class:`TerminationPenalty` for a stable-baselines3 ``VecEnv``: an env that terminates
+    (not truncates) at its ``k``-th step loses ``penalty * (horizon - k + 1)``; each env's step
+    count restarts at its autoreset. ``info["reward_terms"]["termination"]`` holds the amount.
+    Built lazily (SB3 is the ``rl`` extra): ``VecTerminationPenalty(venv, penalty, horizon)``."""
+
+    def __new__(cls, venv, penalty: float, horizon: int):
+        base = _vec_wrapper_base()
+
+        class _Penalty(base):
+            def __init__(self, venv, penalty, horizon):
+                super().__init__(venv)
+                self.penalty = float(penalty)
+                if not (math.isfinite(self.penalty) and self.penalty >= 0):
+                    raise ValueError(f"penalty must be a finite number >= 0, got {penalty!r}")
+                self.horizon = int(horizon)
+                self._steps = np.zeros(self.num_envs, dtype=np.int64)
+
+            def reset(self):
+                self._steps[:] = 0
+                return self.venv.reset()
+
+            def step_wait(self):
+                obs, reward, done, infos = self.venv.step_wait()
+                self._steps += 1
+                reward = np.array(reward, dtype=np.float32)
+                for i in np.flatnonzero(done):
+                    if not infos[i].get("TimeLimit.truncated", False):
+                        cut = self.penalty * (self.horizon - self._steps[i] + 1)
+                        reward[i] -= cut
+                        infos[i].setdefault("reward_terms", {})["termination"] = -cut
+                    self._steps[i] = 0
+                return obs, reward, done, infos
+
+        return _Penalty(venv, penalty, horizon)
 
 
 def zero_policy(obs: np.ndarray) -> np.ndarray:

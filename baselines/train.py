@@ -43,7 +43,16 @@ from typing import Any
 
 import numpy as np
 
-from .common import ALGOS, MODELS, RESERVED, load_config, make_env, role_of, versions
+from .common import (
+    ALGOS,
+    MODELS,
+    RESERVED,
+    load_config,
+    make_env,
+    make_vec_env,
+    role_of,
+    versions,
+)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -65,6 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--name", default=None, help="run name (default algo_config_seedN)")
     p.add_argument("--ship", action="store_true", help="copy model and card to baselines/models")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="envs trained on at once (override the config's n_envs; > 1: the "
+                   "batched engine through gym.make_vec)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
     p.add_argument(
         "--set",
@@ -157,7 +169,18 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
     run_dir = Path(args.log_dir) / name
     run_dir.mkdir(parents=True, exist_ok=True)
 
-    env = Monitor(make_env(args.env, env_kwargs, reward), str(run_dir / "monitor.csv"))
+    n_envs = int(args.n_envs or cfg.get("n_envs", 1))
+    if n_envs < 1:
+        raise ValueError(f"n_envs must be >= 1, actual value: {n_envs!r}")
+    if n_envs > 1:  # the batched engine: env i of the training batch seeded seed + i
+        # evaluation stays one per-env env on purpose (the path of record), which SB3 flags
+        import warnings
+
+        warnings.filterwarnings("ignore", message="Training and eval env are not of the same")
+        env = make_vec_env(args.env, n_envs, args.seed, env_kwargs, reward,
+                           monitor=str(run_dir / "monitor.csv"))  # fmt: skip
+    else:
+        env = Monitor(make_env(args.env, env_kwargs, reward), str(run_dir / "monitor.csv"))
     (run_dir / "eval").mkdir(exist_ok=True)
     eval_env = Monitor(
         make_env(args.env, env_kwargs, reward), str(run_dir / "eval" / "monitor.csv")
@@ -184,13 +207,15 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
             EvalCallback(
                 eval_env,
                 n_eval_episodes=int(eval_cfg.get("n_eval_episodes", 3)),
-                eval_freq=max(1, eval_freq),
+                eval_freq=max(1, eval_freq // n_envs),  # callbacks count vector steps
                 log_path=str(run_dir),
                 best_model_save_path=str(run_dir),
                 deterministic=True,
                 verbose=0,
             ),
-            CheckpointCallback(max(1, args.checkpoint_freq), str(run_dir / "checkpoints"), name),
+            CheckpointCallback(
+                max(1, args.checkpoint_freq // n_envs), str(run_dir / "checkpoints"), name
+            ),  # fmt: skip
         ]
     )
     start = time.perf_counter()
@@ -212,6 +237,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
         "reward": reward,
         "hyperparams": {k: v for k, v in cfg.items() if k != "env_kwargs"},
         "n_timesteps": n_timesteps,
+        "n_envs": n_envs,
         "seed": args.seed,
         "training_time_s": round(seconds, 1),
         "torch_threads": args.threads,

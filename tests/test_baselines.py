@@ -168,3 +168,49 @@ def test_shipped_results_are_stable():
     learned = [r for r in rows if "+" in r["controller"]]
     assert learned, "the table holds no learned policy"
     assert all(r["stable"] == "True" for r in rows)
+
+
+def test_training_on_the_batched_engine_saves_reloads_and_penalises_termination(tmp_path):
+    """``n_envs > 1``: PPO on the batched engine (gym.make_vec + SB3VecEnv + VecMonitor) for a
+    few hundred steps, saved, reloaded and evaluated on the single env; a forced termination
+    costs the vector penalty as TerminationPenalty's; the delay-free reward is refused."""
+    from stable_baselines3 import PPO
+
+    from baselines.common import make_vec_env
+
+    cfg = load_config("ppo", "PredPDTeleopReach-v0", "operator_engine")
+    cfg.update(n_timesteps=256, n_envs=8, n_steps=16, batch_size=64, n_epochs=1)
+    path = tmp_path / "ppo.yml"
+    path.write_text(yaml.safe_dump({"PredPDTeleopReach-v0": {"operator_engine": cfg}}))
+    card = train.main(
+        ["--algo", "ppo", "--env", "PredPDTeleopReach-v0", "--config", "operator_engine",
+         "--hyperparams", str(path), "--eval-freq", "128", "--log-dir", str(tmp_path),
+         "--name", "vec", "--no-progress"]
+    )  # fmt: skip
+    assert card["n_envs"] == 8 and card["n_timesteps"] == 256
+    for name in ("model.zip", "monitor.csv", "evaluations.npz"):
+        assert (tmp_path / "vec" / name).exists(), name
+    model = PPO.load(tmp_path / "vec" / "model.zip", device="cpu")
+    env = gym.make("PredPDTeleopReach-v0", backend="numpy", agent_dt=0.05, role="operator")
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action.astype(np.float32))
+
+    # a forced termination: an unstable env (huge operator torques, a tiny bound) terminates
+    venv = make_vec_env("PredPDTeleopReach-v0", 2, 0,
+                        {"backend": "numpy", "agent_dt": 0.05, "role": "operator",
+                         "stability_bound": 0.05}, {"termination_penalty": 1.0})  # fmt: skip
+    venv.reset()
+    horizon = venv.horizon
+    for step in range(1, 50):
+        _, reward, done, infos = venv.step(np.ones((2, 2), dtype=np.float32))
+        if done.any():
+            i = int(np.flatnonzero(done)[0])
+            assert infos[i]["reward_terms"]["termination"] == -(horizon - step + 1)
+            assert reward[i] <= -(horizon - step + 1) + 1.0
+            break
+    else:
+        pytest.fail("no env terminated")
+    with pytest.raises(ValueError, match="delay_free_weight"):
+        make_vec_env("PredPDTeleopReach-v0", 2, 0, {"backend": "numpy", "role": "operator"},
+                     {"delay_free_weight": 1.0})  # fmt: skip

@@ -62,6 +62,27 @@ PredPDTeleopReach-v0:
     gae_lambda: 0.95
     policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
 
+  # Trained on the batched engine (n_envs envs at once through gym.make_vec): a real budget,
+  # 1M agent steps in minutes. n_steps is per env (64 envs x 64 = 4096 steps a rollout, as
+  # large as 4 per-env rollouts); batch_size 1024 for that rollout; the rest as "operator".
+  operator_engine:
+    n_timesteps: 1000000
+    n_envs: 64
+    policy: MlpPolicy
+    env_kwargs:
+      backend: numpy
+      agent_dt: 0.05
+    reward:
+      termination_penalty: 1.0
+    eval: {eval_freq: 50000, n_eval_episodes: 5}
+    n_steps: 64
+    batch_size: 1024
+    n_epochs: 10
+    learning_rate: 0.0003
+    gamma: 0.98
+    gae_lambda: 0.95
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
+
 PredPDTeleopPress-v0:
   operator:
     n_timesteps: 50000
@@ -79,3 +100,4 @@ PredPDTeleopPress-v0:
     gamma: 0.98
     gae_lambda: 0.95
     policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
+
