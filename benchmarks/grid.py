@@ -476,33 +476,12 @@ def heatmaps(path: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig, certif
             ax.set_yticks(range(len(losses)), [f"{p:.0%}" for p in losses], fontsize=7)
             if controller == "predictive_pd" and profile in certified:
                 ok = [b for b, rt in enumerate(rts) if certified[profile].get(rt)]
-                if ok:
-                    ax.axvline(max(ok) + 0.5, color="white", lw=2, ls="--")
-                    ax.text(
-                        max(ok) + 0.45,
-                        len(losses) - 0.6,
-                        "Lemma 2",
-                        color="white",
-                        fontsize=7,
-                        ha="right",
-                    )
+                _boundary(ax, ok, len(losses), "Lemma 2", "--")
             if controller == "pd_damping":
                 t_star = [0.5 * rt * (1 + (VARYING if profile == "varying" else 0)) for rt in rts]
-                ok = [
-                    b
-                    for b, t in enumerate(t_star)
-                    if pd_damping_condition(g.Kp, damping, damping, (t, t)).holds
-                ]
-                if ok:
-                    ax.axvline(max(ok) + 0.5, color="white", lw=2, ls=":")
-                    ax.text(
-                        max(ok) + 0.45,
-                        len(losses) - 0.6,
-                        "gain cond.",
-                        color="white",
-                        fontsize=7,
-                        ha="right",
-                    )
+                ok = [b for b, t in enumerate(t_star)
+                      if pd_damping_condition(g.Kp, damping, damping, (t, t)).holds]  # fmt: skip
+                _boundary(ax, ok, len(losses), "gain cond.", ":")
             if i == 0:
                 ax.set_title(f"{task}, {profile} delay\n({SCORES[task]})", fontsize=8)
             if j == 0:
@@ -512,6 +491,15 @@ def heatmaps(path: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig, certif
     fig.suptitle("Stability regions and scores (x: a seed unstable; darker is better)", fontsize=10)
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def _boundary(ax, ok: Sequence[int], n_losses: int, label: str, style: str) -> None:
+    """A white line right of the last round-trip column in ``ok`` (where a condition holds),
+    labelled ``label``; nothing when it holds nowhere."""
+    if not ok:
+        return
+    ax.axvline(max(ok) + 0.5, color="white", lw=2, ls=style)
+    ax.text(max(ok) + 0.45, n_losses - 0.6, label, color="white", fontsize=7, ha="right")
 
 
 def passivity_record(path: Path, cfg: GridConfig) -> dict[str, float]:
@@ -578,14 +566,7 @@ _MARKERS = ("<!-- grid-leaderboard:start -->", "<!-- grid-leaderboard:end -->")
 
 
 def update_readme(readme: Path, table: str) -> None:
-    text = readme.read_text()
-    start, end = _MARKERS
-    if start not in text or end not in text:
-        print(f"{readme}: no grid-leaderboard markers, table not updated")
-        return
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    readme.write_text(f"{head}{start}\n{table.strip()}\n{end}{tail}")
+    report.update_readme_section(readme, _MARKERS, table, "grid-leaderboard")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

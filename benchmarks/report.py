@@ -14,6 +14,7 @@ import json
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ __all__ = [
     "read_csv",
     "table_from_csv",
     "table_from_rows",
+    "update_readme_section",
     "write_csv",
     "write_json",
 ]
@@ -61,6 +63,19 @@ def _cell(value: Any) -> str:
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     return str(value)
+
+
+def update_readme_section(readme: Path, markers: tuple[str, str], body: str, label: str) -> None:
+    """Put ``body`` between the two ``markers`` of ``readme`` (each on its own line); print why
+    and leave the file alone when the markers are missing (``label`` names the table)."""
+    text = readme.read_text()
+    start, end = markers
+    if start not in text or end not in text:
+        print(f"{readme}: no {label} markers, table not updated")
+        return
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    readme.write_text(f"{head}{start}\n{body.strip()}\n{end}{tail}")
 
 
 def write_csv(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], columns: Sequence[str]):

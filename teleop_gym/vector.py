@@ -46,9 +46,6 @@ from .env import PredPDTeleopEnv
 
 __all__ = ["RANDOMIZE", "EngineEnv", "SB3VecEnv", "TeleopVectorEnv"]
 
-# per controller kind (kernels.loop), the payload width each side receives: (master, slave)
-_RECEIVED = {0: (6, 6), 1: (4, 4), 2: (4, 4), 3: (2, 2), 4: (5, 5), 5: (7, 4), 6: (3, 3)}
-
 RANDOMIZE = (
     "delay_choices",
     "wall_stiffness_range",
@@ -280,7 +277,9 @@ class TeleopVectorEnv(VectorEnv):
             h = 0
         else:
             h = 0 if self.side == "master" else 1
-        size = _RECEIVED[kind][h]  # the layout side h receives (its half's received_fields)
+        # the layout side h receives: its half's received_fields (the template's controller is
+        # the one every env runs)
+        size = len(self.template.system.controller.half(("master", "slave")[h]).received_fields)
         link = 1 - h
         stamp = I[:, L.I_LINK + link * L.ILINK_W + L.HELD_STAMP]
         held = F[:, L.F_LINK + link * L.LINK_W + L.HELD :][:, :size]
