@@ -28,18 +28,26 @@ from teleop_gym.system import TeleopSystem
 from .bench_plant import measure_plant_tick
 
 
-def build_system(controller: str = "predictive_pd", backend: str = "pybullet") -> TeleopSystem:
-    """case 1.1 with the paper's delay: what ``gym.make("PredPDTeleop-v0")`` runs each tick."""
+def build_system(
+    controller: str = "predictive_pd", backend: str = "pybullet", compiled: bool = True
+) -> TeleopSystem:
+    """case 1.1 with the paper's delay: what ``gym.make("PredPDTeleop-v0")`` runs each tick
+    (``compiled``: on the compiled tick, as it does; False: on the Python halves, channel and
+    operator, the path of a user's controller)."""
     config = TeleopConfig.make("case1.1", controller=controller, backend=backend)
-    system = teleop_system(config)
+    system = teleop_system(config, compiled=compiled)
     sc = config.scenario
     system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
     return system
 
 
-def measure_loop_tick(ticks: int, controller: str = "predictive_pd", backend="pybullet") -> float:
+def measure_loop_tick(
+    ticks: int, controller: str = "predictive_pd", backend="pybullet", compiled: bool = True
+) -> float:
     """Seconds per closed-loop tick (after a 1000-tick warm-up)."""
-    system = build_system(controller, backend)
+    system = build_system(controller, backend, compiled)
+    if system.compiled != compiled:
+        raise RuntimeError(f"asked for compiled={compiled}, the system ran {system.compiled}")
     try:
         for _ in range(1000):
             system.tick()
@@ -70,6 +78,7 @@ def measure_env_tick(ticks: int) -> float:
 
 
 TARGET_US = 50.0  # the env issue's target for one full closed-loop tick
+TARGET_RATIO = 1.5  # the engine issue's: the compiled tick at most 1.5x the raw plant tick
 
 STAGES = (
     ("sense (joint states, tau_env)", "plant", ("state", "tau_env")),
@@ -87,7 +96,7 @@ def stage_breakdown(ticks: int) -> dict[str, float]:
     The timers add about 0.1 us per wrapped call to the part they wrap; "tick loop" is the
     rest of ``TeleopSystem.tick`` (views, the tick record, torque sums).
     """
-    system = build_system()
+    system = build_system(compiled=False)
     owners = {
         "plant": [system.plant],
         "operator": [system.operator],
@@ -129,7 +138,7 @@ def stage_breakdown(ticks: int) -> dict[str, float]:
 
 
 def profile_loop(ticks: int) -> str:
-    system = build_system()
+    system = build_system()  # the compiled tick
     profiler = cProfile.Profile()
     profiler.enable()
     for _ in range(ticks):
@@ -160,21 +169,26 @@ def main(argv=None) -> dict:
             {
                 "plant": measure_plant_tick(args.ticks),
                 "loop": measure_loop_tick(args.ticks),
+                "loop_python": measure_loop_tick(args.ticks, compiled=False),
                 "loop_numpy": measure_loop_tick(args.ticks, backend="numpy"),
                 "env": measure_env_tick(args.ticks),
                 "stages": stage_breakdown(args.ticks),
             }
         )
-    plant, loop, loop_numpy, env = (
-        min(r[key] for r in rounds) for key in ("plant", "loop", "loop_numpy", "env")
+    plant, loop, loop_python, loop_numpy, env = (
+        min(r[key] for r in rounds) for key in ("plant", "loop", "loop_python", "loop_numpy", "env")
     )
     stages = min((r["stages"] for r in rounds), key=lambda r: r["total (with timers)"])
     result = {
         "plant_tick_us": plant * 1e6,
         "loop_tick_us": loop * 1e6,
+        "loop_tick_python_objects_us": loop_python * 1e6,
         "loop_tick_numpy_backend_us": loop_numpy * 1e6,
         "env_tick_us": env * 1e6,
         "loop_over_plant": loop / plant,
+        "loop_python_over_plant": loop_python / plant,
+        "target_loop_over_plant": TARGET_RATIO,
+        "target_ratio_met": loop / plant <= TARGET_RATIO,
         "env_real_time_factor": DT / env,
         "stages_us": stages,
         "target_loop_tick_us": TARGET_US,
@@ -190,12 +204,18 @@ def main(argv=None) -> dict:
         )
         verdict = "met" if result["target_met"] else "NOT met"
         print(f"target: closed-loop tick <= {TARGET_US:.0f} us (20x real time): {verdict}")
+        verdict = "met" if result["target_ratio_met"] else "NOT met"
+        print(f"target: closed-loop tick <= {TARGET_RATIO}x the plant tick: {verdict}")
+        print(
+            f"closed-loop tick, Python objects:          {loop_python * 1e6:7.1f} us "
+            f"({loop_python / plant:.1f}x the plant; a user's own controller runs so)"
+        )
         print(f"closed-loop tick, numpy plant:             {loop_numpy * 1e6:7.1f} us")
         print(
             f"through gym.make (10 ticks per step):      {env * 1e6:7.1f} us/tick "
             f"({DT / env:.0f}x real time)"
         )
-        print("where a closed-loop tick goes (us, best of --repeat, timers on each part):")
+        print("where a Python-objects tick goes (us, best of --repeat, timers on each part):")
         for name, us in stages.items():
             print(f"  {name:43s} {us:6.1f}")
     if args.profile:

@@ -5,10 +5,11 @@ Every figure is printed beside its baseline measured in the same run, on this ma
 
 1. env-ticks/s of case 1.1 with predictive PD, its channel (``0.25 + 0.1 sin t``) and the
    scripted operator, for N = 1, 16, 256, 1024, 4096 envs (:class:`teleop_gym.batch.BatchEngine`,
-   one kernel call per 1024 ticks), beside the per-env Python path (``TeleopSystem.tick`` on
-   the numpy plant, and on PyBullet), and the memory the batch holds per env;
-2. the same per-env cost split: the closed-loop PyBullet tick beside the raw PyBullet plant
-   tick (``bench_plant``);
+   one kernel call per 1024 ticks), beside the per-env path on its Python objects
+   (``TeleopSystem.tick``, ``compiled=False``, on the numpy plant), and the memory the batch
+   holds per env;
+2. the per-env tick on PyBullet, compiled (the env's path) and on the Python objects, beside
+   the raw PyBullet plant tick (``bench_plant``), with the 1.5x target's verdict;
 3. ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` at a 10 ms agent step and
    N = 256: agent steps/s, and the share of SB3 PPO's wall time spent in the env;
 4. the JIT: a fresh interpreter that builds an engine and runs one tick, with an empty numba
@@ -38,10 +39,11 @@ def _config(backend: str = "numpy") -> TeleopConfig:
     return TeleopConfig.make("case1.1", backend=backend, operator_noise=0.1)
 
 
-def per_env(ticks: int, backend: str) -> float:
-    """Env-ticks/s of one per-env system (the env's and the runner's path)."""
+def per_env(ticks: int, backend: str, compiled: bool = False) -> float:
+    """Env-ticks/s of one per-env system: on its Python objects (a user's controller's path,
+    and before issue 14 every run's), or on the compiled tick (the env's and the runner's)."""
     config = _config(backend)
-    system = build_system(config)
+    system = build_system(config, compiled=compiled)
     sc = config.scenario
     system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
     for _ in range(100):
@@ -153,16 +155,25 @@ def main(argv=None) -> dict:
     base_ticks = 2000 if quick else 5000
     out: dict = {"machine": f"{os.cpu_count()} cores", "scenario": "case1.1 predictive_pd"}
     out["per_env_numpy_ticks_per_s"] = per_env(base_ticks, "numpy")
+    out["per_env_compiled_numpy_ticks_per_s"] = per_env(base_ticks, "numpy", compiled=True)
     out["per_env_pybullet_ticks_per_s"] = per_env(base_ticks, "pybullet")
+    out["per_env_compiled_pybullet_ticks_per_s"] = per_env(base_ticks, "pybullet", compiled=True)
     out["raw_pybullet_plant_ticks_per_s"] = raw_pybullet(base_ticks)
     base = out["per_env_numpy_ticks_per_s"]
-    print(f"per-env path, numpy plant:    {base:12,.0f} env-ticks/s")
-    print(
-        f"per-env path, PyBullet:       {out['per_env_pybullet_ticks_per_s']:12,.0f} env-ticks/s"
-        f"  (closed-loop tick {1e6 / out['per_env_pybullet_ticks_per_s']:.1f} us, raw "
-        f"PyBullet plant tick {1e6 / out['raw_pybullet_plant_ticks_per_s']:.1f} us: "
-        f"{out['raw_pybullet_plant_ticks_per_s'] / out['per_env_pybullet_ticks_per_s']:.2f}x)"
-    )
+    raw = out["raw_pybullet_plant_ticks_per_s"]
+    print(f"per-env path, Python objects, numpy plant: {base:12,.0f} env-ticks/s")
+    print(f"per-env path, compiled tick, numpy plant:  "
+          f"{out['per_env_compiled_numpy_ticks_per_s']:12,.0f} env-ticks/s")  # fmt: skip
+    for name, key in (("Python objects", "per_env_pybullet_ticks_per_s"),
+                      ("compiled tick", "per_env_compiled_pybullet_ticks_per_s")):  # fmt: skip
+        rate = out[key]
+        print(f"per-env path, {name}, PyBullet: {rate:10,.0f} env-ticks/s (closed-loop tick "
+              f"{1e6 / rate:.1f} us, raw PyBullet plant tick {1e6 / raw:.1f} us: "
+              f"{raw / rate:.2f}x)")  # fmt: skip
+    ratio = raw / out["per_env_compiled_pybullet_ticks_per_s"]
+    out["compiled_pybullet_over_raw_plant"] = ratio
+    print(f"target: the compiled PyBullet tick <= 1.5x the raw plant tick: "
+          f"{'met' if ratio <= 1.5 else 'NOT met'} ({ratio:.2f}x)")  # fmt: skip
     rows = []
     print(f"{'N':>6} {'env-ticks/s':>14} {'x per-env':>10} {'MiB/env':>8}")
     for n in SIZES:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,8 +43,8 @@ from .channel import (
     TriangleDelay,
     make_channel,
 )
-from .config import TeleopConfig, build_system
 from .control import (
+    ENGINE_CONTROLLERS,
     PDDampingHalf,
     PDHalf,
     PredictivePDHalf,
@@ -57,11 +57,18 @@ from .control import (
 from .control.base import history_ticks
 from .operator import Hold, ImpedanceOperator, MinJerk, Piecewise, Sinusoid
 
-__all__ = ["BatchEngine", "ENGINE_CONTROLLERS", "UNSUPPORTED", "batch_series"]
+if TYPE_CHECKING:  # (the engine takes configs, built by teleop_gym.config, which builds
+    from .config import TeleopConfig  # compiled systems with this module: no import here)
 
-# the controllers the kernel runs (kernels.loop's kinds): every built-in one
-ENGINE_CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free", "pd_damping", "tdpa", "smith",
-                      "wave_matched")  # fmt: skip
+__all__ = [
+    "BatchEngine",
+    "CompiledTick",
+    "ENGINE_CONTROLLERS",
+    "UNSUPPORTED",
+    "Unsupported",
+    "batch_series",
+]
+
 
 UNSUPPORTED = (
     "the batched engine runs the built-in controllers (predictive_pd, pd, wave, delay_free, "
@@ -69,6 +76,13 @@ UNSUPPORTED = (
     "with the scenarios' scripted operators, without faults; {what} runs on the per-env path "
     "(gymnasium.make('PredPDTeleop-v0', ...) or teleop_gym.runner.run_config)"
 )
+
+
+class Unsupported(ValueError):
+    """What the batched engine cannot run (:data:`UNSUPPORTED`'s words): such a system runs
+    on the per-env Python path."""
+
+
 _U = 4096  # variates per stream held in the kernel's ring
 _BLOCK = 1024  # variates drawn from a generator at a time (channel._BLOCK)
 _CHUNK = 1024  # ticks per kernel call of a long run (variates are fed between calls)
@@ -103,7 +117,7 @@ class BatchEngine:
         capacity: Sequence[TeleopConfig] = (),
     ) -> None:
         loop = _kernel()
-        if isinstance(configs, TeleopConfig):
+        if _is_config(configs):
             if num_envs is None:
                 num_envs = 1
             configs = [configs] * _count(num_envs)
@@ -111,7 +125,7 @@ class BatchEngine:
             configs = list(configs)
             if num_envs is not None and num_envs != len(configs):
                 raise ValueError(f"num_envs={num_envs!r} but {len(configs)} configs were given")
-        if not configs or not all(isinstance(c, TeleopConfig) for c in configs):
+        if not configs or not all(_is_config(c) for c in configs):
             raise ValueError(f"configs must be TeleopConfig objects, actual value: {configs!r}")
         self.configs = configs
         self.n = n = len(configs)
@@ -175,7 +189,7 @@ class BatchEngine:
         targets = [None] * len(ids) if targets is None else list(targets)
         configs = [None] * len(ids) if configs is None else list(configs)
         for config in configs:
-            if config is not None and not isinstance(config, TeleopConfig):
+            if config is not None and not _is_config(config):
                 raise ValueError(f"configs must be TeleopConfig objects, actual value: {config!r}")
             if config is not None and config.dt != self.dt:
                 raise ValueError(f"every env of a batch needs dt = {self.dt} s, actual value: "
@@ -217,6 +231,8 @@ class BatchEngine:
         pf[:] = 0.0
         pi[:] = 0
         plant = system.plant
+        if not hasattr(plant, "_geometry"):  # a plant that steps outside (PyBullet): the same
+            plant = self._numpy_plant(e)  # world's parameters from the numpy plant of its config
         pf[L.P_THETA_M : L.P_THETA_M + 3] = plant.theta_m
         pf[L.P_THETA_S : L.P_THETA_S + 3] = plant.theta_s
         if not np.array_equal(plant._limits, self.G[L.G_LIMITS : L.G_LIMITS + 4]):
@@ -225,7 +241,10 @@ class BatchEngine:
         pf[L.P_GEOMETRY : L.P_GEOMETRY + 6] = plant._geometry
         pf[L.P_CONTACT : L.P_CONTACT + 3] = plant._contact
         pf[L.P_BOUND] = self.bound
-        f[L.F_S : L.F_S + 8] = plant._s
+        if plant is system.plant:
+            f[L.F_S : L.F_S + 8] = plant._s
+        else:
+            system.plant.read_state(f[L.F_S : L.F_WRENCH + 3])
         f[L.F_STATUS_T] = f[L.F_STATUS_V] = math.nan
         master, slave = system.controller.master, system.controller.slave
         kind = _kind(L, master, slave)
@@ -246,37 +265,18 @@ class BatchEngine:
             ib = L.I_SIDE + h * L.ISIDE_W
             st[ib + L.OWN_NEWEST] = st[ib + L.REC_NEWEST] = -1
             if kind == L.PREDICTIVE:
-                f[b + L.ZHAT : b + L.ZHAT + 8] = half.zhat
                 f[b + L.INIT_OWN : b + L.INIT_OWN + 6] = half.own.initial
                 f[b + L.INIT_ZHAT : b + L.INIT_ZHAT + 8] = half.zhat_hist.initial
                 f[b + L.INIT_REC : b + L.INIT_REC + 6] = half.received.initial
                 self.rstamp[e, h] = -1
-            elif kind in (L.PD, L.TDPA):
-                f[b + L.REM : b + L.REM + 4] = half.remote_z
-                if kind == L.TDPA:
-                    f[b + L.T_EIN], f[b + L.T_EOUT] = half.energy_in, half.energy_out
-                    f[b + L.T_ERX], f[b + L.T_DISS] = half.remote_energy_in, half.dissipated
-                    f[b + L.T_MINW] = half.min_observer
-            elif kind == L.PD_DAMPING:
-                f[b + L.REM : b + L.REM + 2] = half.remote_q
-            elif kind == L.SMITH:
-                if h == 0:
-                    f[b + L.S_ZM : b + L.S_ZM + 4] = half.zm
-                    f[b + L.S_ZHAT : b + L.S_ZHAT + 4] = half.zhat
-                    f[b + L.INIT_OWN : b + L.INIT_OWN + 4] = half.own.initial
+            elif kind == L.SMITH and h == 0:
+                f[b + L.INIT_OWN : b + L.INIT_OWN + 4] = half.own.initial
+            for attr, at, width in state_fields(L, kind, h):
+                value = getattr(half, attr)
+                if width:
+                    f[b + at : b + at + width] = value
                 else:
-                    f[b + L.REM : b + L.REM + 4] = half.remote_z
-            elif kind == L.WAVE_INT:
-                f[b + L.REM : b + L.REM + 2] = half.wave_in
-                f[b + L.W_SENT : b + L.W_SENT + 2] = half.sent_integral
-                f[b + L.W_SENT_E] = half.sent_energy
-                f[b + L.W_RX : b + L.W_RX + 2] = half.rx_integral
-                f[b + L.W_RX_E] = half.rx_energy
-                f[b + L.W_APPLIED : b + L.W_APPLIED + 2] = half.applied_integral
-                f[b + L.W_TAKEN] = half.taken_energy
-                f[b + L.ENERGY] = half.energy_in
-            else:
-                f[b + L.REM + 2 : b + L.REM + 4] = half.remote_q
+                    f[b + at] = value
         pf[L.P_KP : L.P_KP + 4] = master._Kp
         pf[L.P_KD : L.P_KD + 4] = master._Kd
         pi[L.Q_HLEN] = 1
@@ -293,7 +293,7 @@ class BatchEngine:
                 )
         elif kind == L.PD_DAMPING:
             if not np.array_equal(master.damping, slave.damping):
-                raise ValueError(UNSUPPORTED.format(
+                raise Unsupported(UNSUPPORTED.format(
                     what=f"pd_damping with different damping per side ({master.damping}, "
                     f"{slave.damping})"))  # fmt: skip
             pf[L.P_DAMP : L.P_DAMP + 2] = master.damping
@@ -315,7 +315,7 @@ class BatchEngine:
         elif kind == L.WAVE_INT:
             if not np.array_equal(master.b, slave.b):
                 what = f"wave_matched with a different b per side ({master.b}, {slave.b})"
-                raise ValueError(UNSUPPORTED.format(what=what))
+                raise Unsupported(UNSUPPORTED.format(what=what))
             pf[L.P_WB : L.P_WB + 2] = master.b
             pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
         elif kind == L.WAVE:
@@ -339,10 +339,22 @@ class BatchEngine:
             pf[L.P_TARGET : L.P_TARGET + flat.size] = flat
         self.acc[e] = 0.0
 
+    def _numpy_plant(self, e: int):
+        """The numpy plant of env ``e``'s config (its parameters, for an outside plant)."""
+        config = self.configs[e]
+        cached = getattr(self, "_param_plants", {}).get(id(config))
+        if cached is None or cached[0] is not config:
+            from .plants import make_plant
+
+            kwargs = config.replace(backend="numpy", gui=False).plant_kwargs()
+            cached = (config, make_plant("numpy", **kwargs))
+            self._param_plants = {id(config): cached}
+        return cached[1]
+
     def _pack_link(self, L, e: int, l: int, link) -> None:
         f, st, pf, pi = self.F[e], self.I[e], self.PF[e], self.PI[e]
         if type(link).__name__ != "Link":
-            raise ValueError(UNSUPPORTED.format(what=f"a wrapped link ({type(link).__name__})"))
+            raise Unsupported(UNSUPPORTED.format(what=f"a wrapped link ({type(link).__name__})"))
         profile = link.profile
         pb = L.P_LINK + l * L.PLINK_W
         p = pf[pb + L.PROF : pb + L.PROF + L.PROFILE_WIDTH]
@@ -376,7 +388,7 @@ class BatchEngine:
             table[1, :n] = profile._delays
             table[2, : n - 1] = profile._slopes
         else:
-            raise ValueError(UNSUPPORTED.format(what=f"a delay profile {type(profile).__name__}"))
+            raise Unsupported(UNSUPPORTED.format(what=f"a delay profile {type(profile).__name__}"))
         pf[pb + L.BOUND] = link._profile_bound
         pf[pb + L.JITTER] = link.jitter
         fb = L.F_LINK + l * L.LINK_W
@@ -400,7 +412,7 @@ class BatchEngine:
             st[ib + L.BAD] = int(loss._bad)
             streams[0] = loss._u
         else:
-            raise ValueError(UNSUPPORTED.format(what=f"a loss model {type(loss).__name__}"))
+            raise Unsupported(UNSUPPORTED.format(what=f"a loss model {type(loss).__name__}"))
         if link.jitter:
             streams[1] = link._jitter_u
         for stream, uniforms in enumerate(streams):
@@ -414,7 +426,7 @@ class BatchEngine:
         if operator is None:
             return
         if type(operator) is not ImpedanceOperator:
-            raise ValueError(UNSUPPORTED.format(what=f"an operator {type(operator).__name__}"))
+            raise Unsupported(UNSUPPORTED.format(what=f"an operator {type(operator).__name__}"))
         pi[L.Q_OP_ON] = 1
         pi[L.Q_OP_SPACE] = 0 if operator.space == "joint" else 1
         pf[L.P_OP_K : L.P_OP_K + 4] = operator._K
@@ -461,7 +473,7 @@ class BatchEngine:
                 pi[L.Q_SEG_KIND + i] = L.MINJERK
                 p[:6] = (*seg.start, *seg.goal, seg.t0, seg.duration)
             else:
-                raise ValueError(UNSUPPORTED.format(
+                raise Unsupported(UNSUPPORTED.format(
                     what=f"an operator reference {type(seg).__name__}"))  # fmt: skip
 
     # ------------------------------------------------------------------ variates
@@ -578,6 +590,183 @@ class BatchEngine:
         return self.I[:, _kernel().I_STATUS]
 
 
+class CompiledTick:
+    """The tick of one :class:`~teleop_gym.system.TeleopSystem` of built-in pieces on the
+    kernel (a batch of one, :func:`teleop_gym.kernels.loop.tick_external`), any plant with
+    ``read_state`` (PyBullet or numpy) stepping outside it: so the per-env path, the vector
+    env and the benchmarks run one implementation of the halves, the channel and the
+    operator, and only the plant's own step is left in Python (design section 15).
+
+    The system resets its Python objects as always (the same random draws) and
+    :meth:`pack` copies them into the kernel's row; from then on the kernel runs the tick.
+    The loss and jitter variates are the links' own generators' streams. The Python halves
+    are not stepped: :meth:`sync` copies their live state back (the system does so before
+    it hands out ``controller``), and the links' counters likewise.
+    """
+
+    def __init__(self, config: TeleopConfig, tick_type, unstable_type) -> None:
+        from .kernels.plant import SCRATCH
+
+        self._Tick, self._Unstable = tick_type, unstable_type  # (teleop_gym.system's)
+        L = _kernel()
+        # the bound on |X| is the caller's (the runner's, the env's), as on the Python path
+        self.engine = BatchEngine(config, 1, stability_bound=1e300)
+        self.rec = np.zeros((1, 1, L.N_REC))
+        self.work = np.zeros((8, SCRATCH))
+        self._zero = np.zeros(2)
+        self._left = 0
+        self._active = np.ones(1, dtype=bool)
+        self._packets: list[Any] = [None, None]  # the newest packet received on each link
+        self._sizes = (0, 0)
+        self._payload_at = tuple(L.F_LINK + link * L.LINK_W + L.HELD for link in (0, 1))
+        self.record: np.ndarray | None = None  # the last tick's row (kernels.loop.REC_COLUMNS)
+        _bind(L)
+
+    def pack(self, system) -> None:
+        """Copy the just-reset ``system`` into the kernel's row (raises :class:`Unsupported`
+        for what the kernel cannot run)."""
+        eng = self.engine
+        eng.ready[0] = False
+        eng._pack(0, system, None)
+        eng.ready[0] = True
+        ctrl = system.controller
+        self._sizes = (len(ctrl.master.received_fields), len(ctrl.slave.received_fields))
+        self._left = 0
+        self._packets = [None, None]
+        self.record = None
+        self._args = self._arrays()
+        # a plant without a viewer may take the checked torques as they are (PyBullet's)
+        fast = getattr(system.plant, "step_unchecked", None)
+        self._unchecked = fast if getattr(system.plant, "_viewer", True) is None else None
+
+    def tick(self, system, torque, role):
+        """One tick of ``system`` (:meth:`TeleopSystem.tick`'s contract)."""
+        if self._left == 0:  # the links' variates for the next _CHUNK ticks
+            self.engine._top_up(_CHUNK, self._active)
+            self._left = _CHUNK
+            self._args = self._arrays()
+        self._left -= 1
+        if role is None:
+            code, side, action = -1, 0, self._zero
+        else:
+            code = _ROLE_CODES[role.kind]
+            side = 1 if (role.side == "slave" and role.kind != "operator") else 0
+            action = torque
+        if not _TICK(*self._args, action, code, side, self.rec, self.work):
+            self._stopped()
+        plant = system.plant
+        if self._unchecked is not None:
+            self._unchecked(self._tau4.tolist())
+        else:
+            tau = self._tau
+            plant.step(tau[0], tau[1])
+        plant.read_state(self._state)
+        r = self.rec[0, 0].copy()
+        self.record = r
+        refs = self._refs.copy()
+        k, t = system.k, r[0]
+        q_m, dq_m, q_s, dq_s = r[1:3], r[3:5], r[5:7], r[7:9]
+        tau_op, tau_env = r[9:11], r[11:13]
+        held = self._held
+        packet_m = self._packet(1, held[1]) if held[1] >= 0 else None
+        packet_s = self._packet(0, held[0]) if held[0] >= 0 else None
+        return self._Tick(
+            k, t, q_m, dq_m, q_s, dq_s, tau_op, tau_env, r[13:15], r[15:17], refs[0:2],
+            refs[2:4], packet_m, packet_s, _SideView(k, t, q_m, dq_m, tau_op),
+            _SideView(k, t, q_s, dq_s, tau_env),
+        )  # fmt: skip
+
+    def _arrays(self) -> tuple:
+        """The kernel's arrays (and views of the row the tick reads) as the tick passes them."""
+        L = _kernel()
+        eng = self.engine
+        F, I = eng.F, eng.I
+        self._tau = (self.work[6, 0:2], self.work[6, 2:4])
+        self._tau4 = self.work[6, 0:4]
+        self._state = F[0, L.F_S : L.F_WRENCH + 3]
+        self._refs = F[0, L.F_TAU_REF : L.F_TAU_REF + 4]
+        base = L.I_LINK + L.HELD_STAMP
+        self._held = I[0, base : base + L.ILINK_W + 1 : L.ILINK_W]  # (forward, backward)
+        # the held payload of each link, as wide as its receiver's received_fields
+        self._payloads = tuple(F[0, at : at + self._sizes[1 - link]]
+                               for link, at in enumerate(self._payload_at))  # fmt: skip
+        return (F, I, eng.PF, eng.PI, eng.G, eng.hist, eng.rstamp, eng.buf, eng.ub, eng.lmat,
+                eng.noise, eng.trace_table, eng.dt)  # fmt: skip
+
+    def _stopped(self) -> None:
+        """Raise what stopped the tick, as the Python objects would (the bound on ``|X|`` is
+        the caller's: a non-finite state alone is left to it)."""
+        L = _kernel()
+        eng = self.engine
+        status = int(eng.I[0, L.I_STATUS])
+        eng.I[0, L.I_STATUS] = L.RUNNING
+        if status == L.UNSTABLE_STATE:
+            return
+        if status == L.UNSTABLE_TORQUE:
+            raise self._Unstable(
+                f"unstable: non-finite torque at t = {eng.F[0, L.F_STATUS_T]:.3f} s"
+            )
+        eng.I[0, L.I_STATUS] = status
+        reason = eng.reasons()[0]
+        eng.I[0, L.I_STATUS] = L.RUNNING
+        raise ValueError(reason)
+
+    def _packet(self, link: int, stamp):
+        """The newest packet received on ``link`` (the Python link's :class:`Packet`)."""
+        cached = self._packets[link]
+        if cached is not None and cached.stamp == stamp:
+            return cached
+        payload = self._payloads[link].copy()
+        payload.flags.writeable = False
+        packet = _Packet(int(stamp), int(stamp) * self.engine.dt, payload)
+        self._packets[link] = packet
+        return packet
+
+    def measured(self):
+        """``(q_m, dq_m, q_s, dq_s, tau_env)`` now, from the kernel's row."""
+        L = _kernel()
+        eng = self.engine
+        x = eng.F[0, L.F_S : L.F_S + 8].copy()
+        tau_env = np.empty((1, 2))
+        L.tau_env_rows(eng.F, eng.PF, tau_env)
+        return x[0:2], x[2:4], x[4:6], x[6:8], tau_env[0]
+
+    def sync(self, system, name: str) -> None:
+        """Copy the kernel's live state into ``system``'s Python object ``name``: the halves
+        of ``"controller"``, the counters of ``"operator"``, ``"forward"`` or ``"backward"``."""
+        L = _kernel()
+        st = self.engine.I[0]
+        if name == "controller":
+            unpack_halves(self.engine, 0, system._controller)
+        elif name == "operator":
+            operator = system._operator
+            if operator is not None and st[L.I_OP_ACTIVE] >= 0:
+                operator.n_active = int(st[L.I_OP_ACTIVE])
+                operator.n_saturated = int(st[L.I_OP_SATURATED])
+                operator.last_saturated = bool(st[L.I_OP_LAST])
+        else:
+            l = 0 if name == "forward" else 1
+            link = system._forward if l == 0 else system._backward
+            ib = L.I_LINK + l * L.ILINK_W
+            link.n_sent = int(st[ib + L.N_SENT])
+            link.n_lost = int(st[ib + L.N_LOST])
+
+
+_ROLE_CODES = {"residual": 0, "operator": 1, "controller": 2}  # kernels.loop's ROLE_*
+_TICK = _SideView = _Packet = None  # bound on first use (numba loads then)
+
+
+def _bind(L) -> None:
+    """The names the compiled tick calls, bound once (no import or lookup per tick)."""
+    global _TICK, _SideView, _Packet
+    from .channel import Packet
+    from .control.base import SideView
+
+    assert _ROLE_CODES == {"residual": L.ROLE_RESIDUAL, "operator": L.ROLE_OPERATOR,
+                           "controller": L.ROLE_CONTROLLER} and L.ROLE_NONE == -1  # fmt: skip
+    _TICK, _SideView, _Packet = L.tick_external, SideView, Packet
+
+
 def system_task(config: TeleopConfig) -> str | None:
     return config.scenario.name if config.scenario.name in ("reach", "press") else None
 
@@ -614,6 +803,56 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
 # ---------------------------------------------------------------------- helpers
 
 
+def state_fields(L, kind: int, h: int) -> tuple[tuple[str, int, int], ...]:
+    """The state of side ``h``'s half of controller ``kind`` in the kernel's side row: its
+    attribute, offset in the row and width (0: a float). :meth:`BatchEngine._pack` writes
+    them into the row and :func:`unpack_halves` reads them back, so the two agree by
+    construction."""
+    if kind == L.PREDICTIVE:
+        return (("zhat", L.ZHAT, 8),)
+    if kind == L.PD or (kind == L.SMITH and h == 1):
+        return (("remote_z", L.REM, 4),)
+    if kind == L.TDPA:
+        return (("remote_z", L.REM, 4), ("energy_in", L.T_EIN, 0), ("energy_out", L.T_EOUT, 0),
+                ("remote_energy_in", L.T_ERX, 0), ("dissipated", L.T_DISS, 0),
+                ("min_observer", L.T_MINW, 0))  # fmt: skip
+    if kind == L.PD_DAMPING:
+        return (("remote_q", L.REM, 2),)
+    if kind == L.SMITH:
+        return (("zm", L.S_ZM, 4), ("zhat", L.S_ZHAT, 4))
+    if kind == L.WAVE_INT:
+        return (("wave_in", L.REM, 2), ("sent_integral", L.W_SENT, 2),
+                ("sent_energy", L.W_SENT_E, 0), ("rx_integral", L.W_RX, 2),
+                ("rx_energy", L.W_RX_E, 0), ("applied_integral", L.W_APPLIED, 2),
+                ("taken_energy", L.W_TAKEN, 0), ("energy_in", L.ENERGY, 0))  # fmt: skip
+    # WAVE: the incoming wave, the remote q_d, the outgoing wave and the port's energy
+    return (("wave_in", L.REM, 2), ("remote_q", L.REM + 2, 2), ("wave_out", L.WOUT, 2),
+            ("energy_in", L.ENERGY, 0))  # fmt: skip
+
+
+def unpack_halves(engine: BatchEngine, e: int, controller) -> None:
+    """Copy env ``e``'s live half state from the kernel's row into ``controller``'s Python
+    halves: the impedance layer's ``z_d`` and ``theta_hat``, the fields of
+    :func:`state_fields`, the stale-packet count and the newest packet's age. The halves'
+    histories stay the kernel's (a compiled system never steps its Python halves)."""
+    L = _kernel()
+    f, st = engine.F[e], engine.I[e]
+    kind = int(engine.PI[e, L.Q_KIND])
+    for h, half in enumerate((controller.master, controller.slave)):
+        b = L.F_SIDE + h * L.SIDE_W
+        half.layer._state[:7] = f[b + L.ZD : b + L.ZD + 7]
+        for attr, at, width in state_fields(L, kind, h):
+            setattr(half, attr, f[b + at : b + at + width].copy() if width else float(f[b + at]))
+        half.stale_packets = int(st[L.I_SIDE + h * L.ISIDE_W + L.STALE])
+        half.last_age = float(f[b + L.AGE])
+
+
+def _is_config(value: Any) -> bool:
+    """A :class:`teleop_gym.config.TeleopConfig` (by its interface: config imports this
+    module's users, so this module does not import config)."""
+    return type(value).__name__ == "TeleopConfig" and hasattr(value, "build_system")
+
+
 def _count(n: Any) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"num_envs must be an int >= 1, actual value: {n!r}")
@@ -623,16 +862,18 @@ def _count(n: Any) -> int:
 def _refuse_unsupported(config: TeleopConfig) -> None:
     """The engine's refusals that a config alone decides: faults, a controller not by name."""
     if config.faults:
-        raise ValueError(UNSUPPORTED.format(what=f"a config with faults ({config.faults!r})"))
+        raise Unsupported(UNSUPPORTED.format(what=f"a config with faults ({config.faults!r})"))
     spec = config.controller
     if not isinstance(spec, str):
-        raise ValueError(UNSUPPORTED.format(what=f"the controller {spec!r}"))
+        raise Unsupported(UNSUPPORTED.format(what=f"the controller {spec!r}"))
 
 
 def _system(config: TeleopConfig):
     """The per-env system the engine copies an env from (numpy plant, no faults)."""
     _refuse_unsupported(config)
-    return build_system(config.replace(backend="numpy", gui=False), operator=None)
+    # (on the Python objects: the engine packs them itself; a compiled system would take the
+    # links' variates first)
+    return config.replace(backend="numpy", gui=False).build_system(operator=None, compiled=False)
 
 
 def _kind(loop, master, slave) -> int:
@@ -643,7 +884,7 @@ def _kind(loop, master, slave) -> int:
             return kind
     if type(master) is SmithMasterHalf and type(slave) is SmithSlaveHalf:
         return loop.SMITH
-    raise ValueError(UNSUPPORTED.format(what=f"the halves {master!r}, {slave!r}"))
+    raise Unsupported(UNSUPPORTED.format(what=f"the halves {master!r}, {slave!r}"))
 
 
 def _limits() -> list[float]:

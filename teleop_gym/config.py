@@ -173,6 +173,11 @@ class TeleopConfig:
             kwargs["gui"] = True
         return self.faults.plant_kwargs(kwargs)
 
+    def build_system(self, operator: Any = "scripted", copy_controller: bool = True,
+                     compiled: bool = True):  # fmt: skip
+        """:func:`build_system` of this config."""
+        return build_system(self, operator, copy_controller, compiled)
+
     def make_operator(self, target: Any = None):
         """The scenario's scripted operator on the true master (``reset(rng)`` before use)."""
         params = self.master_params if self.master_params is not None else ArmParams()
@@ -203,11 +208,19 @@ class TeleopConfig:
         )
 
 
-def build_system(config: TeleopConfig, operator: Any = "scripted", copy_controller: bool = True):
+def build_system(
+    config: TeleopConfig,
+    operator: Any = "scripted",
+    copy_controller: bool = True,
+    compiled: bool = True,
+):
     """The :class:`~teleop_gym.system.TeleopSystem` of ``config``: a fresh channel, controller
     and plant. ``operator``: ``"scripted"`` (the scenario's, from ``config``), None (the
     caller sets ``system.operator`` before each reset, e.g. for a new task target) or an
-    operator object. ``copy_controller``: see :meth:`TeleopConfig.make_controller`."""
+    operator object. ``copy_controller``: see :meth:`TeleopConfig.make_controller`.
+    ``compiled``: run a built-in controller (by name, without faults) on the compiled tick
+    (:class:`teleop_gym.batch.CompiledTick`); False: on its Python halves, channel and
+    operator (the reference the tests hold the kernel to)."""
     from .plants import make_plant
     from .system import TeleopSystem
 
@@ -217,7 +230,11 @@ def build_system(config: TeleopConfig, operator: Any = "scripted", copy_controll
     if isinstance(operator, str):
         checks.choice("operator", operator, ("scripted",))
         operator = config.make_operator()
-    return TeleopSystem(plant, channel, controller, operator, dt=config.dt, faults=config.faults)
+    from .control import ENGINE_CONTROLLERS
+
+    kernel = compiled and not config.faults and config.controller in ENGINE_CONTROLLERS
+    return TeleopSystem(plant, channel, controller, operator, dt=config.dt, faults=config.faults,
+                        compiled=config if kernel else None)  # fmt: skip
 
 
 def delay_free_twin(config: TeleopConfig) -> TeleopConfig:

@@ -188,11 +188,13 @@ def _record(
     nan4 = np.full(4, np.nan)
     layer_m, layer_s = getattr(ctrl.master, "layer", None), getattr(ctrl.slave, "layer", None)
     reason = None
+    compiled = system.compiled  # the kernel records the tick's start (kernels.loop.REC_COLUMNS)
     for k in range(n):
-        z_md = layer_m.z_d if layer_m is not None else nan4
-        z_sd = layer_s.z_d if layer_s is not None else nan4
-        if zhat_out is not None:
-            zhat_out[k] = ctrl.master.zhat
+        if not compiled:
+            z_md = layer_m.z_d if layer_m is not None else nan4
+            z_sd = layer_s.z_d if layer_s is not None else nan4
+            if zhat_out is not None:
+                zhat_out[k] = ctrl.master.zhat
         try:
             tick = system.tick()
         except Unstable as err:
@@ -204,14 +206,22 @@ def _record(
         t_out[k] = t
         for arr, name in rows:
             arr[k] = getattr(tick, name)
-        z_md_out[k] = z_md
-        z_sd_out[k] = z_sd
-        if tick.packet_m is not None:
-            age_m[k] = t - tick.packet_m.time
-        if tick.packet_s is not None:
-            age_s[k] = t - tick.packet_s.time
-        d_fwd[k] = fwd.delay(k)
-        d_bwd[k] = bwd.delay(k)
+        if compiled:
+            r = system.tick_record
+            z_md_out[k] = r[17:21]
+            z_sd_out[k] = r[21:25]
+            if zhat_out is not None:
+                zhat_out[k] = r[25:33]
+            age_m[k], age_s[k], d_fwd[k], d_bwd[k] = r[33], r[34], r[35], r[36]
+        else:
+            z_md_out[k] = z_md
+            z_sd_out[k] = z_sd
+            if tick.packet_m is not None:
+                age_m[k] = t - tick.packet_m.time
+            if tick.packet_s is not None:
+                age_s[k] = t - tick.packet_s.time
+            d_fwd[k] = fwd.delay(k)
+            d_bwd[k] = bwd.delay(k)
         reason = instability(state_norm_sq(tick.q_m, tick.dq_m, tick.q_s, tick.dq_s), t)
         if reason is not None:
             for arr in out.values():
@@ -220,6 +230,7 @@ def _record(
         if observe is not None and observe(system, tick):
             out = {name: arr[: k + 1] for name, arr in out.items()}  # ended by the observer
             break
+    ctrl = system.controller  # (a compiled system's halves, synced with the kernel's state)
     info = {
         "stopped_early": reason is not None,
         "termination_reason": reason or "",

@@ -72,6 +72,9 @@ class Role:
         return reference + torque if self.kind == "residual" else torque
 
 
+_COMPILED_OBJECTS = ("controller", "operator", "forward", "backward")
+
+
 class Unstable(ArithmeticError):
     """A tick whose commanded torques are not finite: the run is unstable (its message is
     the reason, as :func:`teleop_gym.metrics.instability` words it)."""
@@ -110,9 +113,12 @@ class TeleopSystem:
         operator=None,
         dt: float = defaults.DT,
         faults=None,
+        compiled=None,
     ):
         if not isinstance(controller, Controller):
             raise ValueError(f"controller must be a Controller, got {controller!r}")
+        self._kernel = None  # the compiled tick, once packed (see compiled below)
+        self._stale = ()  # what the compiled tick has moved on since the objects were synced
         self.plant = plant
         self.controller = controller
         self.channel: Channel = make_channel(0.0 if controller.zero_delay else channel, dt=dt)
@@ -122,16 +128,52 @@ class TeleopSystem:
         self.dt = float(dt)
         self.k = 0
         self._sensed = None
+        # compiled: the TeleopConfig this system was built from (config.build_system), whose
+        # built-in pieces then tick on the compiled kernel; None: the Python objects tick
+        self._compiled_config = compiled
         resolve_compensation(controller, self.channel.symmetric)
         self._hooks()
 
+    # The Python objects the compiled tick stands in for: handed out with the kernel's live
+    # state copied into them (their counters, the halves' state), so nobody reads a stale one.
+    def _synced(self, name: str):
+        if name in self._stale:
+            self._stale = tuple(n for n in self._stale if n != name)
+            self._kernel.sync(self, name)
+        return getattr(self, "_" + name)
+
+    controller = property(lambda self: self._synced("controller"),
+                          lambda self, value: setattr(self, "_controller", value))  # fmt: skip
+    operator = property(lambda self: self._synced("operator"),
+                        lambda self, value: setattr(self, "_operator", value))  # fmt: skip
+    forward = property(lambda self: self._synced("forward"),
+                       lambda self, value: setattr(self, "_forward", value))  # fmt: skip
+    backward = property(lambda self: self._synced("backward"),
+                        lambda self, value: setattr(self, "_backward", value))  # fmt: skip
+
+    @property
+    def tick_record(self) -> np.ndarray | None:
+        """The last compiled tick's signals at its start (``kernels.loop.REC_COLUMNS``: the
+        desired states, the master's prediction, packet ages, delays); None on the Python
+        path."""
+        return self._kernel.record if self._kernel is not None else None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether this episode ticks on the compiled kernel (the built-in controllers,
+        channel and scripted operator of a config, no faults, a plant with ``read_state``);
+        otherwise the Python objects tick, with the same numbers."""
+        return self._kernel is not None
+
     def _hooks(self) -> None:
         """Look up the halves' optional ``deliver`` hooks (once, not every tick)."""
-        self._deliver_m = getattr(self.controller.master, "deliver", None)
-        self._deliver_s = getattr(self.controller.slave, "deliver", None)
+        self._deliver_m = getattr(self._controller.master, "deliver", None)
+        self._deliver_s = getattr(self._controller.slave, "deliver", None)
 
     def reset(self, rng: np.random.Generator, q0_master, q0_slave, dq0_master=None, dq0_slave=None):
         """Place the arms, reset channel, halves and operator from child generators of ``rng``."""
+        self._stale = ()
+        kernel, self._kernel = self._kernel, None
         z = np.zeros(2)
         q0_m = np.array(q0_master, dtype=float)
         q0_s = np.array(q0_slave, dtype=float)
@@ -158,6 +200,16 @@ class TeleopSystem:
         self.controller.reset(self.handshake)
         self.k = 0
         self._sensed = None
+        if self._compiled_config is not None and not self.faults:
+            from .batch import CompiledTick, Unsupported
+
+            try:
+                kernel = kernel or CompiledTick(self._compiled_config, Tick, Unstable)
+                if hasattr(self.plant, "read_state"):
+                    kernel.pack(self)
+                    self._kernel = kernel
+            except Unsupported:  # e.g. a user's operator object: the Python objects tick
+                self._kernel = None
 
     def tick(self, torque=None, role: Role | None = None) -> Tick:
         """Advance one tick; an agent's ``torque`` (N m, shape (2,)) enters where ``role``
@@ -168,6 +220,11 @@ class TeleopSystem:
         if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
             # (a non-finite torque of the right shape ends the run as Unstable below)
             torque = checks.vector(f"torque of the {role.kind} role", torque, 2, "N m")
+        if self._kernel is not None:
+            tick = self._kernel.tick(self, torque, role)
+            self.k = k + 1
+            self._stale = _COMPILED_OBJECTS
+            return tick
         (q_m, dq_m, q_s, dq_s, tau_env), m = self.sense()
         if role is not None and role.kind == "operator":
             tau_op = torque
@@ -228,6 +285,9 @@ class TeleopSystem:
         see the same measurement; ``tau_op`` is measured in :meth:`tick`, once it exists.
         """
         if self._sensed is not None and self._sensed[0] == self.k:
+            return self._sensed[1]
+        if self._kernel is not None:  # no faults: measured as true
+            self._sensed = (self.k, (self._kernel.measured(), None))
             return self._sensed[1]
         q_m, dq_m, q_s, dq_s = self.plant.state()
         true = (q_m, dq_m, q_s, dq_s, self.plant.tau_env(q_s))

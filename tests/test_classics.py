@@ -40,7 +40,9 @@ def _system(scenario, controller, delay, duration, seed=0):
         duration=duration,
         operator_noise=0.0,
     )
-    system = build_system(cfg)
+    # the Python halves, read tick by tick: the reference implementation, which
+    # tests/test_compiled.py holds the compiled tick to
+    system = build_system(cfg, compiled=False)
     system.reset(np.random.default_rng(seed), cfg.scenario.q0_master, cfg.scenario.q0_slave)
     return cfg, system
 

@@ -507,5 +507,8 @@ def test_a_copied_or_pickled_controller_runs_like_one_built_by_name() -> None:
         assert np.shares_memory(layer._th, layer._state)
         cfg = TeleopConfig.make("case1.2", controller=ctrl, backend="numpy", duration=3.0)
         got = run_config(cfg, 0, delay_free_partner=False)
+        # (the object runs on its Python halves, the name on the compiled tick: equal to
+        # rounding; the bug froze z_d at q0, 0.2 rad off)
         for name in ("q_m", "q_s", "z_md", "z_sd", "tau_m", "tau_s"):
-            np.testing.assert_array_equal(got.series[name], ref.series[name], err_msg=name)
+            np.testing.assert_allclose(got.series[name], ref.series[name], rtol=0, atol=1e-9,
+                                       err_msg=name)  # fmt: skip

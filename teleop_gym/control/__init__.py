@@ -36,6 +36,7 @@ from .residual import ResidualHalf, with_residual
 
 __all__ = [
     "ALL_CONTROLLERS",
+    "ENGINE_CONTROLLERS",
     "CLASSICS",
     "COMPENSATION_MODES",
     "CONTROLLERS",
@@ -69,6 +70,8 @@ __all__ = [
 CONTROLLERS = ("predictive_pd", "pd", "wave", "delay_free")
 CLASSICS = ("pd_damping", "tdpa", "smith", "wave_matched")
 ALL_CONTROLLERS = CONTROLLERS + CLASSICS
+# the controllers the compiled kernel runs (teleop_gym.kernels.loop's kinds): every built-in one
+ENGINE_CONTROLLERS = ALL_CONTROLLERS
 
 
 def make_controller(

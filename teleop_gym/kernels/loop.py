@@ -657,6 +657,22 @@ def _tau_env(pf, q1, q2, f1, f2, moment, out):
 def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
           role_side, accumulate, acc, recording, rec, i_rec, work):  # fmt: skip
     """One tick of one env in the system's order; False once the env has stopped."""
+    if not _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
+                    role_side, recording, rec, i_rec, work):  # fmt: skip
+        return False
+    step_env(f[F_S : F_S + 8], work[6, 0:4], pf[P_THETA_M : P_THETA_M + 3],
+             pf[P_THETA_S : P_THETA_S + 3], g[G_LIMITS : G_LIMITS + 4], dt, pf[P_WALL] != 0.0,
+             pf[P_GEOMETRY : P_GEOMETRY + 6], pf[P_CONTACT : P_CONTACT + 3],
+             f[F_WRENCH : F_WRENCH + 3], work[7])  # fmt: skip
+    return _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
+
+
+@njit(cache=True, error_model="numpy")
+def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
+             role_side, recording, rec, i_rec, work):  # fmt: skip
+    """A tick up to the plant: measure (the state and wall wrench in ``f``), operator, emit,
+    channel, act; the plant's torques ``tau_m + tau_op, tau_s`` into ``work[6, 0:4]``. False
+    once the env has stopped (a channel error or a non-finite torque)."""
     k = st[I_K]
     t = k * dt
     x = work[0, 0:8]  # q_m, dq_m, q_s, dq_s at the start of the tick
@@ -708,10 +724,21 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         st[I_STATUS] = UNSTABLE_TORQUE
         f[F_STATUS_T] = t
         return False
-    step_env(f[F_S : F_S + 8], tau, pf[P_THETA_M : P_THETA_M + 3], pf[P_THETA_S : P_THETA_S + 3],
-             g[G_LIMITS : G_LIMITS + 4], dt, pf[P_WALL] != 0.0,
-             pf[P_GEOMETRY : P_GEOMETRY + 6], pf[P_CONTACT : P_CONTACT + 3],
-             f[F_WRENCH : F_WRENCH + 3], work[7])  # fmt: skip
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work):
+    """The rest of a tick once its torques are known: the tick count, the record, the bound on
+    ``|X|`` and the reward sums, all of the state at the tick's start (``work[0]``, ``work[1]``
+    from :func:`_control`); only the press task's force is the plant's after its step."""
+    k = st[I_K]
+    t = k * dt
+    x = work[0, 0:8]
+    q_m, dq_m, q_s, dq_s = x[0:2], x[2:4], x[4:6], x[6:8]
+    tau_env = work[1, 0:2]
+    tau_op = f[F_TAU_OP : F_TAU_OP + 2]
+    out = f[F_TAU_OUT : F_TAU_OUT + 4]
     st[I_K] = k + 1
     # the tick's |X|^2 (eq 31) from the state at its start, as the runner and the env
     e1, e2 = q_m[0] - q_s[0], q_m[1] - q_s[1]
@@ -830,3 +857,19 @@ def delays_at(PF, PI, trace, ticks, dt, out):
     for e in range(PF.shape[0]):
         for l in range(2):
             out[e, l] = _profile(PF[e], PI[e], trace[e], l, ticks[e] * dt)
+
+
+@njit(cache=True, error_model="numpy")
+def tick_external(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
+                  role_side, rec, work):  # fmt: skip
+    """One tick of env 0 whose plant steps outside (PyBullet, or any :class:`Plant`): the tick
+    of :func:`run` up to the plant, then its record and count (``rec[0, 0]``). The caller
+    applies ``work[6, 0:4]`` (``tau_m + tau_op, tau_s``) to its plant and writes the new state
+    and wall wrench into ``F[0, F_S : F_WRENCH + 3]`` before the next tick. The per-env
+    system's tick (:class:`teleop_gym.system.TeleopSystem`); False once the env has stopped.
+    """
+    f, st, pf, pi, r = F[0], I[0], PF[0], PI[0], rec[0]
+    if not _control(f, st, pf, pi, hist[0], rstamp[0], buf[0], ub[0], lmat[0], noise[0],
+                    trace[0], dt, action, role, role_side, True, r, 0, work):  # fmt: skip
+        return False
+    return _account(f, st, pf, pi, G, dt, False, work[7], True, r, 0, work)

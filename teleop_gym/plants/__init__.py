@@ -130,6 +130,11 @@ class Plant(Protocol):
     def contact_force(self) -> np.ndarray:
         """Force the wall exerted on the slave tip in the last step (N, world frame, (3,))."""
 
+    # Optional: ``read_state(out)`` writes ``q_m, dq_m, q_s, dq_s`` and the wall's wrench on
+    # the tip (``F_x, F_y``, N; the friction moment, N m) into ``out`` (11,). A plant that has
+    # it runs the built-in controllers on the compiled tick (``TeleopSystem``); one without
+    # it runs them on the Python halves, with the same numbers.
+
     def render_rgb(
         self, width: int = 640, height: int = 360, targets: Sequence[Sequence[float]] | None = None
     ) -> np.ndarray:

@@ -141,6 +141,12 @@ class AnalyticPlant:
                  self.wall_enabled, self._geometry, self._contact, self._wrench,
                  self._scratch)  # fmt: skip
 
+    def read_state(self, out: np.ndarray) -> None:
+        """``q_m, dq_m, q_s, dq_s`` and the wall's wrench on the tip (``F_x, F_y`` in N, the
+        friction moment in N m) into ``out`` (11,): what a compiled system measures."""
+        out[0:8] = self._s
+        out[8:11] = self._wrench
+
     # copies of the state the kernel steps in place (rad, rad/s)
     q_m = property(lambda self: self._s[0:2].copy(), doc="master joint angles (rad)")
     dq_m = property(lambda self: self._s[2:4].copy(), doc="master joint velocities (rad/s)")

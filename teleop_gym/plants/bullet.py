@@ -50,6 +50,7 @@ _GRAVITY = -9.81  # m/s^2 along z
 _set_torques = pybullet.setJointMotorControlArray
 _step_simulation = pybullet.stepSimulation
 _joint_states = pybullet.getJointStates
+_NO_FORCE = (0.0, 0.0, 0.0)
 _TORQUE_CONTROL = pybullet.TORQUE_CONTROL
 _VIEW_EVERY = 33  # ticks between copies of the arms to the GUI viewer (30 frames per s)
 _MARKER_PARK = (0.0, 0.0, -10.0)  # where unused target markers wait, out of the camera's view
@@ -439,6 +440,29 @@ class TeleopSim:
             np.array((s1[0], s2[0])),
             np.array((s1[1], s2[1])),
         )
+
+    def step_unchecked(self, tau: Sequence[float]) -> None:
+        """:meth:`step` with ``tau = (tau_m1, tau_m2, tau_s1, tau_s2)``, four finite floats the
+        caller has checked (the compiled tick's): no conversion, no viewer."""
+        cid = self._cid
+        _set_torques(self._master, _JOINTS, _TORQUE_CONTROL, forces=tau[0:2], physicsClientId=cid)
+        _set_torques(self._slave, _JOINTS, _TORQUE_CONTROL, forces=tau[2:4], physicsClientId=cid)
+        _step_simulation(cid)
+        self._contact_cache = None
+
+    def read_state(self, out: np.ndarray) -> None:
+        """``q_m, dq_m, q_s, dq_s`` and the wall's wrench on the tip (``F_x, F_y`` in N, the
+        friction moment in N m, as :meth:`tau_env` uses them) into ``out`` (11,): what a
+        compiled system (:class:`teleop_gym.system.TeleopSystem`) measures each tick."""
+        self._live()
+        cid = self._cid
+        (m1, m2), (s1, s2) = (
+            _joint_states(self._master, _JOINTS, cid),
+            _joint_states(self._slave, _JOINTS, cid),
+        )
+        force, moment = self._contact() if self._wall is not None else (_NO_FORCE, 0.0)
+        out[:] = (m1[0], m2[0], m1[1], m2[1], s1[0], s2[0], s1[1], s2[1], force[0], force[1],
+                  moment)  # fmt: skip
 
     def _contact(self) -> tuple[np.ndarray, float]:
         """Total wall force on the slave tip (world, N) and its moment about the tip centre.

@@ -1,0 +1,224 @@
+"""The compiled tick of a per-env system equals its Python objects, tick by tick.
+
+``config.build_system`` runs a built-in controller on :class:`teleop_gym.batch.CompiledTick`
+(the kernel's halves, channel and operator, the plant stepping outside): on PyBullet, the
+physics of record, and on the numpy plant. Its Python halves, links and operator are the
+reference it is held to here, on both backends, for every built-in controller, every agent
+role and the channel's features, in free motion and in contact.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import teleop_gym  # noqa: F401  (registers the envs)
+from teleop_gym import env as env_module
+from teleop_gym.batch import ENGINE_CONTROLLERS
+from teleop_gym.config import TeleopConfig, build_system
+from teleop_gym.operator import ImpedanceOperator
+from teleop_gym.system import Role, Unstable
+
+TOL = 1e-9  # the kernel sums in its own order (BLAS in the Python predictor)
+FIELDS = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s", "tau_m_ref",
+          "tau_s_ref")  # fmt: skip
+
+
+def _pair(config: TeleopConfig, seed: int):
+    systems = []
+    for compiled in (False, True):
+        system = build_system(config, compiled=compiled)
+        sc = config.scenario
+        system.reset(np.random.default_rng(seed), sc.q0_master, sc.q0_slave)
+        assert system.compiled is compiled
+        systems.append(system)
+    return systems
+
+
+def _packet(packet):
+    if packet is None:
+        return None
+    return packet.stamp, packet.time, np.asarray(packet.payload)
+
+
+def _assert_ticks_equal(a, b) -> float:
+    worst = 0.0
+    assert (a.k, a.t) == (b.k, b.t)
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape == (2,), name
+        worst = max(worst, float(np.max(np.abs(x - y))))
+    for name in ("packet_m", "packet_s"):
+        p, q = _packet(getattr(a, name)), _packet(getattr(b, name))
+        assert (p is None) == (q is None), name
+        if p is not None:
+            assert p[:2] == q[:2], name
+            assert p[2].shape == q[2].shape, name
+            worst = max(worst, float(np.max(np.abs(p[2] - q[2]), initial=0.0)))
+    for name in ("view_m", "view_s"):
+        v, w = getattr(a, name), getattr(b, name)
+        assert (v.tick, v.t) == (w.tick, w.t)
+        for field in ("q", "dq", "tau_ext"):
+            worst = max(worst, float(np.max(np.abs(getattr(v, field) - getattr(w, field)))))
+    return worst
+
+
+def _assert_objects_equal(py, ck) -> None:
+    """After the ticks, what the compiled system hands out equals the Python objects."""
+    for side in ("master", "slave"):
+        h_py, h_ck = py.controller.half(side), ck.controller.half(side)
+        np.testing.assert_allclose(h_ck.state(), h_py.state(), rtol=0, atol=TOL)
+        info_py, info_ck = h_py.info(), h_ck.info()
+        assert info_py.keys() == info_ck.keys()
+        for key, value in info_py.items():
+            np.testing.assert_allclose(info_ck[key], value, rtol=0, atol=TOL, err_msg=key)
+    for name in ("forward", "backward"):
+        a, b = getattr(py, name), getattr(ck, name)
+        assert (a.n_sent, a.n_lost) == (b.n_sent, b.n_lost), name
+    if py.operator is not None:
+        assert py.operator.info() == ck.operator.info()
+    (true_py, m_py), (true_ck, m_ck) = py.sense(), ck.sense()
+    assert m_py is None and m_ck is None
+    for x, y in zip(true_py, true_ck, strict=True):
+        np.testing.assert_allclose(y, x, rtol=0, atol=TOL)
+
+
+def _run(config: TeleopConfig, seed: int, ticks: int, torques=None, role=None) -> float:
+    py, ck = _pair(config, seed)
+    worst = 0.0
+    try:
+        for k in range(ticks):
+            torque = None if torques is None else torques[k]
+            worst = max(worst, _assert_ticks_equal(py.tick(torque, role), ck.tick(torque, role)))
+        assert worst <= TOL, worst
+        _assert_objects_equal(py, ck)
+    finally:
+        py.close()
+        ck.close()
+    return worst
+
+
+@pytest.mark.parametrize("backend", ["numpy", "pybullet"])
+@pytest.mark.parametrize("controller", ENGINE_CONTROLLERS)
+def test_every_controller_in_free_motion_and_contact(controller, backend) -> None:
+    """Case 1.1 (free) and case 1.2 (contact from 2 s on) with operator noise: every signal of
+    every tick, the packets and views the halves saw, and afterwards the halves' state and
+    counters, the links' counts and the operator's saturation report."""
+    for case, ticks in (("case1.1", 1500), ("case1.2", 3500)):
+        config = TeleopConfig.make(case, controller=controller, backend=backend,
+                                   operator_noise=0.1)  # fmt: skip
+        _run(config, 7, ticks)
+
+
+CHANNELS = {
+    "asymmetric_bursty_jitter": {"forward": "case1", "backward": 0.2, "jitter": 0.002,
+                                 "loss": {"type": "gilbert_elliott", "rate": 0.05, "burst": 4}},
+    "bernoulli_loss_time_varying": {"delay": "case2", "loss": 0.3},
+    "random_smooth": {"type": "random", "t_max": 0.6, "rate_max": 0.5, "t_min": 0.05},
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(CHANNELS))
+def test_channel_features_on_pybullet(name) -> None:
+    """Loss decisions and jitter come from the links' own streams on both paths, past the
+    first refill of the kernel's variates (1024 ticks), with predictive PD in both modes."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "measured" forced on an asymmetric link
+        for kw in ({"compensation": "max"}, {"compensation": "measured"},
+                   {"controller": "tdpa"}):  # fmt: skip
+            config = TeleopConfig.make("case1.2", backend="pybullet", delay=CHANNELS[name], **kw)
+            _run(config, 3, 2600)
+
+
+@pytest.mark.parametrize("kind,side", [("residual", "slave"), ("controller", "master"),
+                                       ("operator", "master")])  # fmt: skip
+def test_agent_roles(kind, side) -> None:
+    """An agent's torque enters where its role says, on both paths."""
+    rng = np.random.default_rng(0)
+    scale = 2.0 if kind == "operator" else 0.3
+    torques = scale * rng.uniform(-1, 1, (1200, 2))
+    if kind == "controller":
+        torques += np.array([0.5, 0.1])
+    config = TeleopConfig.make("case1.2", backend="pybullet")
+    _run(config, 5, 1200, torques, Role(kind, side))
+
+
+def test_unstable_and_bad_input_as_on_the_python_path() -> None:
+    """A non-finite agent torque ends the run with the same words; a torque of the wrong shape
+    is refused by name, on both paths."""
+    config = TeleopConfig.make("case1.1", backend="numpy")
+    py, ck = _pair(config, 0)
+    role = Role("residual", "slave")
+    for _ in range(5):
+        py.tick(np.zeros(2), role)
+        ck.tick(np.zeros(2), role)
+    messages = []
+    for system in (py, ck):
+        with pytest.raises(Unstable) as err:
+            system.tick(np.array([np.nan, 0.0]), role)
+        messages.append(str(err.value))
+        with pytest.raises(ValueError, match="torque of the residual role"):
+            system.tick(np.zeros(3), role)
+    assert messages[0] == messages[1] == "unstable: non-finite torque at t = 0.005 s"
+
+
+def test_what_the_kernel_cannot_run_ticks_on_the_python_objects() -> None:
+    """Faults, a user's operator subclass and a plant without ``read_state`` run on the Python
+    objects (``compiled`` is False), and a user's controller object as well."""
+    faulty = TeleopConfig.make("case1.1", backend="numpy",
+                               faults=[{"type": "delay_spike", "t_start": 1.0, "duration": 0.5,
+                                        "extra_delay": 0.2}])  # fmt: skip
+    system = build_system(faulty)
+    sc = faulty.scenario
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    assert not system.compiled
+
+    class Mine(ImpedanceOperator):
+        pass
+
+    config = TeleopConfig.make("case1.1", backend="numpy")
+    system = build_system(config, operator=None)
+    mine = config.make_operator()
+    mine.__class__ = Mine  # the scenario's operator, as a user's subclass
+    system.operator = mine
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    assert not system.compiled
+    system.operator = config.make_operator()
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    assert system.compiled
+
+
+def test_env_on_pybullet_equals_the_python_objects(monkeypatch) -> None:
+    """``gym.make`` on PyBullet: observations, rewards, terminations and infos of the compiled
+    env equal those of the env on the Python objects, for a residual and the reach operator."""
+    for env_id, kw in (("PredPDTeleop-v0", {"scenario": "case1.2"}),
+                       ("PredPDTeleopReach-v0", {})):  # fmt: skip
+        runs = []
+        for compiled in (False, True):
+            monkeypatch.setattr(env_module, "build_system",
+                                functools.partial(build_system, compiled=compiled))  # fmt: skip
+            env = gym.make(env_id, backend="pybullet", **kw)
+            obs, info = env.reset(seed=4)
+            assert env.unwrapped.system.compiled is compiled
+            rng = np.random.default_rng(1)
+            steps = [(obs, 0.0, False, False, info)]
+            for _ in range(150):
+                steps.append(env.step(rng.uniform(-1, 1, 2).astype(np.float32)))
+                if steps[-1][2] or steps[-1][3]:
+                    break
+            env.close()
+            runs.append(steps)
+        assert len(runs[0]) == len(runs[1])
+        for a, b in zip(*runs, strict=True):
+            np.testing.assert_allclose(b[0], a[0], rtol=0, atol=1e-6)  # float32 observations
+            assert abs(a[1] - b[1]) <= TOL and a[2:4] == b[2:4]
+            assert a[4].keys() == b[4].keys()
+            for key in ("t", "delay_forward", "delay_backward", "rms_coordination_error"):
+                assert abs(a[4][key] - b[4][key]) <= TOL, key
+            for key in ("tau_op", "tau_env", "tau_m_ref", "tau_s_ref"):
+                if key in a[4]:
+                    np.testing.assert_allclose(b[4][key], a[4][key], rtol=0, atol=TOL)
