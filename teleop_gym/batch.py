@@ -607,18 +607,17 @@ class CompiledTick:
     def __init__(self, config: TeleopConfig, tick_type, unstable_type) -> None:
         from .kernels.plant import SCRATCH
 
-        self._Tick, self._Unstable = tick_type, unstable_type  # (teleop_gym.system's)
+        self._Unstable = unstable_type  # (teleop_gym.system's)
+        self._Tick = _kernel_tick_class(tick_type)
         L = _kernel()
         # the bound on |X| is the caller's (the runner's, the env's), as on the Python path
         self.engine = BatchEngine(config, 1, stability_bound=1e300)
-        self.rec = np.zeros((1, 1, L.N_REC))
+        self.rec = np.zeros((1, 1, L.N_REC + L.N_SNAP))
         self.work = np.zeros((8, SCRATCH))
         self._zero = np.zeros(2)
         self._left = 0
         self._active = np.ones(1, dtype=bool)
-        self._packets: list[Any] = [None, None]  # the newest packet received on each link
-        self._sizes = (0, 0)
-        self._payload_at = tuple(L.F_LINK + link * L.LINK_W + L.HELD for link in (0, 1))
+        self._layout = (0.0, 0, 0)  # dt, the master's and the slave's received widths
         self.record: np.ndarray | None = None  # the last tick's row (kernels.loop.REC_COLUMNS)
         _bind(L)
 
@@ -630,9 +629,9 @@ class CompiledTick:
         eng._pack(0, system, None)
         eng.ready[0] = True
         ctrl = system.controller
-        self._sizes = (len(ctrl.master.received_fields), len(ctrl.slave.received_fields))
+        sizes = (len(ctrl.master.received_fields), len(ctrl.slave.received_fields))
+        self._layout = (eng.dt, *sizes)
         self._left = 0
-        self._packets = [None, None]
         self.record = None
         self._args = self._arrays()
         # a plant without a viewer may take the checked torques as they are (PyBullet's)
@@ -663,18 +662,7 @@ class CompiledTick:
         plant.read_state(self._state)
         r = self.rec[0, 0].copy()
         self.record = r
-        refs = self._refs.copy()
-        k, t = system.k, r[0]
-        q_m, dq_m, q_s, dq_s = r[1:3], r[3:5], r[5:7], r[7:9]
-        tau_op, tau_env = r[9:11], r[11:13]
-        held = self._held
-        packet_m = self._packet(1, held[1]) if held[1] >= 0 else None
-        packet_s = self._packet(0, held[0]) if held[0] >= 0 else None
-        return self._Tick(
-            k, t, q_m, dq_m, q_s, dq_s, tau_op, tau_env, r[13:15], r[15:17], refs[0:2],
-            refs[2:4], packet_m, packet_s, _SideView(k, t, q_m, dq_m, tau_op),
-            _SideView(k, t, q_s, dq_s, tau_env),
-        )  # fmt: skip
+        return self._Tick(system.k, r, self._layout)
 
     def _arrays(self) -> tuple:
         """The kernel's arrays (and views of the row the tick reads) as the tick passes them."""
@@ -684,12 +672,6 @@ class CompiledTick:
         self._tau = (self.work[6, 0:2], self.work[6, 2:4])
         self._tau4 = self.work[6, 0:4]
         self._state = F[0, L.F_S : L.F_WRENCH + 3]
-        self._refs = F[0, L.F_TAU_REF : L.F_TAU_REF + 4]
-        base = L.I_LINK + L.HELD_STAMP
-        self._held = I[0, base : base + L.ILINK_W + 1 : L.ILINK_W]  # (forward, backward)
-        # the held payload of each link, as wide as its receiver's received_fields
-        self._payloads = tuple(F[0, at : at + self._sizes[1 - link]]
-                               for link, at in enumerate(self._payload_at))  # fmt: skip
         return (F, I, eng.PF, eng.PI, eng.G, eng.hist, eng.rstamp, eng.buf, eng.ub, eng.lmat,
                 eng.noise, eng.trace_table, eng.dt)  # fmt: skip
 
@@ -710,17 +692,6 @@ class CompiledTick:
         reason = eng.reasons()[0]
         eng.I[0, L.I_STATUS] = L.RUNNING
         raise ValueError(reason)
-
-    def _packet(self, link: int, stamp):
-        """The newest packet received on ``link`` (the Python link's :class:`Packet`)."""
-        cached = self._packets[link]
-        if cached is not None and cached.stamp == stamp:
-            return cached
-        payload = self._payloads[link].copy()
-        payload.flags.writeable = False
-        packet = _Packet(int(stamp), int(stamp) * self.engine.dt, payload)
-        self._packets[link] = packet
-        return packet
 
     def measured(self):
         """``(q_m, dq_m, q_s, dq_s, tau_env)`` now, from the kernel's row."""
@@ -754,6 +725,65 @@ class CompiledTick:
 
 _ROLE_CODES = {"residual": 0, "operator": 1, "controller": 2}  # kernels.loop's ROLE_*
 _TICK = _SideView = _Packet = None  # bound on first use (numba loads then)
+_KERNEL_TICKS: dict[type, type] = {}
+
+
+def _kernel_tick_class(tick_type: type) -> type:
+    """A :class:`teleop_gym.system.Tick` read from the compiled tick's record row: the same
+    fields, each made when it is first read (most ticks of a run read a few), from one copy
+    of the row (so a Tick kept stays what it was)."""
+    if tick_type in _KERNEL_TICKS:
+        return _KERNEL_TICKS[tick_type]
+    L = _kernel()
+    n = L.N_REC
+    ref, stamp, held = n + L.SNAP_REF, n + L.SNAP_STAMP, n + L.SNAP_HELD
+
+    def pair(at: int):
+        return property(lambda self: self._r[at : at + 2])
+
+    class KernelTick(tick_type):
+        __slots__ = ("_r", "_layout", "_packets")
+
+        def __init__(self, k: int, r: np.ndarray, layout: tuple) -> None:
+            self.k = k
+            self.t = float(r[0])
+            self._r = r
+            self._layout = layout
+            self._packets = None
+
+        q_m, dq_m, q_s, dq_s = pair(1), pair(3), pair(5), pair(7)
+        tau_op, tau_env, tau_m, tau_s = pair(9), pair(11), pair(13), pair(15)
+        tau_m_ref, tau_s_ref = pair(ref), pair(ref + 2)
+
+        def _packet(self, link: int):
+            if self._packets is None:
+                self._packets = [_NONE, _NONE]
+            packet = self._packets[link]
+            if packet is _NONE:
+                r, (dt, size_m, size_s) = self._r, self._layout
+                s = int(r[stamp + link])
+                packet = None
+                if s >= 0:
+                    at = held + link * L.PAYLOAD
+                    payload = r[at : at + (size_s if link == 0 else size_m)]
+                    payload.flags.writeable = False
+                    packet = _Packet(s, s * dt, payload)
+                self._packets[link] = packet
+            return packet
+
+        packet_m = property(lambda self: self._packet(1))  # the master receives on link 1
+        packet_s = property(lambda self: self._packet(0))
+        view_m = property(lambda self: _SideView(self.k, self.t, self.q_m, self.dq_m,
+                                                 self.tau_op))  # fmt: skip
+        view_s = property(lambda self: _SideView(self.k, self.t, self.q_s, self.dq_s,
+                                                 self.tau_env))  # fmt: skip
+
+    KernelTick.__name__ = KernelTick.__qualname__ = "KernelTick"
+    _KERNEL_TICKS[tick_type] = KernelTick
+    return KernelTick
+
+
+_NONE = object()  # a packet not yet read
 
 
 def _bind(L) -> None:

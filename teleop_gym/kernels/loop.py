@@ -59,6 +59,10 @@ REC_COLUMNS = (
     "age_m", "age_s", "delay_forward", "delay_backward",
 )  # fmt: skip
 N_REC = len(REC_COLUMNS)
+# after the record, the per-env tick (tick_external) snapshots each half's own torque (4), the
+# links' held stamps (2) and held payloads (2 x PAYLOAD): what its Tick hands out
+SNAP_REF, SNAP_STAMP, SNAP_HELD = 0, 4, 6
+N_SNAP = SNAP_HELD + 2 * PAYLOAD
 # per-env accumulators of one agent step (acc[e, :])
 ACC_COORD, ACC_FORCE, ACC_TASK, ACC_N, ACC_COORD_SQ, ACC_TICKS, ACC_STOP_M, ACC_STOP_S = range(8)
 N_ACC = 8
@@ -872,4 +876,13 @@ def tick_external(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, dt
     if not _control(f, st, pf, pi, hist[0], rstamp[0], buf[0], ub[0], lmat[0], noise[0],
                     trace[0], dt, action, role, role_side, True, r, 0, work):  # fmt: skip
         return False
-    return _account(f, st, pf, pi, G, dt, False, work[7], True, r, 0, work)
+    ok = _account(f, st, pf, pi, G, dt, False, work[7], True, r, 0, work)
+    if r.shape[1] >= N_REC + N_SNAP:  # what the caller's Tick needs beside the record
+        x = r[0]
+        for i in range(4):
+            x[N_REC + SNAP_REF + i] = f[F_TAU_REF + i]
+        for l in range(2):
+            x[N_REC + SNAP_STAMP + l] = st[I_LINK + l * ILINK_W + HELD_STAMP]
+            for i in range(PAYLOAD):
+                x[N_REC + SNAP_HELD + l * PAYLOAD + i] = f[F_LINK + l * LINK_W + HELD + i]
+    return ok
