@@ -807,42 +807,30 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
     for e in prange(F.shape[0]):
         if not active[e] or I[e, I_STATUS] != RUNNING:
             continue
-        work = np.empty((8, SCRATCH))
-        # the env's rows as private copies: views of the shared arrays inside the tick would
-        # count references on one shared counter from every thread
-        f, st, pf, pi, a = F[e].copy(), I[e].copy(), PF[e].copy(), PI[e].copy(), acc[e].copy()
-        g, action, r = G.copy(), actions[e].copy(), rec[e]
-        h, rs, b, u, lm = hist[e], rstamp[e], buf[e], ub[e], lmat[e]
-        nz, tr = noise[e], trace[e]
-        for i in range(n_ticks):
-            if not _tick(
-                f,
-                st,
-                pf,
-                pi,
-                g,
-                h,
-                rs,
-                b,
-                u,
-                lm,
-                nz,
-                tr,
-                dt,
-                action,
-                role,
-                role_side,
-                accumulate,
-                a,
-                record,
-                r,
-                i if record else 0,
-                work,
-            ):
-                break  # fmt: skip
-        F[e] = f
-        I[e] = st
-        acc[e] = a
+        _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
+                 actions, role, role_side, accumulate, acc, record, rec, e)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt, actions,
+             role, role_side, accumulate, acc, record, rec, e):  # fmt: skip
+    """Env ``e``'s ticks of :func:`run`, compiled on their own: the body of a ``prange`` loop
+    is lowered as a parallel region, where the tick ran about 3x slower than in a plain
+    function (4.3 against 1.3 us a tick, one thread)."""
+    work = np.empty((8, SCRATCH))
+    # the env's rows as private copies: views of the shared arrays inside the tick would
+    # count references on one shared counter from every thread
+    f, st, pf, pi, a = F[e].copy(), I[e].copy(), PF[e].copy(), PI[e].copy(), acc[e].copy()
+    g, action, r = G.copy(), actions[e].copy(), rec[e]
+    h, rs, b, u, lm = hist[e], rstamp[e], buf[e], ub[e], lmat[e]
+    nz, tr = noise[e], trace[e]
+    for i in range(n_ticks):
+        if not _tick(f, st, pf, pi, g, h, rs, b, u, lm, nz, tr, dt, action, role, role_side,
+                     accumulate, a, record, r, i if record else 0, work):  # fmt: skip
+            break
+    F[e] = f
+    I[e] = st
+    acc[e] = a
 
 
 @njit(cache=True, error_model="numpy")
