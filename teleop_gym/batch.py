@@ -26,6 +26,7 @@ references other than ``Hold``, ``Sinusoid`` and ``MinJerk`` (in a ``Piecewise``
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -287,7 +288,7 @@ class BatchEngine:
             pi[L.Q_KMAX] = master.k_max
             pi[L.Q_HLEN] = master.own.length
             if master.own.length > self.history:
-                raise ValueError(
+                raise Unsupported(
                     f"env {e} needs {master.own.length} ticks of history, the batch holds "
                     f"{self.history}: pass its config in capacity="
                 )
@@ -300,7 +301,7 @@ class BatchEngine:
         elif kind == L.SMITH:
             length = master.own.length
             if length > self.history:
-                raise ValueError(
+                raise Unsupported(
                     f"env {e} needs {length} ticks of history, the batch holds "
                     f"{self.history}: pass its config in capacity="
                 )
@@ -323,9 +324,11 @@ class BatchEngine:
             pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
             pf[L.P_WKW : L.P_WKW + 2] = master.K_w
             pf[L.P_WSCALE] = master.scale
+        # the operator first: what the kernel cannot run is refused before a link's variates
+        # are taken (a system that falls back to its Python objects keeps its streams)
+        self._pack_operator(L, e, system.operator)
         for l, link in enumerate((system.forward, system.backward)):
             self._pack_link(L, e, l, link)
-        self._pack_operator(L, e, system.operator)
         task = {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(
             system_task(self.configs[e]), L.TASK_NONE
         )
@@ -417,7 +420,9 @@ class BatchEngine:
             streams[1] = link._jitter_u
         for stream, uniforms in enumerate(streams):
             if uniforms is not None:  # what is left of the block the generator drew last
-                self._feed(e, l, stream, np.fromiter(uniforms._it, dtype=float))
+                left = list(uniforms._it)
+                uniforms._it = iter(left)  # (the link's own stream stays as it was)
+                self._feed(e, l, stream, np.array(left, dtype=float))
 
     def _pack_operator(self, L, e: int, operator) -> None:
         pf, pi = self.PF[e], self.PI[e]
@@ -436,7 +441,7 @@ class BatchEngine:
         if operator._noise_on:
             n = operator._noise_omega.shape[0]
             if n > self.noise_terms:
-                raise ValueError(f"operator n_noise={n}: the batch holds {self.noise_terms} "
+                raise Unsupported(f"operator n_noise={n}: the batch holds {self.noise_terms} "
                                  "(pass the config in capacity=)")  # fmt: skip
             pi[L.Q_NOISE_ON] = 1
             pi[L.Q_NOISE_N] = n
@@ -445,7 +450,7 @@ class BatchEngine:
             pf[L.P_OP_NGAIN : L.P_OP_NGAIN + 2] = operator._noise_gain
         phases = operator.phases
         if len(phases) > L.PHASES:
-            raise ValueError(f"{len(phases)} operator phases: the batched engine holds "
+            raise Unsupported(f"{len(phases)} operator phases: the batched engine holds "
                              f"<= {L.PHASES}")  # fmt: skip
         pi[L.Q_N_PH] = len(phases)
         for i, phase in enumerate(phases):
@@ -456,7 +461,7 @@ class BatchEngine:
         if type(ref) is Piecewise:
             segments = list(zip(ref.starts, ref.references, strict=True))
         if len(segments) > L.SEGMENTS:
-            raise ValueError(f"{len(segments)} reference segments: the batched engine holds "
+            raise Unsupported(f"{len(segments)} reference segments: the batched engine holds "
                              f"<= {L.SEGMENTS}")  # fmt: skip
         pi[L.Q_N_SEG] = len(segments)
         for i, (start, seg) in enumerate(segments):
@@ -608,7 +613,9 @@ class CompiledTick:
         from .kernels.plant import SCRATCH
 
         self._Unstable = unstable_type  # (teleop_gym.system's)
+        self._tick_type = tick_type
         self._Tick = _kernel_tick_class(tick_type)
+        self._plant = self._unchecked = None
         L = _kernel()
         # the bound on |X| is the caller's (the runner's, the env's), as on the Python path
         self.engine = BatchEngine(config, 1, stability_bound=1e300)
@@ -634,9 +641,29 @@ class CompiledTick:
         self._left = 0
         self.record = None
         self._args = self._arrays()
-        # a plant without a viewer may take the checked torques as they are (PyBullet's)
-        fast = getattr(system.plant, "step_unchecked", None)
-        self._unchecked = fast if getattr(system.plant, "_viewer", True) is None else None
+        self._bind_plant(system.plant)
+
+    def _bind_plant(self, plant) -> None:
+        """A plant without a viewer may take the kernel's checked torques as they are."""
+        self._plant = plant
+        fast = getattr(plant, "step_unchecked", None)
+        self._unchecked = fast if getattr(plant, "_viewer", True) is None else None
+
+    def __getstate__(self) -> dict:
+        # views of the arrays, bound methods and the Tick class are rebuilt (a copied or
+        # unpickled system's compiled tick steps its own arrays and plant)
+        state = dict(self.__dict__)
+        for name in ("_args", "_tau", "_tau4", "_state", "_Tick", "_unchecked", "_plant"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        L = _kernel()
+        _bind(L)
+        self._Tick = _kernel_tick_class(self._tick_type)
+        self._args = self._arrays()
+        self._plant = self._unchecked = None
 
     def tick(self, system, torque, role):
         """One tick of ``system`` (:meth:`TeleopSystem.tick`'s contract)."""
@@ -651,9 +678,13 @@ class CompiledTick:
             code = _ROLE_CODES[role.kind]
             side = 1 if (role.side == "slave" and role.kind != "operator") else 0
             action = torque
+            if action.dtype != np.float64 or not action.flags.c_contiguous:
+                action = np.array(action, dtype=float)  # (one compiled signature)
+        plant = system.plant
+        if plant is not self._plant:
+            self._bind_plant(plant)
         if not _TICK(*self._args, action, code, side, self.rec, self.work):
             self._stopped()
-        plant = system.plant
         if self._unchecked is not None:
             self._unchecked(self._tau4.tolist())
         else:
@@ -741,6 +772,8 @@ def _kernel_tick_class(tick_type: type) -> type:
     def pair(at: int):
         return property(lambda self: self._r[at : at + 2])
 
+    names = [f.name for f in dataclasses.fields(tick_type)]
+
     class KernelTick(tick_type):
         __slots__ = ("_r", "_layout", "_packets")
 
@@ -750,6 +783,9 @@ def _kernel_tick_class(tick_type: type) -> type:
             self._r = r
             self._layout = layout
             self._packets = None
+
+        def __reduce__(self):  # copied or pickled: the plain Tick of the same fields
+            return (tick_type, tuple(getattr(self, name) for name in names))
 
         q_m, dq_m, q_s, dq_s = pair(1), pair(3), pair(5), pair(7)
         tau_op, tau_env, tau_m, tau_s = pair(9), pair(11), pair(13), pair(15)
@@ -880,7 +916,8 @@ def unpack_halves(engine: BatchEngine, e: int, controller) -> None:
 def _is_config(value: Any) -> bool:
     """A :class:`teleop_gym.config.TeleopConfig` (by its interface: config imports this
     module's users, so this module does not import config)."""
-    return type(value).__name__ == "TeleopConfig" and hasattr(value, "build_system")
+    return any(c.__name__ == "TeleopConfig" and c.__module__ == "teleop_gym.config"
+               for c in type(value).__mro__)  # fmt: skip
 
 
 def _count(n: Any) -> int:

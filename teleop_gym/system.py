@@ -119,6 +119,7 @@ class TeleopSystem:
             raise ValueError(f"controller must be a Controller, got {controller!r}")
         self._kernel = None  # the compiled tick, once packed (see compiled below)
         self._stale = ()  # what the compiled tick has moved on since the objects were synced
+        self._replaced = None  # the object replaced during a compiled episode, if any
         self.plant = plant
         self.controller = controller
         self.channel: Channel = make_channel(0.0 if controller.zero_delay else channel, dt=dt)
@@ -142,10 +143,18 @@ class TeleopSystem:
             self._kernel.sync(self, name)
         return getattr(self, "_" + name)
 
+    def _replace(self, name: str, value) -> None:
+        # a compiled episode runs what was packed at its reset: a new controller or operator
+        # is the next episode's (ticking before that reset is refused, not silently ignored)
+        if self._kernel is not None and value is not getattr(self, "_" + name, None):
+            self._stale = tuple(n for n in self._stale if n != name)
+            self._replaced = name
+        setattr(self, "_" + name, value)
+
     controller = property(lambda self: self._synced("controller"),
-                          lambda self, value: setattr(self, "_controller", value))  # fmt: skip
+                          lambda self, value: self._replace("controller", value))  # fmt: skip
     operator = property(lambda self: self._synced("operator"),
-                        lambda self, value: setattr(self, "_operator", value))  # fmt: skip
+                        lambda self, value: self._replace("operator", value))  # fmt: skip
     forward = property(lambda self: self._synced("forward"),
                        lambda self, value: setattr(self, "_forward", value))  # fmt: skip
     backward = property(lambda self: self._synced("backward"),
@@ -173,6 +182,7 @@ class TeleopSystem:
     def reset(self, rng: np.random.Generator, q0_master, q0_slave, dq0_master=None, dq0_slave=None):
         """Place the arms, reset channel, halves and operator from child generators of ``rng``."""
         self._stale = ()
+        self._replaced = None
         kernel, self._kernel = self._kernel, None
         z = np.zeros(2)
         q0_m = np.array(q0_master, dtype=float)
@@ -221,9 +231,14 @@ class TeleopSystem:
             # (a non-finite torque of the right shape ends the run as Unstable below)
             torque = checks.vector(f"torque of the {role.kind} role", torque, 2, "N m")
         if self._kernel is not None:
+            if self._replaced:
+                raise RuntimeError(
+                    f"system.{self._replaced} was replaced during a compiled episode: it takes "
+                    "effect at the next reset()"
+                )
+            self._stale = _COMPILED_OBJECTS  # (a tick that raises has moved them on too)
             tick = self._kernel.tick(self, torque, role)
             self.k = k + 1
-            self._stale = _COMPILED_OBJECTS
             return tick
         (q_m, dq_m, q_s, dq_s, tau_env), m = self.sense()
         if role is not None and role.kind == "operator":

@@ -222,3 +222,79 @@ def test_env_on_pybullet_equals_the_python_objects(monkeypatch) -> None:
             for key in ("tau_op", "tau_env", "tau_m_ref", "tau_s_ref"):
                 if key in a[4]:
                     np.testing.assert_allclose(b[4][key], a[4][key], rtol=0, atol=TOL)
+
+
+def test_a_fallback_keeps_the_links_streams_and_the_operators_limits() -> None:
+    """A system that cannot run compiled (here: a user's operator class, or more noise terms
+    than its config's) ticks on its Python objects exactly as one built with
+    ``compiled=False``: the kernel takes no loss variate before it refuses."""
+    loss = {"type": "gilbert_elliott", "rate": 0.2, "burst": 4}
+    config = TeleopConfig.make("case1.1", backend="numpy", delay={"delay": "case1", "loss": loss})
+
+    class Mine(ImpedanceOperator):
+        pass
+
+    def operators():
+        mine = config.make_operator()
+        mine.__class__ = Mine  # the scenario's operator, as a user's subclass
+        noisy = config.replace(operator_kwargs={"noise_std": 0.1, "n_noise": 64}).make_operator()
+        return mine, noisy
+
+    sc = config.scenario
+    runs = []
+    for compiled in (True, False):
+        out = []
+        for operator in operators():
+            system = build_system(config, operator=operator, compiled=compiled)
+            system.reset(np.random.default_rng(3), sc.q0_master, sc.q0_slave)
+            assert not system.compiled
+            out.append(np.array([system.tick().q_s for _ in range(1500)]))
+            out.append((system.forward.n_lost, system.backward.n_lost))
+        runs.append(out)
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_copies_of_a_compiled_system_and_of_its_ticks() -> None:
+    """A deep copy taken mid-episode goes on as the original does; a tick copies and pickles
+    as a plain Tick with the same fields."""
+    import copy
+    import pickle
+
+    config = TeleopConfig.make("case1.2", backend="numpy", operator_noise=0.1)
+    system = build_system(config)
+    sc = config.scenario
+    system.reset(np.random.default_rng(2), sc.q0_master, sc.q0_slave)
+    for _ in range(700):
+        tick = system.tick()
+    twin = copy.deepcopy(system)
+    assert twin.compiled
+    for _ in range(1500):
+        a, b = system.tick(), twin.tick()
+        np.testing.assert_array_equal(a.q_s, b.q_s)
+        np.testing.assert_array_equal(a.tau_m, b.tau_m)
+    for clone in (copy.copy(tick), pickle.loads(pickle.dumps(tick))):
+        assert type(clone).__name__ == "Tick"
+        assert clone.k == tick.k and clone.packet_m.stamp == tick.packet_m.stamp
+        np.testing.assert_array_equal(clone.q_m, tick.q_m)
+        np.testing.assert_array_equal(clone.packet_m.payload, tick.packet_m.payload)
+
+
+def test_an_operator_replaced_mid_episode_is_the_next_episodes() -> None:
+    """The kernel runs what was packed at reset: a tick after the operator was replaced is
+    refused with a RuntimeError that says so, until the next reset applies it; float32 agent
+    torques run as float64 ones."""
+    config = TeleopConfig.make("case1.1", backend="numpy")
+    system = build_system(config)
+    sc = config.scenario
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    system.tick()
+    system.operator = config.make_operator()
+    with pytest.raises(RuntimeError, match="operator was replaced during a compiled episode"):
+        system.tick()
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    role = Role("residual", "slave")
+    a = system.tick(np.array([0.1, -0.2], dtype=np.float32), role)
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    b = system.tick(np.array([0.1, -0.2], dtype=np.float32).astype(float), role)
+    np.testing.assert_array_equal(a.tau_s, b.tau_s)
