@@ -535,16 +535,13 @@ class BatchEngine:
                              f"{actions.shape}")  # fmt: skip
         rec = np.full((self.n, n_ticks, loop.N_REC), np.nan) if record else self._no_rec
         done = 0
-        while done < n_ticks:
+        while done < n_ticks:  # (the kernel writes each chunk's ticks into rec in place)
             chunk = min(_CHUNK, n_ticks - done)
             self._top_up(chunk, active)
-            part = np.ascontiguousarray(rec[:, done : done + chunk]) if record else self._no_rec
             loop.run(self.F, self.I, self.PF, self.PI, self.G, self.hist, self.rstamp,
                      self.buf, self.ub, self.lmat, self.noise, self.trace_table, chunk,
                      self.dt, actions, self._role, self._side, active, self.accumulate,
-                     self.acc, record, part)  # fmt: skip
-            if record:
-                rec[:, done : done + chunk] = part
+                     self.acc, record, rec, done if record else 0)  # fmt: skip
             done += chunk
             self._raise_channel_errors()
         return rec if record else None
@@ -855,7 +852,7 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
             r[played:] = np.nan  # (the tick that crossed |X|'s bound was played and is kept)
         series = {"t": r[:, col["t"]].copy()}
         for name in ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s"):
-            series[name] = r[:, [col[name + "1"], col[name + "2"]]].copy()
+            series[name] = r[:, [col[name + "1"], col[name + "2"]]]  # (a copy: fancy index)
         series["z_md"] = r[:, col["z_md1"] : col["z_md4"] + 1].copy()
         series["z_sd"] = r[:, col["z_sd1"] : col["z_sd4"] + 1].copy()
         if engine.PI[e, loop.Q_KIND] == loop.PREDICTIVE:

@@ -795,25 +795,25 @@ def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt, actions,
-        role, role_side, active, accumulate, acc, record, rec):  # fmt: skip
+        role, role_side, active, accumulate, acc, record, rec, rec_at):  # fmt: skip
     """Advance every env with ``active[e]`` by up to ``n_ticks`` ticks, ``prange`` over envs.
 
     ``actions`` (N, 2): the agent's torque (N m), held over the ticks; ``role``: a ROLE_*
     code, ``role_side``: 0 master, 1 slave; ``acc`` (N, N_ACC): the env's reward sums, added
-    to if ``accumulate``; ``rec`` (N, n_ticks, N_REC): every tick's signals, if ``record``
-    (else any (N, 1, N_REC)). An env stops at
+    to if ``accumulate``; ``rec`` (N, >= rec_at + n_ticks, N_REC): every tick's signals from
+    row ``rec_at`` on, if ``record`` (else any (N, 1, N_REC)). An env stops at
     the tick that ends it (``I[e, I_STATUS]``); its ticks played are ``I[e, I_K]``.
     """
     for e in prange(F.shape[0]):
         if not active[e] or I[e, I_STATUS] != RUNNING:
             continue
         _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
-                 actions, role, role_side, accumulate, acc, record, rec, e)  # fmt: skip
+                 actions, role, role_side, accumulate, acc, record, rec, rec_at, e)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
 def _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt, actions,
-             role, role_side, accumulate, acc, record, rec, e):  # fmt: skip
+             role, role_side, accumulate, acc, record, rec, rec_at, e):  # fmt: skip
     """Env ``e``'s ticks of :func:`run`, compiled on their own: the body of a ``prange`` loop
     is lowered as a parallel region, where the tick ran about 3x slower than in a plain
     function (4.3 against 1.3 us a tick, one thread)."""
@@ -826,7 +826,7 @@ def _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks
     nz, tr = noise[e], trace[e]
     for i in range(n_ticks):
         if not _tick(f, st, pf, pi, g, h, rs, b, u, lm, nz, tr, dt, action, role, role_side,
-                     accumulate, a, record, r, i if record else 0, work):  # fmt: skip
+                     accumulate, a, record, r, rec_at + i if record else 0, work):  # fmt: skip
             break
     F[e] = f
     I[e] = st
