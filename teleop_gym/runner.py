@@ -264,11 +264,13 @@ def summarize_series(
         summary = {k: math.nan for k in metrics.SUMMARY_KEYS}
         summary.update(stable=False, simulated_s=float(duration))
         return summary
-    s = {k: v[keep] for k, v in s.items()}
+    if not keep.all():  # (a stable run keeps every tick: no copy of its series)
+        s = {k: v[keep] for k, v in s.items()}
     end = s["t"][-1]  # the last sample measured (a run that stopped early ends there)
     if free is not None:
-        s["q_m_free"] = free["q_m"][keep]
-        s["q_s_free"] = free["q_s"][keep]
+        whole_run = keep.all() and len(free["q_m"]) == len(keep)
+        s["q_m_free"] = free["q_m"] if whole_run else free["q_m"][keep]
+        s["q_s_free"] = free["q_s"] if whole_run else free["q_s"][keep]
     if "zhat" in s:
         s["z"] = np.concatenate([s["z_md"], s["z_sd"]], axis=1)
     driven = (sc.driven_window[0], min(sc.driven_window[1], end))
