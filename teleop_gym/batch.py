@@ -133,16 +133,13 @@ class BatchEngine:
         self.dt = configs[0].dt
         if any(c.dt != self.dt for c in configs):
             raise ValueError("every env of a batch needs the same control tick dt")
-        roles = {None: loop.ROLE_NONE, "residual": loop.ROLE_RESIDUAL,
-                 "operator": loop.ROLE_OPERATOR, "controller": loop.ROLE_CONTROLLER}  # fmt: skip
-        if role not in roles:
-            raise ValueError(f"role must be one of {sorted(r for r in roles if r)} or None, "
+        if role not in (None, *_ROLES):
+            raise ValueError(f"role must be one of {sorted(_ROLES)} or None, "
                              f"actual value: {role!r}")  # fmt: skip
         if side not in ("master", "slave"):
             raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
         self.role, self.side = role, side
-        self._role = roles[role]
-        self._side = 1 if (side == "slave" and role != "operator") else 0
+        self._role, self._side = _role_codes(loop, role, side)
         sizes = [_sizes(c) for c in (*configs, *capacity)]
         self.history = max(s[0] for s in sizes)
         self.buffer = max(s[1] for s in sizes)
@@ -173,6 +170,7 @@ class BatchEngine:
         self._built_for: list[Any] = [None] * n
         self.targets: list[Any] = [None] * n
         self.ready = np.zeros(n, dtype=bool)  # reset and packed: only these may step
+        self._param_plants: dict[int, Any] = {}  # an outside plant's config's numpy plant
 
     # ------------------------------------------------------------------ reset
 
@@ -345,7 +343,7 @@ class BatchEngine:
     def _numpy_plant(self, e: int):
         """The numpy plant of env ``e``'s config (its parameters, for an outside plant)."""
         config = self.configs[e]
-        cached = getattr(self, "_param_plants", {}).get(id(config))
+        cached = self._param_plants.get(id(config))
         if cached is None or cached[0] is not config:
             from .plants import make_plant
 
@@ -619,6 +617,8 @@ class CompiledTick:
         self.rec = np.zeros((1, 1, L.N_REC + L.N_SNAP))
         self.work = np.zeros((8, SCRATCH))
         self._zero = np.zeros(2)
+        self._no_role = L.ROLE_NONE
+        self._roles: dict[Any, tuple[int, int]] = {}  # a Role's kernel codes
         self._left = 0
         self._active = np.ones(1, dtype=bool)
         self._layout = (0.0, 0, 0)  # dt, the master's and the slave's received widths
@@ -639,6 +639,10 @@ class CompiledTick:
         self.record = None
         self._args = self._arrays()
         self._bind_plant(system.plant)
+
+    def _role(self, role) -> tuple[int, int]:
+        codes = self._roles[role] = _role_codes(_kernel(), role.kind, role.side)
+        return codes
 
     def _bind_plant(self, plant) -> None:
         """A plant without a viewer may take the kernel's checked torques as they are."""
@@ -667,13 +671,11 @@ class CompiledTick:
         if self._left == 0:  # the links' variates for the next _CHUNK ticks
             self.engine._top_up(_CHUNK, self._active)
             self._left = _CHUNK
-            self._args = self._arrays()
         self._left -= 1
         if role is None:
-            code, side, action = -1, 0, self._zero
+            code, side, action = self._no_role, 0, self._zero
         else:
-            code = _ROLE_CODES[role.kind]
-            side = 1 if (role.side == "slave" and role.kind != "operator") else 0
+            code, side = self._roles.get(role) or self._role(role)
             action = torque
             if action.dtype != np.float64 or not action.flags.c_contiguous:
                 action = np.array(action, dtype=float)  # (one compiled signature)
@@ -709,17 +711,12 @@ class CompiledTick:
         L = _kernel()
         eng = self.engine
         status = int(eng.I[0, L.I_STATUS])
+        reason = eng.reasons()[0]  # (the per-env path's words)
         eng.I[0, L.I_STATUS] = L.RUNNING
-        if status == L.UNSTABLE_STATE:
-            return
         if status == L.UNSTABLE_TORQUE:
-            raise self._Unstable(
-                f"unstable: non-finite torque at t = {eng.F[0, L.F_STATUS_T]:.3f} s"
-            )
-        eng.I[0, L.I_STATUS] = status
-        reason = eng.reasons()[0]
-        eng.I[0, L.I_STATUS] = L.RUNNING
-        raise ValueError(reason)
+            raise self._Unstable(reason)
+        if status != L.UNSTABLE_STATE:
+            raise ValueError(reason)
 
     def measured(self):
         """``(q_m, dq_m, q_s, dq_s, tau_env)`` now, from the kernel's row."""
@@ -739,7 +736,7 @@ class CompiledTick:
             unpack_halves(self.engine, 0, system._controller)
         elif name == "operator":
             operator = system._operator
-            if operator is not None and st[L.I_OP_ACTIVE] >= 0:
+            if operator is not None:
                 operator.n_active = int(st[L.I_OP_ACTIVE])
                 operator.n_saturated = int(st[L.I_OP_SATURATED])
                 operator.last_saturated = bool(st[L.I_OP_LAST])
@@ -751,7 +748,6 @@ class CompiledTick:
             link.n_lost = int(st[ib + L.N_LOST])
 
 
-_ROLE_CODES = {"residual": 0, "operator": 1, "controller": 2}  # kernels.loop's ROLE_*
 _TICK = _SideView = _Packet = None  # bound on first use (numba loads then)
 _KERNEL_TICKS: dict[type, type] = {}
 
@@ -765,6 +761,7 @@ def _kernel_tick_class(tick_type: type) -> type:
     L = _kernel()
     n = L.N_REC
     ref, stamp, held = n + L.SNAP_REF, n + L.SNAP_STAMP, n + L.SNAP_HELD
+    col = {name: i for i, name in enumerate(L.REC_COLUMNS)}
 
     def pair(at: int):
         return property(lambda self: self._r[at : at + 2])
@@ -784,8 +781,9 @@ def _kernel_tick_class(tick_type: type) -> type:
         def __reduce__(self):  # copied or pickled: the plain Tick of the same fields
             return (tick_type, tuple(getattr(self, name) for name in names))
 
-        q_m, dq_m, q_s, dq_s = pair(1), pair(3), pair(5), pair(7)
-        tau_op, tau_env, tau_m, tau_s = pair(9), pair(11), pair(13), pair(15)
+        q_m, dq_m, q_s, dq_s, tau_op, tau_env, tau_m, tau_s = [
+            pair(col[name + "1"]) for name in _REC_PAIRS
+        ]
         tau_m_ref, tau_s_ref = pair(ref), pair(ref + 2)
 
         def _packet(self, link: int):
@@ -817,6 +815,8 @@ def _kernel_tick_class(tick_type: type) -> type:
 
 
 _NONE = object()  # a packet not yet read
+# the Tick fields that are pairs of the record's columns (<name>1, <name>2)
+_REC_PAIRS = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
 
 
 def _bind(L) -> None:
@@ -825,9 +825,18 @@ def _bind(L) -> None:
     from .channel import Packet
     from .control.base import SideView
 
-    assert _ROLE_CODES == {"residual": L.ROLE_RESIDUAL, "operator": L.ROLE_OPERATOR,
-                           "controller": L.ROLE_CONTROLLER} and L.ROLE_NONE == -1  # fmt: skip
     _TICK, _SideView, _Packet = L.tick_external, SideView, Packet
+
+
+_ROLES = ("residual", "operator", "controller")  # teleop_gym.system.ROLE_KINDS
+
+
+def _role_codes(L, role: str | None, side: str) -> tuple[int, int]:
+    """The kernel's codes of an agent's role and side (``kernels.loop.ROLE_*``; side 0 the
+    master, 1 the slave; the operator acts on the master)."""
+    code = {None: L.ROLE_NONE, "residual": L.ROLE_RESIDUAL, "operator": L.ROLE_OPERATOR,
+            "controller": L.ROLE_CONTROLLER}[role]  # fmt: skip
+    return code, 1 if (side == "slave" and role != "operator") else 0
 
 
 def system_task(config: TeleopConfig) -> str | None:
@@ -851,7 +860,7 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
         if code != loop.RUNNING:  # the runner's rule: NaN from the first tick not played
             r[played:] = np.nan  # (the tick that crossed |X|'s bound was played and is kept)
         series = {"t": r[:, col["t"]].copy()}
-        for name in ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s"):
+        for name in _REC_PAIRS:
             series[name] = r[:, [col[name + "1"], col[name + "2"]]]  # (a copy: fancy index)
         series["z_md"] = r[:, col["z_md1"] : col["z_md4"] + 1].copy()
         series["z_sd"] = r[:, col["z_sd1"] : col["z_sd4"] + 1].copy()

@@ -189,6 +189,12 @@ def _record(
     layer_m, layer_s = getattr(ctrl.master, "layer", None), getattr(ctrl.slave, "layer", None)
     reason = None
     compiled = system.compiled  # the kernel records the tick's start (kernels.loop.REC_COLUMNS)
+    if compiled:
+        from .kernels.loop import REC_COLUMNS
+
+        col = {name: i for i, name in enumerate(REC_COLUMNS)}
+        md, sd, zh = col["z_md1"], col["z_sd1"], col["zhat1"]
+        ages = [col[name] for name in ("age_m", "age_s", "delay_forward", "delay_backward")]
     for k in range(n):
         if not compiled:
             z_md = layer_m.z_d if layer_m is not None else nan4
@@ -208,11 +214,11 @@ def _record(
             arr[k] = getattr(tick, name)
         if compiled:
             r = system.tick_record
-            z_md_out[k] = r[17:21]
-            z_sd_out[k] = r[21:25]
+            z_md_out[k] = r[md : md + 4]
+            z_sd_out[k] = r[sd : sd + 4]
             if zhat_out is not None:
-                zhat_out[k] = r[25:33]
-            age_m[k], age_s[k], d_fwd[k], d_bwd[k] = r[33], r[34], r[35], r[36]
+                zhat_out[k] = r[zh : zh + 8]
+            age_m[k], age_s[k], d_fwd[k], d_bwd[k] = r[ages]
         else:
             z_md_out[k] = z_md
             z_sd_out[k] = z_sd

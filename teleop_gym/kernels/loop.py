@@ -816,7 +816,7 @@ def _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks
              role, role_side, accumulate, acc, record, rec, rec_at, e):  # fmt: skip
     """Env ``e``'s ticks of :func:`run`, compiled on their own: the body of a ``prange`` loop
     is lowered as a parallel region, where the tick ran about 3x slower than in a plain
-    function (4.3 against 1.3 us a tick, one thread)."""
+    function (4.3 against 2.4 us a tick, one thread)."""
     work = np.empty((8, SCRATCH))
     # the env's rows as private copies: views of the shared arrays inside the tick would
     # count references on one shared counter from every thread
