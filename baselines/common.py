@@ -30,7 +30,7 @@ HYPERPARAMS = HERE / "hyperparams"
 MODELS = HERE / "models"
 RESULTS = HERE / "results"
 ALGOS = ("ppo", "sac")
-RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs")
+RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs", "normalize")
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -257,6 +257,26 @@ class VecTerminationPenalty:
                 return obs, reward, done, infos
 
         return _Penalty(venv, penalty, horizon)
+
+
+def normalization_card(venv) -> dict:
+    """What a policy trained behind SB3's ``VecNormalize`` needs to see its observations as
+    in training: the running mean and variance at the end of training, the clip and epsilon
+    (the model card keeps them, so a shipped model needs no pickle beside it)."""
+    return {
+        "mean": np.asarray(venv.obs_rms.mean, dtype=float).tolist(),
+        "var": np.asarray(venv.obs_rms.var, dtype=float).tolist(),
+        "clip_obs": float(venv.clip_obs),
+        "epsilon": float(venv.epsilon),
+    }
+
+
+def normalize_observation(obs: np.ndarray, stats: dict) -> np.ndarray:
+    """``VecNormalize``'s observation transform with the frozen ``stats`` of
+    :func:`normalization_card`: ``clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)``."""
+    mean, var = np.asarray(stats["mean"]), np.asarray(stats["var"])
+    out = (np.asarray(obs, dtype=float) - mean) / np.sqrt(var + stats["epsilon"])
+    return np.clip(out, -stats["clip_obs"], stats["clip_obs"]).astype(np.float32)
 
 
 def zero_policy(obs: np.ndarray) -> np.ndarray:

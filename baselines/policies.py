@@ -26,7 +26,14 @@ import numpy as np
 from teleop_gym.defaults import DT
 from teleop_gym.metrics import SUMMARY_KEYS, time_on_stop
 
-from .common import MODELS, Policy, rollout, summarize_rollout, zero_policy
+from .common import (
+    MODELS,
+    Policy,
+    normalize_observation,
+    rollout,
+    summarize_rollout,
+    zero_policy,
+)
 
 __all__ = [
     "COLUMNS",
@@ -85,9 +92,13 @@ def load_policy(name: str | Path) -> Policy:
     """``callable(obs) -> action`` (deterministic) of the model ``name`` (shipped name or path)."""
     card = load_card(name)
     model = _load_model(str(_path(name, ".zip")), card["algo"])
+    stats = card.get("obs_normalization")  # trained behind VecNormalize: its frozen statistics
 
     def policy(obs: np.ndarray) -> np.ndarray:
-        action, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
+        obs = np.asarray(obs, dtype=np.float32)
+        if stats is not None:
+            obs = normalize_observation(obs, stats)
+        action, _ = model.predict(obs, deterministic=True)
         return np.asarray(action, dtype=np.float32)
 
     policy.card = card  # type: ignore[attr-defined]
@@ -245,6 +256,7 @@ def evaluate_operator_rows(
     *,
     task: str = "reach",
     seeds: Iterable[int] = range(1000, 1010),
+    delay: Any = None,
     backend: str = "numpy",
     agent_dt: float | None = None,
     duration: float | None = None,
@@ -257,6 +269,7 @@ def evaluate_operator_rows(
     ``|F - target| / target`` over the scenario's contact window (6-15 s). ``final_task_error``:
     the same over the last 2 s. The scripted operator is the scenario's own, run in role
     ``residual`` with zero action and the same target (``reset(options={"target": ...})``).
+    ``delay`` (default: the task's, ``case1``) evaluates under another delay profile.
     """
     if task not in ("reach", "press"):
         raise ValueError(f"task must be 'reach' or 'press', got {task!r}")
@@ -268,7 +281,7 @@ def evaluate_operator_rows(
     kwargs: dict[str, Any] = {"backend": backend, "agent_dt": 0.05}
     if card is not None:
         kwargs.update({k: v for k, v in card["env_kwargs"].items() if k not in TRAINING_ONLY})
-    for key, value in (("agent_dt", agent_dt), ("duration", duration)):
+    for key, value in (("agent_dt", agent_dt), ("duration", duration), ("delay", delay)):
         if value is not None:
             kwargs[key] = value
     scripted = policy is None

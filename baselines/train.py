@@ -50,6 +50,7 @@ from .common import (
     load_config,
     make_env,
     make_vec_env,
+    normalization_card,
     role_of,
     versions,
 )
@@ -186,6 +187,23 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
         make_env(args.env, env_kwargs, reward), str(run_dir / "eval" / "monitor.csv")
     )
     eval_env.reset(seed=10_000 + args.seed)  # evaluation episodes: seeds apart from training's
+    normalize = cfg.get("normalize")
+    if normalize:  # SB3's VecNormalize; EvalCallback copies its statistics to the eval env
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+        options = {} if normalize is True else dict(normalize)
+        options.setdefault("gamma", float(algo_kwargs.get("gamma", 0.99)))
+        if n_envs == 1:
+            env = DummyVecEnv([lambda e=env: e])
+        else:  # the eval env wrapped as the training env (SB3 syncs the two chains in step)
+            eval_env.close()
+            eval_env = _vec_eval_env(args.env, env_kwargs, reward, run_dir / "eval")
+        env = VecNormalize(env, **options)
+        if n_envs == 1:
+            eval_env = DummyVecEnv([lambda e=eval_env: e])
+        eval_options = {k: v for k, v in options.items() if k != "norm_reward"}
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **eval_options)
+        eval_env.seed(10_000 + args.seed)
 
     tb_dir = None
     if importlib.util.find_spec("tensorboard") is not None:
@@ -222,6 +240,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
     model.learn(n_timesteps, callback=callbacks, progress_bar=_progress(args.no_progress))
     seconds = time.perf_counter() - start
     model.save(run_dir / "model.zip")
+    stats = normalization_card(env) if normalize else None
     env.close()
     eval_env.close()
     curve = plot_learning_curve(run_dir, f"{name} ({args.env}, {args.config})")
@@ -245,6 +264,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
         "versions": versions(),
         "tensorboard": tb_dir is not None,
         "learning_curve": curve.name if curve else None,
+        "obs_normalization": stats,
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
     }
     (run_dir / "model.json").write_text(json.dumps(card, indent=2) + "\n")
@@ -256,6 +276,24 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
             shutil.copy(curve, MODELS / f"{name}_curve.png")
     print(f"{name}: {n_timesteps} steps in {seconds:.0f} s -> {run_dir / 'model.zip'}")
     return card
+
+
+def _vec_eval_env(env_id: str, env_kwargs: dict, reward: dict, folder: Path):
+    """One per-env env behind the wrappers of :func:`~baselines.common.make_vec_env` (a
+    ``VecMonitor``, the ``VecTerminationPenalty``), so that a ``VecNormalize`` over it lines
+    up with the training env's when EvalCallback copies the statistics."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from .common import TerminationPenalty, VecTerminationPenalty
+
+    def make():
+        return make_env(env_id, env_kwargs, {})
+
+    env = VecMonitor(DummyVecEnv([make]), filename=str(folder / "monitor.csv"))
+    if reward.get("termination_penalty"):
+        horizon = TerminationPenalty(make(), 1.0).horizon
+        env = VecTerminationPenalty(env, reward["termination_penalty"], horizon)
+    return env
 
 
 # --- grids --------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ DEFAULT_WEIGHTS = {
     "task": 1.0,
     "action": 0.01,
     "delay_free": 0.0,
+    "approach": 0.0,
 }
 
 
@@ -69,11 +70,14 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     the step: ``coordination = -w |q_m - q_s|`` (rad), ``force = -w |tau_op - tau_env|``
     while in contact (N m), ``task`` (operator role: ``-w |x_tip - target|`` in m for
     reach, ``-w |F - target| / target`` for press), ``action = -w |a|^2``, and
-    ``delay_free = -w (|q_m - q_m^free|^2 + |q_s - q_s^free|^2)^(1/2)`` (rad, objective 4).
-    The last is off by default: with a weight > 0 the env runs a twin of the system at
-    ``T = 0`` with the same controller, operator and seed (twice the cost per step); only
-    the reward sees the twin. Weights: ``reward_weights`` (defaults ``{"coordination": 1,
-    "force": 0.5, "task": 1, "action": 0.01, "delay_free": 0}``).
+    ``delay_free = -w (|q_m - q_m^free|^2 + |q_s - q_s^free|^2)^(1/2)`` (rad, objective 4)
+    and ``approach`` (press: ``-w`` times the gap in m between the slave tip and the wall
+    face, 0 once they touch; a shaping term: before contact the force error is 1 wherever
+    the tip is). The last two are off by default: with a ``delay_free`` weight > 0 the env
+    runs a twin of the system at ``T = 0`` with the same controller, operator and seed
+    (twice the cost per step); only the reward sees the twin. Weights: ``reward_weights``
+    (defaults ``{"coordination": 1, "force": 0.5, "task": 1, "action": 0.01,
+    "delay_free": 0, "approach": 0}``).
 
     ## Starting State
     Both arms at the scenario's ``q0`` at rest; all halves, channel and operator reset from
@@ -296,7 +300,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         a = _action(action)
         torque = a * self.scales
         system, agent = self.system, self.agent
-        sums = [0.0, 0.0, 0.0, 0.0]  # coordination (rad), force (N m), task, delay-free (rad)
+        # coordination (rad), force (N m), task, delay-free (rad), approach (m)
+        sums = [0.0, 0.0, 0.0, 0.0, 0.0]
         reason = None
         tick = None
         n = 0
@@ -330,6 +335,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             "force": -w["force"] * sums[1] / n,
             "task": -w["task"] * sums[2] / n,
             "delay_free": -w["delay_free"] * sums[3] / n,
+            "approach": -w["approach"] * sums[4] / n,
             "action": -w["action"] * float(a @ a),
         }
         reward = float(sum(terms.values()))
@@ -367,7 +373,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 o1, o2 = tick.tau_op.tolist()
                 sums[1] += math.hypot(o1 - f1, o2 - f2)
         if self.role == "operator" and self.target is not None:
-            sums[2] += self.task.error(self.target, tick.q_s, self.system.plant, self.slave_params)
+            plant, params = self.system.plant, self.slave_params
+            sums[2] += self.task.error(self.target, tick.q_s, plant, params)
+            sums[4] += self.task.approach(tick.q_s, plant, params)
         return None
 
     # ------------------------------------------------------------------------ views

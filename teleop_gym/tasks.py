@@ -11,8 +11,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import math
+
 import numpy as np
 
+from . import defaults
 from .arm import ArmParams, forward_kinematics
 
 __all__ = ["TASKS", "PressTask", "ReachTask", "Task"]
@@ -37,6 +40,11 @@ class Task:
         """The task error of one tick (the reward's ``task`` term is minus its weight times
         this)."""
         raise NotImplementedError
+
+    def approach(self, q_s: np.ndarray, plant, params: ArmParams) -> float:
+        """The distance left before the task can be felt (the reward's ``approach`` term is
+        minus its weight times this); 0 for a task that needs none."""
+        return 0.0
 
     def render_targets(self, target: Any, plant) -> list[np.ndarray] | None:
         """World points to mark in a rendered frame."""
@@ -91,6 +99,15 @@ class PressTask(Task):
         """Relative error of the contact force against the target."""
         force = float(np.linalg.norm(plant.contact_force()))
         return abs(force - float(target)) / float(target)
+
+    def approach(self, q_s, plant, params) -> float:
+        """Gap (m) between the slave tip's sphere and the wall face, 0 once they touch: before
+        contact the force error is 1 wherever the tip is, so only this term says which way
+        the wall is (a shaping term, off unless ``reward_weights["approach"] > 0``)."""
+        x = forward_kinematics(params, q_s)
+        angle = plant.wall_angle
+        reach = math.cos(angle) * float(x[0]) + math.sin(angle) * float(x[1])
+        return max(0.0, plant.wall_distance - defaults.TIP_RADIUS - reach)
 
 
 TASKS: dict[str, Task] = {"reach": ReachTask(), "press": PressTask()}

@@ -235,9 +235,13 @@ class TeleopVectorEnv(VectorEnv):
             "force": -w["force"] * acc[:, L.ACC_FORCE] / n,
             "task": -w["task"] * acc[:, L.ACC_TASK] / n,
             "delay_free": np.zeros(self.num_envs) * w["delay_free"],
+            "approach": -w["approach"] * acc[:, L.ACC_APPROACH] / n,
             "action": -w["action"] * np.einsum("ij,ij->i", a, a),
         }
-        reward = terms["coordination"] + terms["force"] + terms["task"] + terms["delay_free"]
+        reward = (
+            terms["coordination"] + terms["force"] + terms["task"] + terms["delay_free"]
+            + terms["approach"]
+        )
         reward = reward + terms["action"]
         self._sum_sq += acc[:, L.ACC_COORD_SQ]
         self._ticks += acc[:, L.ACC_TICKS]

@@ -214,3 +214,98 @@ def test_training_on_the_batched_engine_saves_reloads_and_penalises_termination(
     with pytest.raises(ValueError, match="delay_free_weight"):
         make_vec_env("PredPDTeleopReach-v0", 2, 0, {"backend": "numpy", "role": "operator"},
                      {"delay_free_weight": 1.0})  # fmt: skip
+
+
+def test_study_trains_evaluates_and_reports_paired_effects(tmp_path):
+    """``python -m baselines.study`` end to end at a tiny budget: two training seeds on the
+    batched engine (one rollout each), shipped with card and curve, evaluated with the
+    reference on the same seeds on the twin and on PyBullet, a CI over the two seeds; a
+    second run finds the models and does not train again."""
+    from baselines import study
+
+    cfg = load_config("ppo", "PredPDTeleop-Case2.2-v0", "residual_master_engine")
+    cfg.update(n_timesteps=768, n_envs=4, n_steps=192, batch_size=256, n_epochs=1)
+    cfg["env_kwargs"]["duration"] = 8.0
+    hyper = tmp_path / "ppo.yml"
+    hyper.write_text(yaml.safe_dump({"PredPDTeleop-Case2.2-v0": {"residual_master_engine": cfg}}))
+    argv = ["--study", "force_reflection", "--seeds", "0", "1", "--episodes", "2",
+            "--pybullet-episodes", "1", "--duration", "8.0", "--models-dir",
+            str(tmp_path / "models"), "--log-dir", str(tmp_path / "logs"), "--out-dir",
+            str(tmp_path / "out"), "--no-readme", "--hyperparams", str(hyper)]  # fmt: skip
+    out = study.main(argv)
+    for seed in (0, 1):
+        name = f"force_reflection_ppo_seed{seed}"
+        card = json.loads((tmp_path / "models" / f"{name}.json").read_text())
+        assert card["seed"] == seed and card["n_envs"] == 4 and "command" in card
+        assert (tmp_path / "models" / f"{name}.zip").exists()
+        curve = (tmp_path / "models" / f"{name}_curve.csv").read_text().splitlines()
+        assert curve[0] == "kind,timesteps,mean_return" and len(curve) > 1
+    rows = out["rows"]
+    profiles = study.STUDIES["force_reflection"].profiles
+    # reference and two models on every profile (twin), and on the trained one (PyBullet)
+    assert len(rows) == 3 * 2 * len(profiles) + 3 * 1
+    assert {r["backend"] for r in rows} == {"numpy", "pybullet"}
+    for label in profiles:
+        ref = {r["seed"] for r in rows if r["profile"] == label and r["model"] == "reference"}
+        assert ref == {1000, 1001}
+    effects = [e for e in out["effects"] if e["named"] and e["backend"] == "numpy"]
+    assert len(effects) == len(profiles)
+    for e in effects:
+        assert e["training_seeds"] == 2 and e["episodes"] == 2
+        assert e["ci_low"] <= e["effect"] <= e["ci_high"] and e["effect_unit"] == "%"
+        assert e["verdict"] in ("better", "worse", "no clear change")
+    for name in ("study.csv", "study_runs.csv", "study.md", "study_curves.png"):
+        assert (tmp_path / "out" / name).exists(), name
+    # the report rebuilt from the episode CSV gives the same effects
+    again = study.main([*argv, "--report-only"])["effects"]
+    assert [e["verdict"] for e in again] == [e["verdict"] for e in out["effects"]]
+    np.testing.assert_allclose([e["effect"] for e in again], [e["effect"] for e in out["effects"]],
+                               rtol=1e-5)  # fmt: skip
+    # the models are found: the second run does not train (its log dir stays empty)
+    study.main([*argv[:-2], "--log-dir", str(tmp_path / "logs2"), "--study", "force_reflection"])
+    assert not (tmp_path / "logs2").exists()
+
+
+def test_study_verdict_and_interval():
+    from baselines import study
+
+    mean, low, high = study.interval([-30.0, -25.0, -35.0])
+    assert mean == -30.0 and low < -30.0 < high < 0.0
+    # t(0.975, 2) = 4.303: half width 4.303 * 5 / sqrt(3)
+    assert high - mean == pytest.approx(4.302652729911275 * 5.0 / math.sqrt(3.0))
+    assert study.verdict(low, high) == "better"
+    assert study.verdict(-1.0, 2.0) == "no clear change"
+    assert study.verdict(0.5, 2.0) == "worse"
+    assert study.verdict(math.nan, math.nan) == "n/a"
+
+
+def test_training_behind_vecnormalize_ships_its_statistics_in_the_card(tmp_path):
+    """``normalize: true``: SB3's VecNormalize in training; the card keeps the observation
+    statistics, and the loaded policy applies them (the same action as the model on the
+    normalised observation)."""
+    from stable_baselines3 import PPO
+
+    from baselines.common import normalize_observation
+
+    cfg = load_config("ppo", "PredPDTeleopReach-v0", "operator_engine")
+    cfg.update(n_timesteps=256, n_envs=8, n_steps=32, batch_size=64, n_epochs=1,
+               normalize=True)  # fmt: skip
+    path = tmp_path / "ppo.yml"
+    path.write_text(yaml.safe_dump({"PredPDTeleopReach-v0": {"operator_engine": cfg}}))
+    card = train.main(
+        ["--algo", "ppo", "--env", "PredPDTeleopReach-v0", "--config", "operator_engine",
+         "--hyperparams", str(path), "--eval-freq", "128", "--log-dir", str(tmp_path),
+         "--name", "norm", "--no-progress"]
+    )  # fmt: skip
+    stats = card["obs_normalization"]
+    env = gym.make("PredPDTeleopReach-v0", backend="numpy", agent_dt=0.05, role="operator")
+    n = env.observation_space.shape[0]
+    assert len(stats["mean"]) == len(stats["var"]) == n
+    assert np.any(np.asarray(stats["mean"]) != 0.0) and stats["clip_obs"] == 10.0
+    obs, _ = env.reset(seed=2)
+    model = PPO.load(tmp_path / "norm" / "model.zip", device="cpu")
+    expected, _ = model.predict(normalize_observation(obs, stats), deterministic=True)
+    np.testing.assert_array_equal(policies.load_policy(tmp_path / "norm" / "model")(obs), expected)
+    raw, _ = model.predict(obs, deterministic=True)
+    assert not np.array_equal(raw, expected)  # the statistics matter
+    env.close()

@@ -282,6 +282,37 @@ def test_operator_role_reach_task_and_target_option():
     env.close()
 
 
+def test_press_approach_term_is_the_tip_gap_to_the_wall_and_vanishes_in_contact():
+    """The press task's shaping term: the gap (m) between the slave tip's sphere and the wall
+    face, from the arm's geometry (0.45 m face, 0.02 m sphere), 0 once the tip touches."""
+    from teleop_gym.arm import ArmParams, forward_kinematics
+    from teleop_gym.defaults import TIP_RADIUS, WALL_DISTANCE
+
+    weight = 3.0
+    env = gym.make("PredPDTeleopPress-v0", backend="numpy", duration=15.0,
+                   reward_weights={"approach": weight})  # fmt: skip
+    env.reset(seed=0)
+    plant = env.unwrapped.system.plant
+    gaps, contact_gaps = [], []
+    for _ in range(600):  # 6 s of a constant torque that opens the elbow into the wall
+        q_s = plant.state()[2]
+        _, _, term, trunc, info = env.step(np.array([0.0, -0.6], dtype=np.float32))
+        tip_x = forward_kinematics(ArmParams(), q_s)[0]
+        gaps.append((info["reward_terms"]["approach"], tip_x))
+        if np.linalg.norm(plant.contact_force()) > 1.0:
+            contact_gaps.append(info["reward_terms"]["approach"])
+        if term or trunc:
+            break
+    first, tip_x = gaps[0]
+    # the step's mean gap over its ticks; the tip moves little in the first 10 ms
+    assert -first / weight == pytest.approx(WALL_DISTANCE - TIP_RADIUS - tip_x, abs=2e-3)
+    assert -first / weight > 0.05
+    # the first step in contact still averages the ticks before the touch; after it, 0
+    assert len(contact_gaps) > 100 and max(abs(g) for g in contact_gaps[1:]) == 0.0
+    assert all(g <= 0.0 for g, _ in gaps)
+    env.close()
+
+
 def test_instability_terminates_with_reason():
     env = gym.make(
         "PredPDTeleop-v0", role="controller", side="slave", max_torque=(40.0, 20.0), duration=5.0

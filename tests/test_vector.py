@@ -50,6 +50,7 @@ def _compare(env_id: str, n: int, steps: int, seed: int = 5, **kw) -> int:
         ("PredPDTeleop-v0", 300, {"side": "master", "controller": "wave"}),
         ("PredPDTeleopContact-v0", 600, {"role": "controller", "max_torque": (3.0, 1.0)}),
         ("PredPDTeleopPress-v0", 300, {"controller": "pd", "operator_noise": 0.2}),
+        ("PredPDTeleopPress-v0", 300, {"reward_weights": {"approach": 2.0}}),
         # the classics (docs/design.md section 16), each side's view of each: observation
         # layouts differ per scheme (the Smith master receives 7 numbers, its slave 4)
         ("PredPDTeleopContact-v0", 150, {"controller": "pd_damping", "side": "master"}),

@@ -64,7 +64,37 @@ PredPDTeleopReach-v0:
 
   # Trained on the batched engine (n_envs envs at once through gym.make_vec): a real budget,
   # 1M agent steps in minutes. n_steps is per env (64 envs x 64 = 4096 steps a rollout, as
-  # large as 4 per-env rollouts); batch_size 1024 for that rollout; the rest as "operator".
+  # large as 4 per-env rollouts); batch_size 1024 for that rollout. What it took to end
+  # within 1 cm (the default reward and raw observations end at 4.8 cm, task weight 20 at
+  # 2.8 cm): observations normalised by VecNormalize (the policy tells 1 cm apart only
+  # once the tip and target are on a unit scale), task weight 20 (the tip's distance must
+  # dominate the coordination term), gamma 0.99 (a 5 s horizon: the slave arrives about 0.5
+  # s after the master) and a smaller initial exploration (log_std -1: 0.37 of the bound).
+  operator_engine:
+    n_timesteps: 1000000
+    n_envs: 64
+    normalize: true
+    policy: MlpPolicy
+    env_kwargs:
+      backend: numpy
+      agent_dt: 0.05
+      reward_weights: {task: 20.0}
+    reward:
+      termination_penalty: 1.0
+    eval: {eval_freq: 100000, n_eval_episodes: 5}
+    n_steps: 64
+    batch_size: 1024
+    n_epochs: 10
+    learning_rate: 0.0003
+    gamma: 0.99
+    gae_lambda: 0.95
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+
+PredPDTeleopPress-v0:
+  # Trained on the batched engine, 1M agent steps. Before contact the force error is 1
+  # wherever the tip is, so nothing leads an agent to the wall: the approach term (the tip's
+  # gap to the wall face, m) does. The targets are 0.5-3.5 N, about 0.2-1.6 N m at the
+  # master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5).
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
@@ -72,18 +102,18 @@ PredPDTeleopReach-v0:
     env_kwargs:
       backend: numpy
       agent_dt: 0.05
+      max_tau_op: [2.0, 1.0]
+      reward_weights: {task: 1.0, approach: 10.0}
     reward:
       termination_penalty: 1.0
-    eval: {eval_freq: 50000, n_eval_episodes: 5}
+    eval: {eval_freq: 100000, n_eval_episodes: 5}
     n_steps: 64
     batch_size: 1024
     n_epochs: 10
     learning_rate: 0.0003
-    gamma: 0.98
+    gamma: 0.99
     gae_lambda: 0.95
     policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
-
-PredPDTeleopPress-v0:
   operator:
     n_timesteps: 50000
     policy: MlpPolicy
@@ -101,3 +131,59 @@ PredPDTeleopPress-v0:
     gae_lambda: 0.95
     policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
 
+
+PredPDTeleop-Case2.2-v0:
+  # Issue 15's weak regime 1: force reflection under case 2's large delay (0.5 + 0.3 sin t s),
+  # where predictive PD reflects the wall's torque with a static error of about 100 %. The
+  # residual acts on the master half and sees only the master's view (its own q, dq, tau_op,
+  # the newest slave packet with the slave's tau_env, its age, the half's state).
+  residual_master_engine:
+    n_timesteps: 1000000
+    n_envs: 64
+    policy: MlpPolicy
+    env_kwargs:
+      backend: numpy
+      side: master
+      agent_dt: 0.05
+      operator_noise: 0.1         # seeds differ (without it the 64 envs run one episode)
+      max_residual: [4.0, 2.0]    # the reference's contact torque error reaches about 3 N m
+      # force as heavy as coordination; coordination 2 and action 0.1 keep the residual
+      # from pushing after the release (final coordination 0.13 rad with 1 and 0.01, 0.09
+      # with these, in a probe of seed 0 at 1M steps)
+      reward_weights: {coordination: 2.0, force: 1.0, action: 0.1}
+    reward:
+      termination_penalty: 1.0
+    eval: {eval_freq: 100000, n_eval_episodes: 3}
+    n_steps: 64
+    batch_size: 1024
+    n_epochs: 10
+    learning_rate: 0.0003
+    gamma: 0.98
+    gae_lambda: 0.95
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+
+PredPDTeleop-Case1.1-v0:
+  # Issue 15's weak regime 2: a delay past the certificate. At 1.0 + 0.6 sin t s (the delay
+  # sweep's ratio), predictive PD deviates about 1.9 rad from its delay-free run (PD 0.39).
+  # The residual acts on the slave half and sees only the slave's view; the reward is the
+  # env's coordination term (the batched engine runs no delay-free twin).
+  residual_long_delay_engine:
+    n_timesteps: 1000000
+    n_envs: 64
+    policy: MlpPolicy
+    env_kwargs:
+      backend: numpy
+      agent_dt: 0.05
+      delay: {type: sinusoid, mean: 1.0, amplitude: 0.6}
+      operator_noise: 0.1         # seeds differ (without it the 64 envs run one episode)
+      max_residual: [2.0, 1.0]
+    reward:
+      termination_penalty: 1.0
+    eval: {eval_freq: 100000, n_eval_episodes: 3}
+    n_steps: 64
+    batch_size: 1024
+    n_epochs: 10
+    learning_rate: 0.0003
+    gamma: 0.98
+    gae_lambda: 0.95
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}

@@ -65,7 +65,8 @@ SNAP_REF, SNAP_STAMP, SNAP_HELD = 0, 4, 6
 N_SNAP = SNAP_HELD + 2 * PAYLOAD
 # per-env accumulators of one agent step (acc[e, :])
 ACC_COORD, ACC_FORCE, ACC_TASK, ACC_N, ACC_COORD_SQ, ACC_TICKS, ACC_STOP_M, ACC_STOP_S = range(8)
-N_ACC = 8
+ACC_APPROACH = 8
+N_ACC = 9
 
 # --- layouts of the per-env rows (each env is a row of every array) -----------------------
 # F, float state (N, NF): the plant's q_m, dq_m, q_s, dq_s, the wall's wrench, two sides, two
@@ -790,6 +791,12 @@ def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
         elif task == TASK_PRESS:
             fx, fy = f[F_WRENCH], f[F_WRENCH + 1]
             acc[ACC_TASK] += abs(math.sqrt(fx * fx + fy * fy) - pf[P_TARGET]) / pf[P_TARGET]
+            # the gap of the tip's sphere to the wall face (tasks.PressTask.approach)
+            geo = pf[P_GEOMETRY : P_GEOMETRY + 6]
+            x, y, _, _, _, _ = _tip(geo[0], geo[1], q_s[0], q_s[1])
+            gap = geo[4] - geo[5] - (geo[2] * x + geo[3] * y)
+            if gap > 0.0:
+                acc[ACC_APPROACH] += gap
     return True
 
 

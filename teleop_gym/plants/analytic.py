@@ -102,7 +102,7 @@ class AnalyticPlant:
         self.theta_s = self.slave_params.theta
         self.wall_enabled = bool(wall)
         self.wall_distance = world["wall_distance"]
-        angle = world["wall_angle"]
+        angle = self.wall_angle = world["wall_angle"]
         self.wall_normal = np.array([math.cos(angle), math.sin(angle)])
         self.k = world["wall_stiffness"]
         self.c = world["wall_damping"]

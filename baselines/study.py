@@ -1,0 +1,612 @@
+# Learned residuals where the reference is weak: train several seeds, evaluate paired, report CIs.
+"""Issue 15's study: residual policies trained where the reference controller is weak, each
+over several training seeds, evaluated against the reference on held-out seeds and delays.
+
+    python -m baselines.study                      # train what is missing, evaluate, report
+    python -m baselines.study --study force_reflection --seeds 0 1 --episodes 3   # a smaller run
+
+One command regenerates every result. For each study of :data:`STUDIES`:
+
+1. **Train** ``--seeds`` (default 0-4) PPO models with ``python -m baselines.train`` on the
+   batched engine (the study's config in ``hyperparams/ppo.yml``), unless the model is already
+   shipped in ``baselines/models/study/`` (``--retrain`` trains it again). Each shipped model
+   has its card (command, seed, budget, versions, time) and its learning curve as CSV.
+2. **Evaluate** each model and the reference controller (zero residual) on the same held-out
+   evaluation seeds (``--seed-start``, 1000 on; training used seeds 0-68 and EvalCallback seeds
+   from 10000) under each of the study's delay profiles, the trained one and held-out ones, on
+   the numpy twin; and under the trained profile on PyBullet (``--pybullet-episodes``), the
+   physics of record: a policy that only works on the twin is not a result.
+3. **Report** the paired effect (model minus reference, same seed and delay) per training
+   seed, as a percentage of the reference, and its mean with a 95 % confidence interval over
+   the training seeds (Student's t): ``better`` when the whole interval is below zero,
+   ``worse`` when above, else ``no clear change``.
+
+Writes ``baselines/results/study_runs.csv`` (every episode), ``study.csv`` (the effects),
+``study.md``, ``study_curves.png`` (learning curves), and the table between the ``study-table``
+markers of ``baselines/README.md`` and the top-level ``README.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teleop_gym.metrics import UNITS
+
+from .common import MODELS, RESULTS
+from .policies import evaluate_operator_rows, evaluate_policy_rows
+
+STUDY_MODELS = MODELS / "study"
+LOG_DIR = Path("baselines/logs/study")
+README_MARKERS = ("<!-- study-table:start -->", "<!-- study-table:end -->")
+LABELS = {
+    "rms_force_error_contact": "rms force error in contact (N m)",
+    "rms_coordination_error": "rms coordination (rad)",
+    "rms_delay_free_deviation": "rms delay-free deviation (rad)",
+    "rms_position_error_contact": "rms position error in contact (rad)",
+    "final_coordination_error": "final coordination (rad)",
+    "static_force_reflection_error": "static force reflection error",
+    "final_task_error": "final task error",
+    "task_error": "task error",
+}
+
+
+@dataclass(frozen=True)
+class Study:
+    """A weak regime of the reference (a residual) or a task (an RL operator), its training
+    config and its evaluation."""
+
+    key: str
+    title: str
+    env_id: str  # registered id; the config is hyperparams/ppo.yml[env_id][config]
+    config: str
+    scenario: str
+    metric: str  # the named metric (lower is better)
+    others: tuple[str, ...]
+    profiles: dict[str, Any] = field(default_factory=dict)  # label -> delay; first: trained
+    why: str = ""
+    task: str | None = None  # operator studies: "reach" or "press"
+    target: float = math.nan  # operator studies: the metric an operator must stay below
+
+    @property
+    def trained_profile(self) -> str:
+        return next(iter(self.profiles))
+
+    @property
+    def kind(self) -> str:
+        return "residual" if self.task is None else "operator"
+
+
+_OPERATOR_PROFILES = {
+    "case1 (trained)": "case1",
+    "constant 0.35 s (held out)": 0.35,
+    "random 0.1-0.4 s (held out)": {"type": "random", "t_min": 0.1, "t_max": 0.4,
+                                    "rate_max": 0.2},
+}  # fmt: skip
+
+STUDIES: dict[str, Study] = {
+    s.key: s
+    for s in (
+        Study(
+            key="force_reflection",
+            title="Force reflection under case 2's delay (case 2.2), residual on the master",
+            env_id="PredPDTeleop-Case2.2-v0",
+            config="residual_master_engine",
+            scenario="case2.2",
+            metric="rms_force_error_contact",
+            others=(
+                "rms_coordination_error",
+                "rms_position_error_contact",
+                "rms_delay_free_deviation",
+                "final_coordination_error",
+                "time_on_stop_slave",
+            ),
+            profiles={
+                "case2 (trained)": "case2",
+                "constant 0.65 s (held out)": 0.65,
+                "random 0.2-0.8 s (held out)": {
+                    "type": "random",
+                    "t_min": 0.2,
+                    "t_max": 0.8,
+                    "rate_max": 0.3,
+                },
+            },  # fmt: skip
+            why="predictive PD's contact torque error is about 3.7 N m here (PD's 0.001): "
+            "its master half reflects the prediction, not the wall",
+        ),
+        Study(
+            key="reach",
+            title="RL operator: bring the slave tip to a target through the delay",
+            env_id="PredPDTeleopReach-v0",
+            config="operator_engine",
+            scenario="reach",
+            metric="final_task_error",
+            others=("task_error", "rms_coordination_error"),
+            profiles=_OPERATOR_PROFILES,
+            why="issue 15 asks for a final tip error below 1 cm (the scripted operator: 0.16 cm)",
+            task="reach",
+            target=0.01,
+        ),
+        Study(
+            key="press",
+            title="RL operator: press the wall with a target force through the delay",
+            env_id="PredPDTeleopPress-v0",
+            config="operator_engine",
+            scenario="press",
+            metric="task_error",
+            others=("final_task_error", "rms_coordination_error"),
+            profiles=_OPERATOR_PROFILES,
+            why="issue 15 asks for a mean force error over the hold below 20 %",
+            task="press",
+            target=0.2,
+        ),
+    )
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m baselines.study", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--study", nargs="*", default=None, choices=sorted(STUDIES),
+                   help="studies to run (default: all)")  # fmt: skip
+    p.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2, 3, 4],
+                   help="training seeds")  # fmt: skip
+    p.add_argument("--episodes", type=int, default=10, help="evaluation seeds per profile")
+    p.add_argument("--pybullet-episodes", type=int, default=3,
+                   help="evaluation seeds on PyBullet (trained profile)")  # fmt: skip
+    p.add_argument("--seed-start", type=int, default=1000)
+    p.add_argument("--duration", type=float, default=None, help="shorter episodes (s), tests")
+    p.add_argument("--timesteps", type=int, default=None, help="override the training budget")
+    p.add_argument("--retrain", action="store_true", help="train even if a model is shipped")
+    p.add_argument("--hyperparams", default=None, help="YAML file instead of hyperparams/ppo.yml")
+    p.add_argument("--models-dir", default=str(STUDY_MODELS))
+    p.add_argument("--log-dir", default=str(LOG_DIR))
+    p.add_argument("--out-dir", default=str(RESULTS))
+    p.add_argument("--no-readme", action="store_true", help="leave the READMEs alone")
+    p.add_argument(
+        "--report-only", action="store_true", help="rebuild the report from study_runs.csv"
+    )
+    return p
+
+
+def model_name(study: Study, seed: int) -> str:
+    return f"{study.key}_ppo_seed{seed}"
+
+
+def train_models(study: Study, args: argparse.Namespace) -> list[Path]:
+    """The study's models (paths without suffix), trained where missing or ``--retrain``."""
+    from . import train
+
+    models = Path(args.models_dir)
+    models.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for seed in args.seeds:
+        name = model_name(study, seed)
+        path = models / name
+        if args.retrain or not path.with_suffix(".json").exists():
+            argv = ["--algo", "ppo", "--env", study.env_id, "--config", study.config,
+                    "--seed", str(seed), "--name", name, "--log-dir", args.log_dir,
+                    "--no-progress"]  # fmt: skip
+            if args.timesteps:
+                argv += ["--timesteps", str(args.timesteps)]
+            if args.hyperparams:
+                argv += ["--hyperparams", args.hyperparams]
+            train.main(argv)
+            run = Path(args.log_dir) / name
+            shutil.copy(run / "model.zip", path.with_suffix(".zip"))
+            shutil.copy(run / "model.json", path.with_suffix(".json"))
+            _write_curve(run, models / f"{name}_curve.csv")
+        paths.append(path)
+    return paths
+
+
+def _write_curve(run_dir: Path, out: Path, points: int = 100) -> None:
+    """The training curve (mean episode return of each batch of episodes against agent steps)
+    and the evaluation returns, as a small CSV shipped with the model."""
+    monitor = np.loadtxt(run_dir / "monitor.csv", delimiter=",", skiprows=2, ndmin=2)
+    monitor = monitor.reshape(-1, 3)  # (episodes, (return, length, time)); none: (0, 3)
+    steps = np.cumsum(monitor[:, 1])
+    returns = monitor[:, 0]
+    edges = np.linspace(0, len(returns), min(points, len(returns)) + 1).astype(int)
+    rows = [("training", int(steps[b - 1]), float(returns[a:b].mean()))
+            for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]  # fmt: skip
+    evals = run_dir / "evaluations.npz"
+    if evals.exists():
+        data = np.load(evals)
+        rows += [("evaluation", int(t), float(r.mean()))
+                 for t, r in zip(data["timesteps"], data["results"], strict=True)]  # fmt: skip
+    with open(out, "w", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(("kind", "timesteps", "mean_return"))
+        writer.writerows((k, t, f"{r:.6g}") for k, t, r in rows)
+
+
+RUN_COLUMNS = ("study", "profile", "backend", "model", "training_seed")
+
+
+def evaluate_study(study: Study, paths: list[Path], args: argparse.Namespace) -> list[dict]:
+    """Episode rows of the reference and of every model, on each profile (numpy) and on the
+    trained profile (PyBullet)."""
+    from tqdm import tqdm
+
+    seeds = list(range(args.seed_start, args.seed_start + args.episodes))
+    jobs = [(label, "numpy", seeds) for label in study.profiles]
+    if args.pybullet_episodes > 0:
+        jobs.append((study.trained_profile, "pybullet", seeds[: args.pybullet_episodes]))
+    rows = []
+    steps = [(job, p) for job in jobs for p in (None, *paths)]
+    for (label, backend, job_seeds), path in tqdm(steps, desc=study.key, unit="policy"):
+        card = None if path is None else json.loads(path.with_suffix(".json").read_text())
+        policy = None if path is None else str(path)
+        common = dict(delay=study.profiles[label], seeds=job_seeds, duration=args.duration,
+                      backend=backend)  # fmt: skip
+        if study.kind == "operator":  # the reference: the scripted operator, same targets
+            got = evaluate_operator_rows(policy, task=study.task, **common)
+        else:
+            kwargs = {}
+            if path is None:  # the reference (zero residual) sampled at the study's agent step
+                from .common import load_config
+
+                config = load_config("ppo", study.env_id, study.config, args.hyperparams)
+                kwargs["agent_dt"] = config["env_kwargs"].get("agent_dt")
+            got = evaluate_policy_rows(policy, scenario=study.scenario, **common, **kwargs)
+        for row in got:
+            row.update(
+                study=study.key,
+                profile=label,
+                backend=backend,
+                model="reference" if path is None else path.name,
+                training_seed="" if card is None else card["seed"],
+            )
+            rows.append(row)
+    return rows
+
+
+def interval(values) -> tuple[float, float, float]:
+    """Mean and 95 % confidence interval (Student's t) of ``values``; NaN bounds below two."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if x.size < 2:
+        return mean, math.nan, math.nan
+    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return mean, mean - half, mean + half
+
+
+EFFECT_COLUMNS = ("study", "profile", "backend", "metric", "named", "reference_mean",
+                  "policy_mean", "effect", "ci_low", "ci_high", "effect_unit",
+                  "training_seeds", "episodes", "stable", "verdict")  # fmt: skip
+# below these reference levels a change is reported in the metric's unit, not in %
+NEAR_ZERO = {"final_coordination_error": 1e-3, "time_on_stop_master": 0.05,
+             "time_on_stop_slave": 0.05}  # fmt: skip
+
+
+def effects(study: Study, rows: list[dict]) -> list[dict]:
+    """Per (profile, backend, metric): the paired effect in % of the reference, one value per
+    training seed, its mean and 95 % CI over training seeds, and the verdict; for an operator
+    study, the operators' metric itself with its CI against the study's target."""
+    if study.kind == "operator":
+        return _operator_effects(study, rows)
+    out = []
+    for label in study.profiles:
+        for backend in ("numpy", "pybullet"):
+            sel = [r for r in rows if r["profile"] == label and r["backend"] == backend]
+            ref = {r["seed"]: r for r in sel if r["model"] == "reference"}
+            models = sorted({r["model"] for r in sel} - {"reference"})
+            if not ref or not models:
+                continue
+            for metric in (study.metric, *study.others):
+                absolute, relative, pol_means = [], [], []
+                for m in models:
+                    pairs = [(r, ref[r["seed"]]) for r in sel
+                             if r["model"] == m and r["seed"] in ref]  # fmt: skip
+                    d = np.array([r[metric] - z[metric] for r, z in pairs], dtype=float)
+                    level = np.array([z[metric] for _, z in pairs], dtype=float)
+                    ok = np.isfinite(d) & np.isfinite(level)
+                    if ok.any():
+                        absolute.append(float(d[ok].mean()))
+                        relative.append(100.0 * d[ok].mean() / level[ok].mean()
+                                        if level[ok].mean() != 0.0 else math.nan)  # fmt: skip
+                    pol_means.append(np.nanmean([r[metric] for r, _ in pairs]))
+                ref_mean = float(np.nanmean([r[metric] for r in ref.values()]))
+                # a reference near zero (the final error of an arm at rest) has no useful
+                # percentage: such a change is given in the metric's own unit
+                in_pct = abs(ref_mean) > NEAR_ZERO.get(metric, 1e-6)
+                mean, low, high = interval(relative if in_pct else absolute)
+                n_pol = [r for r in sel if r["model"] != "reference"]
+                out.append(
+                    {
+                        "study": study.key,
+                        "profile": label,
+                        "backend": backend,
+                        "metric": metric,
+                        "named": metric == study.metric,
+                        "reference_mean": ref_mean,
+                        "policy_mean": float(np.nanmean(pol_means)),
+                        "effect": mean,
+                        "ci_low": low,
+                        "ci_high": high,
+                        "effect_unit": "%" if in_pct else UNITS.get(metric, ""),
+                        "training_seeds": len(absolute),
+                        "episodes": len(ref),
+                        "stable": f"{sum(bool(r['stable']) for r in n_pol)}/{len(n_pol)}",
+                        "verdict": verdict(low, high),
+                    }
+                )
+    return out
+
+
+OPERATOR_COLUMNS = ("study", "profile", "backend", "metric", "named", "target",
+                    "scripted_mean", "policy_mean", "ci_low", "ci_high", "seeds_meeting",
+                    "training_seeds", "episodes", "stable", "verdict")  # fmt: skip
+
+
+def _operator_effects(study: Study, rows: list[dict]) -> list[dict]:
+    out = []
+    for label in study.profiles:
+        for backend in ("numpy", "pybullet"):
+            sel = [r for r in rows if r["profile"] == label and r["backend"] == backend]
+            ref = [r for r in sel if r["model"] == "reference"]
+            models = sorted({r["model"] for r in sel} - {"reference"})
+            if not ref or not models:
+                continue
+            for metric in (study.metric, *study.others):
+                per_seed = [np.nanmean([r[metric] for r in sel if r["model"] == m])
+                            for m in models]  # fmt: skip
+                mean, low, high = interval(per_seed)
+                named = metric == study.metric
+                meeting = sum(v < study.target for v in per_seed) if named else ""
+                pol = [r for r in sel if r["model"] != "reference"]
+                if not named:
+                    word = ""
+                elif all(v < study.target for v in per_seed):
+                    word = "meets the target"
+                else:
+                    word = "misses the target"
+                out.append(
+                    {
+                        "study": study.key,
+                        "profile": label,
+                        "backend": backend,
+                        "metric": metric,
+                        "named": named,
+                        "target": study.target if named else math.nan,
+                        "scripted_mean": float(np.nanmean([r[metric] for r in ref])),
+                        "policy_mean": mean,
+                        "ci_low": low,
+                        "ci_high": high,
+                        "seeds_meeting": meeting,
+                        "training_seeds": len(per_seed),
+                        "episodes": len(ref),
+                        "stable": f"{sum(bool(r['stable']) for r in pol)}/{len(pol)}",
+                        "verdict": word,
+                    }
+                )
+    return out
+
+
+def operator_table(effect_rows: list[dict]) -> str:
+    """The markdown table of the RL operators against their targets."""
+    lines = [
+        "| task | delay | backend | metric | scripted operator | RL operator (95 % CI over"
+        " training seeds) | seeds below the target | verdict |",
+        "|---|---|---|---|---:|---|---:|---|",
+    ]
+    for r in effect_rows:
+        name = LABELS.get(r["metric"], r["metric"])
+        if r["named"]:
+            name = f"**{name}** (target < {r['target']:g})"
+        ci = f"{r['policy_mean']:.4g}"
+        if math.isfinite(r["ci_low"]):
+            ci += f" [{r['ci_low']:.4g}, {r['ci_high']:.4g}]"
+        seeds = f"{r['seeds_meeting']}/{r['training_seeds']}" if r["named"] else ""
+        lines.append(
+            f"| {r['study']} | {r['profile']} | {r['backend']} | {name} | "
+            f"{r['scripted_mean']:.4g} | {ci} | {seeds} | {r['verdict']} |"
+        )
+    return "\n".join(lines)
+
+
+def verdict(low: float, high: float) -> str:
+    """``better`` when the whole 95 % interval of the change is below zero, ``worse`` when
+    above it, else ``no clear change`` (lower is better for every metric here)."""
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return "n/a"
+    if high < 0:
+        return "better"
+    if low > 0:
+        return "worse"
+    return "no clear change"
+
+
+def _fmt(value: Any) -> str:
+    """Floats in their shortest round-trip form (the benchmark's CSVs do the same)."""
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return str(value)
+
+
+def _write_csv(path: Path, rows: list[dict], columns) -> None:
+    """``columns`` of every row; a column a row lacks (another kind of study's) is empty."""
+    with open(path, "w", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([_fmt(row.get(c, "")) for c in columns])
+
+
+def table(effect_rows: list[dict]) -> str:
+    """The markdown table of the effects (the README shows this one)."""
+    lines = [
+        "| study | delay | backend | metric | reference | with residual | change (95 % CI over"
+        " training seeds) | seeds | verdict |",
+        "|---|---|---|---|---:|---:|---|---:|---|",
+    ]
+    for r in effect_rows:
+        name = LABELS.get(r["metric"], r["metric"])
+        if r["named"]:
+            name = f"**{name}**"
+        unit = r["effect_unit"]
+        fmt = "{:+.1f}" if unit == "%" else "{:+.3g}"
+        ci = "n/a"
+        if math.isfinite(r["effect"]):
+            ci = f"{fmt.format(r['effect'])} {unit}"
+        if math.isfinite(r["ci_low"]):
+            ci += f" [{fmt.format(r['ci_low'])}, {fmt.format(r['ci_high'])}]"
+        lines.append(
+            f"| {r['study']} | {r['profile']} | {r['backend']} | {name} | "
+            f"{r['reference_mean']:.4g} | {r['policy_mean']:.4g} | {ci} | "
+            f"{r['training_seeds']} x {r['episodes']} | {r['verdict']} |"
+        )
+    return "\n".join(lines)
+
+
+def plot_curves(studies: list[Study], models_dir: Path, out: Path) -> Path | None:
+    """Training and evaluation returns of every seed of every study against agent steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(studies), figsize=(6 * len(studies), 4), squeeze=False)
+    for ax, study in zip(axes[0], studies, strict=True):
+        for path in sorted(models_dir.glob(f"{study.key}_ppo_seed*_curve.csv")):
+            seed = path.stem.split("seed")[-1].split("_")[0]
+            with open(path) as fh:
+                rows = list(csv.DictReader(fh))
+            for kind, style in (("training", "-"), ("evaluation", "o")):
+                xs = [int(r["timesteps"]) for r in rows if r["kind"] == kind]
+                ys = [float(r["mean_return"]) for r in rows if r["kind"] == kind]
+                if xs:
+                    ax.plot(xs, ys, style, ms=3, label=f"seed {seed} {kind}")
+        ax.set_title(study.key)
+        ax.set_xlabel("agent steps")
+        ax.set_ylabel("episode return")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _tables(studies: list[Study], effect_rows: list[dict]) -> str:
+    """Both tables (residuals, operators) of the studies run, as the READMEs show them."""
+    parts = []
+    residual = [r for r in effect_rows if STUDIES[r["study"]].kind == "residual"]
+    operator = [r for r in effect_rows if STUDIES[r["study"]].kind == "operator"]
+    if residual:
+        parts.append(table(residual))
+    if operator:
+        parts.append(operator_table(operator))
+    return "\n\n".join(parts)
+
+
+def markdown(studies: list[Study], effect_rows: list[dict], args, seconds: float) -> str:
+    lines = [
+        "# Learned policies where the reference is weak, and RL operators",
+        "",
+        f"Produced by `python -m baselines.study` in {seconds:.0f} s (training skipped for"
+        " shipped models). Residuals: each change is the paired difference (residual minus the"
+        " reference alone, same evaluation seed and delay) in % of the reference, averaged per"
+        " training seed; the interval is the 95 % Student's t interval over training seeds."
+        " Operators: the RL operator's metric, averaged per training seed, with the same"
+        " interval; the scripted operator on the same targets beside it. Evaluation seeds"
+        f" {args.seed_start}-{args.seed_start + args.episodes - 1} on the numpy twin, the"
+        f" first {args.pybullet_episodes} on PyBullet; scripted operator noise 0.1 N m"
+        " (residual studies); metrics sampled once per agent step (50 ms). Lower is better"
+        " for every metric. Reach errors are in m, press errors relative to the target force.",
+        "",
+    ]
+    for study in studies:
+        rows = [r for r in effect_rows if r["study"] == study.key]
+        lines += [f"## {study.key}: {study.title}", "", f"{study.why}.", ""]
+        lines += [table(rows) if study.kind == "residual" else operator_table(rows), ""]
+    lines += ["![learning curves](study_curves.png)", ""]
+    return "\n".join(lines)
+
+
+def read_runs(path: Path) -> list[dict]:
+    """The episode rows of ``study_runs.csv`` with their numbers as numbers."""
+    text = {"study", "profile", "backend", "model", "scenario", "controller", "task",
+            "operator", "target"}  # fmt: skip
+    rows = []
+    with open(path) as fh:
+        for raw in csv.DictReader(fh):
+            row: dict[str, Any] = {}
+            for key, value in raw.items():
+                if key in text or value == "":
+                    row[key] = value
+                elif key == "stable":
+                    row[key] = value == "True"
+                elif key in ("seed", "training_seed"):
+                    row[key] = int(value)
+                else:
+                    row[key] = float(value)
+            rows.append(row)
+    return rows
+
+
+def _union(*groups) -> tuple[str, ...]:
+    seen: dict[str, None] = {}
+    for group in groups:
+        seen.update(dict.fromkeys(group))
+    return tuple(seen)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    from .policies import COLUMNS
+    from .policies import OPERATOR_COLUMNS as OP_ROW_COLUMNS
+
+    args = _parser().parse_args(argv)
+    studies = [STUDIES[k] for k in (args.study or STUDIES)]
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    all_rows: list[dict] = []
+    all_effects: list[dict] = []
+    columns = _union(RUN_COLUMNS, COLUMNS[2:], OP_ROW_COLUMNS[2:])
+    if args.report_only:
+        saved = read_runs(out_dir / "study_runs.csv")
+        studies = [s for s in studies if any(r["study"] == s.key for r in saved)]
+    for study in studies:
+        if args.report_only:
+            rows = [r for r in saved if r["study"] == study.key]
+        else:
+            rows = evaluate_study(study, train_models(study, args), args)
+        all_rows += rows
+        all_effects += effects(study, rows)
+    seconds = time.perf_counter() - start
+    if not args.report_only:
+        _write_csv(out_dir / "study_runs.csv", all_rows, columns)
+    _write_csv(out_dir / "study.csv", all_effects, _union(EFFECT_COLUMNS, OPERATOR_COLUMNS))
+    plot_curves(studies, Path(args.models_dir), out_dir / "study_curves.png")
+    (out_dir / "study.md").write_text(markdown(studies, all_effects, args, seconds))
+    if not args.no_readme:
+        from benchmarks.report import update_readme_section
+
+        body = _tables(studies, all_effects)
+        for readme in (Path(__file__).parent / "README.md", Path(__file__).parent.parent /
+                       "README.md"):  # fmt: skip
+            update_readme_section(readme, README_MARKERS, body, "study-table")
+    print(f"wrote {out_dir}/study.csv, study_runs.csv, study.md, study_curves.png "
+          f"in {seconds:.0f} s")  # fmt: skip
+    return {"rows": all_rows, "effects": all_effects}
+
+
+if __name__ == "__main__":
+    main()
