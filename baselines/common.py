@@ -31,6 +31,8 @@ MODELS = HERE / "models"
 RESULTS = HERE / "results"
 ALGOS = ("ppo", "sac")
 RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs", "normalize")
+# the ``reward`` options of a config: training-side wrappers around the env's own reward
+REWARD_OPTIONS = ("delay_free_weight", "termination_penalty", "precision")
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -165,9 +167,9 @@ def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = 
     (``delay_free_weight``, ``termination_penalty``)."""
     env_kwargs = dict(env_kwargs or {})
     reward = dict(reward or {})
-    unknown = sorted(set(reward) - {"delay_free_weight", "termination_penalty"})
+    unknown = sorted(set(reward) - set(REWARD_OPTIONS))
     if unknown:
-        raise ValueError(f"unknown reward option(s) {unknown}")
+        raise ValueError(f"unknown reward option(s) {unknown}, expected some of {REWARD_OPTIONS}")
     env = gym.make(env_id, **env_kwargs)
     if reward.get("delay_free_weight"):
         twin_kwargs = {**env_kwargs, "delay": 0.0}
@@ -176,6 +178,8 @@ def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = 
         env = DelayFreeDeviationReward(
             env, lambda: gym.make(env_id, **twin_kwargs), reward["delay_free_weight"]
         )
+    if reward.get("precision"):
+        env = PrecisionReward(env, **reward["precision"])
     if reward.get("termination_penalty"):
         env = TerminationPenalty(env, reward["termination_penalty"])
     return env
@@ -199,9 +203,9 @@ def make_vec_env(
     from teleop_gym.vector import SB3VecEnv, TeleopVectorEnv
 
     reward = dict(reward or {})
-    unknown = sorted(set(reward) - {"delay_free_weight", "termination_penalty"})
+    unknown = sorted(set(reward) - set(REWARD_OPTIONS))
     if unknown:
-        raise ValueError(f"unknown reward option(s) {unknown}")
+        raise ValueError(f"unknown reward option(s) {unknown}, expected some of {REWARD_OPTIONS}")
     if reward.get("delay_free_weight"):
         raise ValueError(
             "reward delay_free_weight needs a delay-free twin of every env, which the batched "
@@ -211,6 +215,8 @@ def make_vec_env(
                         **dict(env_kwargs or {}))  # fmt: skip
     venv = venv if isinstance(venv, TeleopVectorEnv) else venv.unwrapped
     env = VecMonitor(SB3VecEnv(venv, seed=seed), filename=monitor)
+    if reward.get("precision"):
+        env = VecPrecisionReward(env, venv.obs_layout, **reward["precision"])
     if reward.get("termination_penalty"):
         env = VecTerminationPenalty(env, reward["termination_penalty"], venv.n_steps)
     return env
@@ -277,6 +283,73 @@ def normalize_observation(obs: np.ndarray, stats: dict) -> np.ndarray:
     mean, var = np.asarray(stats["mean"]), np.asarray(stats["var"])
     out = (np.asarray(obs, dtype=float) - mean) / np.sqrt(var + stats["epsilon"])
     return np.clip(out, -stats["clip_obs"], stats["clip_obs"]).astype(np.float32)
+
+
+def _precision_indices(obs_layout, weight: float, scale: float) -> tuple[list[int], list[int]]:
+    layout = list(obs_layout)
+    missing = [k for k in ("x_m1", "x_m2", "target1", "target2") if k not in layout]
+    if missing:
+        raise ValueError(f"reward precision needs the operator's observation {missing}")
+    for name, value in (("weight", weight), ("scale", scale)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"reward precision {name} must be > 0, actual value: {value!r}")
+    tip = [layout.index("x_m1"), layout.index("x_m2")]
+    return tip, [layout.index("target1"), layout.index("target2")]
+
+
+def precision_term(obs: np.ndarray, tip, target, weight: float, scale: float) -> np.ndarray:
+    """``-weight * log(1 + d / scale)``, ``d`` the master tip's distance (m) to the target in
+    the observation(s) ``obs`` (the reach shaping of :class:`PrecisionReward`)."""
+    obs = np.asarray(obs, dtype=float)
+    d = np.linalg.norm(obs[..., tip] - obs[..., target], axis=-1)
+    return -weight * np.log1p(d / scale)
+
+
+class PrecisionReward(gym.Wrapper):
+    """Reach shaping: adds ``-weight * log(1 + d / scale)`` per step, ``d`` the distance (m) of
+    the master's tip from the target as the operator observes them at the step's end
+    (``x_m1, x_m2``, ``target1, target2``). Its slope near the target is ``weight / scale``
+    per m where the task term's is constant, so the last centimetre pays; the slave follows
+    the master's tip within the coordination error. ``info["reward_terms"]["precision"]``
+    holds it. :class:`VecPrecisionReward` is the same for a ``VecEnv``."""
+
+    def __init__(self, env: gym.Env, weight: float = 1.0, scale: float = 0.005):
+        super().__init__(env)
+        self.tip, self.target = _precision_indices(env.unwrapped.obs_layout, weight, scale)
+        self.weight, self.scale = float(weight), float(scale)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        term = float(precision_term(obs, self.tip, self.target, self.weight, self.scale))
+        info["reward_terms"] = {**info.get("reward_terms", {}), "precision": term}
+        return obs, reward + term, terminated, truncated, info
+
+
+class VecPrecisionReward:
+    """:class:`PrecisionReward` for a stable-baselines3 ``VecEnv`` (an env that just reset
+    is charged on its terminal observation). Built lazily (SB3 is the ``rl`` extra):
+    ``VecPrecisionReward(venv, obs_layout, weight, scale)``."""
+
+    def __new__(cls, venv, obs_layout, weight: float = 1.0, scale: float = 0.005):
+        base = _vec_wrapper_base()
+        tip, target = _precision_indices(obs_layout, weight, scale)
+
+        class _Precision(base):
+            def reset(self):
+                return self.venv.reset()
+
+            def step_wait(self):
+                obs, reward, done, infos = self.venv.step_wait()
+                after = np.array(obs, dtype=float)
+                for i in np.flatnonzero(done):
+                    after[i] = infos[i].get("terminal_observation", after[i])
+                term = precision_term(after, tip, target, weight, scale)
+                for i, info in enumerate(infos):
+                    info.setdefault("reward_terms", {})["precision"] = float(term[i])
+                reward = (np.asarray(reward, dtype=np.float64) + term).astype(np.float32)
+                return obs, reward, done, infos
+
+        return _Precision(venv)
 
 
 def zero_policy(obs: np.ndarray) -> np.ndarray:

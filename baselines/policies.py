@@ -174,12 +174,15 @@ def evaluate_policy_rows(
     agent_dt: float | None = None,
     max_residual: Any = None,
     label: str | None = None,
+    role: str | None = None,
+    side: str | None = None,
 ) -> list[dict]:
     """Benchmark rows (:data:`COLUMNS`) of a residual policy, one per seed.
 
     ``policy``: a shipped model name (its card supplies controller, ``agent_dt``,
-    ``max_residual``), a callable, or None for the zero residual. ``delay`` defaults to the
-    scenario's; a non-default delay is appended to the ``scenario`` column
+    ``max_residual``), a callable, or None for the zero residual. ``role="controller"`` runs a
+    callable as the ``side``'s whole controller (a cloned half, :mod:`baselines.offline`).
+    ``delay`` defaults to the scenario's; a non-default delay is appended to the ``scenario`` column
     (``case2.1@random[0.2-0.8]``). The delay-free deviation is measured against the same
     controller at ``T = 0`` with zero residual, same seed (docs/design.md section 8).
     """
@@ -196,7 +199,8 @@ def evaluate_policy_rows(
     env_kwargs.setdefault("role", "residual")
     env_kwargs.setdefault("agent_dt", 0.05)
     for key, value in (("controller", controller), ("agent_dt", agent_dt),
-                       ("max_residual", max_residual), ("duration", duration)):  # fmt: skip
+                       ("max_residual", max_residual), ("duration", duration),
+                       ("role", role), ("side", side)):  # fmt: skip
         if value is not None:
             env_kwargs[key] = value
     env_kwargs.setdefault("controller", "predictive_pd")
@@ -224,8 +228,9 @@ def evaluate_policy_rows(
 
 
 def _twin(env_kwargs: dict, seed: int) -> dict:
-    kwargs = {**env_kwargs, "delay": 0.0}
+    kwargs = {**env_kwargs, "delay": 0.0, "role": "residual"}  # the reference itself at T = 0
     kwargs.pop("max_residual", None)
+    kwargs.pop("max_torque", None)
     key = (json.dumps(kwargs, sort_keys=True, default=str), seed)
     if key not in _TWINS:
         twin = gym.make("PredPDTeleop-v0", **kwargs)

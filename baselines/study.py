@@ -124,6 +124,31 @@ STUDIES: dict[str, Study] = {
             "its master half reflects the prediction, not the wall",
         ),
         Study(
+            key="long_delay",
+            title="A delay past the certificate (case 1.1 at 1.0 + 0.6 sin t s), residual on "
+            "the slave",
+            env_id="PredPDTeleop-Case1.1-v0",
+            config="residual_long_delay_engine",
+            scenario="case1.1",
+            metric="rms_delay_free_deviation",
+            others=("rms_coordination_error", "final_coordination_error", "time_on_stop_slave"),
+            profiles={
+                "1.0 + 0.6 sin t s (trained)": {"type": "sinusoid", "mean": 1.0, "amplitude": 0.6},
+                "0.9 + 0.54 sin t s (held out)": {
+                    "type": "sinusoid",
+                    "mean": 0.9,
+                    "amplitude": 0.54,
+                },
+                "1.1 + 0.66 sin t s (held out)": {
+                    "type": "sinusoid",
+                    "mean": 1.1,
+                    "amplitude": 0.66,
+                },
+            },  # fmt: skip
+            why="past a mean delay of about 0.62 s predictive PD's prediction runs away: the"
+            " delay sweep gives a delay-free deviation of 1.9 rad at 1.0 s (PD 0.39 rad)",
+        ),
+        Study(
             key="reach",
             title="RL operator: bring the slave tip to a target through the delay",
             env_id="PredPDTeleopReach-v0",

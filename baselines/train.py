@@ -284,12 +284,14 @@ def _vec_eval_env(env_id: str, env_kwargs: dict, reward: dict, folder: Path):
     up with the training env's when EvalCallback copies the statistics."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
-    from .common import TerminationPenalty, VecTerminationPenalty
+    from .common import TerminationPenalty, VecPrecisionReward, VecTerminationPenalty
 
     def make():
         return make_env(env_id, env_kwargs, {})
 
     env = VecMonitor(DummyVecEnv([make]), filename=str(folder / "monitor.csv"))
+    if reward.get("precision"):
+        env = VecPrecisionReward(env, make().unwrapped.obs_layout, **reward["precision"])
     if reward.get("termination_penalty"):
         horizon = TerminationPenalty(make(), 1.0).horizon
         env = VecTerminationPenalty(env, reward["termination_penalty"], horizon)

@@ -135,12 +135,17 @@ def test_termination_penalty_leaves_truncation_alone_and_uses_the_time_limit():
 
 
 SHIPPED = policies.list_models()
+# the study's models (python -m baselines.study), by path
+STUDY = sorted(str(p.with_suffix("")) for p in (policies.MODELS / "study").glob("*.json"))
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", SHIPPED + STUDY)
 def test_shipped_model_runs_one_short_episode(name):
     card = policies.load_card(name)
-    assert (policies.MODELS / f"{name}.zip").stat().st_size < 400_000
+    zip_path = Path(name).with_name(Path(name).name + ".zip")
+    if not zip_path.is_absolute():
+        zip_path = policies.MODELS / f"{name}.zip"
+    assert zip_path.stat().st_size < 400_000
     for key in ("command", "seed", "versions", "training_time_s", "env_kwargs"):
         assert key in card
     policy = policies.load_policy(name)
@@ -309,3 +314,58 @@ def test_training_behind_vecnormalize_ships_its_statistics_in_the_card(tmp_path)
     raw, _ = model.predict(obs, deterministic=True)
     assert not np.array_equal(raw, expected)  # the statistics matter
     env.close()
+
+
+def test_precision_reward_is_the_log_distance_of_the_masters_tip_in_both_wrappers():
+    """``reward: {precision: ...}``: -w log(1 + d / s) of the observed master tip's distance
+    to the target, the same number per env and on the batched engine."""
+    from baselines.common import PrecisionReward, make_vec_env
+
+    kw = {"backend": "numpy", "agent_dt": 0.05, "role": "operator", "duration": 1.0}
+    env = make_env("PredPDTeleopReach-v0", kw, {"precision": {"weight": 2.0, "scale": 0.01}})
+    assert isinstance(env, PrecisionReward)
+    layout = env.unwrapped.obs_layout
+    env.reset(seed=4)
+    obs, reward, *_, info = env.step(np.array([0.3, -0.2], dtype=np.float32))
+    tip = obs[[layout.index("x_m1"), layout.index("x_m2")]]
+    target = obs[[layout.index("target1"), layout.index("target2")]]
+    expected = -2.0 * math.log1p(float(np.linalg.norm(tip - target)) / 0.01)
+    assert info["reward_terms"]["precision"] == pytest.approx(expected, rel=1e-6)
+    assert reward == pytest.approx(sum(info["reward_terms"].values()), rel=1e-6)
+    venv = make_vec_env("PredPDTeleopReach-v0", 2, 4, kw,
+                        {"precision": {"weight": 2.0, "scale": 0.01}})  # fmt: skip
+    venv.reset()
+    _, vreward, _, vinfos = venv.step(np.array([[0.3, -0.2], [0.0, 0.0]], dtype=np.float32))
+    assert vinfos[0]["reward_terms"]["precision"] == pytest.approx(expected, rel=1e-5)
+    assert vreward[0] == pytest.approx(reward, rel=1e-5)
+    with pytest.raises(ValueError, match="precision scale must be > 0"):
+        make_env("PredPDTeleopReach-v0", kw, {"precision": {"scale": 0.0}})
+    with pytest.raises(ValueError, match=r"x_m1"):
+        make_env(ENV_ID, {"backend": "numpy"}, {"precision": {"weight": 1.0}})
+
+
+def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_path):
+    """``python -m baselines.offline`` at a tiny size: the dataset's actions are the slave
+    half's own torque over max_torque (its infos say so, tick by tick), BC trains on it, and
+    the clone runs in the controller role beside the reference on the same seeds."""
+    minari = pytest.importorskip("minari")
+    from baselines import offline
+
+    argv = ["--duration", "1.0", "--episodes", "2", "--epochs", "2", "--eval-episodes", "1",
+            "--data-dir", str(tmp_path / "data"), "--models-dir", str(tmp_path / "models"),
+            "--out-dir", str(tmp_path / "out")]  # fmt: skip
+    out = offline.main(argv)
+    dataset = minari.load_dataset("teleop_gym/case1_1-predictive_pd-slave-v0")
+    assert dataset.total_episodes == 2 and dataset.total_steps == 2 * 1000
+    episode = next(dataset.iterate_episodes())
+    assert episode.observations.shape == (1001, 28) and episode.actions.shape == (1000, 2)
+    np.testing.assert_allclose(episode.actions * np.array([10.0, 5.0]),
+                               episode.infos["tau_s_ref"][1:], rtol=1e-6, atol=1e-6)  # fmt: skip
+    assert np.abs(episode.actions).max() <= 1.0 and np.abs(episode.actions).max() > 0.0
+    card = out["card"]
+    assert card["samples"] == 1000 and card["validation_episodes"] == 1
+    assert math.isfinite(card["final_validation_mse"])
+    rows = out["rows"]
+    assert [r["controller"] for r in rows] == ["predictive_pd", "bc(predictive_pd)"]
+    assert rows[0]["seed"] == rows[1]["seed"] == 1000
+    assert (tmp_path / "out" / "offline.md").read_text().count("|") > 10

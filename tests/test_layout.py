@@ -314,7 +314,7 @@ def _third_party(paths: list[Path], local: set[str]) -> dict[str, list[str]]:
             ("certificates", "render", "cluster", "video", "rl"),
         ),  # imported on first use only (rl: the SB3 adapter of teleop_gym.vector)
         ("benchmarks", ("bench", "rl")),  # rl: the learned rows, PPO in bench_vector
-        ("baselines", ("rl", "cluster")),
+        ("baselines", ("rl", "cluster", "offline")),
         ("tests", ("test",)),
     ],
 )

@@ -81,6 +81,7 @@ PredPDTeleopReach-v0:
       reward_weights: {task: 20.0}
     reward:
       termination_penalty: 1.0
+      precision: {weight: 1.0, scale: 0.005}
     eval: {eval_freq: 100000, n_eval_episodes: 5}
     n_steps: 64
     batch_size: 1024
@@ -88,7 +89,7 @@ PredPDTeleopReach-v0:
     learning_rate: 0.0003
     gamma: 0.99
     gae_lambda: 0.95
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
 
 PredPDTeleopPress-v0:
   # Trained on the batched engine, 1M agent steps. Before contact the force error is 1
