@@ -77,7 +77,9 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict]]:
     out_dir = Path(args.out_dir)
     if args.report_only:
         saved = json.loads((out_dir / "learned_rows.json").read_text())
-        (out_dir / "learned.md").write_text(_markdown(saved["rows"], args, seeds, saved["seconds"]))
+        text = _markdown(saved["rows"], args, seeds, saved["seconds"])
+        (out_dir / "learned.md").write_text(text)
+        _readme(text, out_dir)
         return saved["rows"]
     residual = list_models("residual") if args.residual is None else args.residual
     operator = list_models("operator") if args.operator is None else args.operator
@@ -119,9 +121,28 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict]]:
     seconds = time.perf_counter() - start
     saved = {"rows": out, "seconds": seconds}
     (out_dir / "learned_rows.json").write_text(json.dumps(saved, indent=1, default=_fmt) + "\n")
-    (out_dir / "learned.md").write_text(_markdown(out, args, seeds, seconds))
+    text = _markdown(out, args, seeds, seconds)
+    (out_dir / "learned.md").write_text(text)
+    _readme(text, out_dir)
     print(f"wrote {out_dir}/learned.csv, learned_operator.csv, learned.md in {seconds:.0f} s")
     return out
+
+
+def _readme(text: str, out_dir: Path) -> None:
+    """``learned.md`` (less its title, headings one level down) into baselines/README.md, when
+    the results are the shipped ones (``--out-dir`` left at its default)."""
+    if out_dir.resolve() != RESULTS.resolve():
+        return
+    from benchmarks.report import update_readme_section
+
+    body = "\n".join(
+        "#" + line if line.startswith("## ") else line for line in text.splitlines()[1:]
+    )
+    readme = Path(__file__).parent / "README.md"
+    update_readme_section(readme, README_MARKERS, body, "learned-table")
+
+
+README_MARKERS = ("<!-- learned-table:start -->", "<!-- learned-table:end -->")
 
 
 def _task(card: dict) -> str:

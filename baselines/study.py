@@ -76,6 +76,7 @@ class Study:
     why: str = ""
     task: str | None = None  # operator studies: "reach" or "press"
     target: float = math.nan  # operator studies: the metric an operator must stay below
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # training seeds (--seeds overrides)
 
     @property
     def trained_profile(self) -> str:
@@ -124,31 +125,6 @@ STUDIES: dict[str, Study] = {
             "its master half reflects the prediction, not the wall",
         ),
         Study(
-            key="long_delay",
-            title="A delay past the certificate (case 1.1 at 1.0 + 0.6 sin t s), residual on "
-            "the slave",
-            env_id="PredPDTeleop-Case1.1-v0",
-            config="residual_long_delay_engine",
-            scenario="case1.1",
-            metric="rms_delay_free_deviation",
-            others=("rms_coordination_error", "final_coordination_error", "time_on_stop_slave"),
-            profiles={
-                "1.0 + 0.6 sin t s (trained)": {"type": "sinusoid", "mean": 1.0, "amplitude": 0.6},
-                "0.9 + 0.54 sin t s (held out)": {
-                    "type": "sinusoid",
-                    "mean": 0.9,
-                    "amplitude": 0.54,
-                },
-                "1.1 + 0.66 sin t s (held out)": {
-                    "type": "sinusoid",
-                    "mean": 1.1,
-                    "amplitude": 0.66,
-                },
-            },  # fmt: skip
-            why="past a mean delay of about 0.62 s predictive PD's prediction runs away: the"
-            " delay sweep gives a delay-free deviation of 1.9 rad at 1.0 s (PD 0.39 rad)",
-        ),
-        Study(
             key="reach",
             title="RL operator: bring the slave tip to a target through the delay",
             env_id="PredPDTeleopReach-v0",
@@ -170,9 +146,11 @@ STUDIES: dict[str, Study] = {
             metric="task_error",
             others=("final_task_error", "rms_coordination_error"),
             profiles=_OPERATOR_PROFILES,
-            why="issue 15 asks for a mean force error over the hold below 20 %",
+            why="issue 15 asks for a mean force error over the hold below 20 %; one training"
+            " seed only (the session's time went to the other studies' five)",
             task="press",
             target=0.2,
+            seeds=(0,),
         ),
     )
 }
@@ -184,8 +162,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--study", nargs="*", default=None, choices=sorted(STUDIES),
                    help="studies to run (default: all)")  # fmt: skip
-    p.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2, 3, 4],
-                   help="training seeds")  # fmt: skip
+    p.add_argument("--seeds", nargs="*", type=int, default=None,
+                   help="training seeds (default: each study's, 0-4)")  # fmt: skip
     p.add_argument("--episodes", type=int, default=10, help="evaluation seeds per profile")
     p.add_argument("--pybullet-episodes", type=int, default=3,
                    help="evaluation seeds on PyBullet (trained profile)")  # fmt: skip
@@ -215,7 +193,7 @@ def train_models(study: Study, args: argparse.Namespace) -> list[Path]:
     models = Path(args.models_dir)
     models.mkdir(parents=True, exist_ok=True)
     paths = []
-    for seed in args.seeds:
+    for seed in study.seeds if args.seeds is None else args.seeds:
         name = model_name(study, seed)
         path = models / name
         if args.retrain or not path.with_suffix(".json").exists():

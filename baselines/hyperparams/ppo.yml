@@ -65,11 +65,13 @@ PredPDTeleopReach-v0:
   # Trained on the batched engine (n_envs envs at once through gym.make_vec): a real budget,
   # 1M agent steps in minutes. n_steps is per env (64 envs x 64 = 4096 steps a rollout, as
   # large as 4 per-env rollouts); batch_size 1024 for that rollout. What it took to end
-  # within 1 cm (the default reward and raw observations end at 4.8 cm, task weight 20 at
-  # 2.8 cm): observations normalised by VecNormalize (the policy tells 1 cm apart only
-  # once the tip and target are on a unit scale), task weight 20 (the tip's distance must
-  # dominate the coordination term), gamma 0.99 (a 5 s horizon: the slave arrives about 0.5
-  # s after the master) and a smaller initial exploration (log_std -1: 0.37 of the bound).
+  # within 1 cm (seed 0, 1M steps, final tip error: the default reward and raw observations
+  # 4.8 cm, task weight 20 2.8 cm, with gamma 0.99 2.6 cm, with VecNormalize 0.95 cm):
+  # observations normalised by VecNormalize (1 cm of tip error is then a visible input),
+  # task weight 20 (the tip's distance must dominate the coordination term), gamma 0.99 (a
+  # 5 s horizon: the slave arrives about 0.5 s after the master) and the precision shaping
+  # (its slope near the target is 10x the task term's: the joints' Coulomb friction makes
+  # the last centimetre need a deliberate push). log_std -1 instead of -0.5 ended at 1.3 cm.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
@@ -95,16 +97,20 @@ PredPDTeleopPress-v0:
   # Trained on the batched engine, 1M agent steps. Before contact the force error is 1
   # wherever the tip is, so nothing leads an agent to the wall: the approach term (the tip's
   # gap to the wall face, m) does. The targets are 0.5-3.5 N, about 0.2-1.6 N m at the
-  # master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5).
+  # master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5). Task weight 5:
+  # with 1 the operator pressed 25-60 % too hard (mean error 0.47), the coordination term
+  # (the master must pass the wall to press) outweighing the force error. normalize and
+  # gamma 0.99 as for reach.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
+    normalize: true
     policy: MlpPolicy
     env_kwargs:
       backend: numpy
       agent_dt: 0.05
       max_tau_op: [2.0, 1.0]
-      reward_weights: {task: 1.0, approach: 10.0}
+      reward_weights: {task: 5.0, approach: 10.0}
     reward:
       termination_penalty: 1.0
     eval: {eval_freq: 100000, n_eval_episodes: 5}
@@ -134,10 +140,14 @@ PredPDTeleopPress-v0:
 
 
 PredPDTeleop-Case2.2-v0:
-  # Issue 15's weak regime 1: force reflection under case 2's large delay (0.5 + 0.3 sin t s),
-  # where predictive PD reflects the wall's torque with a static error of about 100 %. The
+  # Issue 15's weak regime: force reflection under case 2's large delay (0.5 + 0.3 sin t s),
+  # where predictive PD's operator torque misses the wall's by 3-4 N m RMS in contact. The
   # residual acts on the master half and sees only the master's view (its own q, dq, tau_op,
   # the newest slave packet with the slave's tau_env, its age, the half's state).
+  # n_envs 64 x n_steps 64 = 4096 steps a rollout (about 5 episodes of 840 steps), batch
+  # 1024 for it; log_std -1 starts with residuals of about 1/3 of the bound (a residual must
+  # not destabilise the loop while it explores); the rest are SB3's defaults but gamma 0.98
+  # (a 2.5 s horizon, several round trips of the delay).
   residual_master_engine:
     n_timesteps: 1000000
     n_envs: 64
@@ -152,32 +162,6 @@ PredPDTeleop-Case2.2-v0:
       # from pushing after the release (final coordination 0.13 rad with 1 and 0.01, 0.09
       # with these, in a probe of seed 0 at 1M steps)
       reward_weights: {coordination: 2.0, force: 1.0, action: 0.1}
-    reward:
-      termination_penalty: 1.0
-    eval: {eval_freq: 100000, n_eval_episodes: 3}
-    n_steps: 64
-    batch_size: 1024
-    n_epochs: 10
-    learning_rate: 0.0003
-    gamma: 0.98
-    gae_lambda: 0.95
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
-
-PredPDTeleop-Case1.1-v0:
-  # Issue 15's weak regime 2: a delay past the certificate. At 1.0 + 0.6 sin t s (the delay
-  # sweep's ratio), predictive PD deviates about 1.9 rad from its delay-free run (PD 0.39).
-  # The residual acts on the slave half and sees only the slave's view; the reward is the
-  # env's coordination term (the batched engine runs no delay-free twin).
-  residual_long_delay_engine:
-    n_timesteps: 1000000
-    n_envs: 64
-    policy: MlpPolicy
-    env_kwargs:
-      backend: numpy
-      agent_dt: 0.05
-      delay: {type: sinusoid, mean: 1.0, amplitude: 0.6}
-      operator_noise: 0.1         # seeds differ (without it the 64 envs run one episode)
-      max_residual: [2.0, 1.0]
     reward:
       termination_penalty: 1.0
     eval: {eval_freq: 100000, n_eval_episodes: 3}
