@@ -17,7 +17,8 @@ Three stages (``--stage``, default all):
    reward terms.
 2. **train**: behaviour cloning, an MLP (64, 64, tanh) regressing the action on the
    observation standardised by the dataset's mean and std (mean squared error, Adam,
-   ``--epochs``), with 10 % of the episodes held out for validation; saved as a
+   ``--epochs``; the action over its std as the target), with 10 % of the episodes held out
+   for validation (the MSE reported is of the standardised action); saved as a
    ``torch.save`` file with its card (command, dataset, seed, epochs, losses, versions, time).
 3. **evaluate**: the clone in the ``controller`` role on that side, against the reference on
    the same held-out seeds (from 1000), with the benchmark's metrics (rows of
@@ -43,6 +44,7 @@ import gymnasium as gym
 import numpy as np
 
 from .common import MODELS, RESULTS, versions
+from .policies import NO_LIMIT
 
 DATA_DIR = Path("baselines/data")
 OFFLINE_MODELS = MODELS / "offline"
@@ -61,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="case1.1")
     p.add_argument("--controller", default="predictive_pd")
     p.add_argument("--side", default="slave", choices=["master", "slave"])
-    p.add_argument("--episodes", type=int, default=10, help="recorded episodes")
+    p.add_argument("--episodes", type=int, default=5, help="recorded episodes")
     p.add_argument("--seed-start", type=int, default=0, help="seed of the first recorded one")
     p.add_argument("--operator-noise", type=float, default=0.1, help="N m")
     p.add_argument("--duration", type=float, default=None, help="shorter episodes (s)")
@@ -143,8 +145,10 @@ def record(args) -> Any:
     dataset_id = _dataset_id(args)
     if dataset_id in minari.list_local_datasets():
         minari.delete_dataset(dataset_id)
-    env = gym.make("PredPDTeleop-v0", **_env_kwargs(args, "residual"))
-    eval_env = gym.make("PredPDTeleop-v0", **_env_kwargs(args, "controller"))
+    # 1 ms steps: the registration's limit (10 ms steps) must not cut the episode short
+    env = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT, **_env_kwargs(args, "residual"))
+    eval_env = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT,
+                        **_env_kwargs(args, "controller"))  # fmt: skip
     collector = minari.DataCollector(
         env, step_data_callback=_step_callback(args.side, eval_env.unwrapped.scales.copy()),
         record_infos=True,
@@ -198,6 +202,9 @@ def train_bc(args) -> dict:
     y_train = np.concatenate(act[n_val:])
     mean, std = x_train.mean(axis=0), x_train.std(axis=0)
     std = np.where(std > 1e-8, std, 1.0)  # a constant input (theta_hat unadapted) stays 0
+    # the actions are small fractions of max_torque: the net regresses them over their std
+    y_std = np.maximum(y_train.std(axis=0), 1e-8)
+    y_train = y_train / y_std
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
     net = _network(x_train.shape[1])
@@ -205,7 +212,7 @@ def train_bc(args) -> dict:
     xt = torch.as_tensor((x_train - mean) / std)
     yt = torch.as_tensor(y_train)
     xv = torch.as_tensor((np.concatenate(obs[:n_val]) - mean) / std) if n_val else None
-    yv = torch.as_tensor(np.concatenate(act[:n_val])) if n_val else None
+    yv = torch.as_tensor(np.concatenate(act[:n_val]) / y_std) if n_val else None
     gen = torch.Generator().manual_seed(args.seed)
     start = time.perf_counter()
     losses = []
@@ -225,7 +232,7 @@ def train_bc(args) -> dict:
     name = f"bc_{_dataset_id(args).split('/')[-1]}_seed{args.seed}"
     models = Path(args.models_dir)
     models.mkdir(parents=True, exist_ok=True)
-    torch.save({"state_dict": net.state_dict(), "mean": mean, "std": std},
+    torch.save({"state_dict": net.state_dict(), "mean": mean, "std": std, "y_std": y_std},
                models / f"{name}.pt")  # fmt: skip
     card = {
         "name": name,
@@ -269,12 +276,12 @@ def load_bc(path: str | Path):
     net = _network(len(saved["mean"]))
     net.load_state_dict(saved["state_dict"])
     net.eval()
-    mean, std = saved["mean"], saved["std"]
+    mean, std, y_std = saved["mean"], saved["std"], saved["y_std"]
 
     def policy(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(((np.asarray(obs, dtype=np.float32) - mean) / std)[None])
         with torch.no_grad():
-            return net(x).numpy()[0].astype(np.float32)
+            return (net(x).numpy()[0] * y_std).astype(np.float32)
 
     policy.card = card  # type: ignore[attr-defined]
     return policy

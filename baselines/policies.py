@@ -55,6 +55,7 @@ OPERATOR_COLUMNS = (
     "rms_coordination_error", "stable", "time_on_stop_master", "time_on_stop_slave",
 )  # fmt: skip
 TRAINING_ONLY = ("duration", "delay")  # env_kwargs that evaluation sets itself
+NO_LIMIT = 10**9  # max_episode_steps: the env's own duration ends the episode at any agent_dt
 _TWINS: dict[tuple, dict] = {}
 
 
@@ -207,7 +208,8 @@ def evaluate_policy_rows(
     if delay is not None:
         env_kwargs["delay"] = delay
     name = label or _label(card, env_kwargs["controller"])
-    env = gym.make("PredPDTeleop-v0", **env_kwargs)
+    # the env truncates at its own duration; the registration's step limit assumes 10 ms steps
+    env = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT, **env_kwargs)
     base = env.unwrapped
     same = delay is None or delay == base.scenario.delay
     column = scenario if same else f"{scenario}@{_delay_label(delay)}"
@@ -233,7 +235,7 @@ def _twin(env_kwargs: dict, seed: int) -> dict:
     kwargs.pop("max_torque", None)
     key = (json.dumps(kwargs, sort_keys=True, default=str), seed)
     if key not in _TWINS:
-        twin = gym.make("PredPDTeleop-v0", **kwargs)
+        twin = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT, **kwargs)
         try:
             _TWINS[key] = rollout(twin, zero_policy, seed)
         finally:

@@ -133,9 +133,11 @@ STUDIES: dict[str, Study] = {
             metric="final_task_error",
             others=("task_error", "rms_coordination_error"),
             profiles=_OPERATOR_PROFILES,
-            why="issue 15 asks for a final tip error below 1 cm (the scripted operator: 0.16 cm)",
+            why="issue 15 asks for a final tip error below 1 cm (the scripted operator: 0.18 cm);"
+            " three training seeds (the session's time allowed no more)",
             task="reach",
             target=0.01,
+            seeds=(0, 1, 2),
         ),
         Study(
             key="press",

@@ -369,3 +369,27 @@ def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_
     assert [r["controller"] for r in rows] == ["predictive_pd", "bc(predictive_pd)"]
     assert rows[0]["seed"] == rows[1]["seed"] == 1000
     assert (tmp_path / "out" / "offline.md").read_text().count("|") > 10
+
+
+def test_the_reference_torque_replayed_in_the_controller_role_reproduces_the_reference():
+    """What the offline dataset calls the action: the slave half's own torque over
+    max_torque. Fed back through the ``controller`` role it reproduces the reference run
+    tick by tick (to the float32 rounding of the action), so a clone of it is a controller."""
+    kw = dict(scenario="case1.1", side="slave", backend="numpy", agent_dt=0.001,
+              operator_noise=0.1, duration=1.5, max_episode_steps=policies.NO_LIMIT)  # fmt: skip
+    ref = gym.make("PredPDTeleop-v0", role="residual", **kw)
+    ctl = gym.make("PredPDTeleop-v0", role="controller", **kw)
+    o_ref, _ = ref.reset(seed=5)
+    o_ctl, _ = ctl.reset(seed=5)
+    scale = ctl.unwrapped.scales
+    moved = 0.0
+    for _ in range(1500):
+        o_ref, _, _, trunc, info = ref.step(np.zeros(2, dtype=np.float32))
+        o_ctl, *_ = ctl.step((info["tau_s_ref"] / scale).astype(np.float32))
+        np.testing.assert_allclose(o_ctl, o_ref, rtol=0, atol=1e-5)
+        moved = max(moved, float(np.abs(o_ref[:2]).max()))
+        if trunc:
+            break
+    assert trunc and moved > 0.1  # a whole episode, the slave driven well away from rest
+    ref.close()
+    ctl.close()
