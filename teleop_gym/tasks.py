@@ -9,9 +9,8 @@ without an entry has no task (the paper's cases).
 
 from __future__ import annotations
 
-from typing import Any
-
 import math
+from typing import Any
 
 import numpy as np
 
