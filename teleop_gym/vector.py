@@ -239,7 +239,10 @@ class TeleopVectorEnv(VectorEnv):
             "action": -w["action"] * np.einsum("ij,ij->i", a, a),
         }
         reward = (
-            terms["coordination"] + terms["force"] + terms["task"] + terms["delay_free"]
+            terms["coordination"]
+            + terms["force"]
+            + terms["task"]
+            + terms["delay_free"]
             + terms["approach"]
         )
         reward = reward + terms["action"]
