@@ -97,10 +97,11 @@ PredPDTeleopPress-v0:
   # Trained on the batched engine, 1M agent steps. Before contact the force error is 1
   # wherever the tip is, so nothing leads an agent to the wall: the approach term (the tip's
   # gap to the wall face, m) does. The targets are 0.5-3.5 N, about 0.2-1.6 N m at the
-  # master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5). Task weight 5:
-  # with 1 the operator pressed 25-60 % too hard (mean error 0.47), the coordination term
-  # (the master must pass the wall to press) outweighing the force error. normalize and
-  # gamma 0.99 as for reach.
+  # master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5). Task weight 5
+  # (seed 0, 1M steps, mean force error over the hold on seeds 1000-1009): with 1 the
+  # operator pressed 25-60 % too hard, 0.47; with 5, 0.36: within 12 % for targets above
+  # 1.5 N, 50-100 % below 1 N, about 0.4 N off at every target. normalize and gamma 0.99 as
+  # for reach.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
