@@ -56,6 +56,7 @@ LABELS = {
     "final_coordination_error": "final coordination (rad)",
     "static_force_reflection_error": "static force reflection error",
     "final_task_error": "final task error",
+    "time_on_stop_slave": "slave's time on a joint stop (s)",
     "task_error": "task error",
 }
 
@@ -121,8 +122,9 @@ STUDIES: dict[str, Study] = {
                     "rate_max": 0.3,
                 },
             },  # fmt: skip
-            why="predictive PD's contact torque error is about 3.7 N m here (PD's 0.001): "
-            "its master half reflects the prediction, not the wall",
+            why="predictive PD's operator torque misses the wall's by 3.7-4.0 N m RMS in contact"
+            " here (PD's: 0.001 N m): its master half reflects the predicted slave, not the"
+            " wall; the residual sees the slave's measured tau_env in its newest packet",
         ),
         Study(
             key="reach",
@@ -525,8 +527,14 @@ def markdown(studies: list[Study], effect_rows: list[dict], args, seconds: float
     lines = [
         "# Learned policies where the reference is weak, and RL operators",
         "",
-        f"Produced by `python -m baselines.study` in {seconds:.0f} s (training skipped for"
-        " shipped models). Residuals: each change is the paired difference (residual minus the"
+        (
+            "Rebuilt by `python -m baselines.study --report-only` from `study_runs.csv`"
+            " (made by `python -m baselines.study`)."
+            if args.report_only
+            else f"Produced by `python -m baselines.study` in {seconds:.0f} s (training skipped"
+            " for shipped models)."
+        )
+        + " Residuals: each change is the paired difference (residual minus the"
         " reference alone, same evaluation seed and delay) in % of the reference, averaged per"
         " training seed; the interval is the 95 % Student's t interval over training seeds."
         " Operators: the RL operator's metric, averaged per training seed, with the same"
