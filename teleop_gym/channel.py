@@ -742,6 +742,11 @@ class Link:
         self.loss = make_loss(loss)
         self.jitter = checks.nonnegative("jitter", jitter, "s")
         self.t_max = self.profile.t_max + self.jitter
+        if not math.isfinite(self.t_max / self.dt):
+            raise ValueError(
+                f"the delay bound t_max = {self.t_max!r} s (profile {self.profile.t_max!r} s + "
+                f"jitter {self.jitter!r} s) is too large to count in ticks of dt = {self.dt!r} s"
+            )
         self.max_buffer = math.ceil(self.t_max / self.dt - _TOL) + 2
         self._profile_bound = self.profile.t_max + _TOL
         # Usable before the first reset, with independent loss and jitter streams.

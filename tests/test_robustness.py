@@ -10,7 +10,7 @@ import tracemalloc
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import teleop_gym  # noqa: F401  (registers the ids)
@@ -341,6 +341,7 @@ channel_specs = st.one_of(
 
 @FAST
 @given(spec=channel_specs)
+@example(spec=1.797693134862316e305)  # t_max / dt overflowed to inf: once an OverflowError
 def test_channel_specs_build_or_raise_value_error(spec):
     try:
         channel = make_channel(spec)
