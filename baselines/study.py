@@ -280,18 +280,12 @@ def evaluate_study(study: Study, paths: list[Path], args: argparse.Namespace) ->
 
 
 def interval(values) -> tuple[float, float, float]:
-    """Mean and 95 % confidence interval (Student's t) of ``values``; NaN bounds below two."""
-    from scipy import stats
+    """Mean and 95 % confidence interval (Student's t) of the finite ``values``; NaN bounds
+    below two (the benchmark's :func:`benchmarks.stats.interval`, without its count)."""
+    from benchmarks.stats import interval as t_interval
 
-    x = np.asarray(values, dtype=float)
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return math.nan, math.nan, math.nan
-    mean = float(x.mean())
-    if x.size < 2:
-        return mean, math.nan, math.nan
-    half = float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    return mean, mean - half, mean + half
+    mean, low, high, _ = t_interval(list(values))
+    return mean, low, high
 
 
 EFFECT_COLUMNS = ("study", "profile", "backend", "metric", "named", "reference_mean",
@@ -440,20 +434,12 @@ def verdict(low: float, high: float) -> str:
     return "no clear change"
 
 
-def _fmt(value: Any) -> str:
-    """Floats in their shortest round-trip form (the benchmark's CSVs do the same)."""
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))
-    return str(value)
-
-
 def _write_csv(path: Path, rows: list[dict], columns) -> None:
-    """``columns`` of every row; a column a row lacks (another kind of study's) is empty."""
-    with open(path, "w", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(columns)
-        for row in rows:
-            writer.writerow([_fmt(row.get(c, "")) for c in columns])
+    """``columns`` of every row (the benchmark's CSV writer); a column a row lacks (another
+    kind of study's) is empty."""
+    from benchmarks.report import write_csv
+
+    write_csv(path, [{c: row.get(c, "") for c in columns} for row in rows], columns)
 
 
 def table(effect_rows: list[dict]) -> str:
