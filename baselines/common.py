@@ -198,8 +198,6 @@ def make_vec_env(
     ``VecMonitor`` writing ``monitor``), env ``i`` seeded ``seed + i``; ``reward`` as
     :func:`make_env`, where ``termination_penalty`` is :class:`VecTerminationPenalty` and
     ``delay_free_weight`` is refused (it needs a delay-free twin per env, a per-env feature)."""
-    from stable_baselines3.common.vec_env import VecMonitor
-
     from teleop_gym.vector import SB3VecEnv, TeleopVectorEnv
 
     reward = dict(reward or {})
@@ -214,11 +212,22 @@ def make_vec_env(
     venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point",
                         **dict(env_kwargs or {}))  # fmt: skip
     venv = venv if isinstance(venv, TeleopVectorEnv) else venv.unwrapped
-    env = VecMonitor(SB3VecEnv(venv, seed=seed), filename=monitor)
+    return wrap_vec_env(SB3VecEnv(venv, seed=seed), venv.obs_layout, venv.n_steps, reward,
+                        monitor)  # fmt: skip
+
+
+def wrap_vec_env(env, obs_layout, horizon: int, reward: dict, monitor: str | None = None):
+    """The wrappers of a training ``VecEnv``, innermost first: ``VecMonitor`` (writing
+    ``monitor``), ``VecPrecisionReward`` and ``VecTerminationPenalty`` (``horizon`` steps an
+    episode) as ``reward`` asks. The training env and, behind VecNormalize, its evaluation
+    env get the same chain (SB3 copies the statistics wrapper by wrapper)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    env = VecMonitor(env, filename=monitor)
     if reward.get("precision"):
-        env = VecPrecisionReward(env, venv.obs_layout, **reward["precision"])
+        env = VecPrecisionReward(env, obs_layout, **reward["precision"])
     if reward.get("termination_penalty"):
-        env = VecTerminationPenalty(env, reward["termination_penalty"], venv.n_steps)
+        env = VecTerminationPenalty(env, reward["termination_penalty"], horizon)
     return env
 
 

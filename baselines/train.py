@@ -279,23 +279,17 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
 
 
 def _vec_eval_env(env_id: str, env_kwargs: dict, reward: dict, folder: Path):
-    """One per-env env behind the wrappers of :func:`~baselines.common.make_vec_env` (a
-    ``VecMonitor``, the ``VecTerminationPenalty``), so that a ``VecNormalize`` over it lines
-    up with the training env's when EvalCallback copies the statistics."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+    """One per-env env behind the wrappers of the training env (:func:`~baselines.common.
+    wrap_vec_env`), so that a ``VecNormalize`` over it lines up with the training env's when
+    EvalCallback copies the statistics."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from .common import TerminationPenalty, VecPrecisionReward, VecTerminationPenalty
+    from .common import TerminationPenalty, wrap_vec_env
 
-    def make():
-        return make_env(env_id, env_kwargs, {})
-
-    env = VecMonitor(DummyVecEnv([make]), filename=str(folder / "monitor.csv"))
-    if reward.get("precision"):
-        env = VecPrecisionReward(env, make().unwrapped.obs_layout, **reward["precision"])
-    if reward.get("termination_penalty"):
-        horizon = TerminationPenalty(make(), 1.0).horizon
-        env = VecTerminationPenalty(env, reward["termination_penalty"], horizon)
-    return env
+    single = make_env(env_id, env_kwargs, {})
+    horizon = TerminationPenalty(single, 1.0).horizon  # the episode's steps, as on one env
+    return wrap_vec_env(DummyVecEnv([lambda: single]), single.unwrapped.obs_layout, horizon,
+                        reward, str(folder / "monitor.csv"))  # fmt: skip
 
 
 # --- grids --------------------------------------------------------------------------------
