@@ -32,7 +32,7 @@ RESULTS = HERE / "results"
 ALGOS = ("ppo", "sac")
 RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs", "normalize")
 # the ``reward`` options of a config: training-side wrappers around the env's own reward
-REWARD_OPTIONS = ("delay_free_weight", "termination_penalty", "precision")
+REWARD_OPTIONS = ("delay_free_weight", "termination_penalty", "precision", "task_error_cap")
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -180,6 +180,8 @@ def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = 
         )
     if reward.get("precision"):
         env = PrecisionReward(env, **reward["precision"])
+    if reward.get("task_error_cap") is not None:
+        env = TaskErrorCap(env, reward["task_error_cap"])
     if reward.get("termination_penalty"):
         env = TerminationPenalty(env, reward["termination_penalty"])
     return env
@@ -218,14 +220,17 @@ def make_vec_env(
 
 def wrap_vec_env(env, obs_layout, horizon: int, reward: dict, monitor: str | None = None):
     """The wrappers of a training ``VecEnv``, innermost first: ``VecMonitor`` (writing
-    ``monitor``), ``VecPrecisionReward`` and ``VecTerminationPenalty`` (``horizon`` steps an
-    episode) as ``reward`` asks. The training env and, behind VecNormalize, its evaluation
-    env get the same chain (SB3 copies the statistics wrapper by wrapper)."""
+    ``monitor``), ``VecPrecisionReward``, ``VecTaskErrorCap`` and ``VecTerminationPenalty``
+    (``horizon`` steps an episode) as ``reward`` asks. The training env and, behind
+    VecNormalize, its evaluation env get the same chain (SB3 copies the statistics wrapper
+    by wrapper)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     env = VecMonitor(env, filename=monitor)
     if reward.get("precision"):
         env = VecPrecisionReward(env, obs_layout, **reward["precision"])
+    if reward.get("task_error_cap") is not None:
+        env = VecTaskErrorCap(env, reward["task_error_cap"])
     if reward.get("termination_penalty"):
         env = VecTerminationPenalty(env, reward["termination_penalty"], horizon)
     return env
@@ -359,6 +364,81 @@ class VecPrecisionReward:
                 return obs, reward, done, infos
 
         return _Precision(venv)
+
+
+def task_error_cap(option) -> tuple[float, float]:
+    """The reward option ``task_error_cap``: a number ``cap``, or ``{cap, slope}`` (slope
+    0 unless given), as ``(cap, slope)``; refuses anything else by name."""
+    spec = option if isinstance(option, dict) else {"cap": option}
+    unknown = sorted(set(spec) - {"cap", "slope"})
+    if unknown:
+        raise ValueError(f"reward task_error_cap takes cap and slope, actual keys: {unknown}")
+    cap, slope = spec.get("cap", 1.0), spec.get("slope", 0.0)
+    for name, value, ok in (("cap", cap, lambda v: v > 0), ("slope", slope, lambda v: v >= 0)):
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not (number and math.isfinite(value) and ok(value)):
+            bound = "> 0" if name == "cap" else ">= 0"
+            raise ValueError(
+                f"reward task_error_cap {name} must be a number {bound}, actual value: {value!r}"
+            )
+    return float(cap), float(slope)
+
+
+def capped_task_term(term, error, cap: float, slope: float = 0.0):
+    """The task term ``term = -w * e`` of a step with its error ``e`` counted as
+    ``min(e, cap) + slope * max(e - cap, 0)``: ``term`` times that over ``e``."""
+    term, error = np.asarray(term, dtype=float), np.asarray(error, dtype=float)
+    over = error > cap
+    e = np.where(over, error, 1.0)
+    return np.where(over, term * (cap + slope * (e - cap)) / e, term)
+
+
+class TaskErrorCap(gym.Wrapper):
+    """A bounded task error: the step's task term ``-w * e`` (``e`` the task's error, mean
+    over the step, ``info["task_error"]``) becomes ``-w * (min(e, cap) + slope * max(e - cap,
+    0))``. For the press task with ``cap = 1``, the error of not touching the wall: a hard
+    press on a low target, whose relative error is several times 1, then costs little more
+    than staying away (``slope`` keeps a pull towards the target from above).
+    ``info["reward_terms"]["task"]`` holds the new term, so the terms still sum to the
+    reward. :class:`VecTaskErrorCap` is the same for a ``VecEnv``."""
+
+    def __init__(self, env: gym.Env, option=1.0):
+        super().__init__(env)
+        self.cap, self.slope = task_error_cap(option)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        terms = dict(info["reward_terms"])
+        new = float(capped_task_term(terms["task"], info["task_error"], self.cap, self.slope))
+        reward = reward + (new - terms["task"])
+        info["reward_terms"] = {**terms, "task": new}
+        return obs, reward, terminated, truncated, info
+
+
+class VecTaskErrorCap:
+    """:class:`TaskErrorCap` for a stable-baselines3 ``VecEnv`` over the batched engine
+    (its infos carry ``task_error`` and ``reward_terms`` per env). Built lazily (SB3 is the
+    ``rl`` extra): ``VecTaskErrorCap(venv, option)``."""
+
+    def __new__(cls, venv, option=1.0):
+        base = _vec_wrapper_base()
+        cap, slope = task_error_cap(option)
+
+        class _Cap(base):
+            def reset(self):
+                return self.venv.reset()
+
+            def step_wait(self):
+                obs, reward, done, infos = self.venv.step_wait()
+                term = np.array([info["reward_terms"]["task"] for info in infos])
+                error = np.array([info["task_error"] for info in infos])
+                capped = capped_task_term(term, error, cap, slope)
+                for i, info in enumerate(infos):
+                    info["reward_terms"]["task"] = float(capped[i])
+                reward = (np.asarray(reward, dtype=np.float64) + capped - term).astype(np.float32)
+                return obs, reward, done, infos
+
+        return _Cap(venv)
 
 
 def zero_policy(obs: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 # Offline data: reference-controller rollouts as a Minari dataset, and behaviour cloning from it.
 """Record the reference controller as a Minari dataset, clone it, evaluate the clone.
 
-    python -m baselines.offline                 # record, train, evaluate (about 3 minutes)
+    python -m baselines.offline                 # record, train, evaluate (about 4 minutes)
     python -m baselines.offline --stage record --episodes 10
 
 Three stages (``--stage``, default all):
@@ -9,10 +9,13 @@ Three stages (``--stage``, default all):
 1. **record**: ``--episodes`` rollouts of the reference controller (``--controller``, default
    predictive PD) on ``--scenario`` with operator noise, seeds from ``--seed-start``, as the
    Minari dataset ``--dataset-id`` under ``--data-dir`` (``MINARI_DATASETS_PATH``). The env
-   runs the reference (role ``residual``, zero residual, one 1 ms tick per step) and each
-   step's action is the chosen side's own torque that tick, scaled as the ``controller``
-   role's action (``tau / max_torque``): the dataset holds what a policy in the
-   ``controller`` role must output. Observations are that side's view (the same layout in
+   runs the reference (role ``residual``, one 1 ms tick per step) and each step's action is
+   the chosen side's own torque that tick, scaled as the ``controller`` role's action
+   (``tau / max_torque``): the dataset holds what a policy in the ``controller`` role must
+   output. By default the rollouts are DART's (``--perturb``): the residual is a random
+   low-pass torque (:class:`Perturbation`), so the data also holds how the reference pulls
+   the arm back from where a clone's small errors take it; ``--perturb 0`` records the
+   reference alone (plain behaviour cloning, whose clone drifts away in closed loop). Observations are that side's view (the same layout in
    both roles); rewards the env's; infos the step's delays, torques, coordination error and
    reward terms.
 2. **train**: behaviour cloning, an MLP (64, 64, tanh) regressing the action on the
@@ -47,6 +50,13 @@ from .common import MODELS, RESULTS, versions
 from .policies import NO_LIMIT
 
 DATA_DIR = Path("baselines/data")
+# DART's perturbation of the recorded side (N m per joint): on case 1.1 the slave's own
+# torque is small (std 0.018 / 0.009 N m), and a perturbation of that size (0.02, 0.01) left
+# the slave's states as they were (their stds the same to 3 digits) and the clone as bad as
+# without it (3.6 rad RMS coordination error); at (0.2, 0.1) the clone tracks (0.116 rad
+# against the reference's 0.114)
+PERTURB_STD = (0.2, 0.1)
+PERTURB_BOUND = 4.0  # the perturbation is bounded at this many stds (the residual's scale)
 OFFLINE_MODELS = MODELS / "offline"
 INFO_KEYS = ("t", "delay_forward", "delay_backward", "coordination_error")
 INFO_VECTORS = ("tau_m_ref", "tau_s_ref", "tau_op", "tau_env")
@@ -66,9 +76,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=5, help="recorded episodes")
     p.add_argument("--seed-start", type=int, default=0, help="seed of the first recorded one")
     p.add_argument("--operator-noise", type=float, default=0.1, help="N m")
+    p.add_argument("--perturb", nargs="+", type=float, default=list(PERTURB_STD),
+                   metavar="STD",
+                   help="DART: record under a low-pass random torque on the side, std per "
+                   "joint (N m, one value for both; 0: unperturbed, plain behaviour "
+                   "cloning); the labels stay the reference's own torque (default: "
+                   f"{' '.join(map(str, PERTURB_STD))})")  # fmt: skip
+    p.add_argument("--perturb-time", type=float, default=0.2,
+                   help="the perturbation's correlation time (s)")  # fmt: skip
     p.add_argument("--duration", type=float, default=None, help="shorter episodes (s)")
     p.add_argument("--dataset-id", default=None,
-                   help="default teleop_gym/<scenario>-<controller>-<side>-v0")  # fmt: skip
+                   help="default teleop_gym/<scenario>-<controller>-<side>[-dart]-v0")  # fmt: skip
     p.add_argument("--data-dir", default=str(DATA_DIR), help="MINARI_DATASETS_PATH")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--seed", type=int, default=0, help="training seed")
@@ -89,7 +107,8 @@ def _env_kwargs(args, role: str) -> dict[str, Any]:
 
 def _dataset_id(args) -> str:
     scenario = args.scenario.replace(".", "_")
-    return args.dataset_id or f"teleop_gym/{scenario}-{args.controller}-{args.side}-v0"
+    dart = "" if perturbation_std(args) is None else "-dart"
+    return args.dataset_id or f"teleop_gym/{scenario}-{args.controller}-{args.side}{dart}-v0"
 
 
 def _minari(data_dir: str):
@@ -137,16 +156,61 @@ def _step_callback(side: str, scale: np.ndarray):
     return ReferenceAction
 
 
+def perturbation_std(args) -> np.ndarray | None:
+    """``--perturb`` as a std per joint (N m), or None for ``0`` (no perturbation); refuses
+    what is not a std."""
+    std = np.asarray(args.perturb, dtype=float)
+    if std.size == 1:
+        std = np.repeat(std, 2)
+    if std.shape == (2,) and np.all(std == 0.0):
+        return None
+    if std.shape != (2,) or not np.all(np.isfinite(std)) or not np.all(std > 0):
+        raise ValueError(
+            f"--perturb must be 0 or 1 or 2 stds > 0 (N m), actual value: {args.perturb!r}"
+        )
+    if not (math.isfinite(args.perturb_time) and args.perturb_time > 0):
+        raise ValueError(f"--perturb-time must be > 0 (s), actual value: {args.perturb_time!r}")
+    return std
+
+
+class Perturbation:
+    """DART's perturbation (Laskey et al. 2017) for a 1 ms step: a torque added to the
+    reference's on the recorded side, an Ornstein-Uhlenbeck process with std ``std`` per joint
+    and correlation time ``tau`` (s), bounded at :data:`PERTURB_BOUND` stds; seeded per
+    episode. The recorded action stays the reference's own torque at the perturbed state, so
+    the data says how the reference corrects the drift a clone's small errors cause."""
+
+    def __init__(self, std: np.ndarray, tau: float, dt: float = 0.001):
+        self.std, self.a = np.asarray(std, dtype=float), math.exp(-dt / tau)
+        self.x = np.zeros(2)
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> None:
+        self.rng = np.random.default_rng([seed, 0xDA27])
+        self.x = self.std * self.rng.standard_normal(2)
+
+    def step(self) -> np.ndarray:
+        """The next torque over its bound (the residual role's action)."""
+        a = self.a
+        self.x = a * self.x + math.sqrt(1.0 - a * a) * self.std * self.rng.standard_normal(2)
+        bound = PERTURB_BOUND * self.std
+        return (np.clip(self.x, -bound, bound) / bound).astype(np.float32)
+
+
 def record(args) -> Any:
     """Stage 1: the Minari dataset of the reference's rollouts (returns the dataset)."""
+    std = perturbation_std(args)
     minari = _minari(args.data_dir)
     from tqdm import tqdm
 
     dataset_id = _dataset_id(args)
     if dataset_id in minari.list_local_datasets():
         minari.delete_dataset(dataset_id)
+    kwargs = _env_kwargs(args, "residual")
+    if std is not None:  # the perturbation is the residual, scaled by its bound
+        kwargs["max_residual"] = tuple(PERTURB_BOUND * std)
     # 1 ms steps: the registration's limit (10 ms steps) must not cut the episode short
-    env = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT, **_env_kwargs(args, "residual"))
+    env = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT, **kwargs)
     eval_env = gym.make("PredPDTeleop-v0", max_episode_steps=NO_LIMIT,
                         **_env_kwargs(args, "controller"))  # fmt: skip
     collector = minari.DataCollector(
@@ -155,11 +219,15 @@ def record(args) -> Any:
         action_space=eval_env.action_space,
     )  # fmt: skip
     zero = np.zeros(2, dtype=np.float32)
+    perturb = None if std is None else Perturbation(std, args.perturb_time)
     for seed in tqdm(range(args.seed_start, args.seed_start + args.episodes), desc="record",
                      unit="episode"):  # fmt: skip
         collector.reset(seed=seed)
+        if perturb is not None:
+            perturb.reset(seed)
         while True:
-            _, _, terminated, truncated, _ = collector.step(zero)
+            action = zero if perturb is None else perturb.step()
+            _, _, terminated, truncated, _ = collector.step(action)
             if terminated or truncated:
                 break
     command = "python -m baselines.offline " + " ".join(shlex.quote(a) for a in sys.argv[1:])
@@ -174,7 +242,15 @@ def record(args) -> Any:
             f"{args.operator_noise} N m, seeds {args.seed_start}-"
             f"{args.seed_start + args.episodes - 1}, numpy plant, 1 ms steps). Actions: the "
             f"{args.side} half's own torque / max_torque, the controller role's action. "
-            f"Made by: {command}"
+            + (
+                ""
+                if std is None
+                else f"Recorded under DART perturbations: an Ornstein-Uhlenbeck torque added on the"
+                f" {args.side} side, std {std.tolist()} N m, correlation time "
+                f"{args.perturb_time} s; the actions are the reference's own torque without "
+                "it. "
+            )
+            + f"Made by: {command}"
         ),
     )
     collector.close()
@@ -240,6 +316,8 @@ def train_bc(args) -> dict:
         "role": "controller",
         "dataset_id": _dataset_id(args),
         "env_kwargs": _env_kwargs(args, "controller"),
+        "perturb": None if perturbation_std(args) is None else perturbation_std(args).tolist(),
+        "perturb_time": None if perturbation_std(args) is None else args.perturb_time,
         "samples": int(len(xt)),
         "validation_episodes": n_val,
         "epochs": args.epochs,

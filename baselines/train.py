@@ -38,6 +38,7 @@ import shlex
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -147,6 +148,24 @@ def _overrides(items: list[str], option: str) -> dict[str, Any]:
     return out
 
 
+def learning_rate(value: Any) -> float | Callable[[float], float]:
+    """A YAML ``learning_rate``: a number, or ``"lin_X"`` (the rl-baselines3-zoo spelling),
+    decayed linearly from ``X`` at the start of training to 0 at its end (SB3 calls the
+    schedule with the fraction of training left, 1 to 0)."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        try:
+            start = float(value[4:])
+        except ValueError:
+            start = float("nan")
+        if not (start > 0 and start < float("inf")):
+            raise ValueError(f"learning_rate lin_X needs a rate X > 0, actual value: {value!r}")
+        return lambda remaining: remaining * start
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (number and 0 < value < float("inf")):
+        raise ValueError(f"learning_rate must be a number > 0 or 'lin_X', actual value: {value!r}")
+    return float(value)
+
+
 def train(args: argparse.Namespace, argv: list[str]) -> dict:
     """One training run (see the module docstring); returns its card."""
     import torch
@@ -166,6 +185,8 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
     eval_cfg = dict(cfg.get("eval") or {})
     eval_freq = int(args.eval_freq or eval_cfg.get("eval_freq", 5000))
     algo_kwargs = {k: v for k, v in cfg.items() if k not in RESERVED}
+    if "learning_rate" in algo_kwargs:
+        algo_kwargs["learning_rate"] = learning_rate(algo_kwargs["learning_rate"])
     name = args.name or f"{args.algo}_{args.config}_seed{args.seed}"
     run_dir = Path(args.log_dir) / name
     run_dir.mkdir(parents=True, exist_ok=True)

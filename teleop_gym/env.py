@@ -344,7 +344,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         if terminated or truncated:
             self._ready = False
         obs = self._observe(tick) if not terminated else self._last_obs.copy()
-        return obs, reward, terminated, truncated, self._info(tick, terms, reason)
+        info = self._info(tick, terms, reason)
+        info["task_error"] = sums[2] / n  # the task's error, mean over the step (unweighted)
+        return obs, reward, terminated, truncated, info
 
     def _accumulate(self, tick, sums: list) -> str | None:
         """Add this tick's reward terms; the reason when the state is unstable."""

@@ -264,6 +264,7 @@ class TeleopVectorEnv(VectorEnv):
         obs[terminated] = self._last_obs[terminated]  # the last finite observation
         self._last_obs[~terminated] = obs[~terminated]
         info = self._step_info(terms, reasons, terminated)
+        info["task_error"] = acc[:, L.ACC_TASK] / n  # as the single env's
         return obs, reward.astype(np.float64), terminated, truncated, info
 
     # ---------------------------------------------------------------- views
@@ -474,8 +475,11 @@ def _sb3_class():
             if done.any():  # SB3's autoreset: in the same step
                 v._reset_envs(list(np.flatnonzero(done)), None)
                 obs[done] = v._last_obs[done]
+            terms = info["reward_terms"]
             for i in range(v.num_envs):
                 infos[i]["rms_coordination_error"] = float(info["rms_coordination_error"][i])
+                infos[i]["task_error"] = float(info["task_error"][i])
+                infos[i]["reward_terms"] = {k: float(x[i]) for k, x in terms.items()}
             return obs, reward.astype(np.float32), done, infos
 
         def close(self) -> None:

@@ -355,6 +355,61 @@ def test_precision_reward_is_the_log_distance_of_the_masters_tip_in_both_wrapper
         make_env(ENV_ID, {"backend": "numpy"}, {"precision": {"weight": 1.0}})
 
 
+def test_task_error_cap_bounds_the_press_error_in_both_wrappers():
+    """``reward: {task_error_cap: {cap, slope}}``: a step's task term ``-w e`` becomes
+    ``-w (min(e, cap) + slope max(e - cap, 0))``, per env and on the batched engine alike; a
+    step below the cap is unchanged; the terms still sum to the reward."""
+    from baselines.common import TaskErrorCap, make_vec_env
+
+    kw = {"backend": "numpy", "agent_dt": 0.05, "role": "operator", "duration": 4.0,
+          "max_tau_op": [2.0, 1.0], "reward_weights": {"task": 5.0}}  # fmt: skip
+    option = {"task_error_cap": {"cap": 1.0, "slope": 0.25}}
+    env = make_env("PredPDTeleopPress-v0", kw, option)
+    plain = make_env("PredPDTeleopPress-v0", kw)
+    venv = make_vec_env("PredPDTeleopPress-v0", 2, 4, kw, option)
+    assert isinstance(env, TaskErrorCap)
+    env.reset(seed=4)
+    plain.reset(seed=4)
+    venv.reset()
+    push = np.array([-1.0, -1.0], dtype=np.float32)  # into the wall, far above the target
+    errors = []
+    for _ in range(80):
+        _, reward, terminated, truncated, info = env.step(push)
+        _, raw, *_, raw_info = plain.step(push)
+        _, vreward, _, vinfos = venv.step(np.stack([push, push]))
+        e = raw_info["task_error"]
+        errors.append(e)
+        assert info["task_error"] == e
+        counted = min(e, 1.0) + 0.25 * max(e - 1.0, 0.0)
+        assert info["reward_terms"]["task"] == pytest.approx(-5.0 * counted, rel=1e-12)
+        assert reward == pytest.approx(raw + 5.0 * (e - counted), rel=1e-12)
+        assert reward == pytest.approx(sum(info["reward_terms"].values()), rel=1e-12)
+        assert vinfos[0]["task_error"] == pytest.approx(e, rel=1e-9)
+        assert vreward[0] == pytest.approx(reward, rel=1e-5)
+        if terminated or truncated:
+            break
+    assert min(errors) <= 1.0 < max(errors)  # steps below and above the cap were checked
+    for bad, match in (({"cap": 0.0}, "cap must be a number > 0"),
+                       ({"cap": 1.0, "slope": -1}, "slope must be a number >= 0"),
+                       ({"knee": 1.0}, "takes cap and slope")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            make_env("PredPDTeleopPress-v0", kw, {"task_error_cap": bad})
+    for e in (env, plain):
+        e.close()
+    venv.close()
+
+
+def test_linear_learning_rate_schedule():
+    """``learning_rate: lin_X`` decays from X to 0 over training (SB3 passes the fraction
+    left); a number stays a number; anything else is refused by value."""
+    schedule = train.learning_rate("lin_0.001")
+    assert schedule(1.0) == 0.001 and schedule(0.25) == pytest.approx(0.00025) and schedule(0) == 0
+    assert train.learning_rate(3e-4) == 3e-4
+    for bad in ("lin_x", "lin_-1", "fast", 0, True):
+        with pytest.raises(ValueError, match="learning_rate"):
+            train.learning_rate(bad)
+
+
 def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_path):
     """``python -m baselines.offline`` at a tiny size: the dataset's actions are the slave
     half's own torque over max_torque (its infos say so, tick by tick), BC trains on it, and
@@ -365,21 +420,56 @@ def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_
     argv = ["--duration", "1.0", "--episodes", "2", "--epochs", "2", "--eval-episodes", "1",
             "--data-dir", str(tmp_path / "data"), "--models-dir", str(tmp_path / "models"),
             "--out-dir", str(tmp_path / "out")]  # fmt: skip
-    out = offline.main(argv)
-    dataset = minari.load_dataset("teleop_gym/case1_1-predictive_pd-slave-v0")
+    out = offline.main(argv)  # DART by default
+    plain = offline.main(argv[:-6] + ["--data-dir", str(tmp_path / "data"), "--perturb", "0",
+                                      "--stage", "record"])  # fmt: skip
+    dataset = minari.load_dataset("teleop_gym/case1_1-predictive_pd-slave-dart-v0")
     assert dataset.total_episodes == 2 and dataset.total_steps == 2 * 1000
     episode = next(dataset.iterate_episodes())
     assert episode.observations.shape == (1001, 28) and episode.actions.shape == (1000, 2)
+    # the labels are the reference's own torque, without the perturbation it was run under
     np.testing.assert_allclose(episode.actions * np.array([10.0, 5.0]),
                                episode.infos["tau_s_ref"][1:], rtol=1e-6, atol=1e-6)  # fmt: skip
     assert np.abs(episode.actions).max() <= 1.0 and np.abs(episode.actions).max() > 0.0
+    # the same seed unperturbed: the slave went elsewhere (rad), the master did not move first
+    reference = next(plain["dataset"].iterate_episodes())
+    assert plain["dataset"].spec.dataset_id == "teleop_gym/case1_1-predictive_pd-slave-v0"
+    moved = np.abs(episode.observations[:, :2] - reference.observations[:, :2]).max()
+    assert moved > 1e-3 and np.array_equal(episode.observations[0], reference.observations[0])
     card = out["card"]
+    assert card["perturb"] == [0.2, 0.1] and card["perturb_time"] == 0.2
     assert card["samples"] == 1000 and card["validation_episodes"] == 1
     assert math.isfinite(card["final_validation_mse"])
     rows = out["rows"]
     assert [r["controller"] for r in rows] == ["predictive_pd", "bc(predictive_pd)"]
     assert rows[0]["seed"] == rows[1]["seed"] == 1000
     assert (tmp_path / "out" / "offline.md").read_text().count("|") > 10
+
+
+def test_dart_perturbation_is_a_seeded_bounded_ou_process():
+    """The recording's perturbation: an Ornstein-Uhlenbeck torque with the asked std per joint
+    and correlation time, the same for the same seed, bounded at PERTURB_BOUND stds (the
+    residual's action scale, so the action lies in [-1, 1]); a bad --perturb is refused."""
+    from baselines import offline
+
+    std = np.array([0.2, 0.1])
+    p = offline.Perturbation(std, tau=0.2)
+    p.reset(7)
+    x = np.array([p.step() for _ in range(200_000)]) * offline.PERTURB_BOUND * std
+    assert np.abs(x / (offline.PERTURB_BOUND * std)).max() <= 1.0
+    np.testing.assert_allclose(x.std(axis=0), std, rtol=0.1)
+    lag = round(0.2 / 0.001)  # the autocorrelation at one correlation time is 1/e
+    corr = [np.corrcoef(x[:-lag, j], x[lag:, j])[0, 1] for j in range(2)]
+    np.testing.assert_allclose(corr, math.exp(-1.0), atol=0.1)
+    q = offline.Perturbation(std, tau=0.2)
+    q.reset(7)
+    p.reset(7)
+    assert all(np.array_equal(p.step(), q.step()) for _ in range(100))
+    parser = offline._parser()
+    for bad in (["-1"], ["0.1", "0.1", "0.1"], ["nan"], ["0.2", "0"]):
+        with pytest.raises(ValueError, match="--perturb must be"):
+            offline.perturbation_std(parser.parse_args(["--perturb", *bad]))
+    assert offline.perturbation_std(parser.parse_args(["--perturb", "0"])) is None
 
 
 def test_the_reference_torque_replayed_in_the_controller_role_reproduces_the_reference():
