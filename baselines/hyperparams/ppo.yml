@@ -77,6 +77,9 @@ PredPDTeleopReach-v0:
   # 0.35 m, precision log(1 + 0.35 / 0.005) = 4.3, coordination: about 12). At 1, two of five
   # seeds (2 and 4) learned to drive both joints to their torque bound and end the episode
   # unstable at about 2.2 s: cheaper than finishing 13 cm from the target.
+  # 2M steps with learning_rate lin_0.0003 (decayed to 0) on seed 3, the one seed ending
+  # above 1 cm (1.58 cm): 5.2 cm, worse; its evaluation return was best at 0.8M steps and
+  # fell after, so the budget stays 1M at a constant rate.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
@@ -114,7 +117,14 @@ PredPDTeleopPress-v0:
   # press one force whatever the target); with -1.5: 0.03, 0.29, 1.05, 0.31, 0.25. -1.0 was
   # chosen on these figures, which are the study's evaluation seeds (1000-1009). A
   # termination penalty of 10, 3M steps or task weight 20 did not help (seed 0: 0.34, a flat
-  # return after 1M, never touching the wall).
+  # return after 1M, never touching the wall). A bounded task error (reward option
+  # task_error_cap: 1, the error of staying off the wall, so a hard press on a low target
+  # costs no more than no contact) was tried on all 5 seeds and not kept: mean error over the
+  # hold per seed 0.09, 2.15, 0.12, 0.04, 0.04 on the trained delay (4 of 5 within 20 %
+  # against 3, the low targets of seed 3 fixed: 0.53 -> 0.04), but seed 1 then pressed about
+  # 2.5x the target at every target (a plateau: every force above twice the target costs the
+  # same), the mean rose from 0.31 to 0.49 and under the constant 0.35 s delay 2 seeds met
+  # the target against 3. With slope 0.25 above the cap (seeds 1 and 3): 0.73 and 0.14.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
