@@ -15,17 +15,18 @@ Three stages (``--stage``, default all):
    output. By default the rollouts are DART's (``--perturb``): the residual is a random
    low-pass torque (:class:`Perturbation`), so the data also holds how the reference pulls
    the arm back from where a clone's small errors take it; ``--perturb 0`` records the
-   reference alone (plain behaviour cloning, whose clone drifts away in closed loop). Observations are that side's view (the same layout in
-   both roles); rewards the env's; infos the step's delays, torques, coordination error and
-   reward terms.
+   reference alone (plain behaviour cloning, whose clone drifts away in closed loop).
+   Observations are that side's view (the same layout in both roles); rewards the env's;
+   infos the step's delays, torques, coordination error and reward terms.
 2. **train**: behaviour cloning, an MLP (64, 64, tanh) regressing the action on the
    observation standardised by the dataset's mean and std (mean squared error, Adam,
    ``--epochs``; the action over its std as the target), with 10 % of the episodes held out
    for validation (the MSE reported is of the standardised action); saved as a
    ``torch.save`` file with its card (command, dataset, seed, epochs, losses, versions, time).
 3. **evaluate**: the clone in the ``controller`` role on that side, against the reference on
-   the same held-out seeds (from 1000), with the benchmark's metrics (rows of
-   ``paper_cases.csv``) and the paired change per metric; writes
+   the same held-out seeds (from 1000), on the numpy plant it was recorded on and on
+   PyBullet, with the benchmark's metrics (rows of ``paper_cases.csv``) and the paired
+   change per metric; writes
    ``results/offline.csv`` and ``results/offline.md``.
 
 Minari is the optional extra ``offline`` (``pip install -e ".[offline]"``, Python >= 3.11).
@@ -90,7 +91,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--data-dir", default=str(DATA_DIR), help="MINARI_DATASETS_PATH")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--seed", type=int, default=0, help="training seed")
-    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--eval-episodes", type=int, default=5, help="held-out seeds, numpy plant")
+    p.add_argument("--pybullet-episodes", type=int, default=3, help="held-out seeds, PyBullet")
     p.add_argument("--models-dir", default=str(OFFLINE_MODELS))
     p.add_argument("--out-dir", default=str(RESULTS))
     return p
@@ -366,47 +368,57 @@ def load_bc(path: str | Path):
 
 
 def evaluate(args, card: dict | None = None) -> list[dict]:
-    """Stage 3: the clone in the controller role against the reference, same seeds."""
+    """Stage 3: the clone in the controller role against the reference, same seeds, on the
+    numpy plant (``--eval-episodes``) and on PyBullet (``--pybullet-episodes``)."""
     from .policies import COLUMNS, evaluate_policy_rows
 
     models = Path(args.models_dir)
     name = f"bc_{_dataset_id(args).split('/')[-1]}_seed{args.seed}"
     policy = load_bc(models / name)
-    seeds = range(1000, 1000 + args.eval_episodes)
-    common = dict(scenario=args.scenario, controller=args.controller, seeds=seeds,
-                  operator_noise=args.operator_noise, duration=args.duration,
-                  agent_dt=0.001, side=args.side)  # fmt: skip
-    rows = evaluate_policy_rows(None, **common, label=args.controller)
-    rows += evaluate_policy_rows(policy, **common, role="controller",
-                                 label=f"bc({args.controller})")  # fmt: skip
+    rows: list[dict] = []
+    runs = (("numpy", args.eval_episodes), ("pybullet", args.pybullet_episodes))
+    for backend, episodes in runs:
+        if episodes <= 0:
+            continue
+        seeds = range(1000, 1000 + episodes)
+        common = dict(scenario=args.scenario, controller=args.controller, seeds=seeds,
+                      operator_noise=args.operator_noise, duration=args.duration,
+                      agent_dt=0.001, side=args.side, backend=backend)  # fmt: skip
+        pair = evaluate_policy_rows(None, **common, label=args.controller)
+        pair += evaluate_policy_rows(policy, **common, role="controller",
+                                     label=f"bc({args.controller})")  # fmt: skip
+        rows += [{"backend": backend, **r} for r in pair]
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from .study import _write_csv, interval
 
-    _write_csv(out / "offline.csv", rows, COLUMNS)
-    ref = {r["seed"]: r for r in rows if r["controller"] == args.controller}
-    cloned = [r for r in rows if r["controller"] != args.controller]
+    _write_csv(out / "offline.csv", rows, ("backend", *COLUMNS))
     lines = [
         "# Behaviour cloning from the reference's Minari dataset",
         "",
         f"Produced by `python -m baselines.offline`. Dataset `{_dataset_id(args)}`; the clone"
         f" `{name}` runs in the `controller` role on the {args.side} side, 1 ms steps, against"
-        f" {args.controller} itself on the same held-out seeds {seeds[0]}-{seeds[-1]}"
-        f" ({args.scenario}, operator noise {args.operator_noise} N m, numpy plant). Change:"
-        " clone minus reference, mean and 95 % CI over the seeds.",
+        f" {args.controller} itself on the same held-out seeds from 1000 ({args.scenario},"
+        f" operator noise {args.operator_noise} N m): {args.eval_episodes} on the numpy plant"
+        f" it was recorded on, {args.pybullet_episodes} on PyBullet. Change: clone minus"
+        " reference, mean and 95 % CI over the seeds.",
         "",
-        "| metric | reference | clone | change (95 % CI) | stable |",
-        "|---|---:|---:|---|---|",
+        "| backend | metric | reference | clone | change (95 % CI) | stable |",
+        "|---|---|---:|---:|---|---|",
     ]
-    for metric in METRICS:
-        d = [r[metric] - ref[r["seed"]][metric] for r in cloned if r["seed"] in ref]
-        mean, low, high = interval(d)
-        ci = f"{mean:+.3g} [{low:+.3g}, {high:+.3g}]" if math.isfinite(low) else f"{mean:+.3g}"
-        lines.append(
-            f"| {metric} | {np.nanmean([r[metric] for r in ref.values()]):.4g} | "
-            f"{np.nanmean([r[metric] for r in cloned]):.4g} | {ci} | "
-            f"{sum(r['stable'] for r in cloned)}/{len(cloned)} |"
-        )
+    for backend, _ in runs:
+        sel = [r for r in rows if r["backend"] == backend]
+        ref = {r["seed"]: r for r in sel if r["controller"] == args.controller}
+        cloned = [r for r in sel if r["controller"] != args.controller]
+        for metric in METRICS if sel else ():
+            d = [r[metric] - ref[r["seed"]][metric] for r in cloned if r["seed"] in ref]
+            mean, low, high = interval(d)
+            ci = f"{mean:+.3g} [{low:+.3g}, {high:+.3g}]" if math.isfinite(low) else f"{mean:+.3g}"
+            lines.append(
+                f"| {backend} | {metric} | {np.nanmean([r[metric] for r in ref.values()]):.4g} | "
+                f"{np.nanmean([r[metric] for r in cloned]):.4g} | {ci} | "
+                f"{sum(r['stable'] for r in cloned)}/{len(cloned)} |"
+            )
     (out / "offline.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return rows

@@ -418,7 +418,8 @@ def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_
     from baselines import offline
 
     argv = ["--duration", "1.0", "--episodes", "2", "--epochs", "2", "--eval-episodes", "1",
-            "--data-dir", str(tmp_path / "data"), "--models-dir", str(tmp_path / "models"),
+            "--pybullet-episodes", "1", "--data-dir", str(tmp_path / "data"),
+            "--models-dir", str(tmp_path / "models"),
             "--out-dir", str(tmp_path / "out")]  # fmt: skip
     out = offline.main(argv)  # DART by default
     plain = offline.main(argv[:-6] + ["--data-dir", str(tmp_path / "data"), "--perturb", "0",
@@ -441,9 +442,12 @@ def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_
     assert card["samples"] == 1000 and card["validation_episodes"] == 1
     assert math.isfinite(card["final_validation_mse"])
     rows = out["rows"]
-    assert [r["controller"] for r in rows] == ["predictive_pd", "bc(predictive_pd)"]
-    assert rows[0]["seed"] == rows[1]["seed"] == 1000
-    assert (tmp_path / "out" / "offline.md").read_text().count("|") > 10
+    assert [(r["backend"], r["controller"]) for r in rows] == [
+        ("numpy", "predictive_pd"), ("numpy", "bc(predictive_pd)"),
+        ("pybullet", "predictive_pd"), ("pybullet", "bc(predictive_pd)")]  # fmt: skip
+    assert all(r["seed"] == 1000 for r in rows)
+    report = (tmp_path / "out" / "offline.md").read_text()
+    assert report.count("| numpy |") == report.count("| pybullet |") == 4
 
 
 def test_dart_perturbation_is_a_seeded_bounded_ou_process():
