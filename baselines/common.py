@@ -32,7 +32,13 @@ RESULTS = HERE / "results"
 ALGOS = ("ppo", "sac")
 RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs", "normalize")
 # the ``reward`` options of a config: training-side wrappers around the env's own reward
-REWARD_OPTIONS = ("delay_free_weight", "termination_penalty", "precision", "task_error_cap")
+REWARD_OPTIONS = (
+    "delay_free_weight",
+    "termination_penalty",
+    "precision",
+    "task_error_cap",
+    "task_precision",
+)
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -182,6 +188,8 @@ def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = 
         env = PrecisionReward(env, **reward["precision"])
     if reward.get("task_error_cap") is not None:
         env = TaskErrorCap(env, reward["task_error_cap"])
+    if reward.get("task_precision"):
+        env = TaskPrecision(env, **reward["task_precision"])
     if reward.get("termination_penalty"):
         env = TerminationPenalty(env, reward["termination_penalty"])
     return env
@@ -220,10 +228,10 @@ def make_vec_env(
 
 def wrap_vec_env(env, obs_layout, horizon: int, reward: dict, monitor: str | None = None):
     """The wrappers of a training ``VecEnv``, innermost first: ``VecMonitor`` (writing
-    ``monitor``), ``VecPrecisionReward``, ``VecTaskErrorCap`` and ``VecTerminationPenalty``
-    (``horizon`` steps an episode) as ``reward`` asks. The training env and, behind
-    VecNormalize, its evaluation env get the same chain (SB3 copies the statistics wrapper
-    by wrapper)."""
+    ``monitor``), ``VecPrecisionReward``, ``VecTaskErrorCap``, ``VecTaskPrecision`` and
+    ``VecTerminationPenalty`` (``horizon`` steps an episode) as ``reward`` asks. The training
+    env and, behind VecNormalize, its evaluation env get the same chain (SB3 copies the
+    statistics wrapper by wrapper)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     env = VecMonitor(env, filename=monitor)
@@ -231,6 +239,8 @@ def wrap_vec_env(env, obs_layout, horizon: int, reward: dict, monitor: str | Non
         env = VecPrecisionReward(env, obs_layout, **reward["precision"])
     if reward.get("task_error_cap") is not None:
         env = VecTaskErrorCap(env, reward["task_error_cap"])
+    if reward.get("task_precision"):
+        env = VecTaskPrecision(env, **reward["task_precision"])
     if reward.get("termination_penalty"):
         env = VecTerminationPenalty(env, reward["termination_penalty"], horizon)
     return env
@@ -439,6 +449,57 @@ class VecTaskErrorCap:
                 return obs, reward, done, infos
 
         return _Cap(venv)
+
+
+def _task_precision(weight, scale) -> tuple[float, float]:
+    for name, value in (("weight", weight), ("scale", scale)):
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not (number and math.isfinite(value) and value > 0):
+            raise ValueError(f"reward task_precision {name} must be > 0, actual value: {value!r}")
+    return float(weight), float(scale)
+
+
+class TaskPrecision(gym.Wrapper):
+    """Task shaping from the step's task error ``e`` (``info["task_error"]``, the press
+    task's relative force error): adds ``-weight * log(1 + e / scale)``. Its slope is
+    ``weight / scale`` near the target and falls as ``1 / e`` far from it, so the last few
+    per cent pay and a hard press costs only logarithmically more than no contact (``e = 1``).
+    ``info["reward_terms"]["task_precision"]`` holds it. :class:`VecTaskPrecision` is the
+    same for a ``VecEnv``."""
+
+    def __init__(self, env: gym.Env, weight: float = 1.0, scale: float = 0.1):
+        super().__init__(env)
+        self.weight, self.scale = _task_precision(weight, scale)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        term = -self.weight * math.log1p(info["task_error"] / self.scale)
+        info["reward_terms"] = {**info.get("reward_terms", {}), "task_precision": term}
+        return obs, reward + term, terminated, truncated, info
+
+
+class VecTaskPrecision:
+    """:class:`TaskPrecision` for a stable-baselines3 ``VecEnv`` over the batched engine.
+    Built lazily (SB3 is the ``rl`` extra): ``VecTaskPrecision(venv, weight, scale)``."""
+
+    def __new__(cls, venv, weight: float = 1.0, scale: float = 0.1):
+        base = _vec_wrapper_base()
+        weight, scale = _task_precision(weight, scale)
+
+        class _TaskPrecision(base):
+            def reset(self):
+                return self.venv.reset()
+
+            def step_wait(self):
+                obs, reward, done, infos = self.venv.step_wait()
+                error = np.array([info["task_error"] for info in infos])
+                term = -weight * np.log1p(error / scale)
+                for i, info in enumerate(infos):
+                    info.setdefault("reward_terms", {})["task_precision"] = float(term[i])
+                reward = (np.asarray(reward, dtype=np.float64) + term).astype(np.float32)
+                return obs, reward, done, infos
+
+        return _TaskPrecision(venv)
 
 
 def zero_policy(obs: np.ndarray) -> np.ndarray:

@@ -399,6 +399,43 @@ def test_task_error_cap_bounds_the_press_error_in_both_wrappers():
     venv.close()
 
 
+def test_task_precision_is_the_log_of_the_steps_task_error_in_both_wrappers():
+    """``reward: {task_precision: {weight, scale}}`` adds ``-w log(1 + e / s)`` of the step's
+    task error, per env and on the batched engine alike (no contact: ``e = 1``)."""
+    from baselines.common import TaskPrecision, make_vec_env
+
+    kw = {"backend": "numpy", "agent_dt": 0.05, "role": "operator", "duration": 2.0,
+          "max_tau_op": [2.0, 1.0]}  # fmt: skip
+    option = {"task_precision": {"weight": 2.0, "scale": 0.1}}
+    env = make_env("PredPDTeleopPress-v0", kw, option)
+    plain = make_env("PredPDTeleopPress-v0", kw)
+    venv = make_vec_env("PredPDTeleopPress-v0", 2, 4, kw, option)
+    assert isinstance(env, TaskPrecision)
+    env.reset(seed=4)
+    plain.reset(seed=4)
+    venv.reset()
+    push = np.array([-1.0, -1.0], dtype=np.float32)
+    errors = set()
+    for _ in range(40):
+        _, reward, terminated, truncated, info = env.step(push)
+        _, raw, *_, raw_info = plain.step(push)
+        _, vreward, _, vinfos = venv.step(np.stack([push, push]))
+        term = -2.0 * math.log1p(raw_info["task_error"] / 0.1)
+        errors.add(round(raw_info["task_error"], 6))
+        assert info["reward_terms"]["task_precision"] == pytest.approx(term, rel=1e-12)
+        assert reward == pytest.approx(raw + term, rel=1e-12)
+        assert vinfos[0]["reward_terms"]["task_precision"] == pytest.approx(term, rel=1e-6)
+        assert vreward[0] == pytest.approx(reward, rel=1e-5)
+        if terminated or truncated:
+            break
+    assert 1.0 in errors and len(errors) > 2  # steps off the wall and in contact
+    with pytest.raises(ValueError, match="task_precision scale must be > 0"):
+        make_env("PredPDTeleopPress-v0", kw, {"task_precision": {"scale": 0}})
+    for e in (env, plain):
+        e.close()
+    venv.close()
+
+
 def test_linear_learning_rate_schedule():
     """``learning_rate: lin_X`` decays from X to 0 over training (SB3 passes the fraction
     left); a number stays a number; anything else is refused by value."""
