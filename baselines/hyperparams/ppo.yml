@@ -79,7 +79,10 @@ PredPDTeleopReach-v0:
   # unstable at about 2.2 s: cheaper than finishing 13 cm from the target.
   # 2M steps with learning_rate lin_0.0003 (decayed to 0) on seed 3, the one seed ending
   # above 1 cm (1.58 cm): 5.2 cm, worse; its evaluation return was best at 0.8M steps and
-  # fell after, so the budget stays 1M at a constant rate.
+  # fell after, so the budget stays 1M at a constant rate. Precision weight 2 (all 5 seeds;
+  # training is deterministic: seed 3 trained twice gave identical weights): final tip error
+  # 0.08, 0.13, 0.21, 0.20, 2.18 cm (mean 0.56; seed 3 fixed, seed 4 broke, 0.10 -> 2.18);
+  # scale 0.002 instead (seed 3): 2.4 cm. Neither is kept: the same 4 of 5 seeds within 1 cm.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
@@ -124,7 +127,13 @@ PredPDTeleopPress-v0:
   # against 3, the low targets of seed 3 fixed: 0.53 -> 0.04), but seed 1 then pressed about
   # 2.5x the target at every target (a plateau: every force above twice the target costs the
   # same), the mean rose from 0.31 to 0.49 and under the constant 0.35 s delay 2 seeds met
-  # the target against 3. With slope 0.25 above the cap (seeds 1 and 3): 0.73 and 0.14.
+  # the target against 3. Seeds 1 and 3 (0.87 and 0.53 here) under other rewards, each seed
+  # trained once (training is deterministic): cap 1 with slope 0.25 above it 0.73 and 0.14;
+  # task_precision {weight 1, scale 0.1} 0.12 and 1.00 (seed 3 then never touched the wall);
+  # cap 1 with that task_precision 1.52 and 0.04; task weight 1 with task_precision {2,
+  # 0.1} 1.23 and 1.03. Every reward that fixed one of the two seeds broke the other: each
+  # seed ends in one of two optima (no contact on low targets, or one hard press), and which
+  # one moves with the reward.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
