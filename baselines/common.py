@@ -177,6 +177,7 @@ def make_env(env_id: str, env_kwargs: dict | None = None, reward: dict | None = 
     if unknown:
         raise ValueError(f"unknown reward option(s) {unknown}, expected some of {REWARD_OPTIONS}")
     env = gym.make(env_id, **env_kwargs)
+    _check_task_options(reward, env.unwrapped.role, env.unwrapped.task)
     if reward.get("delay_free_weight"):
         twin_kwargs = {**env_kwargs, "delay": 0.0}
         if role_of(env_kwargs.get("role", env.unwrapped.role)) == "operator":
@@ -222,6 +223,7 @@ def make_vec_env(
     venv = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point",
                         **dict(env_kwargs or {}))  # fmt: skip
     venv = venv if isinstance(venv, TeleopVectorEnv) else venv.unwrapped
+    _check_task_options(reward, venv.role, venv.task)
     return wrap_vec_env(SB3VecEnv(venv, seed=seed), venv.obs_layout, venv.n_steps, reward,
                         monitor)  # fmt: skip
 
@@ -374,6 +376,18 @@ class VecPrecisionReward:
                 return obs, reward, done, infos
 
         return _Precision(venv)
+
+
+def _check_task_options(reward: dict, role: str, task) -> None:
+    """The task-error options need a task an operator is given: refuse them elsewhere (the
+    step's task error is then always 0 and the option would do nothing)."""
+    used = [k for k in ("task_error_cap", "task_precision") if reward.get(k) is not None]
+    if used and (role != "operator" or task is None):
+        raise ValueError(
+            f"reward {used} needs an operator task (PredPDTeleopReach-v0 or "
+            f"PredPDTeleopPress-v0, role 'operator'), actual role: {role!r}, task: "
+            f"{getattr(task, 'name', None)!r}"
+        )
 
 
 def task_error_cap(option) -> tuple[float, float]:

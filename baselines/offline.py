@@ -26,8 +26,8 @@ Three stages (``--stage``, default all):
 3. **evaluate**: the clone in the ``controller`` role on that side, against the reference on
    the same held-out seeds (from 1000), on the numpy plant it was recorded on and on
    PyBullet, with the benchmark's metrics (rows of ``paper_cases.csv``) and the paired
-   change per metric; writes
-   ``results/offline.csv`` and ``results/offline.md``.
+   change per metric; writes ``results/offline.csv`` and ``results/offline.md`` (for
+   another dataset than the default, ``results/offline_<dataset name>.csv`` and ``.md``).
 
 Minari is the optional extra ``offline`` (``pip install -e ".[offline]"``, Python >= 3.11).
 """
@@ -84,7 +84,8 @@ def _parser() -> argparse.ArgumentParser:
                    "cloning); the labels stay the reference's own torque (default: "
                    f"{' '.join(map(str, PERTURB_STD))})")  # fmt: skip
     p.add_argument("--perturb-time", type=float, default=0.2,
-                   help="the perturbation's correlation time (s)")  # fmt: skip
+                   help="the perturbation's correlation time (s, default 0.2); the "
+                   f"perturbation is bounded at {PERTURB_BOUND:g} stds")  # fmt: skip
     p.add_argument("--duration", type=float, default=None, help="shorter episodes (s)")
     p.add_argument("--dataset-id", default=None,
                    help="default teleop_gym/<scenario>-<controller>-<side>[-dart]-v0")  # fmt: skip
@@ -173,6 +174,14 @@ def perturbation_std(args) -> np.ndarray | None:
     if not (math.isfinite(args.perturb_time) and args.perturb_time > 0):
         raise ValueError(f"--perturb-time must be > 0 (s), actual value: {args.perturb_time!r}")
     return std
+
+
+def recorded_perturbation(dataset) -> np.ndarray | None:
+    """The perturbation std (N m per joint) a dataset was recorded under, from its recording
+    env's ``max_residual`` (:data:`PERTURB_BOUND` stds), or None for the reference alone."""
+    spec = dataset.spec.env_spec
+    bound = None if spec is None else spec.kwargs.get("max_residual")
+    return None if bound is None else np.asarray(bound, dtype=float) / PERTURB_BOUND
 
 
 class Perturbation:
@@ -274,6 +283,17 @@ def train_bc(args) -> dict:
 
     minari = _minari(args.data_dir)
     dataset = minari.load_dataset(_dataset_id(args))
+    recorded = recorded_perturbation(dataset)
+    asked = perturbation_std(args)
+    if (recorded is None) != (asked is None) or (
+        recorded is not None and not np.allclose(recorded, asked)
+    ):
+        shown = None if recorded is None else recorded.tolist()
+        raise ValueError(
+            f"dataset {_dataset_id(args)!r} was recorded with perturbation std "
+            f"{shown!r} N m, but --perturb is {args.perturb!r}:"
+            " pass the recording's --perturb (0 for none)"
+        )
     obs, act = _arrays(dataset)
     n_val = max(1, len(obs) // 10) if len(obs) > 1 else 0
     x_train = np.concatenate(obs[n_val:])
@@ -318,8 +338,8 @@ def train_bc(args) -> dict:
         "role": "controller",
         "dataset_id": _dataset_id(args),
         "env_kwargs": _env_kwargs(args, "controller"),
-        "perturb": None if perturbation_std(args) is None else perturbation_std(args).tolist(),
-        "perturb_time": None if perturbation_std(args) is None else args.perturb_time,
+        "perturb": None if recorded is None else recorded.tolist(),  # the dataset's
+        "perturb_time": None if recorded is None else args.perturb_time,  # as passed
         "samples": int(len(xt)),
         "validation_episodes": n_val,
         "epochs": args.epochs,
@@ -367,6 +387,16 @@ def load_bc(path: str | Path):
     return policy
 
 
+def results_stem(args) -> str:
+    """``offline`` for the default dataset (the shipped results), else ``offline_<name>``
+    (``offline_case1_1-predictive_pd-slave-v0`` for ``--perturb 0``), so another run does
+    not overwrite them."""
+    default = args.dataset_id is None and perturbation_std(args) is not None
+    default = default and np.allclose(perturbation_std(args), PERTURB_STD)
+    default = default and args.perturb_time == 0.2 and args.scenario == "case1.1"
+    return "offline" if default else f"offline_{_dataset_id(args).split('/')[-1]}"
+
+
 def evaluate(args, card: dict | None = None) -> list[dict]:
     """Stage 3: the clone in the controller role against the reference, same seeds, on the
     numpy plant (``--eval-episodes``) and on PyBullet (``--pybullet-episodes``)."""
@@ -392,7 +422,8 @@ def evaluate(args, card: dict | None = None) -> list[dict]:
     out.mkdir(parents=True, exist_ok=True)
     from .study import _write_csv, interval
 
-    _write_csv(out / "offline.csv", rows, ("backend", *COLUMNS))
+    stem = results_stem(args)
+    _write_csv(out / f"{stem}.csv", rows, ("backend", *COLUMNS))
     lines = [
         "# Behaviour cloning from the reference's Minari dataset",
         "",
@@ -419,7 +450,7 @@ def evaluate(args, card: dict | None = None) -> list[dict]:
                 f"{np.nanmean([r[metric] for r in cloned]):.4g} | {ci} | "
                 f"{sum(r['stable'] for r in cloned)}/{len(cloned)} |"
             )
-    (out / "offline.md").write_text("\n".join(lines) + "\n")
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return rows
 

@@ -77,7 +77,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     runs a twin of the system at ``T = 0`` with the same controller, operator and seed
     (twice the cost per step); only the reward sees the twin. Weights: ``reward_weights``
     (defaults ``{"coordination": 1, "force": 0.5, "task": 1, "action": 0.01,
-    "delay_free": 0, "approach": 0}``).
+    "delay_free": 0, "approach": 0}``). ``info["task_error"]`` is the step's task error
+    before its weight (m or relative; 0 without a task), which reward wrappers can reshape.
 
     ## Starting State
     Both arms at the scenario's ``q0`` at rest; all halves, channel and operator reset from

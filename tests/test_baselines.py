@@ -385,10 +385,20 @@ def test_task_error_cap_bounds_the_press_error_in_both_wrappers():
         assert reward == pytest.approx(raw + 5.0 * (e - counted), rel=1e-12)
         assert reward == pytest.approx(sum(info["reward_terms"].values()), rel=1e-12)
         assert vinfos[0]["task_error"] == pytest.approx(e, rel=1e-9)
+        assert vinfos[0]["reward_terms"]["task"] == pytest.approx(-5.0 * counted, rel=1e-9)
         assert vreward[0] == pytest.approx(reward, rel=1e-5)
+        for i in range(2):  # each env's own terms, which sum to its reward
+            v = vinfos[i]
+            c = min(v["task_error"], 1.0) + 0.25 * max(v["task_error"] - 1.0, 0.0)
+            assert v["reward_terms"]["task"] == pytest.approx(-5.0 * c, rel=1e-9)
+            assert vreward[i] == pytest.approx(sum(v["reward_terms"].values()), rel=1e-5)
         if terminated or truncated:
             break
     assert min(errors) <= 1.0 < max(errors)  # steps below and above the cap were checked
+    with pytest.raises(ValueError, match="needs an operator task.*'residual'"):
+        make_env(ENV_ID, {"backend": "numpy"}, option)
+    with pytest.raises(ValueError, match="needs an operator task"):
+        make_vec_env(ENV_ID, 2, 0, {"backend": "numpy"}, option)
     for bad, match in (({"cap": 0.0}, "cap must be a number > 0"),
                        ({"cap": 1.0, "slope": -1}, "slope must be a number >= 0"),
                        ({"knee": 1.0}, "takes cap and slope")):  # fmt: skip
@@ -426,6 +436,11 @@ def test_task_precision_is_the_log_of_the_steps_task_error_in_both_wrappers():
         assert reward == pytest.approx(raw + term, rel=1e-12)
         assert vinfos[0]["reward_terms"]["task_precision"] == pytest.approx(term, rel=1e-6)
         assert vreward[0] == pytest.approx(reward, rel=1e-5)
+        for i in range(2):
+            v = vinfos[i]
+            own = -2.0 * math.log1p(v["task_error"] / 0.1)
+            assert v["reward_terms"]["task_precision"] == pytest.approx(own, rel=1e-6)
+            assert vreward[i] == pytest.approx(sum(v["reward_terms"].values()), rel=1e-5)
         if terminated or truncated:
             break
     assert 1.0 in errors and len(errors) > 2  # steps off the wall and in contact
@@ -469,11 +484,18 @@ def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_
     np.testing.assert_allclose(episode.actions * np.array([10.0, 5.0]),
                                episode.infos["tau_s_ref"][1:], rtol=1e-6, atol=1e-6)  # fmt: skip
     assert np.abs(episode.actions).max() <= 1.0 and np.abs(episode.actions).max() > 0.0
+    # the recording ran the perturbation through a residual bounded at PERTURB_BOUND stds
+    assert dataset.spec.env_spec.kwargs["max_residual"] == pytest.approx([0.8, 0.4])
+    np.testing.assert_allclose(offline.recorded_perturbation(dataset), [0.2, 0.1])
     # the same seed unperturbed: the slave went elsewhere (rad), the master did not move first
     reference = next(plain["dataset"].iterate_episodes())
     assert plain["dataset"].spec.dataset_id == "teleop_gym/case1_1-predictive_pd-slave-v0"
     moved = np.abs(episode.observations[:, :2] - reference.observations[:, :2]).max()
     assert moved > 1e-3 and np.array_equal(episode.observations[0], reference.observations[0])
+    assert offline.recorded_perturbation(plain["dataset"]) is None
+    with pytest.raises(ValueError, match="recorded with perturbation std None"):
+        offline.main(argv[:-6] + ["--data-dir", str(tmp_path / "data"), "--stage", "train",
+                                  "--dataset-id", plain["dataset"].spec.dataset_id])  # fmt: skip
     card = out["card"]
     assert card["perturb"] == [0.2, 0.1] and card["perturb_time"] == 0.2
     assert card["samples"] == 1000 and card["validation_episodes"] == 1
@@ -511,6 +533,25 @@ def test_dart_perturbation_is_a_seeded_bounded_ou_process():
         with pytest.raises(ValueError, match="--perturb must be"):
             offline.perturbation_std(parser.parse_args(["--perturb", *bad]))
     assert offline.perturbation_std(parser.parse_args(["--perturb", "0"])) is None
+
+
+def test_the_reference_torque_in_info_excludes_the_residual():
+    """What DART's labels rest on: ``info["tau_s_ref"]`` is the slave half's own torque, the
+    residual added after it. From the same state a large residual and none give the same
+    ``tau_s_ref`` at the first step, and different states after it."""
+    kw = dict(scenario="case1.1", side="slave", backend="numpy", agent_dt=0.001,
+              operator_noise=0.1, role="residual")  # fmt: skip
+    a, b = gym.make("PredPDTeleop-v0", **kw), gym.make("PredPDTeleop-v0", **kw)
+    a.reset(seed=3)
+    b.reset(seed=3)
+    _, _, _, _, ia = a.step(np.zeros(2, dtype=np.float32))
+    ob, _, _, _, ib = b.step(np.ones(2, dtype=np.float32))
+    np.testing.assert_array_equal(ia["tau_s_ref"], ib["tau_s_ref"])
+    oa, *_ = a.step(np.zeros(2, dtype=np.float32))
+    ob, *_ = b.step(np.zeros(2, dtype=np.float32))
+    assert not np.array_equal(oa[:4], ob[:4])  # the residual acted on the slave
+    a.close()
+    b.close()
 
 
 def test_the_reference_torque_replayed_in_the_controller_role_reproduces_the_reference():
