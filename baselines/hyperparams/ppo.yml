@@ -128,7 +128,9 @@ PredPDTeleopPress-v0:
   # 2.5x the target at every target (a plateau: every force above twice the target costs the
   # same), the mean rose from 0.31 to 0.49 and under the constant 0.35 s delay 2 seeds met
   # the target against 3. Seeds 1 and 3 (0.87 and 0.53 here) under other rewards, each seed
-  # trained once (training is deterministic): cap 1 with slope 0.25 above it 0.73 and 0.14;
+  # trained once (training is deterministic): cap 1 with slope 0.25 above it 0.73 and 0.14
+  # (on all 5 seeds: 0.06, 0.73, 0.06, 0.14, 0.05 on the trained delay, mean 0.21, but under
+  # the held-out constant 0.35 s 0.28, 2.63, 0.08, 0.72, 0.59, 1 seed within 20 % against 3);
   # task_precision {weight 1, scale 0.1} 0.12 and 1.00 (seed 3 then never touched the wall);
   # cap 1 with that task_precision 1.52 and 0.04; task weight 1 with task_precision {2,
   # 0.1} 1.23 and 1.03. Every reward that fixed one of the two seeds broke the other: each
