@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 import teleop_gym
+from teleop_gym import checks
 from teleop_gym.arm import ArmParams, forward_kinematics
 from teleop_gym.runner import summarize_series  # the benchmark's windows and metrics
 
@@ -311,14 +312,17 @@ def normalize_observation(obs: np.ndarray, stats: dict) -> np.ndarray:
     return np.clip(out, -stats["clip_obs"], stats["clip_obs"]).astype(np.float32)
 
 
-def _precision_indices(obs_layout, weight: float, scale: float) -> tuple[list[int], list[int]]:
+def _log_weights(option: str, weight, scale) -> tuple[float, float]:
+    """The ``weight`` and ``scale`` of a log shaping option, each a number > 0."""
+    return (checks.positive(f"reward {option} weight", weight),
+            checks.positive(f"reward {option} scale", scale))  # fmt: skip
+
+
+def _precision_indices(obs_layout) -> tuple[list[int], list[int]]:
     layout = list(obs_layout)
     missing = [k for k in ("x_m1", "x_m2", "target1", "target2") if k not in layout]
     if missing:
         raise ValueError(f"reward precision needs the operator's observation {missing}")
-    for name, value in (("weight", weight), ("scale", scale)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"reward precision {name} must be > 0, actual value: {value!r}")
     tip = [layout.index("x_m1"), layout.index("x_m2")]
     return tip, [layout.index("target1"), layout.index("target2")]
 
@@ -331,7 +335,52 @@ def precision_term(obs: np.ndarray, tip, target, weight: float, scale: float) ->
     return -weight * np.log1p(d / scale)
 
 
-class PrecisionReward(gym.Wrapper):
+class _RewardTerm(gym.Wrapper):
+    """A training-side reward term: ``term(obs, info)`` of each step (``obs`` the step's
+    observation) is stored as ``info["reward_terms"][key]``, replacing a term of that name
+    the env already has (the reward changes by the difference), so the terms still sum to the
+    reward. :func:`_vec_reward_term` is the same for a ``VecEnv``."""
+
+    key = ""
+
+    def term(self, obs, info) -> float:
+        raise NotImplementedError
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        terms = dict(info.get("reward_terms", {}))
+        new = float(self.term(obs, info))
+        reward = reward + (new - terms.get(self.key, 0.0))
+        info["reward_terms"] = {**terms, self.key: new}
+        return obs, reward, terminated, truncated, info
+
+
+def _vec_reward_term(venv, key: str, term):
+    """:class:`_RewardTerm` for a stable-baselines3 ``VecEnv``: ``term(after, infos)`` gives
+    every env's term, ``after`` the observations the step ended on (an env that just reset:
+    its terminal observation). Built lazily (SB3 is the ``rl`` extra)."""
+    base = _vec_wrapper_base()
+
+    class _Term(base):
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, reward, done, infos = self.venv.step_wait()
+            after = np.array(obs, dtype=float)
+            for i in np.flatnonzero(done):
+                after[i] = infos[i].get("terminal_observation", after[i])
+            new = term(after, infos)
+            old = np.array([info.get("reward_terms", {}).get(key, 0.0) for info in infos])
+            for i, info in enumerate(infos):
+                info.setdefault("reward_terms", {})[key] = float(new[i])
+            reward = (np.asarray(reward, dtype=np.float64) + (new - old)).astype(np.float32)
+            return obs, reward, done, infos
+
+    return _Term(venv)
+
+
+class PrecisionReward(_RewardTerm):
     """Reach shaping: adds ``-weight * log(1 + d / scale)`` per step, ``d`` the distance (m) of
     the master's tip from the target as the operator observes them at the step's end
     (``x_m1, x_m2``, ``target1, target2``). Its slope near the target is ``weight / scale``
@@ -339,43 +388,25 @@ class PrecisionReward(gym.Wrapper):
     the master's tip within the coordination error. ``info["reward_terms"]["precision"]``
     holds it. :class:`VecPrecisionReward` is the same for a ``VecEnv``."""
 
+    key = "precision"
+
     def __init__(self, env: gym.Env, weight: float = 1.0, scale: float = 0.005):
         super().__init__(env)
-        self.tip, self.target = _precision_indices(env.unwrapped.obs_layout, weight, scale)
-        self.weight, self.scale = float(weight), float(scale)
+        self.tip, self.target = _precision_indices(env.unwrapped.obs_layout)
+        self.weight, self.scale = _log_weights("precision", weight, scale)
 
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        term = float(precision_term(obs, self.tip, self.target, self.weight, self.scale))
-        info["reward_terms"] = {**info.get("reward_terms", {}), "precision": term}
-        return obs, reward + term, terminated, truncated, info
+    def term(self, obs, info) -> float:
+        return float(precision_term(obs, self.tip, self.target, self.weight, self.scale))
 
 
-class VecPrecisionReward:
+def VecPrecisionReward(venv, obs_layout, weight: float = 1.0, scale: float = 0.005):
     """:class:`PrecisionReward` for a stable-baselines3 ``VecEnv`` (an env that just reset
-    is charged on its terminal observation). Built lazily (SB3 is the ``rl`` extra):
-    ``VecPrecisionReward(venv, obs_layout, weight, scale)``."""
-
-    def __new__(cls, venv, obs_layout, weight: float = 1.0, scale: float = 0.005):
-        base = _vec_wrapper_base()
-        tip, target = _precision_indices(obs_layout, weight, scale)
-
-        class _Precision(base):
-            def reset(self):
-                return self.venv.reset()
-
-            def step_wait(self):
-                obs, reward, done, infos = self.venv.step_wait()
-                after = np.array(obs, dtype=float)
-                for i in np.flatnonzero(done):
-                    after[i] = infos[i].get("terminal_observation", after[i])
-                term = precision_term(after, tip, target, weight, scale)
-                for i, info in enumerate(infos):
-                    info.setdefault("reward_terms", {})["precision"] = float(term[i])
-                reward = (np.asarray(reward, dtype=np.float64) + term).astype(np.float32)
-                return obs, reward, done, infos
-
-        return _Precision(venv)
+    is charged on its terminal observation)."""
+    tip, target = _precision_indices(obs_layout)
+    weight, scale = _log_weights("precision", weight, scale)
+    return _vec_reward_term(
+        venv, "precision", lambda after, infos: precision_term(after, tip, target, weight, scale)
+    )
 
 
 def _check_task_options(reward: dict, role: str, task) -> None:
@@ -397,15 +428,8 @@ def task_error_cap(option) -> tuple[float, float]:
     unknown = sorted(set(spec) - {"cap", "slope"})
     if unknown:
         raise ValueError(f"reward task_error_cap takes cap and slope, actual keys: {unknown}")
-    cap, slope = spec.get("cap", 1.0), spec.get("slope", 0.0)
-    for name, value, ok in (("cap", cap, lambda v: v > 0), ("slope", slope, lambda v: v >= 0)):
-        number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not (number and math.isfinite(value) and ok(value)):
-            bound = "> 0" if name == "cap" else ">= 0"
-            raise ValueError(
-                f"reward task_error_cap {name} must be a number {bound}, actual value: {value!r}"
-            )
-    return float(cap), float(slope)
+    return (checks.positive("reward task_error_cap cap", spec.get("cap", 1.0)),
+            checks.nonnegative("reward task_error_cap slope", spec.get("slope", 0.0)))  # fmt: skip
 
 
 def capped_task_term(term, error, cap: float, slope: float = 0.0):
@@ -417,7 +441,12 @@ def capped_task_term(term, error, cap: float, slope: float = 0.0):
     return np.where(over, term * (cap + slope * (e - cap)) / e, term)
 
 
-class TaskErrorCap(gym.Wrapper):
+def _step_values(infos, name: str, key: str | None = None) -> np.ndarray:
+    """Every env's ``info[name]`` (or ``info[name][key]``) of a ``VecEnv`` step."""
+    return np.array([info[name] if key is None else info[name][key] for info in infos])
+
+
+class TaskErrorCap(_RewardTerm):
     """A bounded task error: the step's task term ``-w * e`` (``e`` the task's error, mean
     over the step, ``info["task_error"]``) becomes ``-w * (min(e, cap) + slope * max(e - cap,
     0))``. For the press task with ``cap = 1``, the error of not touching the wall: a hard
@@ -426,54 +455,29 @@ class TaskErrorCap(gym.Wrapper):
     ``info["reward_terms"]["task"]`` holds the new term, so the terms still sum to the
     reward. :class:`VecTaskErrorCap` is the same for a ``VecEnv``."""
 
+    key = "task"
+
     def __init__(self, env: gym.Env, option=1.0):
         super().__init__(env)
         self.cap, self.slope = task_error_cap(option)
 
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        terms = dict(info["reward_terms"])
-        new = float(capped_task_term(terms["task"], info["task_error"], self.cap, self.slope))
-        reward = reward + (new - terms["task"])
-        info["reward_terms"] = {**terms, "task": new}
-        return obs, reward, terminated, truncated, info
+    def term(self, obs, info) -> float:
+        terms = info["reward_terms"]
+        return float(capped_task_term(terms["task"], info["task_error"], self.cap, self.slope))
 
 
-class VecTaskErrorCap:
-    """:class:`TaskErrorCap` for a stable-baselines3 ``VecEnv`` over the batched engine
-    (its infos carry ``task_error`` and ``reward_terms`` per env). Built lazily (SB3 is the
-    ``rl`` extra): ``VecTaskErrorCap(venv, option)``."""
-
-    def __new__(cls, venv, option=1.0):
-        base = _vec_wrapper_base()
-        cap, slope = task_error_cap(option)
-
-        class _Cap(base):
-            def reset(self):
-                return self.venv.reset()
-
-            def step_wait(self):
-                obs, reward, done, infos = self.venv.step_wait()
-                term = np.array([info["reward_terms"]["task"] for info in infos])
-                error = np.array([info["task_error"] for info in infos])
-                capped = capped_task_term(term, error, cap, slope)
-                for i, info in enumerate(infos):
-                    info["reward_terms"]["task"] = float(capped[i])
-                reward = (np.asarray(reward, dtype=np.float64) + capped - term).astype(np.float32)
-                return obs, reward, done, infos
-
-        return _Cap(venv)
+def VecTaskErrorCap(venv, option=1.0):
+    """:class:`TaskErrorCap` for a stable-baselines3 ``VecEnv`` over the batched engine (its
+    infos carry ``task_error`` and ``reward_terms`` per env)."""
+    cap, slope = task_error_cap(option)
+    return _vec_reward_term(
+        venv, "task", lambda after, infos: capped_task_term(
+            _step_values(infos, "reward_terms", "task"), _step_values(infos, "task_error"),
+            cap, slope),
+    )  # fmt: skip
 
 
-def _task_precision(weight, scale) -> tuple[float, float]:
-    for name, value in (("weight", weight), ("scale", scale)):
-        number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if not (number and math.isfinite(value) and value > 0):
-            raise ValueError(f"reward task_precision {name} must be > 0, actual value: {value!r}")
-    return float(weight), float(scale)
-
-
-class TaskPrecision(gym.Wrapper):
+class TaskPrecision(_RewardTerm):
     """Task shaping from the step's task error ``e`` (``info["task_error"]``, the press
     task's relative force error): adds ``-weight * log(1 + e / scale)``. Its slope is
     ``weight / scale`` near the target and falls as ``1 / e`` far from it, so the last few
@@ -481,39 +485,23 @@ class TaskPrecision(gym.Wrapper):
     ``info["reward_terms"]["task_precision"]`` holds it. :class:`VecTaskPrecision` is the
     same for a ``VecEnv``."""
 
+    key = "task_precision"
+
     def __init__(self, env: gym.Env, weight: float = 1.0, scale: float = 0.1):
         super().__init__(env)
-        self.weight, self.scale = _task_precision(weight, scale)
+        self.weight, self.scale = _log_weights("task_precision", weight, scale)
 
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        term = -self.weight * math.log1p(info["task_error"] / self.scale)
-        info["reward_terms"] = {**info.get("reward_terms", {}), "task_precision": term}
-        return obs, reward + term, terminated, truncated, info
+    def term(self, obs, info) -> float:
+        return -self.weight * math.log1p(info["task_error"] / self.scale)
 
 
-class VecTaskPrecision:
-    """:class:`TaskPrecision` for a stable-baselines3 ``VecEnv`` over the batched engine.
-    Built lazily (SB3 is the ``rl`` extra): ``VecTaskPrecision(venv, weight, scale)``."""
-
-    def __new__(cls, venv, weight: float = 1.0, scale: float = 0.1):
-        base = _vec_wrapper_base()
-        weight, scale = _task_precision(weight, scale)
-
-        class _TaskPrecision(base):
-            def reset(self):
-                return self.venv.reset()
-
-            def step_wait(self):
-                obs, reward, done, infos = self.venv.step_wait()
-                error = np.array([info["task_error"] for info in infos])
-                term = -weight * np.log1p(error / scale)
-                for i, info in enumerate(infos):
-                    info.setdefault("reward_terms", {})["task_precision"] = float(term[i])
-                reward = (np.asarray(reward, dtype=np.float64) + term).astype(np.float32)
-                return obs, reward, done, infos
-
-        return _TaskPrecision(venv)
+def VecTaskPrecision(venv, weight: float = 1.0, scale: float = 0.1):
+    """:class:`TaskPrecision` for a stable-baselines3 ``VecEnv`` over the batched engine."""
+    weight, scale = _log_weights("task_precision", weight, scale)
+    return _vec_reward_term(
+        venv, "task_precision",
+        lambda after, infos: -weight * np.log1p(_step_values(infos, "task_error") / scale),
+    )  # fmt: skip
 
 
 def zero_policy(obs: np.ndarray) -> np.ndarray:

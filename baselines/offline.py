@@ -47,6 +47,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from teleop_gym import checks
+
 from .common import MODELS, RESULTS, versions
 from .policies import NO_LIMIT
 
@@ -171,8 +173,7 @@ def perturbation_std(args) -> np.ndarray | None:
         raise ValueError(
             f"--perturb must be 0 or 1 or 2 stds > 0 (N m), actual value: {args.perturb!r}"
         )
-    if not (math.isfinite(args.perturb_time) and args.perturb_time > 0):
-        raise ValueError(f"--perturb-time must be > 0 (s), actual value: {args.perturb_time!r}")
+    checks.positive("--perturb-time", args.perturb_time, "s")
     return std
 
 
@@ -391,9 +392,9 @@ def results_stem(args) -> str:
     """``offline`` for the default dataset (the shipped results), else ``offline_<name>``
     (``offline_case1_1-predictive_pd-slave-v0`` for ``--perturb 0``), so another run does
     not overwrite them."""
-    default = args.dataset_id is None and perturbation_std(args) is not None
-    default = default and np.allclose(perturbation_std(args), PERTURB_STD)
-    default = default and args.perturb_time == 0.2 and args.scenario == "case1.1"
+    defaults = _parser().parse_args([])
+    keys = ("dataset_id", "scenario", "controller", "side", "perturb", "perturb_time")
+    default = all(getattr(args, k) == getattr(defaults, k) for k in keys)
     return "offline" if default else f"offline_{_dataset_id(args).split('/')[-1]}"
 
 

@@ -355,6 +355,34 @@ def test_precision_reward_is_the_log_distance_of_the_masters_tip_in_both_wrapper
         make_env(ENV_ID, {"backend": "numpy"}, {"precision": {"weight": 1.0}})
 
 
+def _pressed_in_lockstep(kw: dict, option: dict, steps: int):
+    """The press task with the reward ``option`` per env, without it, and on the batched
+    engine (2 envs, seeds 4 and 5), all driven into the wall from seed 4: yields ``(env,
+    reward, info, raw reward, raw info, vector rewards, vector infos)`` each step until the
+    wrapped env's episode ends; closes the envs."""
+    from baselines.common import make_vec_env
+
+    env = make_env("PredPDTeleopPress-v0", kw, option)
+    plain = make_env("PredPDTeleopPress-v0", kw)
+    venv = make_vec_env("PredPDTeleopPress-v0", 2, 4, kw, option)
+    env.reset(seed=4)
+    plain.reset(seed=4)
+    venv.reset()
+    push = np.array([-1.0, -1.0], dtype=np.float32)  # into the wall, far above the target
+    try:
+        for _ in range(steps):
+            _, reward, terminated, truncated, info = env.step(push)
+            _, raw, *_, raw_info = plain.step(push)
+            _, vreward, _, vinfos = venv.step(np.stack([push, push]))
+            yield env, reward, info, raw, raw_info, vreward, vinfos
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+        plain.close()
+        venv.close()
+
+
 def test_task_error_cap_bounds_the_press_error_in_both_wrappers():
     """``reward: {task_error_cap: {cap, slope}}``: a step's task term ``-w e`` becomes
     ``-w (min(e, cap) + slope max(e - cap, 0))``, per env and on the batched engine alike; a
@@ -364,19 +392,9 @@ def test_task_error_cap_bounds_the_press_error_in_both_wrappers():
     kw = {"backend": "numpy", "agent_dt": 0.05, "role": "operator", "duration": 4.0,
           "max_tau_op": [2.0, 1.0], "reward_weights": {"task": 5.0}}  # fmt: skip
     option = {"task_error_cap": {"cap": 1.0, "slope": 0.25}}
-    env = make_env("PredPDTeleopPress-v0", kw, option)
-    plain = make_env("PredPDTeleopPress-v0", kw)
-    venv = make_vec_env("PredPDTeleopPress-v0", 2, 4, kw, option)
-    assert isinstance(env, TaskErrorCap)
-    env.reset(seed=4)
-    plain.reset(seed=4)
-    venv.reset()
-    push = np.array([-1.0, -1.0], dtype=np.float32)  # into the wall, far above the target
     errors = []
-    for _ in range(80):
-        _, reward, terminated, truncated, info = env.step(push)
-        _, raw, *_, raw_info = plain.step(push)
-        _, vreward, _, vinfos = venv.step(np.stack([push, push]))
+    for env, reward, info, raw, raw_info, vreward, vinfos in _pressed_in_lockstep(kw, option, 80):
+        assert isinstance(env, TaskErrorCap)
         e = raw_info["task_error"]
         errors.append(e)
         assert info["task_error"] == e
@@ -392,44 +410,30 @@ def test_task_error_cap_bounds_the_press_error_in_both_wrappers():
             c = min(v["task_error"], 1.0) + 0.25 * max(v["task_error"] - 1.0, 0.0)
             assert v["reward_terms"]["task"] == pytest.approx(-5.0 * c, rel=1e-9)
             assert vreward[i] == pytest.approx(sum(v["reward_terms"].values()), rel=1e-5)
-        if terminated or truncated:
-            break
     assert min(errors) <= 1.0 < max(errors)  # steps below and above the cap were checked
     with pytest.raises(ValueError, match="needs an operator task.*'residual'"):
         make_env(ENV_ID, {"backend": "numpy"}, option)
     with pytest.raises(ValueError, match="needs an operator task"):
         make_vec_env(ENV_ID, 2, 0, {"backend": "numpy"}, option)
-    for bad, match in (({"cap": 0.0}, "cap must be a number > 0"),
-                       ({"cap": 1.0, "slope": -1}, "slope must be a number >= 0"),
+    for bad, match in (({"cap": 0.0}, "cap must be > 0, actual value: 0.0"),
+                       ({"cap": "1"}, "cap must be a finite number, actual value: '1'"),
+                       ({"cap": 1.0, "slope": -1}, "slope must be >= 0, actual value: -1"),
                        ({"knee": 1.0}, "takes cap and slope")):  # fmt: skip
         with pytest.raises(ValueError, match=match):
             make_env("PredPDTeleopPress-v0", kw, {"task_error_cap": bad})
-    for e in (env, plain):
-        e.close()
-    venv.close()
 
 
 def test_task_precision_is_the_log_of_the_steps_task_error_in_both_wrappers():
     """``reward: {task_precision: {weight, scale}}`` adds ``-w log(1 + e / s)`` of the step's
     task error, per env and on the batched engine alike (no contact: ``e = 1``)."""
-    from baselines.common import TaskPrecision, make_vec_env
+    from baselines.common import TaskPrecision
 
     kw = {"backend": "numpy", "agent_dt": 0.05, "role": "operator", "duration": 2.0,
           "max_tau_op": [2.0, 1.0]}  # fmt: skip
     option = {"task_precision": {"weight": 2.0, "scale": 0.1}}
-    env = make_env("PredPDTeleopPress-v0", kw, option)
-    plain = make_env("PredPDTeleopPress-v0", kw)
-    venv = make_vec_env("PredPDTeleopPress-v0", 2, 4, kw, option)
-    assert isinstance(env, TaskPrecision)
-    env.reset(seed=4)
-    plain.reset(seed=4)
-    venv.reset()
-    push = np.array([-1.0, -1.0], dtype=np.float32)
     errors = set()
-    for _ in range(40):
-        _, reward, terminated, truncated, info = env.step(push)
-        _, raw, *_, raw_info = plain.step(push)
-        _, vreward, _, vinfos = venv.step(np.stack([push, push]))
+    for env, reward, info, raw, raw_info, vreward, vinfos in _pressed_in_lockstep(kw, option, 40):
+        assert isinstance(env, TaskPrecision)
         term = -2.0 * math.log1p(raw_info["task_error"] / 0.1)
         errors.add(round(raw_info["task_error"], 6))
         assert info["reward_terms"]["task_precision"] == pytest.approx(term, rel=1e-12)
@@ -441,14 +445,9 @@ def test_task_precision_is_the_log_of_the_steps_task_error_in_both_wrappers():
             own = -2.0 * math.log1p(v["task_error"] / 0.1)
             assert v["reward_terms"]["task_precision"] == pytest.approx(own, rel=1e-6)
             assert vreward[i] == pytest.approx(sum(v["reward_terms"].values()), rel=1e-5)
-        if terminated or truncated:
-            break
     assert 1.0 in errors and len(errors) > 2  # steps off the wall and in contact
     with pytest.raises(ValueError, match="task_precision scale must be > 0"):
         make_env("PredPDTeleopPress-v0", kw, {"task_precision": {"scale": 0}})
-    for e in (env, plain):
-        e.close()
-    venv.close()
 
 
 def test_linear_learning_rate_schedule():
