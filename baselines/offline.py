@@ -59,6 +59,7 @@ DATA_DIR = Path("baselines/data")
 # without it (3.6 rad RMS coordination error); at (0.2, 0.1) the clone tracks (0.116 rad
 # against the reference's 0.114)
 PERTURB_STD = (0.2, 0.1)
+PERTURB_TIME = 0.2  # s, its correlation time
 PERTURB_BOUND = 4.0  # the perturbation is bounded at this many stds (the residual's scale)
 OFFLINE_MODELS = MODELS / "offline"
 INFO_KEYS = ("t", "delay_forward", "delay_backward", "coordination_error")
@@ -85,12 +86,13 @@ def _parser() -> argparse.ArgumentParser:
                    "joint (N m, one value for both; 0: unperturbed, plain behaviour "
                    "cloning); the labels stay the reference's own torque (default: "
                    f"{' '.join(map(str, PERTURB_STD))})")  # fmt: skip
-    p.add_argument("--perturb-time", type=float, default=0.2,
-                   help="the perturbation's correlation time (s, default 0.2); the "
+    p.add_argument("--perturb-time", type=float, default=PERTURB_TIME,
+                   help=f"the perturbation's correlation time (s, default {PERTURB_TIME:g}); the "
                    f"perturbation is bounded at {PERTURB_BOUND:g} stds")  # fmt: skip
     p.add_argument("--duration", type=float, default=None, help="shorter episodes (s)")
     p.add_argument("--dataset-id", default=None,
-                   help="default teleop_gym/<scenario>-<controller>-<side>[-dart]-v0")  # fmt: skip
+                   help="default teleop_gym/<scenario>-<controller>-<side>[-dart...]"
+                   "-v0")  # fmt: skip
     p.add_argument("--data-dir", default=str(DATA_DIR), help="MINARI_DATASETS_PATH")
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--seed", type=int, default=0, help="training seed")
@@ -112,7 +114,17 @@ def _env_kwargs(args, role: str) -> dict[str, Any]:
 
 def _dataset_id(args) -> str:
     scenario = args.scenario.replace(".", "_")
-    dart = "" if perturbation_std(args) is None else "-dart"
+    std = perturbation_std(args)
+    if std is None:
+        dart = ""
+    elif np.allclose(std, PERTURB_STD) and args.perturb_time == PERTURB_TIME:
+        dart = "-dart"
+    else:  # its own dataset and clone, not the default's (Minari names: no dots)
+
+        def tag(x):
+            return f"{1000 * x:g}".replace(".", "p")
+
+        dart = f"-dart{tag(std[0])}_{tag(std[1])}mNm_{tag(args.perturb_time)}ms"
     return args.dataset_id or f"teleop_gym/{scenario}-{args.controller}-{args.side}{dart}-v0"
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -532,6 +533,14 @@ def test_dart_perturbation_is_a_seeded_bounded_ou_process():
         with pytest.raises(ValueError, match="--perturb must be"):
             offline.perturbation_std(parser.parse_args(["--perturb", *bad]))
     assert offline.perturbation_std(parser.parse_args(["--perturb", "0"])) is None
+    # each perturbation has its own dataset (and clone): the default, none, another size
+    runs = ([], ["--perturb", "0"], ["--perturb", "0.02", "0.01"], ["--perturb-time", "0.05"])
+    ids = [offline._dataset_id(parser.parse_args(a)) for a in runs]
+    assert ids == ["teleop_gym/case1_1-predictive_pd-slave-dart-v0",
+                   "teleop_gym/case1_1-predictive_pd-slave-v0",
+                   "teleop_gym/case1_1-predictive_pd-slave-dart20_10mNm_200ms-v0",
+                   "teleop_gym/case1_1-predictive_pd-slave-dart200_100mNm_50ms-v0"]  # fmt: skip
+    assert all(re.fullmatch(r"teleop_gym/[-_\w]+-v0", i) for i in ids)  # Minari's charset
 
 
 def test_the_reference_torque_in_info_excludes_the_residual():
