@@ -101,8 +101,9 @@ class BatchEngine:
     ``configs``: one :class:`~teleop_gym.config.TeleopConfig` per env (a sequence), or one for
     all with ``num_envs``; ``capacity``: further configs an env may be given at a later
     :meth:`reset` (domain randomisation), so that the arrays are sized for them.
-    ``role``/``side``: where an agent's torque enters (:class:`teleop_gym.system.Role`), or
-    None for the scripted operator and the halves alone. ``accumulate``: keep the env's
+    ``role``/``side``/``space``: where an agent's torque enters, and (the operator) whether it
+    is a joint torque or a tip force (:class:`teleop_gym.system.Role`), or None for the
+    scripted operator and the halves alone. ``accumulate``: keep the env's
     per-step reward sums (the vector env). ``stability_bound``: ``|X|`` that ends an env.
     """
 
@@ -113,6 +114,7 @@ class BatchEngine:
         *,
         role: str | None = None,
         side: str = "slave",
+        space: str = "joint",
         accumulate: bool = False,
         stability_bound: float = metrics.STABILITY_BOUND,
         capacity: Sequence[TeleopConfig] = (),
@@ -138,8 +140,13 @@ class BatchEngine:
                              f"actual value: {role!r}")  # fmt: skip
         if side not in ("master", "slave"):
             raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
-        self.role, self.side = role, side
-        self._role, self._side = _role_codes(loop, role, side)
+        if space not in ("joint", "task") or (space == "task" and role != "operator"):
+            raise ValueError(
+                "space must be 'joint', or 'task' for the operator role (a tip force), actual "
+                f"value: {space!r} with role {role!r}"
+            )
+        self.role, self.side, self.space = role, side, space
+        self._role, self._side = _role_codes(loop, role, side, space)
         sizes = [_sizes(c) for c in (*configs, *capacity)]
         self.history = max(s[0] for s in sizes)
         self.buffer = max(s[1] for s in sizes)
@@ -240,6 +247,7 @@ class BatchEngine:
         pf[L.P_GEOMETRY : L.P_GEOMETRY + 6] = plant._geometry
         pf[L.P_CONTACT : L.P_CONTACT + 3] = plant._contact
         pf[L.P_BOUND] = self.bound
+        pf[L.P_MASTER_L : L.P_MASTER_L + 2] = (plant.master_params.l1, plant.master_params.l2)
         if plant is system.plant:
             f[L.F_S : L.F_S + 8] = plant._s
         else:
@@ -641,7 +649,7 @@ class CompiledTick:
         self._bind_plant(system.plant)
 
     def _role(self, role) -> tuple[int, int]:
-        codes = self._roles[role] = _role_codes(_kernel(), role.kind, role.side)
+        codes = self._roles[role] = _role_codes(_kernel(), role.kind, role.side, role.space)
         return codes
 
     def _bind_plant(self, plant) -> None:
@@ -831,11 +839,13 @@ def _bind(L) -> None:
 _ROLES = ("residual", "operator", "controller")  # teleop_gym.system.ROLE_KINDS
 
 
-def _role_codes(L, role: str | None, side: str) -> tuple[int, int]:
+def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[int, int]:
     """The kernel's codes of an agent's role and side (``kernels.loop.ROLE_*``; side 0 the
-    master, 1 the slave; the operator acts on the master)."""
+    master, 1 the slave; the operator acts on the master, in joint or task ``space``)."""
     code = {None: L.ROLE_NONE, "residual": L.ROLE_RESIDUAL, "operator": L.ROLE_OPERATOR,
             "controller": L.ROLE_CONTROLLER}[role]  # fmt: skip
+    if space == "task":
+        code = L.ROLE_OPERATOR_TASK
     return code, 1 if (side == "slave" and role != "operator") else 0
 
 

@@ -17,7 +17,7 @@ from .arm import ArmParams, forward_kinematics
 from .config import MAX_DELAY_BOUND, TeleopConfig, build_system, delay_free_twin
 from .control import OBS_BOUND, bounded_observation, side_observation
 from .scenarios import Scenario
-from .system import ROLE_KINDS, Role, Unstable
+from .system import OPERATOR_SPACES, ROLE_KINDS, Role, Unstable
 from .tasks import TASKS
 
 __all__ = ["MAX_DELAY_BOUND", "ROLES", "PredPDTeleopEnv"]
@@ -53,6 +53,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     |---|---|---|---|
     | `residual` | torque added to the chosen side's controller output | `max_residual` (1.0, 0.5) | N m |
     | `operator` | the operator's torque `tau_op` on the master | `max_tau_op` (5.0, 2.5) | N m |
+    | `operator`, `operator_space="task"` | the operator's hand force `F` on the master tip (base frame), `tau_op = J_m(q_m)^T F` at every tick | `max_force_op` (5.0, 5.0) | N |
     | `controller` | the chosen side's whole joint torque (replaces its half) | `max_torque` (10, 5) | N m |
 
     ## Observation Space
@@ -109,6 +110,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     | `agent_dt` | float | 0.01 | agent step, s, a multiple of the 1 ms tick |
     | `duration` | float or None | scenario's | episode length, s |
     | `max_residual`, `max_tau_op`, `max_torque` | 2 floats | see above | action scales, N m |
+    | `operator_space` | str | `"joint"` | the operator role's action: `joint` torques or a `task`-space tip force |
+    | `max_force_op` | 2 floats | (5.0, 5.0) | action scale of a `task`-space operator, N |
     | `reward_weights` | dict | see Rewards | |
     | `operator_noise` | float | 0.0 | std of the scripted operator's torque noise, N m |
     | `stability_bound` | float | 100 | `|X|` bound for termination |
@@ -144,6 +147,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         max_residual=(1.0, 0.5),
         max_tau_op=(5.0, 2.5),
         max_torque=(10.0, 5.0),
+        operator_space: str = "joint",
+        max_force_op=(5.0, 5.0),
         reward_weights: dict | None = None,
         operator_noise: float = 0.0,
         stability_bound: float = metrics.STABILITY_BOUND,
@@ -187,7 +192,13 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self._last_tick = None  # the newest tick, for the overlays of render()
         self._next_text = 0.0  # sim time of the next GUI text update (human mode)
         self._warned_overlays = False
-        self.agent = Role(role, "master" if role == "operator" else side)
+        space = checks.choice("operator_space", operator_space, OPERATOR_SPACES)
+        if space != "joint" and role != "operator":
+            raise ValueError(
+                f"operator_space {space!r} is for the 'operator' role (its action a hand force "
+                f"on the master tip); role {role!r} acts with joint torques"
+            )
+        self.agent = Role(role, "master" if role == "operator" else side, space)
         self.task = TASKS.get(self.scenario.name)
         self.n_sub = _ticks_per_step(agent_dt)
         self.agent_dt = self.n_sub * CONTROL_DT
@@ -196,7 +207,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         self.wall = self.config.wall
         self.scales = {
             "residual": checks.positive_vector("max_residual", max_residual, 2, "N m"),
-            "operator": checks.positive_vector("max_tau_op", max_tau_op, 2, "N m"),
+            "operator": (
+                checks.positive_vector("max_tau_op", max_tau_op, 2, "N m")
+                if space == "joint"
+                else checks.positive_vector("max_force_op", max_force_op, 2, "N")
+            ),
             "controller": checks.positive_vector("max_torque", max_torque, 2, "N m"),
         }[role]
         self.weights = dict(DEFAULT_WEIGHTS)

@@ -38,15 +38,17 @@ from math import isfinite
 import numpy as np
 
 from . import checks, defaults
+from .arm import jacobian
 from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
 from .control.couplings import resolve_compensation
 from .faults import make_faults
 
-__all__ = ["ROLE_KINDS", "Role", "TeleopSystem", "Tick", "Unstable"]
+__all__ = ["OPERATOR_SPACES", "ROLE_KINDS", "Role", "TeleopSystem", "Tick", "Unstable"]
 
 
 ROLE_KINDS = ("residual", "operator", "controller")
+OPERATOR_SPACES = ("joint", "task")  # what the operator role's action is: tau_op, or a tip force
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,15 +59,25 @@ class Role:
     of the scripted operator's), ``"residual"`` (added to ``side``'s half output) or
     ``"controller"`` (replaces ``side``'s half output; the half still runs, so its packets and
     state stay what the reference controller would have). ``side``: ``"master"`` or
-    ``"slave"`` (the operator acts on the master).
+    ``"slave"`` (the operator acts on the master). ``space`` (the operator only): ``"joint"``,
+    the torque is ``tau_op`` itself, or ``"task"``, it is the operator's hand force on the
+    master tip (N, the master base frame) and ``tau_op = J_m(q_m)^T F`` with the master's
+    Jacobian at each tick's measured ``q_m``, as the scripted operator's task space.
     """
 
     kind: str
     side: str = "slave"
+    space: str = "joint"
 
     def __post_init__(self) -> None:
         checks.choice("role", self.kind, ROLE_KINDS)
         checks.choice("side", self.side, ("master", "slave"))
+        checks.choice("space", self.space, OPERATOR_SPACES)
+        if self.space != "joint" and self.kind != "operator":
+            raise ValueError(
+                f"space {self.space!r} is for the operator role (a hand force on the master "
+                f"tip); the {self.kind!r} role's torque is a joint torque"
+            )
 
     def combine(self, reference, torque):
         """The half's torque with the agent's: ``reference + torque`` or ``torque``."""
@@ -242,7 +254,7 @@ class TeleopSystem:
             return tick
         (q_m, dq_m, q_s, dq_s, tau_env), m = self.sense()
         if role is not None and role.kind == "operator":
-            tau_op = torque
+            tau_op = torque if role.space == "joint" else self._tip_force_torque(q_m, torque)
         else:
             tau_op = (
                 self.operator.torque(t, q_m, dq_m) if self.operator is not None else np.zeros(2)
@@ -291,6 +303,13 @@ class TeleopSystem:
             k, t, q_m, dq_m, q_s, dq_s, tau_op, tau_env, tau_m, tau_s,
             tau_m_ref, tau_s_ref, packet_m, packet_s, view_m, view_s,
         )  # fmt: skip
+
+    def _tip_force_torque(self, q_m, force) -> np.ndarray:
+        """``J_m(q_m)^T F``: the master's joint torque of a hand force ``F`` on its tip (N),
+        term by term as the compiled tick (``kernels.loop._control``) computes it."""
+        j = jacobian(self.plant.master_params, q_m)
+        f1, f2 = float(force[0]), float(force[1])
+        return np.array((j[0, 0] * f1 + j[1, 0] * f2, j[0, 1] * f1 + j[1, 1] * f2))
 
     def sense(self):
         """This tick's plant signals, true and as measured: ``((q_m, dq_m, q_s, dq_s,

@@ -18,6 +18,7 @@ import pytest
 
 import teleop_gym  # noqa: F401  (registers the envs)
 from teleop_gym import env as env_module
+from teleop_gym.arm import ArmParams, jacobian
 from teleop_gym.batch import ENGINE_CONTROLLERS
 from teleop_gym.config import TeleopConfig, build_system
 from teleop_gym.operator import ImpedanceOperator
@@ -134,17 +135,43 @@ def test_channel_features_on_pybullet(name) -> None:
             _run(config, 3, 2600)
 
 
-@pytest.mark.parametrize("kind,side", [("residual", "slave"), ("controller", "master"),
-                                       ("operator", "master")])  # fmt: skip
-def test_agent_roles(kind, side) -> None:
-    """An agent's torque enters where its role says, on both paths."""
+@pytest.mark.parametrize("kind,side,space", [("residual", "slave", "joint"),
+                                             ("controller", "master", "joint"),
+                                             ("operator", "master", "joint"),
+                                             ("operator", "master", "task")])  # fmt: skip
+def test_agent_roles(kind, side, space) -> None:
+    """An agent's torque enters where its role says, on both paths; a task-space operator's
+    tip force becomes J_m(q_m)^T F at every tick on both."""
     rng = np.random.default_rng(0)
-    scale = 2.0 if kind == "operator" else 0.3
+    scale = {"joint": 2.0, "task": 4.0}[space] if kind == "operator" else 0.3  # N m or N
     torques = scale * rng.uniform(-1, 1, (1200, 2))
     if kind == "controller":
         torques += np.array([0.5, 0.1])
+    if space == "task":  # a push towards the wall, so that the contact is exercised too
+        torques += np.array([3.0, 0.0])
     config = TeleopConfig.make("case1.2", backend="pybullet")
-    _run(config, 5, 1200, torques, Role(kind, side))
+    _run(config, 5, 1200, torques, Role(kind, side, space))
+
+
+def test_a_task_space_operator_pushes_with_the_master_jacobian_transpose() -> None:
+    """A tip force F becomes tau_op = J_m(q_m)^T F at the tick's q_m (arm.jacobian, with a
+    master of other link lengths than the slave's), on both paths; the space is the operator's
+    alone."""
+    master = ArmParams(l1=0.35, l2=0.2)
+    config = TeleopConfig.make("case1.2", backend="numpy", master_params=master)
+    force = np.array([2.0, -1.0])
+    role = Role("operator", "master", "task")
+    for system in _pair(config, 0):
+        for _ in range(300):
+            tick = system.tick(force, role)
+            expected = jacobian(master, tick.q_m).T @ force
+            np.testing.assert_allclose(tick.tau_op, expected, rtol=0, atol=1e-12)
+        assert np.ptp(tick.q_m) > 0.0 and abs(tick.tau_op[0]) > 0.1
+    for kind in ("residual", "controller"):
+        with pytest.raises(ValueError, match="space 'task' is for the operator role"):
+            Role(kind, "slave", "task")
+    with pytest.raises(ValueError, match=r"space must be one of \['joint', 'task'\]"):
+        Role("operator", "master", "cartesian")
 
 
 def test_unstable_and_bad_input_as_on_the_python_path() -> None:

@@ -215,6 +215,9 @@ def test_bad_actions_raise_and_env_stays_usable():
         ({"render_mode": "ascii"}, "render_mode"),
         ({"slave_params": {"m9": 1.0}}, "m9"),
         ({"duration": float("nan")}, "duration"),
+        ({"operator_space": "task"}, "operator_space 'task' is for the 'operator' role"),
+        ({"role": "operator", "operator_space": "polar"}, "operator_space must be one of"),
+        ({"role": "operator", "operator_space": "task", "max_force_op": (0, 1)}, "max_force_op"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*render_mode")  # gym.make warns before the env refuses

@@ -51,6 +51,8 @@ def _compare(env_id: str, n: int, steps: int, seed: int = 5, **kw) -> int:
         ("PredPDTeleopContact-v0", 600, {"role": "controller", "max_torque": (3.0, 1.0)}),
         ("PredPDTeleopPress-v0", 300, {"controller": "pd", "operator_noise": 0.2}),
         ("PredPDTeleopPress-v0", 300, {"reward_weights": {"approach": 2.0}}),
+        # a task-space operator: its tip force through J_m(q_m)^T at every tick
+        ("PredPDTeleopPress-v0", 300, {"operator_space": "task", "max_force_op": (4.0, 2.0)}),
         # the classics (docs/design.md section 16), each side's view of each: observation
         # layouts differ per scheme (the Smith master receives 7 numbers, its slave 4)
         ("PredPDTeleopContact-v0", 150, {"controller": "pd_damping", "side": "master"}),

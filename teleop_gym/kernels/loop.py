@@ -38,6 +38,7 @@ CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
 NO_LOSS, BERNOULLI, GILBERT = 0, 1, 2
 HOLD, SINE_REF, MINJERK = 0, 1, 2
 ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
+ROLE_OPERATOR_TASK = 3  # the operator's action is a hand force on the master tip (N)
 TASK_NONE, TASK_REACH, TASK_PRESS = 0, 1, 2
 # status of an environment: running, or why it stopped
 RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES, OVERFLOW = (
@@ -153,7 +154,8 @@ P_SEG = P_SEG_START + SEGMENTS  # (SEGMENTS, 8)
 P_PH_START = P_SEG + 8 * SEGMENTS  # (PHASES)
 P_TARGET = P_PH_START + PHASES  # (2)
 P_BOUND = P_TARGET + 2
-NPF = P_BOUND + 1
+P_MASTER_L = P_BOUND + 1  # (2) the master's link lengths (m), for a tip-force operator
+NPF = P_MASTER_L + 2
 # PI, int parameters (N, NPI)
 Q_KIND, Q_MEASURED, Q_KMAX, Q_HLEN, Q_PROF, Q_LOSS, Q_TRACE_N = 0, 1, 2, 3, 4, 6, 8
 Q_OP_ON, Q_OP_SPACE, Q_NOISE_ON, Q_NOISE_N, Q_SEG_KIND = 10, 11, 12, 13, 14
@@ -740,6 +742,10 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     work[W_TAU_ENV, 0], work[W_TAU_ENV, 1] = e1, e2
     if role == ROLE_OPERATOR:
         o1, o2 = action[0], action[1]
+    elif role == ROLE_OPERATOR_TASK:  # tau_op = J_m(q_m)^T F (TeleopSystem._tip_force_torque)
+        _, _, j11, j12, j21, j22 = _tip(pf[P_MASTER_L], pf[P_MASTER_L + 1], qm1, qm2)
+        f1, f2 = action[0], action[1]
+        o1, o2 = j11 * f1 + j21 * f2, j12 * f1 + j22 * f2
     elif pi[Q_OP_ON]:
         o1, o2 = _operator(st, pf, pi, noise, t, qm1, qm2, wm1, wm2)
     else:
