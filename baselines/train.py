@@ -444,12 +444,22 @@ def _tune(args, log_dir: Path, todo, specs) -> dict[str, str]:
             verbose=0,
         ),
     )
-    errors = {}
+    errors: dict[str, str] = {}
+    unplaced = []  # failures of trials that died before Ray recorded their config
     for result in tuner.fit():
         if result.error is not None:
             err = result.error
             cause = getattr(err, "cause", None) or err
-            errors[names[tuple(result.config["argv"])]] = f"{type(cause).__name__}: {cause}"
+            text = f"{type(cause).__name__}: {cause}"
+            argv = (result.config or {}).get("argv")
+            if argv is None:
+                unplaced.append(text)
+            else:
+                errors[names[tuple(argv)]] = text
+    if unplaced:  # each run without its model card failed, with one of these errors
+        for name, _, _ in todo:
+            if name not in errors and not (log_dir / name / "model.json").exists():
+                errors[name] = f"{unplaced[0]} (a trial that died before it started)"
     return errors
 
 

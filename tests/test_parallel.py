@@ -154,6 +154,38 @@ def test_training_grid_on_ray_then_resumed(local_ray, tmp_path: Path, capsys) ->
     assert "0 to run" in capsys.readouterr().out
 
 
+def test_a_ray_trial_that_died_before_it_started_is_an_error_not_done(tmp_path, monkeypatch):
+    """A worker that dies in its setup leaves a result without a config: the run whose model
+    card is missing is reported with that error (it used to raise a TypeError instead)."""
+    pytest.importorskip("ray")
+    import types
+
+    from ray import tune
+
+    from baselines import train
+    from teleop_gym import parallel
+
+    died = types.SimpleNamespace(error=RuntimeError("worker setup failed"), config=None)
+    ran = types.SimpleNamespace(error=None, config={"argv": ["--seed", "1"]})
+
+    class FakeTuner:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def fit(self):
+            return [died, ran]
+
+    monkeypatch.setattr(parallel, "connect", lambda address: None)
+    monkeypatch.setattr(tune, "Tuner", FakeTuner)
+    (tmp_path / "seed1").mkdir()
+    (tmp_path / "seed1" / "model.json").write_text("{}")
+    todo = [("seed0", 0, {}), ("seed1", 1, {})]
+    args = types.SimpleNamespace(ray="auto", threads=1, name="x", algo="ppo", config="c")
+    errors = train._tune(args, tmp_path, todo, [["--seed", "0"], ["--seed", "1"]])
+    assert errors == {"seed0": "RuntimeError: worker setup failed (a trial that died before "
+                                "it started)"}  # fmt: skip
+
+
 def test_a_failing_trial_is_reported_and_the_others_run(tmp_path: Path) -> None:
     """Without Ray the grid runs here; a trial that raises is listed, the others finish."""
     pytest.importorskip("stable_baselines3")

@@ -83,6 +83,13 @@ PredPDTeleopReach-v0:
   # training is deterministic: seed 3 trained twice gave identical weights): final tip error
   # 0.08, 0.13, 0.21, 0.20, 2.18 cm (mean 0.56; seed 3 fixed, seed 4 broke, 0.10 -> 2.18);
   # scale 0.002 instead (seed 3): 2.4 cm. Neither is kept: the same 4 of 5 seeds within 1 cm.
+  # The action as a hand force on the master tip (operator_space: task), seed 3: 2.1 cm with
+  # max_force_op 10 N and log_std -0.5, 4.6 cm with 5 N and -1.0. What brought every seed
+  # within 1 cm: gSDE (use_sde, sde_sample_freq 4: generalised state-dependent exploration,
+  # Raffin, Kober and Stulp, CoRL 2021, with rl-baselines3-zoo's log_std_init -2 for it; the
+  # exploration noise is a linear function of the policy's latent features with weights
+  # redrawn every 4 steps, so it is smooth in time instead of white at each 50 ms step): seed
+  # 3 from 1.58 to 0.05 cm; the study's tables give every seed.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
@@ -102,7 +109,9 @@ PredPDTeleopReach-v0:
     learning_rate: 0.0003
     gamma: 0.99
     gae_lambda: 0.95
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -0.5}
+    use_sde: true
+    sde_sample_freq: 4
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
 
 PredPDTeleopPress-v0:
   # Trained on the batched engine, 1M agent steps. Before contact the force error is 1
