@@ -153,7 +153,8 @@ PredPDTeleopPress-v0:
   # 4 broken. With -1.0 (1.8 N), seeds 1 and 3: 0.18 and 0.30. With -2.0 and learning_rate
   # lin_0.0003, seeds 3 and 4: 0.63 and 0.08 (0.70 and 0.39 under 0.35 s). With -2.0 and gSDE
   # (use_sde, sde_sample_freq 4, as for reach below): 0.23, 0.53, 0.13, 0.15, 0.15 / 0.33,
-  # 0.76, 0.31, 0.17, 0.18. Seed 1 with 2M steps at -2.0: 0.11 / 0.17, but seed 3's evaluation
+  # 0.76, 0.31, 0.17, 0.18; gSDE on the joint-torque action (this config with use_sde and
+  # log_std_init -2), seeds 1 and 3: 0.99 (never touching the wall) and 0.24. Seed 1 with 2M steps at -2.0: 0.11 / 0.17, but seed 3's evaluation
   # return fell from -890 at 1M steps to -1560 at 1.4M. In every variant the failing seeds' largest
   # errors are on the targets of 0.5-0.75 N, and which seeds fail moves with the variant;
   # none is kept.
