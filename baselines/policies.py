@@ -140,7 +140,8 @@ def residual_controller(name: str | Path, label: str | None = None):
 
 
 def load_operator(name: str | Path) -> Policy:
-    """An RL operator: ``callable(obs) -> action`` (scaled ``tau_op``) for role ``operator``."""
+    """An RL operator: ``callable(obs) -> action`` (``tau_op`` or, with ``operator_space``
+    ``"task"``, the tip force, scaled to [-1, 1]) for role ``operator``."""
     card = load_card(name)
     if card["role"] != "operator":
         raise ValueError(f"model {name!r} has role {card['role']!r}, not 'operator'")

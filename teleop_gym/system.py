@@ -62,7 +62,7 @@ class Role:
     ``"slave"`` (the operator acts on the master). ``space`` (the operator only): ``"joint"``,
     the torque is ``tau_op`` itself, or ``"task"``, it is the operator's hand force on the
     master tip (N, the master base frame) and ``tau_op = J_m(q_m)^T F`` with the master's
-    Jacobian at each tick's measured ``q_m``, as the scripted operator's task space.
+    Jacobian at each tick's true ``q_m`` (the plant's, as the scripted operator's task space).
     """
 
     kind: str
@@ -234,14 +234,16 @@ class TeleopSystem:
                 self._kernel = None
 
     def tick(self, torque=None, role: Role | None = None) -> Tick:
-        """Advance one tick; an agent's ``torque`` (N m, shape (2,)) enters where ``role``
-        says (:class:`Role`); without a role the scripted operator and the halves run alone.
+        """Advance one tick; an agent's ``torque`` (N m, shape (2,); a tip force in N for a
+        task-space operator) enters where ``role`` says (:class:`Role`); without a role the
+        scripted operator and the halves run alone.
         """
         k = self.k
         t = k * self.dt
         if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
             # (a non-finite torque of the right shape ends the run as Unstable below)
-            torque = checks.vector(f"torque of the {role.kind} role", torque, 2, "N m")
+            what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
+            torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
         if self._kernel is not None:
             if self._replaced:
                 raise RuntimeError(

@@ -162,11 +162,14 @@ def test_a_task_space_operator_pushes_with_the_master_jacobian_transpose() -> No
     force = np.array([2.0, -1.0])
     role = Role("operator", "master", "task")
     for system in _pair(config, 0):
+        first = system.tick(force, role)
         for _ in range(300):
             tick = system.tick(force, role)
             expected = jacobian(master, tick.q_m).T @ force
             np.testing.assert_allclose(tick.tau_op, expected, rtol=0, atol=1e-12)
-        assert np.ptp(tick.q_m) > 0.0 and abs(tick.tau_op[0]) > 0.1
+        # the arm moved under the push, and the torque followed its Jacobian
+        assert np.max(np.abs(tick.q_m - first.q_m)) > 0.01
+        assert np.max(np.abs(tick.tau_op - first.tau_op)) > 1e-3
     for kind in ("residual", "controller"):
         with pytest.raises(ValueError, match="space 'task' is for the operator role"):
             Role(kind, "slave", "task")

@@ -145,19 +145,20 @@ PredPDTeleopPress-v0:
   # 0.1} 1.23 and 1.03. Every reward that fixed one of the two seeds broke the other: each
   # seed ends in one of two optima (no contact on low targets, or one hard press), and which
   # one moves with the reward.
-  # The action as the hand force on the master tip (env operator_space: task, tau_op = J_m^T F
-  # at every tick, max_force_op 5 N per axis), mean error over the hold per seed 0-4 on the
-  # trained delay / under the held-out constant 0.35 s: with log_std_init -2.0 (an exploration
-  # std of 0.68 N) 0.04, 0.17, 0.17, 0.24, 0.82 / 0.10, 0.15, 0.15, 0.27, 0.95 (3 of 5 within
-  # 20 % on both, mean 0.29 / 0.32 against the shipped 0.31 / 0.37); seeds 1 and 3 fixed, seed
-  # 4 broken. With -1.0 (1.8 N), seeds 1 and 3: 0.18 and 0.30. With -2.0 and learning_rate
-  # lin_0.0003, seeds 3 and 4: 0.63 and 0.08 (0.70 and 0.39 under 0.35 s). With -2.0 and gSDE
-  # (use_sde, sde_sample_freq 4, as for reach below): 0.23, 0.53, 0.13, 0.15, 0.15 / 0.33,
-  # 0.76, 0.31, 0.17, 0.18; gSDE on the joint-torque action (this config with use_sde and
-  # log_std_init -2), seeds 1 and 3: 0.99 (never touching the wall) and 0.24. Seed 1 with 2M steps at -2.0: 0.11 / 0.17, but seed 3's evaluation
-  # return fell from -890 at 1M steps to -1560 at 1.4M. In every variant the failing seeds' largest
-  # errors are on the targets of 0.5-0.75 N, and which seeds fail moves with the variant;
-  # none is kept.
+  # The action as the hand force on the master tip (env operator_space: task, tau_op = J_m^T F at
+  # every tick, max_force_op 5 N per axis), mean error over the hold per seed 0-4 on the trained
+  # delay / under the held-out constant 0.35 s: with log_std_init -2.0 (an exploration std of
+  # 0.68 N) 0.04, 0.17, 0.17, 0.24, 0.82 / 0.10, 0.15, 0.15, 0.27, 0.95 (3 of 5 within 20 % on
+  # both, mean 0.29 / 0.32 against the shipped 0.31 / 0.37): seed 1 fixed (0.87 to 0.17), seed 3
+  # better (0.53 to 0.24), seed 4 broken (0.09 to 0.82). With -1.0 (1.8 N), seeds 1 and 3: 0.18
+  # and 0.30. With -2.0 and learning_rate lin_0.0003, seeds 3 and 4: 0.63 and 0.08 (0.70 and 0.39
+  # under 0.35 s). With -2.0 and gSDE (use_sde, sde_sample_freq 4, as for reach above): 0.23,
+  # 0.53, 0.13, 0.15, 0.15 / 0.33, 0.76, 0.31, 0.17, 0.18 (3 of 5 on the trained delay, 2 under
+  # 0.35 s). gSDE on the joint-torque action (this config with use_sde and log_std_init -2),
+  # seeds 1 and 3: 0.99 (never touching the wall) and 0.24. Seed 1 with 2M steps at -2.0: 0.11 /
+  # 0.17, but seed 3's evaluation return fell from -890 at 1M steps to -1560 at 1.4M. In every
+  # variant the failing seeds' largest errors are on the targets of 0.5-0.75 N, and which seeds
+  # fail moves with the variant; none is kept.
   operator_engine:
     n_timesteps: 1000000
     n_envs: 64
