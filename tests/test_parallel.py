@@ -157,13 +157,10 @@ def test_training_grid_on_ray_then_resumed(local_ray, tmp_path: Path, capsys) ->
 def test_a_ray_trial_that_died_before_it_started_is_an_error_not_done(tmp_path, monkeypatch):
     """A worker that dies in its setup leaves a result without a config: the run whose model
     card is missing is reported with that error (it used to raise a TypeError instead)."""
-    pytest.importorskip("ray")
     import types
 
-    from ray import tune
-
+    tune = pytest.importorskip("ray.tune", reason=parallel.RAY_MISSING)
     from baselines import train
-    from teleop_gym import parallel
 
     died = types.SimpleNamespace(error=RuntimeError("worker setup failed"), config=None)
     ran = types.SimpleNamespace(error=None, config={"argv": ["--seed", "1"]})
