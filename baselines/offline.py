@@ -458,14 +458,23 @@ def evaluate(args, card: dict | None = None) -> list[dict]:
             d = [r[metric] - ref[r["seed"]][metric] for r in cloned if r["seed"] in ref]
             mean, low, high = interval(d)
             ci = f"{mean:+.3g} [{low:+.3g}, {high:+.3g}]" if math.isfinite(low) else f"{mean:+.3g}"
+            reference = _mean_of_numbers([r[metric] for r in ref.values()])
             lines.append(
-                f"| {backend} | {metric} | {np.nanmean([r[metric] for r in ref.values()]):.4g} | "
-                f"{np.nanmean([r[metric] for r in cloned]):.4g} | {ci} | "
+                f"| {backend} | {metric} | {reference:.4g} | "
+                f"{_mean_of_numbers([r[metric] for r in cloned]):.4g} | {ci} | "
                 f"{sum(r['stable'] for r in cloned)}/{len(cloned)} |"
             )
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return rows
+
+
+def _mean_of_numbers(values) -> float:
+    """The mean of the values that are not NaN; NaN when none is (a metric undefined in every
+    episode, such as a contact metric in free motion), without numpy's empty-slice warning."""
+    v = np.asarray(values, dtype=float)
+    v = v[~np.isnan(v)]
+    return float(v.mean()) if v.size else math.nan
 
 
 def main(argv: list[str] | None = None) -> dict:

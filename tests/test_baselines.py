@@ -462,6 +462,7 @@ def test_linear_learning_rate_schedule():
             train.learning_rate(bad)
 
 
+@pytest.mark.filterwarnings("error:Mean of empty slice:RuntimeWarning")  # (NaN metrics: no warning)
 def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_path):
     """``python -m baselines.offline`` at a tiny size: the dataset's actions are the slave
     half's own torque over max_torque (its infos say so, tick by tick), BC trains on it, and
