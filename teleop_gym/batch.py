@@ -140,7 +140,7 @@ class BatchEngine:
                              f"actual value: {role!r}")  # fmt: skip
         if side not in ("master", "slave"):
             raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
-        if space not in ("joint", "task") or (space == "task" and role != "operator"):
+        if space not in _SPACES or (space != "joint" and role != "operator"):
             raise ValueError(
                 "space must be 'joint', or 'task' for the operator role (a tip force), actual "
                 f"value: {space!r} with role {role!r}"
@@ -837,6 +837,7 @@ def _bind(L) -> None:
 
 
 _ROLES = ("residual", "operator", "controller")  # teleop_gym.system.ROLE_KINDS
+_SPACES = ("joint", "task")  # teleop_gym.system.OPERATOR_SPACES (system imports this module)
 
 
 def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[int, int]:

@@ -104,8 +104,7 @@ class TeleopVectorEnv(VectorEnv):
         capacity = [base.replace(delay=d) for d in self._randomize.get("delay_choices", ())]
         self.engine = BatchEngine(
             base, self.num_envs, role=env.role, side=env.side, space=env.agent.space,
-            accumulate=True,
-            stability_bound=env.stability_bound, capacity=capacity,
+            accumulate=True, stability_bound=env.stability_bound, capacity=capacity,
         )  # fmt: skip
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space

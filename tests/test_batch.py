@@ -166,6 +166,12 @@ def test_what_the_engine_cannot_run_is_refused_with_the_reason() -> None:
         BatchEngine(config, 1, stability_bound=float("nan"))
     with pytest.raises(ValueError, match="role"):
         BatchEngine(config, 2, role="pilot")
+    from teleop_gym import batch, system  # the engine's copies of the names (no import cycle)
+
+    assert (batch._ROLES, batch._SPACES) == (system.ROLE_KINDS, system.OPERATOR_SPACES)
+    for role, space in (("residual", "task"), (None, "task"), ("operator", "polar")):
+        with pytest.raises(ValueError, match=f"actual value: {space!r} with role {role!r}"):
+            BatchEngine(config, 2, role=role, space=space)
 
 
 @pytest.mark.filterwarnings("ignore:PD \\+ damping gain condition")  # T* = 0.77 s: it fails

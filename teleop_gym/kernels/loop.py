@@ -860,11 +860,11 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
     """Advance every env with ``active[e]`` by up to ``n_ticks`` ticks, ``prange`` over envs.
 
     ``actions`` (N, 2): the agent's torque (N m; ROLE_OPERATOR_TASK: a tip force, N), held
-    over the ticks; ``role``: a ROLE_*
-    code, ``role_side``: 0 master, 1 slave; ``acc`` (N, N_ACC): the env's reward sums, added
-    to if ``accumulate``; ``rec`` (N, >= rec_at + n_ticks, N_REC): every tick's signals from
-    row ``rec_at`` on, if ``record`` (else any (N, 1, N_REC)). An env stops at
-    the tick that ends it (``I[e, I_STATUS]``); its ticks played are ``I[e, I_K]``.
+    over the ticks; ``role``: a ROLE_* code, ``role_side``: 0 master, 1 slave; ``acc`` (N,
+    N_ACC): the env's reward sums, added to if ``accumulate``; ``rec`` (N, >= rec_at +
+    n_ticks, N_REC): every tick's signals from row ``rec_at`` on, if ``record`` (else any
+    (N, 1, N_REC)). An env stops at the tick that ends it (``I[e, I_STATUS]``); its ticks
+    played are ``I[e, I_K]``.
     """
     for e in prange(F.shape[0]):
         if not active[e] or I[e, I_STATUS] != RUNNING:
