@@ -35,6 +35,7 @@ __all__ = [
     "mass_matrix",
     "regressor",
     "regressor_entries",
+    "tip_force",
 ]
 
 
@@ -249,3 +250,31 @@ def jacobian(params: ArmParams, q: np.ndarray) -> np.ndarray:
             [params.l1 * c1 + params.l2 * c12, params.l2 * c12],
         ]
     )
+
+
+TIP_FORCE_DAMPING = 0.005  # m, tip_force's least-squares damping (docs/design.md section 3.3)
+
+
+def tip_force(params: ArmParams, q: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The tip force ``F`` (N, base frame) whose joint torques ``J(q)^T F`` are ``tau`` (N m).
+
+    Damped least squares, ``F = (J J^T + d^2 I)^-1 J tau`` with ``d = TIP_FORCE_DAMPING``, so
+    that it stays bounded (at most ``|tau| / (2 d)``) where the arm is straight and ``J`` is
+    singular; elsewhere it equals ``J^-T tau`` to a relative ``d^2 / s^2`` on the direction
+    of ``J``'s smaller singular value ``s`` (1e-3 at ``s = 0.16`` m). Rows: ``q`` and ``tau``
+    of shape ``(2,)`` or ``(n, 2)``, the result of the same shape.
+    """
+    q, tau = np.asarray(q, dtype=float), np.asarray(tau, dtype=float)
+    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+    s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q12), np.cos(q12)
+    j11, j12 = -params.l1 * s1 - params.l2 * s12, -params.l2 * s12
+    j21, j22 = params.l1 * c1 + params.l2 * c12, params.l2 * c12
+    d2 = TIP_FORCE_DAMPING**2
+    # A = J J^T + d^2 I (symmetric), b = J tau, F = A^-1 b by Cramer's rule
+    a11 = j11 * j11 + j12 * j12 + d2
+    a12 = j11 * j21 + j12 * j22
+    a22 = j21 * j21 + j22 * j22 + d2
+    b1 = j11 * tau[..., 0] + j12 * tau[..., 1]
+    b2 = j21 * tau[..., 0] + j22 * tau[..., 1]
+    det = a11 * a22 - a12 * a12
+    return np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=-1)

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from . import checks, defaults, metrics, views
-from .arm import ArmParams, forward_kinematics
+from .arm import ArmParams, forward_kinematics, tip_force
 from .config import MAX_DELAY_BOUND, TeleopConfig, build_system, delay_free_twin
 from .control import OBS_BOUND, bounded_observation, side_observation
 from .scenarios import Scenario
@@ -64,7 +64,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
     controller state (``state_fields``: desired trajectory, predictions, parameter estimates).
     ``operator``: master ``q, dq``, the newest slave packet as shown at the master and its
     age, the task target (2; reach: slave tip ``(x, y)`` m; press: ``(force N, 0)``) and the
-    master tip position (2, m).
+    master tip position (2, m); with ``operator_space="task"``, where the slave's packet
+    carries ``q_d`` and ``tau_ext`` (predictive PD), also ``rx_force`` (2, N): the slave tip's
+    push on the environment as its newest packet reports it, ``arm.tip_force(master,
+    rx_q_d, rx_tau_ext)``, in the units of the press target.
 
     ## Rewards
     ``reward = sum(info["reward_terms"].values())``, each term averaged over the ticks of
@@ -265,6 +268,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 ["q_m1", "q_m2", "dq_m1", "dq_m2"]
                 + [f"rx_{f}" for f in half.received_fields]
                 + ["rx_age", "target1", "target2", "x_m1", "x_m2"]
+                + (["rx_force1", "rx_force2"] if self._force_columns() is not None else [])
             )
         half = ctrl.half(self.side)
         return (
@@ -273,6 +277,16 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             + ["rx_age"]
             + list(half.state_fields)
         )
+
+    def _force_columns(self) -> tuple[list[int], list[int]] | None:
+        """Where ``q_d1, q_d2`` and ``tau_ext1, tau_ext2`` lie in the master's received
+        payload, for a task-space operator's ``rx_force``; None where the operator acts in
+        joint space or the slave's packet lacks either (docs/design.md section 1.5)."""
+        fields = self.system.controller.master.received_fields
+        needed = ("q_d1", "q_d2", "tau_ext1", "tau_ext2")
+        if self.agent.space != "task" or not set(needed) <= set(fields):
+            return None
+        return [fields.index(f) for f in needed[:2]], [fields.index(f) for f in needed[2:]]
 
     # ------------------------------------------------------------------------ gym API
 
@@ -412,7 +426,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             packet = None if tick is None else tick.packet_m
             target = self.task.vector(self.target) if self.task else np.zeros(2)
             x_m = forward_kinematics(self.master_params, q_m)
-            parts = [q_m, dq_m, *self._packet_part(half, packet, system), target, x_m]
+            rx, age = self._packet_part(half, packet, system)
+            parts = [q_m, dq_m, rx, age, target, x_m]
+            columns = self._force_columns()
+            if columns is not None:  # the slave's reported push, as a tip force (N)
+                parts.append(tip_force(self.master_params, rx[columns[0]], rx[columns[1]]))
             obs = np.concatenate(parts)
             obs = bounded_observation(obs)
         elif self.side == "master":

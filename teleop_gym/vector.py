@@ -40,7 +40,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import checks, metrics
-from .arm import ArmParams
+from .arm import ArmParams, tip_force
 from .batch import BatchEngine
 from .env import PredPDTeleopEnv
 
@@ -306,7 +306,11 @@ class TeleopVectorEnv(VectorEnv):
                 [params.l1 * np.cos(q[:, 0]) + params.l2 * np.cos(q12),
                  params.l1 * np.sin(q[:, 0]) + params.l2 * np.sin(q12)], axis=1
             )  # fmt: skip
-            obs = np.concatenate([x[:, 0:4], rx, age[:, None], target, tip], axis=1)
+            parts = [x[:, 0:4], rx, age[:, None], target, tip]
+            columns = self.template._force_columns()
+            if columns is not None:  # rx_force: the slave's reported push, as a tip force
+                parts.append(tip_force(params, rx[:, columns[0]], rx[:, columns[1]]))
+            obs = np.concatenate(parts, axis=1)
         else:
             if h == 0:
                 q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]

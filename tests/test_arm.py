@@ -128,3 +128,26 @@ def test_scaled_scales_masses_and_inertias():
     assert p.m1 == pytest.approx(2.4)
     assert p.I2 == pytest.approx(0.00949475 * 1.2)
     np.testing.assert_allclose(p.theta, 1.2 * ArmParams().theta, rtol=1e-12)
+
+
+@pytest.mark.parametrize("params", [ArmParams(), PERTURBED], ids=["nominal", "perturbed"])
+def test_tip_force_inverts_the_jacobian_transpose_and_stays_bounded_when_straight(params):
+    """``tip_force`` is the F with ``J^T F = tau`` away from the straight arm (to the damping's
+    d^2 / s^2), row by row as for one point, and bounded by |tau| / (2 d) at q2 = 0."""
+    rng = np.random.default_rng(RNG_SEED)
+    q = np.column_stack([rng.uniform(-3, 3, 50), rng.uniform(0.6, 2.5, 50)])
+    tau = rng.uniform(-2.0, 2.0, (50, 2))
+    rows = arm.tip_force(params, q, tau)
+    d = arm.TIP_FORCE_DAMPING
+    for i in range(50):
+        jac = arm.jacobian(params, q[i])
+        exact = np.linalg.solve(jac.T, tau[i])
+        s = np.linalg.svd(jac, compute_uv=False)[-1]
+        assert s > 0.05  # these poses are far from singular
+        bound = (d / s) ** 2 * np.linalg.norm(exact)  # the error along the small singular vector
+        assert np.linalg.norm(rows[i] - exact) <= bound
+        np.testing.assert_array_equal(arm.tip_force(params, q[i], tau[i]), rows[i])
+        assert np.linalg.norm(jac.T @ rows[i] - tau[i]) <= 1e-2 * np.linalg.norm(tau[i])
+    straight = arm.tip_force(params, np.array([0.4, 0.0]), np.array([0.0, 1.0]))
+    assert np.all(np.isfinite(straight))
+    assert np.linalg.norm(straight) <= 1.0 / (2 * d) + 1e-9

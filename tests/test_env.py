@@ -285,6 +285,45 @@ def test_operator_role_reach_task_and_target_option():
     env.close()
 
 
+def test_a_task_space_operator_sees_the_slave_push_as_rx_force():
+    """``rx_force`` is the slave tip's push as its newest packet reports it, arm.tip_force at
+    the received q_d of the received tau_ext. Statics: a hand that pushes the slave into the
+    wall with a constant 2 N comes to rest with rx_force equal to the slave's F_env (the
+    wall's force on the tip, reversed) to the friction moment's 1 %, which is not the hand's
+    2 N: the master's own J_m(q_m)^-T would report that. A joint-space operator, and a
+    controller whose slave packet has no tau_ext (PD), have no rx_force."""
+    from teleop_gym.arm import ArmParams, jacobian, tip_force
+
+    push = np.array([2.0, 0.0])
+    env = gym.make("PredPDTeleopPress-v0", backend="numpy", agent_dt=0.05,
+                   operator_space="task", max_force_op=(5.0, 5.0))  # fmt: skip
+    layout = env.unwrapped.obs_layout
+    assert layout[-2:] == ["rx_force1", "rx_force2"]
+    obs, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(obs[-2:], 0.0)  # no packet yet
+    for _ in range(200):  # 10 s
+        obs, *_ = env.step((push / 5.0).astype(np.float32))
+    o = obs.astype(float)
+
+    def entries(*names):
+        return o[[layout.index(n) for n in names]]
+
+    rx_q, rx_tau = entries("rx_q_d1", "rx_q_d2"), entries("rx_tau_ext1", "rx_tau_ext2")
+    # from the float32 observation's own entries, so to float32's precision
+    np.testing.assert_allclose(o[-2:], tip_force(ArmParams(), rx_q, rx_tau), rtol=0, atol=1e-5)
+    f_env = -env.unwrapped.system.plant.contact_force()[:2]
+    assert 1.7 < np.linalg.norm(f_env) < 1.9  # the slave presses less than the hand pushes
+    np.testing.assert_allclose(o[-2:], f_env, rtol=0, atol=0.02 * np.linalg.norm(f_env))
+    q_m = entries("q_m1", "q_m2")
+    at_master = np.linalg.solve(jacobian(ArmParams(), q_m).T, rx_tau)
+    np.testing.assert_allclose(at_master, push, rtol=0, atol=0.01)  # the hand's own push
+    env.close()
+    for kw in ({}, {"operator_space": "task", "controller": "pd"}):
+        env = gym.make("PredPDTeleopPress-v0", backend="numpy", **kw)
+        assert not any(name.startswith("rx_force") for name in env.unwrapped.obs_layout)
+        env.close()
+
+
 def test_press_approach_term_is_the_tip_gap_to_the_wall_and_vanishes_in_contact():
     """The press task's shaping term: the gap (m) between the slave tip's sphere and the wall
     face, from the arm's geometry (0.45 m face, 0.02 m sphere), 0 once the tip touches."""
