@@ -114,10 +114,24 @@ PredPDTeleopReach-v0:
     policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
 
 PredPDTeleopPress-v0:
-  # Trained on the batched engine, 1M agent steps. Before contact the force error is 1
-  # wherever the tip is, so nothing leads an agent to the wall: the approach term (the tip's
-  # gap to the wall face, m) does. The targets are 0.5-3.5 N, about 0.2-1.6 N m at the
-  # master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5). Task weight 5
+  # Shipped: the operator acts at the master tip and feels the force in N, for 2M agent steps
+  # on the batched engine (about 8 minutes a seed here, two seeds at a time). Its action is the
+  # hand force on the master tip (env operator_space: task, tau_op = J_m(q_m)^T F at every
+  # tick, max_force_op 5 N per axis; log_std_init -2.0, an exploration std of 0.68 N), and its
+  # observation adds rx_force, the slave tip's push as the newest packet reports it (N, the
+  # target's units; docs/design.md section 1.5). Without rx_force, 3 of 5 seeds met the 20 %
+  # target in every variant below, and which seeds failed moved with the variant; the failing
+  # seeds' errors were on the targets of 0.5-0.75 N. With rx_force, seed 4: 0.42 at 1M steps
+  # (0.88-0.99 on the targets below 0.75 N, never touching the wall), 0.058 at 2M (0.18 at
+  # 0.50 N). A curriculum over the target (the lowest target rising from 2.0 N to 0.5 N over the
+  # first half of training) gave seed 3 0.15 at 1M steps (0.22 without), but seed 4 0.93 at 1M
+  # and at 2M an evaluation return of -632 against -318 without: not kept. log_std_init -3.0
+  # (0.25 N): seeds 3 and 4 at 1M steps stayed at evaluation returns of -1600 to -2000.
+  # The history, on the joint-torque action (max_tau_op (2, 1) N m) at 1M agent steps, the
+  # figures the mean error over the hold on the study's seeds 1000-1009. Before contact the
+  # force error is 1 wherever the tip is, so nothing leads an agent to the wall: the approach
+  # term (the tip's gap to the wall face, m) does. The targets are 0.5-3.5 N, about 0.2-1.6 N m
+  # at the master's shoulder, so the action bound is (2, 1) N m rather than (5, 2.5). Task weight 5
   # (seed 0, 1M steps, mean force error over the hold on seeds 1000-1009): with 1 the
   # operator pressed 25-60 % too hard, 0.47; with 5, 0.36: within 12 % for targets above
   # 1.5 N, 50-100 % below 1 N, about 0.4 N off at every target. normalize and gamma 0.99 as
@@ -160,14 +174,15 @@ PredPDTeleopPress-v0:
   # variant the failing seeds' largest errors are on the targets of 0.5-0.75 N, and which seeds
   # fail moves with the variant; none is kept.
   operator_engine:
-    n_timesteps: 1000000
+    n_timesteps: 2000000
     n_envs: 64
     normalize: true
     policy: MlpPolicy
     env_kwargs:
       backend: numpy
       agent_dt: 0.05
-      max_tau_op: [2.0, 1.0]
+      operator_space: task
+      max_force_op: [5.0, 5.0]
       reward_weights: {task: 5.0, approach: 10.0}
     reward:
       termination_penalty: 1.0
@@ -178,7 +193,7 @@ PredPDTeleopPress-v0:
     learning_rate: 0.0003
     gamma: 0.99
     gae_lambda: 0.95
-    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
   operator:
     n_timesteps: 50000
     policy: MlpPolicy
