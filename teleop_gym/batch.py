@@ -167,7 +167,7 @@ class BatchEngine:
         self.buf = z((n, 2, self.buffer, 2 + L.PAYLOAD))
         self.ub = z((n, 2, 2, _U))
         self.lmat = z((n, 8, 28))
-        self.noise = z((n, self.noise_terms, 4))
+        self.noise = z((n, self.noise_terms, L.NOISE_W))
         self.trace_table = z((n, 2, 3, self.trace))
         self.accumulate = bool(accumulate)
         self.acc = z((n, L.N_ACC))
@@ -253,6 +253,7 @@ class BatchEngine:
         else:
             system.plant.read_state(f[L.F_S : L.F_WRENCH + 3])
         f[L.F_STATUS_T] = f[L.F_STATUS_V] = math.nan
+        st[L.I_NOISE_K] = -1  # no noise sinusoid computed yet
         master, slave = system.controller.master, system.controller.slave
         kind = _kind(L, master, slave)
         pi[L.Q_KIND] = kind
@@ -451,8 +452,12 @@ class BatchEngine:
                                  "(pass the config in capacity=)")  # fmt: skip
             pi[L.Q_NOISE_ON] = 1
             pi[L.Q_NOISE_N] = n
-            self.noise[e, :n, 0:2] = operator._noise_omega
-            self.noise[e, :n, 2:4] = operator._noise_phase
+            omega = operator._noise_omega
+            self.noise[e, :n, L.N_OMEGA : L.N_OMEGA + 2] = omega
+            self.noise[e, :n, L.N_PHASE : L.N_PHASE + 2] = operator._noise_phase
+            step = omega * self.dt  # one tick's rotation of each sinusoid
+            self.noise[e, :n, L.N_ROT : L.N_ROT + 4 : 2] = np.cos(step)
+            self.noise[e, :n, L.N_ROT + 1 : L.N_ROT + 4 : 2] = np.sin(step)
             pf[L.P_OP_NGAIN : L.P_OP_NGAIN + 2] = operator._noise_gain
         phases = operator.phases
         if len(phases) > L.PHASES:

@@ -123,7 +123,8 @@ HELD_STAMP, N_SENT, N_LOST, HEAD, LEN, BAD, UREAD, UWRITE, ILINK_W = 0, 1, 2, 3,
 I_OP_ACTIVE = I_LINK + 2 * ILINK_W
 I_OP_SATURATED = I_OP_ACTIVE + 1
 I_OP_LAST = I_OP_SATURATED + 1
-NI = I_OP_LAST + 1
+I_NOISE_K = I_OP_LAST + 1  # the tick whose noise sinusoids noise[:, 8:12] hold (-1: none)
+NI = I_NOISE_K + 1
 # PF, float parameters (N, NPF)
 P_THETA_M, P_THETA_S, P_WALL, P_GEOMETRY, P_CONTACT, P_SIDE = 0, 3, 6, 7, 13, 16
 MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN, PSIDE_W = 0, 4, 8, 12, 21, 25, 49, 50
@@ -169,9 +170,13 @@ G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
 # other arrays: hist (N, 2, H, 20): per side and tick the own payload (6), the prediction (8)
 # and the received payload (6); rstamp (N, 2, H) the received stamps; buf (N, 2, B, 8) the
 # links' packets in flight (arrival key, stamp, payload); ub (N, 2, 2, U) the loss and jitter
-# variates; lmat (N, 8, 28) the predictor maps; noise (N, n, 4) the operator's noise
-# (omega, phase per joint); trace (N, 2, 3, n) trace delays (times, delays, slopes)
+# variates; lmat (N, 8, 28) the predictor maps; noise (N, n, NOISE_W) the operator's noise
+# (omega, phase per joint; the rotation of one tick, cos and sin of omega dt per joint; the
+# sinusoids' sin and cos per joint at tick I_NOISE_K); trace (N, 2, 3, n) trace delays
+# (times, delays, slopes)
 H_OWN, H_ZHAT, H_REC, H_W = 0, PAYLOAD, PAYLOAD + 8, 2 * PAYLOAD + 8
+N_OMEGA, N_PHASE, N_ROT, N_SC, NOISE_W = 0, 2, 4, 8, 12
+NOISE_ANCHOR = 64  # ticks between the noise's exact sin/cos (the rotations in between)
 # a side's z_d, theta_hat and its parameters are kernels.impedance's rows, in place
 assert (TH - ZD, MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN) == (
     _imp.TH,
@@ -384,9 +389,55 @@ def _tip(l1, l2, q1, q2):
 
 
 @njit(cache=True, error_model="numpy")
-def _operator(st, pf, pi, noise, t, q1, q2, w1, w2):
+def _noise(st, pf, pi, noise, k, dt):
+    """The operator's torque noise at tick ``k`` (ImpedanceOperator.noise at ``t = k dt``).
+
+    Each sinusoid ``sin(omega t + phase)`` is exact (libm) at every ``NOISE_ANCHOR``-th tick
+    and advanced by one tick's rotation in between (``sin(a + w dt) = s cos(w dt) + c sin(w
+    dt)``, and ``cos`` likewise): 6 flops a sinusoid a tick instead of a ``sin``, within
+    about 1e-14 of it (64 rotations' rounding). The value is a function of ``k`` alone: a
+    tick that does not follow the one held (a release phase skipped some) starts again from
+    its anchor."""
+    n_terms = pi[Q_NOISE_N]
+    held = st[I_NOISE_K]
+    if held != k:
+        base = k - k % NOISE_ANCHOR
+        if held >= base and held < k:  # advance from the tick held
+            first = held
+        else:  # exact at the anchor
+            first = base
+            tb = base * dt
+            for n in range(n_terms):
+                a1 = noise[n, N_OMEGA] * tb + noise[n, N_PHASE]
+                a2 = noise[n, N_OMEGA + 1] * tb + noise[n, N_PHASE + 1]
+                noise[n, N_SC] = math.sin(a1)
+                noise[n, N_SC + 1] = math.cos(a1)
+                noise[n, N_SC + 2] = math.sin(a2)
+                noise[n, N_SC + 3] = math.cos(a2)
+        for _ in range(k - first):
+            for n in range(n_terms):
+                r1, i1 = noise[n, N_ROT], noise[n, N_ROT + 1]
+                r2, i2 = noise[n, N_ROT + 2], noise[n, N_ROT + 3]
+                s1, c1 = noise[n, N_SC], noise[n, N_SC + 1]
+                s2, c2 = noise[n, N_SC + 2], noise[n, N_SC + 3]
+                noise[n, N_SC] = s1 * r1 + c1 * i1
+                noise[n, N_SC + 1] = c1 * r1 - s1 * i1
+                noise[n, N_SC + 2] = s2 * r2 + c2 * i2
+                noise[n, N_SC + 3] = c2 * r2 - s2 * i2
+        st[I_NOISE_K] = k
+    n1 = 0.0
+    n2 = 0.0
+    for n in range(n_terms):
+        n1 += noise[n, N_SC]
+        n2 += noise[n, N_SC + 2]
+    return pf[P_OP_NGAIN] * n1, pf[P_OP_NGAIN + 1] * n2
+
+
+@njit(cache=True, error_model="numpy")
+def _operator(st, pf, pi, noise, k, dt, q1, q2, w1, w2):
     """The scripted operator's ``tau_op`` (operator.ImpedanceOperator.torque) at the master's
-    ``q, dq``."""
+    ``q, dq``, at tick ``k``."""
+    t = k * dt
     index = 0
     for i in range(pi[Q_N_PH]):
         if t >= pf[P_PH_START + i]:
@@ -409,11 +460,7 @@ def _operator(st, pf, pi, noise, t, q1, q2, w1, w2):
     if task:
         u1, u2 = j11 * u1 + j21 * u2, j12 * u1 + j22 * u2  # J^T force
     if pi[Q_NOISE_ON]:
-        n1 = 0.0
-        n2 = 0.0
-        for n in range(pi[Q_NOISE_N]):
-            n1 += pf[P_OP_NGAIN] * math.sin(noise[n, 0] * t + noise[n, 2])
-            n2 += pf[P_OP_NGAIN + 1] * math.sin(noise[n, 1] * t + noise[n, 3])
+        n1, n2 = _noise(st, pf, pi, noise, k, dt)
         u1 += n1
         u2 += n2
     m1, m2 = pf[P_OP_TMAX], pf[P_OP_TMAX + 1]
@@ -747,7 +794,7 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         f1, f2 = action[0], action[1]
         o1, o2 = j11 * f1 + j21 * f2, j12 * f1 + j22 * f2
     elif pi[Q_OP_ON]:
-        o1, o2 = _operator(st, pf, pi, noise, t, qm1, qm2, wm1, wm2)
+        o1, o2 = _operator(st, pf, pi, noise, k, dt, qm1, qm2, wm1, wm2)
     else:
         o1, o2 = 0.0, 0.0
     f[F_TAU_OP], f[F_TAU_OP + 1] = o1, o2
