@@ -238,6 +238,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             if self.weights["delay_free"] > 0
             else None
         )
+        self._rx_force = self._force_columns()  # fixed by the controller: found once
         self.obs_layout = self._layout()
         n = len(self.obs_layout)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (n,), np.float32)
@@ -268,7 +269,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 ["q_m1", "q_m2", "dq_m1", "dq_m2"]
                 + [f"rx_{f}" for f in half.received_fields]
                 + ["rx_age", "target1", "target2", "x_m1", "x_m2"]
-                + (["rx_force1", "rx_force2"] if self._force_columns() is not None else [])
+                + (["rx_force1", "rx_force2"] if self._rx_force is not None else [])
             )
         half = ctrl.half(self.side)
         return (
@@ -428,7 +429,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             x_m = forward_kinematics(self.master_params, q_m)
             rx, age = self._packet_part(half, packet, system)
             parts = [q_m, dq_m, rx, age, target, x_m]
-            columns = self._force_columns()
+            columns = self._rx_force
             if columns is not None:  # the slave's reported push, as a tip force (N)
                 parts.append(tip_force(self.master_params, rx[columns[0]], rx[columns[1]]))
             obs = np.concatenate(parts)

@@ -307,7 +307,7 @@ class TeleopVectorEnv(VectorEnv):
                  params.l1 * np.sin(q[:, 0]) + params.l2 * np.sin(q12)], axis=1
             )  # fmt: skip
             parts = [x[:, 0:4], rx, age[:, None], target, tip]
-            columns = self.template._force_columns()
+            columns = self.template._rx_force
             if columns is not None:  # rx_force: the slave's reported push, as a tip force
                 parts.append(tip_force(params, rx[:, columns[0]], rx[:, columns[1]]))
             obs = np.concatenate(parts, axis=1)
