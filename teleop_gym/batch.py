@@ -336,6 +336,10 @@ class BatchEngine:
         self._pack_operator(L, e, system.operator)
         for l, link in enumerate((system.forward, system.backward)):
             self._pack_link(L, e, l, link)
+        width = slice(L.P_LINK + L.PROF, L.P_LINK + L.PROF + L.PROFILE_WIDTH)
+        other = slice(width.start + L.PLINK_W, width.stop + L.PLINK_W)
+        pi[L.Q_PROF_SAME] = int(pi[L.Q_PROF] == pi[L.Q_PROF + 1] != L.TRACE
+                                and np.array_equal(pf[width], pf[other]))  # fmt: skip
         task = {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(
             system_task(self.configs[e]), L.TASK_NONE
         )

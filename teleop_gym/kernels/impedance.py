@@ -30,6 +30,14 @@ def impedance_step(x, xo, p, po, q1, q2, w1, w2, x1, x2, c1, c2, out, oo):
     angles and rates; ``x1, x2``: the measured external torque. Rows and offsets, not views, so
     that a call from the batched kernel makes no array (the per-env layer passes offsets 0).
     """
+    impedance_step_trig(x, xo, p, po, q1, q2, w1, w2, x1, x2, c1, c2, math.cos(q2),
+                        math.sin(q2), out, oo)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def impedance_step_trig(x, xo, p, po, q1, q2, w1, w2, x1, x2, c1, c2, cq, sq, out, oo):
+    """:func:`impedance_step` with ``cq, sq = cos(q2), sin(q2)`` given: the batched tick has
+    them from the plant's step of the same state (kernels.loop, ``W_TRIG``)."""
     sg = p[po + SIGN]
     u1 = c1 + sg * x1
     u2 = c2 + sg * x2
@@ -48,7 +56,7 @@ def impedance_step(x, xo, p, po, q1, q2, w1, w2, x1, x2, c1, c2, out, oo):
     ddqr1 = ad1 - (l11 * de1 + l12 * de2)
     ddqr2 = ad2 - (l21 * de1 + l22 * de2)
     r1, r2 = de1 + le1, de2 + le2  # (11)
-    cq, sq = math.cos(q2), math.sin(q2)  # the regressor Y (arm.regressor_entries)
+    # the regressor Y (arm.regressor_entries)
     y11 = ddqr1
     y12 = cq * (2.0 * ddqr1 + ddqr2) - sq * (w2 * dqr1 + (w1 + w2) * dqr2)
     y13 = ddqr2

@@ -30,8 +30,8 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from . import impedance as _imp
-from .impedance import impedance_step
-from .plant import SCRATCH, step_rows
+from .impedance import impedance_step_trig
+from .plant import SCRATCH, step_rows_trig
 
 PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA, SMITH, WAVE_INT = 0, 1, 2, 3, 4, 5, 6
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
@@ -73,8 +73,12 @@ N_ACC = 9
 # rows of a tick's workspace (work[row, :SCRATCH]): the state at the tick's start (8), the
 # measured tau_env (2), a packet being sent (PAYLOAD), the predictor's input (28), the remote
 # reference (4), the plant's torques tau_m + tau_op, tau_s (4), a spare row (tick_external's
-# unused accumulators)
-W_X, W_TAU_ENV, W_PAYLOAD, W_V, W_ZR, W_TAU, W_SPARE, N_WORK = 0, 1, 2, 3, 4, 5, 6, 7
+# unused accumulators), the sines and cosines of the start's angles (TRIG_*)
+W_X, W_TAU_ENV, W_PAYLOAD, W_V, W_ZR, W_TAU, W_SPARE, W_TRIG, N_WORK = 0, 1, 2, 3, 4, 5, 6, 7, 8
+# work[W_TRIG]: sin, cos of the master's q2; of the slave's q1, q2, q1 + q2 (its first and last
+# pair only where the slave's tip is needed: a wall, a task or a wrench). The impedance layers,
+# the plant, tau_env and the tasks' tip all read them: each is computed once a tick
+TRIG_SM2, TRIG_CM2, TRIG_S1, TRIG_C1, TRIG_S2, TRIG_C2, TRIG_S12, TRIG_C12 = range(8)
 
 # --- layouts of the per-env rows (each env is a row of every array) -----------------------
 # F, float state (N, NF): the plant's q_m, dq_m, q_s, dq_s, the wall's wrench, two sides, two
@@ -164,7 +168,8 @@ Q_N_SEG = Q_SEG_KIND + SEGMENTS
 Q_PH_RELEASE = Q_N_SEG + 1
 Q_N_PH = Q_PH_RELEASE + PHASES
 Q_TASK = Q_N_PH + 1
-NPI = Q_TASK + 1
+Q_PROF_SAME = Q_TASK + 1  # 1: both links have one delay profile (computed once a tick)
+NPI = Q_PROF_SAME + 1
 # G, constants of the batch (NG,): joint stops, the off-stop bands, the contact threshold
 G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
 # other arrays: hist (N, 2, H, 20): per side and tick the own payload (6), the prediction (8)
@@ -219,7 +224,7 @@ def _borrow(typingctx, arr):
     return arr(arr), codegen
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _profile(pf, pi, trace, l, t):
     """The delay (s) of link ``l`` at receive time ``t`` (channel.DelayProfile.__call__)."""
     kind = pi[Q_PROF + l]
@@ -255,7 +260,7 @@ def _profile(pf, pi, trace, l, t):
     return trace[l, 1, lo] + (t - trace[l, 0, lo]) * trace[l, 2, lo]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _uniform(st, ub, l, stream):
     """The next variate of link ``l``'s loss (0) or jitter (1) stream; NaN when exhausted."""
     base = I_LINK + l * ILINK_W
@@ -267,7 +272,7 @@ def _uniform(st, ub, l, stream):
     return ub[l, stream, i % ub.shape[2]]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
     """Link ``l`` sends the packet in ``work[W_PAYLOAD]`` stamped ``k`` (channel.Link.send)."""
     base = I_LINK + l * ILINK_W
@@ -306,15 +311,15 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
     st[base + LEN] = n + 1
 
 
-@njit(cache=True, error_model="numpy")
-def _receive(f, st, pf, pi, buf, trace, hist, rstamp, l, k, dt):
-    """Link ``l`` at tick ``k``: the arrival horizon and every packet that arrived, held
-    newest-by-stamp (channel.Link.receive); a receiving predictive half in ``"max"`` mode
-    keeps each arrival by stamp (PredictivePDHalf.deliver)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, dt, delay):
+    """Link ``l`` at tick ``k`` with its profile's ``delay`` (s) at ``t = k dt``: the arrival
+    horizon and every packet that arrived, held newest-by-stamp (channel.Link.receive); a
+    receiving predictive half in ``"max"`` mode keeps each arrival by stamp
+    (PredictivePDHalf.deliver)."""
     base = I_LINK + l * ILINK_W
     fbase = F_LINK + l * LINK_W
     t = k * dt
-    delay = _profile(pf, pi, trace, l, t)
     f[fbase + DELAY] = delay
     if not (0.0 <= delay <= pf[P_LINK + l * PLINK_W + BOUND]):
         st[I_STATUS] = DELAY_RANGE
@@ -350,7 +355,7 @@ def _receive(f, st, pf, pi, buf, trace, hist, rstamp, l, k, dt):
             st[newest] = stamp
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _reference(pf, pi, t):
     """The operator's reference value (2) and rate (2) at ``t`` (operator.Piecewise of Hold,
     Sinusoid and MinJerk)."""
@@ -376,19 +381,23 @@ def _reference(pf, pi, t):
     return pf[o] + d1 * pp, pf[o + 1] + d2 * pp, d1 * dp, d2 * dp
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _tip(l1, l2, q1, q2):
     """The tip ``(x, y)`` and Jacobian ``j11, j12, j21, j22`` of a 2-link arm (arm.py's
     forward_kinematics and jacobian, in the same operations)."""
     q12 = q1 + q2
-    s1, c1 = math.sin(q1), math.cos(q1)
-    s12, c12 = math.sin(q12), math.cos(q12)
+    return _tip_trig(l1, l2, math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _tip_trig(l1, l2, s1, c1, s12, c12):
+    """:func:`_tip` from the sines and cosines of ``q1`` and ``q1 + q2``."""
     x = l1 * c1 + l2 * c12
     y = l1 * s1 + l2 * s12
     return x, y, -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _noise(st, pf, pi, noise, k, dt):
     """The operator's torque noise at tick ``k`` (ImpedanceOperator.noise at ``t = k dt``).
 
@@ -433,7 +442,7 @@ def _noise(st, pf, pi, noise, k, dt):
     return pf[P_OP_NGAIN] * n1, pf[P_OP_NGAIN + 1] * n2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _operator(st, pf, pi, noise, k, dt, q1, q2, w1, w2):
     """The scripted operator's ``tau_op`` (operator.ImpedanceOperator.torque) at the master's
     ``q, dq``, at tick ``k``."""
@@ -473,7 +482,7 @@ def _operator(st, pf, pi, noise, k, dt, q1, q2, w1, w2):
     return c1, c2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _emit(f, st, pf, pi, hist, h, k, dt, x1, x2, work):
     """Side ``h``'s packet at tick ``k`` (each half's ``emit``; ``x1, x2`` its measured
     external torque) into ``work[W_PAYLOAD, :PAYLOAD]``."""
@@ -531,7 +540,7 @@ def _emit(f, st, pf, pi, hist, h, k, dt, x1, x2, work):
             work[W_PAYLOAD, 2 + j] = f[b + ZD + j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _pd(pf, f, b, r0, r1, r2, r3):
     """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` (couplings._CouplingHalf._pd)."""
     e1, e2 = r0 - f[b + ZD], r1 - f[b + ZD + 1]
@@ -543,10 +552,11 @@ def _pd(pf, f, b, r0, r1, r2, r3):
     )
 
 
-@njit(cache=True, error_model="numpy")
-def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, work):
+@njit(cache=True, error_model="numpy", inline="always")
+def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, cq, sq, work):
     """Side ``h``'s torque at tick ``k`` from its view (``q``, ``dq``, the measured external
-    torque ``x``) and the newest packet (each half's ``act``) into ``f[F_TAU_REF + 2 h]``
+    torque ``x``; ``cq, sq``: cos and sin of ``q2``) and the newest packet (each half's
+    ``act``) into ``f[F_TAU_REF + 2 h]``
     (2); ``work[W_V]``, ``work[W_ZR]``: the predictor's input and the remote reference."""
     kind = pi[Q_KIND]
     l = 1 - h  # the link this side receives on
@@ -742,15 +752,26 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
               + pf[P_WKW + 1] * (f[w + 3] - f[b + ZD + 1]))  # fmt: skip
     pb = P_SIDE + h * PSIDE_W
     # the side's state (z_d, theta_hat) and parameters in kernels.impedance's layouts
-    impedance_step(f, b + ZD, pf, pb, q1, q2, dq1, dq2, x1, x2, c1, c2, f, F_TAU_REF + 2 * h)
+    impedance_step_trig(f, b + ZD, pf, pb, q1, q2, dq1, dq2, x1, x2, c1, c2, cq, sq, f,
+                        F_TAU_REF + 2 * h)  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _tau_env(pf, q1, q2, f1, f2, moment):
     """``J_s(q_s)^T F_env`` minus the friction moment (AnalyticPlant.tau_env)."""
     if f1 == 0.0 and f2 == 0.0:
         return 0.0, 0.0
-    _, _, j11, j12, j21, j22 = _tip(pf[P_GEOMETRY], pf[P_GEOMETRY + 1], q1, q2)
+    q12 = q1 + q2
+    return _tau_env_trig(pf, math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12), f1, f2,
+                         moment)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _tau_env_trig(pf, s1, c1, s12, c12, f1, f2, moment):
+    """:func:`_tau_env` from the sines and cosines of ``q1`` and ``q1 + q2``."""
+    if f1 == 0.0 and f2 == 0.0:
+        return 0.0, 0.0
+    _, _, j11, j12, j21, j22 = _tip_trig(pf[P_GEOMETRY], pf[P_GEOMETRY + 1], s1, c1, s12, c12)
     return (j11 * -f1 + j21 * -f2) - moment, (j12 * -f1 + j22 * -f2) - moment
 
 
@@ -761,12 +782,14 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     if not _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
                     role_side, recording, rec, i_rec, work):  # fmt: skip
         return False
-    t, p, ge, c = W_TAU, P_THETA_M, P_GEOMETRY, P_CONTACT
-    step_rows(f, F_S, f, F_WRENCH, work[t, 0], work[t, 1], work[t, 2], work[t, 3], pf[p],
-              pf[p + 1], pf[p + 2], pf[p + 3], pf[p + 4], pf[p + 5], g[G_LIMITS],
-              g[G_LIMITS + 1], g[G_LIMITS + 2], g[G_LIMITS + 3], dt, pf[P_WALL] != 0.0, pf[ge],
-              pf[ge + 1], pf[ge + 2], pf[ge + 3], pf[ge + 4], pf[ge + 5], pf[c], pf[c + 1],
-              pf[c + 2], scratch)  # fmt: skip
+    t, p, ge, c, tr = W_TAU, P_THETA_M, P_GEOMETRY, P_CONTACT, W_TRIG
+    step_rows_trig(f, F_S, f, F_WRENCH, work[t, 0], work[t, 1], work[t, 2], work[t, 3], pf[p],
+                   pf[p + 1], pf[p + 2], pf[p + 3], pf[p + 4], pf[p + 5], g[G_LIMITS],
+                   g[G_LIMITS + 1], g[G_LIMITS + 2], g[G_LIMITS + 3], dt, pf[P_WALL] != 0.0,
+                   pf[ge], pf[ge + 1], pf[ge + 2], pf[ge + 3], pf[ge + 4], pf[ge + 5], pf[c],
+                   pf[c + 1], pf[c + 2], work[tr, TRIG_SM2], work[tr, TRIG_CM2], work[tr, TRIG_S1],
+                   work[tr, TRIG_C1], work[tr, TRIG_S2], work[tr, TRIG_C2], work[tr, TRIG_S12],
+                   work[tr, TRIG_C12], scratch)  # fmt: skip
     return _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
 
 
@@ -784,8 +807,21 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         work[W_X, i] = f[F_S + i]
     qm1, qm2, wm1, wm2 = f[F_S], f[F_S + 1], f[F_S + 2], f[F_S + 3]
     qs1, qs2, ws1, ws2 = f[F_S + 4], f[F_S + 5], f[F_S + 6], f[F_S + 7]
-    w = F_WRENCH
-    e1, e2 = _tau_env(pf, qs1, qs2, f[w], f[w + 1], f[w + 2])
+    w, tr = F_WRENCH, W_TRIG
+    # the angles' sines and cosines, once (work[W_TRIG]): the slave's q1 and q1 + q2 where its
+    # tip is needed (the plant's wall, tau_env of a wrench, the tasks' rewards)
+    work[tr, TRIG_SM2], work[tr, TRIG_CM2] = math.sin(qm2), math.cos(qm2)
+    work[tr, TRIG_S2], work[tr, TRIG_C2] = math.sin(qs2), math.cos(qs2)
+    if pf[P_WALL] != 0.0 or pi[Q_TASK] != TASK_NONE or f[w] != 0.0 or f[w + 1] != 0.0:
+        q12 = qs1 + qs2
+        work[tr, TRIG_S1], work[tr, TRIG_C1] = math.sin(qs1), math.cos(qs1)
+        work[tr, TRIG_S12], work[tr, TRIG_C12] = math.sin(q12), math.cos(q12)
+    else:
+        for i in range(TRIG_S1, TRIG_C1 + 1):
+            work[tr, i] = 0.0
+        work[tr, TRIG_S12], work[tr, TRIG_C12] = 0.0, 0.0
+    e1, e2 = _tau_env_trig(pf, work[tr, TRIG_S1], work[tr, TRIG_C1], work[tr, TRIG_S12],
+                           work[tr, TRIG_C12], f[w], f[w + 1], f[w + 2])  # fmt: skip
     work[W_TAU_ENV, 0], work[W_TAU_ENV, 1] = e1, e2
     if role == ROLE_OPERATOR:
         o1, o2 = action[0], action[1]
@@ -808,13 +844,18 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     _send(f, st, pf, pi, buf, ub, 0, k, dt, work)
     _emit(f, st, pf, pi, hist, 1, k, dt, e1, e2, work)
     _send(f, st, pf, pi, buf, ub, 1, k, dt, work)
-    _receive(f, st, pf, pi, buf, trace, hist, rstamp, 0, k, dt)
-    _receive(f, st, pf, pi, buf, trace, hist, rstamp, 1, k, dt)
+    delay = _profile(pf, pi, trace, 0, t)
+    _receive(f, st, pf, pi, buf, hist, rstamp, 0, k, dt, delay)
+    if not pi[Q_PROF_SAME]:
+        delay = _profile(pf, pi, trace, 1, t)
+    _receive(f, st, pf, pi, buf, hist, rstamp, 1, k, dt, delay)
     if st[I_STATUS] != RUNNING:
         f[F_STATUS_T] = t
         return False
-    _act(f, st, pf, pi, hist, rstamp, lmat, 0, k, dt, qm1, qm2, wm1, wm2, o1, o2, work)
-    _act(f, st, pf, pi, hist, rstamp, lmat, 1, k, dt, qs1, qs2, ws1, ws2, e1, e2, work)
+    _act(f, st, pf, pi, hist, rstamp, lmat, 0, k, dt, qm1, qm2, wm1, wm2, o1, o2,
+         work[tr, TRIG_CM2], work[tr, TRIG_SM2], work)  # fmt: skip
+    _act(f, st, pf, pi, hist, rstamp, lmat, 1, k, dt, qs1, qs2, ws1, ws2, e1, e2,
+         work[tr, TRIG_C2], work[tr, TRIG_S2], work)  # fmt: skip
     out = F_TAU_OUT  # tau_m, tau_s after the agent's torque
     for i in range(4):
         f[out + i] = f[F_TAU_REF + i]
@@ -833,7 +874,7 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work):
     """The rest of a tick once its torques are known: the tick count, the record, the bound on
     ``|X|`` and the reward sums, all of the state at the tick's start (``work[W_X]``,
@@ -885,16 +926,20 @@ def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
         if pf[P_WALL] != 0.0 and max(abs(e1), abs(e2)) > g[G_CONTACT]:
             acc[ACC_FORCE] += math.hypot(o1 - e1, o2 - e2)
         task = pi[Q_TASK]
-        ge = P_GEOMETRY
+        ge, tr = P_GEOMETRY, W_TRIG
         if task == TASK_REACH:
-            px, py, _, _, _, _ = _tip(pf[ge], pf[ge + 1], qs1, qs2)
+            px, py, _, _, _, _ = _tip_trig(pf[ge], pf[ge + 1], work[tr, TRIG_S1],
+                                           work[tr, TRIG_C1], work[tr, TRIG_S12],
+                                           work[tr, TRIG_C12])  # fmt: skip
             r1, r2 = px - pf[P_TARGET], py - pf[P_TARGET + 1]
             acc[ACC_TASK] += math.sqrt(r1 * r1 + r2 * r2)
         elif task == TASK_PRESS:
             fx, fy = f[F_WRENCH], f[F_WRENCH + 1]
             acc[ACC_TASK] += abs(math.sqrt(fx * fx + fy * fy) - pf[P_TARGET]) / pf[P_TARGET]
             # the gap of the tip's sphere to the wall face (tasks.PressTask.approach)
-            px, py, _, _, _, _ = _tip(pf[ge], pf[ge + 1], qs1, qs2)
+            px, py, _, _, _, _ = _tip_trig(pf[ge], pf[ge + 1], work[tr, TRIG_S1],
+                                           work[tr, TRIG_C1], work[tr, TRIG_S12],
+                                           work[tr, TRIG_C12])  # fmt: skip
             gap = pf[ge + 4] - pf[ge + 5] - (pf[ge + 2] * px + pf[ge + 3] * py)
             if gap > 0.0:
                 acc[ACC_APPROACH] += gap
