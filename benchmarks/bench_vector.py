@@ -66,7 +66,10 @@ def batched(n: int, ticks: int) -> tuple[float, float]:
     """Env-ticks/s of ``n`` envs over ``ticks`` ticks, and the batch's bytes per env."""
     engine = BatchEngine(_config(), n)
     engine.reset(range(n), [np.random.default_rng(s) for s in range(n)])
-    engine.step(50)  # compiled already; touch the arrays
+    # one pass over the histories' ring first: its pages are zeroed by the OS on first touch
+    # (1.2 GB at N = 1024), once per engine like the JIT, so the timed ticks are the steady
+    # state of a long run; 50 ticks left most of it to the timed ticks
+    engine.step(engine.history)
     start = time.perf_counter()
     engine.step(ticks)
     elapsed = time.perf_counter() - start

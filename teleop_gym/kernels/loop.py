@@ -261,6 +261,29 @@ def _profile(pf, pi, trace, l, t):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _ring(a, m):
+    """``a % m`` for ``m > 0`` (Python's, in ``[0, m)``): a compare and an add or subtract where
+    ``a`` is in ``[-m, 2 m)``, which every ring index of a tick is; a division otherwise. An
+    integer division costs some 40 cycles, and a tick took about a dozen."""
+    if a >= m:
+        if a < 2 * m:
+            return a - m
+        return a % m
+    if a < 0:
+        if a >= -m:
+            return a + m
+        return a % m
+    return a
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row(kr, k, j, m):
+    """The ring row ``j % m`` of tick ``j``, given ``kr = k % m`` of the tick ``k`` (a tick
+    ``k - j`` ago, usually less than ``m``: no division)."""
+    return _ring(kr - (k - j), m)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _uniform(st, ub, l, stream):
     """The next variate of link ``l``'s loss (0) or jitter (1) stream; NaN when exhausted."""
     base = I_LINK + l * ILINK_W
@@ -297,13 +320,13 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
     jitter = pf[pbase + JITTER]
     if jitter != 0.0:
         key += jitter * _uniform(st, ub, l, 1)
-        while st[base + LEN] > 0 and buf[l, (head + st[base + LEN] - 1) % cap, 0] >= key:
+        while st[base + LEN] > 0 and buf[l, _ring(head + st[base + LEN] - 1, cap), 0] >= key:
             st[base + LEN] -= 1
     n = st[base + LEN]
     if n >= cap:  # cannot happen when receive runs every tick (the buffer's bound)
         st[I_STATUS] = OVERFLOW
         return
-    slot = (head + n) % cap  # (scalar indexing: no views of the shared arrays per tick)
+    slot = _ring(head + n, cap)  # (scalar indexing: no views of the shared arrays per tick)
     buf[l, slot, 0] = key
     buf[l, slot, 1] = k
     for i in range(PAYLOAD):
@@ -312,8 +335,9 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, dt, delay):
-    """Link ``l`` at tick ``k`` with its profile's ``delay`` (s) at ``t = k dt``: the arrival
+def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, kr, dt, delay):
+    """Link ``l`` at tick ``k`` (``kr``: its history row) with its profile's ``delay`` (s) at
+    ``t = k dt``: the arrival
     horizon and every packet that arrived, held newest-by-stamp (channel.Link.receive); a
     receiving predictive half in ``"max"`` mode keeps each arrival by stamp
     (PredictivePDHalf.deliver)."""
@@ -345,10 +369,10 @@ def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, dt, delay):
         st[base + HELD_STAMP] = stamp
         for i in range(PAYLOAD):
             f[fbase + HELD + i] = buf[l, slot, 2 + i]
-        st[base + HEAD] = (st[base + HEAD] + 1) % cap
+        st[base + HEAD] = _ring(st[base + HEAD] + 1, cap)
         st[base + LEN] -= 1
         if keep and stamp > st[newest]:
-            r = stamp % length
+            r = _row(kr, k, stamp, length)
             for i in range(PAYLOAD):
                 hist[h, r, H_REC + i] = buf[l, slot, 2 + i]
             rstamp[h, r] = stamp
@@ -483,9 +507,9 @@ def _operator(st, pf, pi, noise, k, dt, q1, q2, w1, w2):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _emit(f, st, pf, pi, hist, h, k, dt, x1, x2, work):
-    """Side ``h``'s packet at tick ``k`` (each half's ``emit``; ``x1, x2`` its measured
-    external torque) into ``work[W_PAYLOAD, :PAYLOAD]``."""
+def _emit(f, st, pf, pi, hist, h, k, kr, dt, x1, x2, work):
+    """Side ``h``'s packet at tick ``k`` (each half's ``emit``; ``kr = k % pi[Q_HLEN]``, its
+    history row; ``x1, x2`` its measured external torque) into ``work[W_PAYLOAD, :PAYLOAD]``."""
     b = F_SIDE + h * SIDE_W
     kind = pi[Q_KIND]
     for i in range(PAYLOAD):
@@ -494,7 +518,7 @@ def _emit(f, st, pf, pi, hist, h, k, dt, x1, x2, work):
         for i in range(4):
             work[W_PAYLOAD, i] = f[b + ZD + i]
         work[W_PAYLOAD, 4], work[W_PAYLOAD, 5] = x1, x2
-        r = k % pi[Q_HLEN]
+        r = kr
         for i in range(PAYLOAD):
             hist[h, r, H_OWN + i] = work[W_PAYLOAD, i]
         for i in range(8):
@@ -510,7 +534,7 @@ def _emit(f, st, pf, pi, hist, h, k, dt, x1, x2, work):
             work[W_PAYLOAD, i] = f[b + ZD + i]
         work[W_PAYLOAD, 4] = f[b + T_EIN]
     elif kind == SMITH:
-        r = k % pi[Q_HLEN]
+        r = kr
         for i in range(4):
             work[W_PAYLOAD, i] = f[b + ZD + i]
         if h == 0:  # the master keeps its own z_md by tick
@@ -553,10 +577,11 @@ def _pd(pf, f, b, r0, r1, r2, r3):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, cq, sq, work):
-    """Side ``h``'s torque at tick ``k`` from its view (``q``, ``dq``, the measured external
-    torque ``x``; ``cq, sq``: cos and sin of ``q2``) and the newest packet (each half's
-    ``act``) into ``f[F_TAU_REF + 2 h]``
+def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, kr, dt, q1, q2, dq1, dq2, x1, x2, cq, sq,
+         work):  # fmt: skip
+    """Side ``h``'s torque at tick ``k`` (``kr``: its history row) from its view (``q``,
+    ``dq``, the measured external torque ``x``; ``cq, sq``: cos and sin of ``q2``) and the
+    newest packet (each half's ``act``) into ``f[F_TAU_REF + 2 h]``
     (2); ``work[W_V]``, ``work[W_ZR]``: the predictor's input and the remote reference."""
     kind = pi[Q_KIND]
     l = 1 - h  # the link this side receives on
@@ -574,7 +599,7 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
                 remote_row = -2
         else:
             if stamp >= 0 and stamp > st[ib + REC_NEWEST]:  # a packet deliver did not keep
-                r = stamp % length
+                r = _row(kr, k, stamp, length)
                 for i in range(PAYLOAD):
                     hist[h, r, H_REC + i] = f[held + i]
                 rstamp[h, r] = stamp
@@ -583,16 +608,18 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
             if j >= 0:
                 found = False
                 s = j
+                sr = _row(kr, k, j, length)  # s % length
                 while s > max(-1, j - length):
-                    if rstamp[h, s % length] == s:
-                        remote_row = s % length
+                    if rstamp[h, sr] == s:
+                        remote_row = sr
                         found = True
                         break
                     s -= 1
+                    sr = sr - 1 if sr > 0 else length - 1
                 if not found:
                     st[ib + STALE] += 1
                     newest = st[ib + REC_NEWEST]
-                    remote_row = -1 if newest < 0 else newest % length
+                    remote_row = -1 if newest < 0 else _row(kr, k, newest, length)
         newest_own = st[ib + OWN_NEWEST]
         if 0 <= j <= newest_own - length:  # older than the history
             st[ib + STALE] += 1
@@ -602,7 +629,7 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
             work[W_V, i] = f[b + ZHAT + i]
         own_at = 8 if h == 0 else 14  # master: [zhat, own, remote, zhat(j)]
         rem_at = 14 if h == 0 else 8  # slave: [zhat, remote, own, zhat(j)]
-        jr = j % length
+        jr = _row(kr, k, j, length)
         for i in range(PRED):
             work[W_V, own_at + i] = f[b + INIT_OWN + i] if j < 0 else hist[h, jr, H_OWN + i]
             if remote_row == -1:
@@ -684,8 +711,8 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
                 d = stamp - 1 - np.int64(f[held + 6])
             m = k - stamp
             if m < length:
-                jr = stamp % length
-                pr = m % length
+                jr = _row(kr, k, stamp, length)
+                pr = m  # 0 <= m < length
                 for r in range(4):
                     acc = 0.0
                     for c in range(4):
@@ -701,7 +728,7 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
             d = length - 1
             st[ib + STALE] += 1
         u = k - d
-        ur = u % length
+        ur = _row(kr, k, u, length)
         t1 = f[held + 4] if stamp >= 0 else 0.0
         t2 = f[held + 5] if stamp >= 0 else 0.0
         for r in range(4):
@@ -712,7 +739,7 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, dt, q1, q2, dq1, dq2, x1, x2, 
                 a_z += lmat[r, c] * f[b + S_ZM + c]
                 b_u += lmat[r, 4 + c] * work[W_V, c]
             work[W_V, 4 + r] = a_z + b_u - (lmat[r, 8] * t1 + lmat[r, 9] * t2)
-        nr = (k + 1) % length
+        nr = _ring(kr + 1, length)
         for r in range(4):
             f[b + S_ZM + r] = work[W_V, 4 + r]
             hist[0, nr, H_ZHAT + r] = work[W_V, 4 + r]
@@ -803,6 +830,7 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     time it is made, and the views of a tick once cost about a third of it."""
     k = st[I_K]
     t = k * dt
+    kr = k % pi[Q_HLEN]  # the tick's row of the histories, once (_row gives the others)
     for i in range(8):  # q_m, dq_m, q_s, dq_s at the start of the tick
         work[W_X, i] = f[F_S + i]
     qm1, qm2, wm1, wm2 = f[F_S], f[F_S + 1], f[F_S + 2], f[F_S + 3]
@@ -840,21 +868,21 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
             rec[i_rec, 21 + i] = f[F_SIDE + SIDE_W + ZD + i]
         for i in range(8):
             rec[i_rec, 25 + i] = f[F_SIDE + ZHAT + i]
-    _emit(f, st, pf, pi, hist, 0, k, dt, o1, o2, work)
+    _emit(f, st, pf, pi, hist, 0, k, kr, dt, o1, o2, work)
     _send(f, st, pf, pi, buf, ub, 0, k, dt, work)
-    _emit(f, st, pf, pi, hist, 1, k, dt, e1, e2, work)
+    _emit(f, st, pf, pi, hist, 1, k, kr, dt, e1, e2, work)
     _send(f, st, pf, pi, buf, ub, 1, k, dt, work)
     delay = _profile(pf, pi, trace, 0, t)
-    _receive(f, st, pf, pi, buf, hist, rstamp, 0, k, dt, delay)
+    _receive(f, st, pf, pi, buf, hist, rstamp, 0, k, kr, dt, delay)
     if not pi[Q_PROF_SAME]:
         delay = _profile(pf, pi, trace, 1, t)
-    _receive(f, st, pf, pi, buf, hist, rstamp, 1, k, dt, delay)
+    _receive(f, st, pf, pi, buf, hist, rstamp, 1, k, kr, dt, delay)
     if st[I_STATUS] != RUNNING:
         f[F_STATUS_T] = t
         return False
-    _act(f, st, pf, pi, hist, rstamp, lmat, 0, k, dt, qm1, qm2, wm1, wm2, o1, o2,
+    _act(f, st, pf, pi, hist, rstamp, lmat, 0, k, kr, dt, qm1, qm2, wm1, wm2, o1, o2,
          work[tr, TRIG_CM2], work[tr, TRIG_SM2], work)  # fmt: skip
-    _act(f, st, pf, pi, hist, rstamp, lmat, 1, k, dt, qs1, qs2, ws1, ws2, e1, e2,
+    _act(f, st, pf, pi, hist, rstamp, lmat, 1, k, kr, dt, qs1, qs2, ws1, ws2, e1, e2,
          work[tr, TRIG_C2], work[tr, TRIG_S2], work)  # fmt: skip
     out = F_TAU_OUT  # tau_m, tau_s after the agent's torque
     for i in range(4):
