@@ -1,7 +1,8 @@
 # Env-ticks per second of the batched engine against N, beside the per-env path of the same run.
 """Throughput of the batched engine: ``python -m benchmarks.bench_vector [--quick]``.
 
-Every figure is printed beside its baseline measured in the same run, on this machine:
+Every figure is printed beside its baseline measured in the same run, on this machine, each
+the best of :data:`REPEATS` timed windows (baselines too; a shared host's load comes and goes):
 
 1. env-ticks/s of case 1.1 with predictive PD, its channel (``0.25 + 0.1 sin t``) and the
    scripted operator, for N = 1, 16, 256, 1024, 4096 envs (:class:`teleop_gym.batch.BatchEngine`,
@@ -33,6 +34,7 @@ from teleop_gym.config import TeleopConfig, build_system
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SIZES = (1, 16, 256, 1024, 4096)
+REPEATS = 3  # timed windows per figure, the best kept: this shared host's load comes and goes
 
 
 def _config(backend: str = "numpy") -> TeleopConfig:
@@ -48,18 +50,20 @@ def per_env(ticks: int, backend: str, compiled: bool = False) -> float:
     system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
     for _ in range(100):
         system.tick()
-    start = time.perf_counter()
-    for _ in range(ticks):
-        system.tick()
-    elapsed = time.perf_counter() - start
+    best = 0.0
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        for _ in range(ticks):
+            system.tick()
+        best = max(best, ticks / (time.perf_counter() - start))
     system.close()
-    return ticks / elapsed
+    return best
 
 
 def raw_pybullet(ticks: int) -> float:
     from .bench_plant import measure_plant_tick
 
-    return 1.0 / measure_plant_tick(ticks)
+    return 1.0 / min(measure_plant_tick(ticks) for _ in range(REPEATS))
 
 
 def batched(n: int, ticks: int) -> tuple[float, float]:
@@ -70,13 +74,15 @@ def batched(n: int, ticks: int) -> tuple[float, float]:
     # (1.2 GB at N = 1024), once per engine like the JIT, so the timed ticks are the steady
     # state of a long run; 50 ticks left most of it to the timed ticks
     engine.step(engine.history)
-    start = time.perf_counter()
-    engine.step(ticks)
-    elapsed = time.perf_counter() - start
+    best = 0.0
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        engine.step(ticks)
+        best = max(best, n * ticks / (time.perf_counter() - start))
     assert (engine.status == 0).all(), engine.reasons()
     arrays = (engine.F, engine.I, engine.PF, engine.PI, engine.hist, engine.rstamp, engine.buf,
               engine.ub, engine.lmat, engine.noise, engine.trace_table)  # fmt: skip
-    return n * ticks / elapsed, sum(a.nbytes for a in arrays) / n
+    return best, sum(a.nbytes for a in arrays) / n
 
 
 def vector_env(n: int, steps: int) -> float:
