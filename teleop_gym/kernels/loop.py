@@ -31,7 +31,7 @@ from numba.extending import intrinsic
 
 from . import impedance as _imp
 from .impedance import impedance_step_trig
-from .plant import SCRATCH, step_rows_trig
+from .plant import SCRATCH, step_rows_trig, tip_trig
 
 PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA, SMITH, WAVE_INT = 0, 1, 2, 3, 4, 5, 6
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
@@ -337,10 +337,9 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
 @njit(cache=True, error_model="numpy", inline="always")
 def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, kr, dt, delay):
     """Link ``l`` at tick ``k`` (``kr``: its history row) with its profile's ``delay`` (s) at
-    ``t = k dt``: the arrival
-    horizon and every packet that arrived, held newest-by-stamp (channel.Link.receive); a
-    receiving predictive half in ``"max"`` mode keeps each arrival by stamp
-    (PredictivePDHalf.deliver)."""
+    ``t = k dt``: the arrival horizon and every packet that arrived, held newest-by-stamp
+    (channel.Link.receive); a receiving predictive half in ``"max"`` mode keeps each arrival by
+    stamp (PredictivePDHalf.deliver)."""
     base = I_LINK + l * ILINK_W
     fbase = F_LINK + l * LINK_W
     t = k * dt
@@ -409,8 +408,8 @@ def _reference(pf, pi, t):
 def _tip(l1, l2, q1, q2):
     """The tip ``(x, y)`` and Jacobian ``j11, j12, j21, j22`` of a 2-link arm (arm.py's
     forward_kinematics and jacobian, in the same operations)."""
-    q12 = q1 + q2
-    return _tip_trig(l1, l2, math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12))
+    s1, c1, s12, c12 = tip_trig(q1, q2)
+    return _tip_trig(l1, l2, s1, c1, s12, c12)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -786,11 +785,8 @@ def _act(f, st, pf, pi, hist, rstamp, lmat, h, k, kr, dt, q1, q2, dq1, dq2, x1, 
 @njit(cache=True, error_model="numpy", inline="always")
 def _tau_env(pf, q1, q2, f1, f2, moment):
     """``J_s(q_s)^T F_env`` minus the friction moment (AnalyticPlant.tau_env)."""
-    if f1 == 0.0 and f2 == 0.0:
-        return 0.0, 0.0
-    q12 = q1 + q2
-    return _tau_env_trig(pf, math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12), f1, f2,
-                         moment)  # fmt: skip
+    s1, c1, s12, c12 = tip_trig(q1, q2)
+    return _tau_env_trig(pf, s1, c1, s12, c12, f1, f2, moment)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -841,9 +837,9 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     work[tr, TRIG_SM2], work[tr, TRIG_CM2] = math.sin(qm2), math.cos(qm2)
     work[tr, TRIG_S2], work[tr, TRIG_C2] = math.sin(qs2), math.cos(qs2)
     if pf[P_WALL] != 0.0 or pi[Q_TASK] != TASK_NONE or f[w] != 0.0 or f[w + 1] != 0.0:
-        q12 = qs1 + qs2
-        work[tr, TRIG_S1], work[tr, TRIG_C1] = math.sin(qs1), math.cos(qs1)
-        work[tr, TRIG_S12], work[tr, TRIG_C12] = math.sin(q12), math.cos(q12)
+        s1, c1, s12, c12 = tip_trig(qs1, qs2)
+        work[tr, TRIG_S1], work[tr, TRIG_C1] = s1, c1
+        work[tr, TRIG_S12], work[tr, TRIG_C12] = s12, c12
     else:
         for i in range(TRIG_S1, TRIG_C1 + 1):
             work[tr, i] = 0.0

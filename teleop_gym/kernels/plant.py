@@ -206,24 +206,18 @@ def _solve_scalar(w, m, i11, i12, i22, v1, v2, mu):
     w[_P], w[_P + 1] = 0.0, 0.0  # separating: no impulse
 
 
-@njit(cache=True)
-def arm_step(th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2,
-             wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu, w):  # fmt: skip
-    """:func:`arm_step_trig` with the sines and cosines of the arm's angles computed here."""
-    s1 = c1 = s12 = c12 = 0.0
-    if wall:
-        q12 = q1 + q2
-        s1, c1 = math.sin(q1), math.cos(q1)
-        s12, c12 = math.sin(q12), math.cos(q12)
-    arm_step_trig(th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2, wall, l1,
-                  l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu, s1, c1, math.sin(q2),
-                  math.cos(q2), s12, c12, w)  # fmt: skip
+@njit(cache=True, inline="always")
+def tip_trig(q1, q2):
+    """``sin q1, cos q1, sin(q1 + q2), cos(q1 + q2)``: what a 2-link arm's tip and Jacobian
+    need (arm.forward_kinematics, arm.jacobian), computed once by each caller and shared."""
+    q12 = q1 + q2
+    return math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
 
 
 @njit(cache=True)
-def arm_step_trig(th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2, wall, l1,
-                  l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu, s1, c1, s2, c2, s12,
-                  c12, w):  # fmt: skip
+def arm_step(th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2, wall, l1, l2,
+             n1, n2, wall_distance, tip_radius, erp, cfm, mu, s1, c1, s2, c2, s12, c12,
+             w):  # fmt: skip
     """One tick of one arm into the workspace ``w`` (:data:`SCRATCH` floats, so that a tick
     allocates nothing): its constraint rows (``_G`` (4, 2) row by row, ``_TARGET``, ``_CFM``,
     ``_KINDS``), impulses ``_P`` and the result ``w[_OUT : _OUT + 6] = q1', q2', dq1', dq2',
@@ -231,8 +225,9 @@ def arm_step_trig(th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, 
     contact). Scalar indexing only: a view of ``w`` would count a reference (an atomic
     operation) each time it is made, about a third of the batched tick's cost when each tick
     made dozens; the rare general solve makes its views. ``s1, c1, s2, c2, s12, c12``: the
-    sines and cosines of ``q1``, ``q2`` and ``q1 + q2`` (the first and last pair read only
-    with ``wall``), computed once a tick by the caller, which shares them."""
+    sines and cosines of ``q1``, ``q2`` and ``q1 + q2`` (the first and last pair, from
+    :func:`tip_trig`, read only with ``wall``), computed once a tick by the caller, which
+    shares them."""
     m11 = th1 + 2.0 * th2 * c2
     m12 = th3 + th2 * c2
     h = th2 * s2  # C dq = h [-(2 w1 w2 + w2^2), w1^2]
@@ -330,9 +325,7 @@ def step_rows(s, so, force, fo, t1, t2, t3, t4, tm1, tm2, tm3, ts1, ts2, ts3, lo
     qs1, qs2 = s[so + 4], s[so + 5]
     s1 = c1 = s12 = c12 = 0.0
     if wall:
-        q12 = qs1 + qs2
-        s1, c1 = math.sin(qs1), math.cos(qs1)
-        s12, c12 = math.sin(q12), math.cos(q12)
+        s1, c1, s12, c12 = tip_trig(qs1, qs2)
     step_rows_trig(s, so, force, fo, t1, t2, t3, t4, tm1, tm2, tm3, ts1, ts2, ts3, lo1, hi1,
                    lo2, hi2, dt, wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu,
                    math.sin(s[so + 1]), math.cos(s[so + 1]), s1, c1, math.sin(qs2),
@@ -346,14 +339,14 @@ def step_rows_trig(s, so, force, fo, t1, t2, t3, t4, tm1, tm2, tm3, ts1, ts2, ts
     """:func:`step_rows` with the sines and cosines of the state's angles given (the batched
     tick's, ``kernels.loop.W_TRIG``): the master's ``q2`` (``sm2, cm2``), the slave's ``q1``,
     ``q2`` and ``q1 + q2`` (the first and last pair read only with ``wall``)."""
-    arm_step_trig(tm1, tm2, tm3, s[so], s[so + 1], s[so + 2], s[so + 3], t1, t2, dt, lo1, hi1,
-                  lo2, hi2, False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, sm2,
-                  cm2, 0.0, 0.0, w)  # fmt: skip
+    arm_step(tm1, tm2, tm3, s[so], s[so + 1], s[so + 2], s[so + 3], t1, t2, dt, lo1, hi1, lo2,
+             hi2, False, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, sm2, cm2, 0.0,
+             0.0, w)  # fmt: skip
     for i in range(4):
         s[so + i] = w[_OUT + i]
-    arm_step_trig(ts1, ts2, ts3, s[so + 4], s[so + 5], s[so + 6], s[so + 7], t3, t4, dt, lo1,
-                  hi1, lo2, hi2, wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu,
-                  s1, c1, s2, c2, s12, c12, w)  # fmt: skip
+    arm_step(ts1, ts2, ts3, s[so + 4], s[so + 5], s[so + 6], s[so + 7], t3, t4, dt, lo1, hi1,
+             lo2, hi2, wall, l1, l2, n1, n2, wall_distance, tip_radius, erp, cfm, mu, s1, c1, s2,
+             c2, s12, c12, w)  # fmt: skip
     for i in range(4):
         s[so + 4 + i] = w[_OUT + i]
     pn, pt = w[_OUT + 4], w[_OUT + 5]
