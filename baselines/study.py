@@ -24,7 +24,7 @@ One command regenerates every result. For each study of :data:`STUDIES`:
 
 Writes ``baselines/results/study_runs.csv`` (every episode), ``study.csv`` (the effects),
 ``study.md``, ``study_curves.png`` (learning curves), and the table between the ``study-table``
-markers of ``baselines/README.md`` and the top-level ``README.md``.
+markers of ``baselines/README.md`` and of the documentation's page ``docs/learned.md``.
 """
 
 from __future__ import annotations
@@ -49,6 +49,12 @@ from .policies import evaluate_operator_rows, evaluate_policy_rows
 STUDY_MODELS = MODELS / "study"
 LOG_DIR = Path("baselines/logs/study")
 README_MARKERS = ("<!-- study-table:start -->", "<!-- study-table:end -->")
+# the files that show the study table between README_MARKERS: this folder's README and the
+# documentation site's page of the learned policies
+README_PAGES = (
+    Path(__file__).parent / "README.md",
+    Path(__file__).resolve().parent.parent / "docs" / "learned.md",
+)
 LABELS = {
     "rms_force_error_contact": "rms force error in contact (N m)",
     "rms_coordination_error": "rms coordination (rad)",
@@ -263,7 +269,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--models-dir", default=str(STUDY_MODELS))
     p.add_argument("--log-dir", default=str(LOG_DIR))
     p.add_argument("--out-dir", default=str(RESULTS))
-    p.add_argument("--no-readme", action="store_true", help="leave the READMEs alone")
+    p.add_argument("--no-readme", action="store_true",
+                   help="leave baselines/README.md and docs/learned.md alone")  # fmt: skip
     p.add_argument(
         "--report-only", action="store_true", help="rebuild the report from study_runs.csv"
     )
@@ -613,7 +620,7 @@ def _write_csv(path: Path, rows: list[dict], columns) -> None:
 
 
 def table(effect_rows: list[dict]) -> str:
-    """The markdown table of the effects (the README shows this one)."""
+    """The markdown table of the effects (baselines/README.md and docs/learned.md show it)."""
     lines = [
         "| study | delay | backend | metric | reference | with residual | change (95 % CI over"
         " training seeds) | seeds | verdict |",
@@ -671,7 +678,8 @@ def plot_curves(studies: list[Study], models_dir: Path, out: Path) -> Path | Non
 
 
 def _tables(studies: list[Study], effect_rows: list[dict]) -> str:
-    """Both tables (residuals, operators) of the studies run, as the READMEs show them."""
+    """Both tables (residuals, operators) of the studies run, as baselines/README.md and
+    docs/learned.md show them."""
     parts = []
     residual = [r for r in effect_rows if STUDIES[r["study"]].kind == "residual"]
     operator = [r for r in effect_rows if STUDIES[r["study"]].kind == "operator"]
@@ -788,9 +796,8 @@ def main(argv: list[str] | None = None) -> dict:
         from benchmarks.report import update_readme_section
 
         body = _tables(studies, all_effects)
-        for readme in (Path(__file__).parent / "README.md", Path(__file__).parent.parent /
-                       "README.md"):  # fmt: skip
-            update_readme_section(readme, README_MARKERS, body, "study-table")
+        for page in README_PAGES:
+            update_readme_section(page, README_MARKERS, body, "study-table")
     print(f"wrote {out_dir}/study.csv, study_runs.csv, study.md, study_curves.png "
           f"in {seconds:.0f} s")  # fmt: skip
     return {"rows": all_rows, "effects": all_effects}

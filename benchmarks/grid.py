@@ -563,10 +563,13 @@ def passivity_record(path: Path, cfg: GridConfig) -> dict[str, float]:
 # --- command line --------------------------------------------------------------------------
 
 _MARKERS = ("<!-- grid-leaderboard:start -->", "<!-- grid-leaderboard:end -->")
+# the documentation site's page of the grid, which shows the leaderboard between _MARKERS
+PAGE = Path(__file__).resolve().parent.parent / "docs" / "grid.md"
 
 
-def update_readme(readme: Path, table: str) -> None:
-    report.update_readme_section(readme, _MARKERS, table, "grid-leaderboard")
+def update_readme(page: Path, table: str) -> None:
+    """Put the leaderboard between the markers of ``page`` (:data:`PAGE`)."""
+    report.update_readme_section(page, _MARKERS, table, "grid-leaderboard")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -575,11 +578,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument("--workers", type=int, default=default_workers())
     parser.add_argument("--seeds", type=int, default=None, help="operators per cell (>= 2)")
-    parser.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+    parser.add_argument("--no-readme", action="store_true", help="leave docs/grid.md alone")
     parser.add_argument(
         "--tables-only",
         action="store_true",
-        help="rewrite grid.csv, grid.md, fig_grid.png and the README table from "
+        help="rewrite grid.csv, grid.md, fig_grid.png and the docs/grid.md table from "
         "the --out folder's grid_runs.csv, without running",
     )
     args = parser.parse_args(argv)
@@ -614,7 +617,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.tables_only:
         print(table)
         if not args.quick and not args.no_readme and args.out == RESULTS:
-            update_readme(Path(__file__).resolve().parent.parent / "README.md", table)
+            update_readme(PAGE, table)
         return 0
     mins = passivity_record(args.out / "fig_passivity.png", cfg)
     report.write_json(
@@ -646,7 +649,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{time.perf_counter() - start:.0f} s; results in {args.out}"
     )
     if not args.quick and not args.no_readme and args.out == RESULTS:
-        update_readme(Path(__file__).resolve().parent.parent / "README.md", table)
+        update_readme(PAGE, table)
     return 1 if failed else 0
 
 

@@ -496,13 +496,17 @@ _EXTRA_UNITS = {
 
 
 README = Path(__file__).resolve().parent.parent / "README.md"
+# the documentation site's page of the statistical rows (the README keeps the benchmark table,
+# which that page shows too, included from the README)
+STATS_PAGE = README.parent / "docs" / "benchmark.md"
 _TABLE_MARKERS = ("<!-- benchmark-table:start -->", "<!-- benchmark-table:end -->")
 _STATS_MARKERS = ("<!-- stats-table:start -->", "<!-- stats-table:end -->")
 
 
-def update_readme_stats(readme: Path, out: Path) -> None:
-    """Put ``stats.md`` (the statistical rows) between the README's stats markers."""
-    report.update_readme_section(readme, _STATS_MARKERS, (out / "stats.md").read_text(),
+def update_readme_stats(page: Path, out: Path) -> None:
+    """Put ``stats.md`` (the statistical rows) between the stats markers of ``page``
+    (:data:`STATS_PAGE`, the documentation's Benchmark page)."""
+    report.update_readme_section(page, _STATS_MARKERS, (out / "stats.md").read_text(),
                                  "stats-table")  # fmt: skip
 
 
@@ -673,7 +677,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         stats.write(out, stats.run(cfg.stats, progress=not args.no_progress), cfg.stats)
         stats_s = time.perf_counter() - t0
         if out.resolve() == RESULTS.resolve() and not cfg.quick:
-            update_readme_stats(README, out)
+            update_readme_stats(STATS_PAGE, out)
 
     if "paper" in stages:
         write_paper(out, cfg, paper_rows(cfg, results))

@@ -44,7 +44,7 @@ CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 AMPLITUDE_STREAM = 7021  # the amplitude factors' stream, apart from every other draw
 METRICS = ("rms_coordination_error", "final_coordination_error", "rms_delay_free_deviation",
            "static_force_reflection_error", "rms_prediction_error")  # fmt: skip
-# stats.csv carries every measure (the README table shows METRICS): the literature's too
+# stats.csv carries every measure (the Benchmark page's table shows METRICS): the literature's too
 CSV_METRICS = METRICS + tuple(
     k for k in SUMMARY_KEYS if k not in METRICS and k != "stable" and not k.startswith("time_on")
 )

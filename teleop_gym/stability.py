@@ -59,11 +59,13 @@ import functools
 import hashlib
 import json
 import math
+import os
 import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -1001,8 +1003,91 @@ def _key_float(value: float) -> float:
     return float(f"{value:.12g}")
 
 
+# The store on disk: a certificate is a pure function of (T*, T+, gains), of this module's code
+# and of the solvers' versions, so a solved one is kept between processes (as numba keeps its
+# compiled kernels) and a warm env's reset imports no cvxpy. One JSON file per key, written
+# whole then renamed, so processes that solve the same key at once cannot tear it. Only definite
+# outcomes are stored; a solver failure is solved again by the next process.
+CACHE_ENV = "TELEOP_GYM_CACHE_DIR"
+
+
+def cache_dir() -> Path | None:
+    """The folder of the certificates' store on disk: ``$TELEOP_GYM_CACHE_DIR`` if set
+    (``off`` or empty: no store, every process solves), else ``$XDG_CACHE_HOME/teleop_gym``,
+    else ``~/.cache/teleop_gym``; a ``certificates`` folder inside it holds the files."""
+    value = os.environ.get(CACHE_ENV)
+    if value is not None:
+        return None if value.strip().lower() in ("", "off") else Path(value) / "certificates"
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "teleop_gym" / "certificates"
+
+
+@functools.lru_cache(maxsize=1)
+def _store_stamp() -> str | None:
+    """What a stored answer depends on besides its key: this module's source and the versions
+    of cvxpy and clarabel (None when cvxpy is not installed: then nothing is stored or read)."""
+    from importlib import metadata, util
+
+    try:  # find_spec locates cvxpy without importing it (ValueError: blocked in sys.modules)
+        if util.find_spec("cvxpy") is None:
+            return None
+        versions = [f"{name}={metadata.version(name)}" for name in ("cvxpy", "clarabel")]
+    except (ValueError, metadata.PackageNotFoundError):
+        return None
+    source = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    return ";".join([source, *versions])
+
+
+def _store_path(t_max: float, rate_max: float, key: _GainsKey) -> Path | None:
+    folder, stamp = cache_dir(), _store_stamp()
+    if folder is None or stamp is None:
+        return None
+    name = hashlib.sha256(f"{t_max!r};{rate_max!r};{key.digest};{stamp}".encode()).hexdigest()
+    return folder / f"{name[:32]}.json"
+
+
+def _store_load(path: Path | None) -> tuple | None:
+    if path is None:
+        return None
+    try:
+        items = json.loads(path.read_text())["certificate"]
+    except (OSError, ValueError, KeyError, TypeError):  # absent, or torn by a crash: solve
+        return None
+    return tuple((str(k), v) for k, v in items)
+
+
+def _store_save(path: Path | None, items: tuple) -> None:
+    if path is None:
+        return
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps({"certificate": [list(item) for item in items]}))
+        os.replace(tmp, path)
+    except OSError as err:  # a read-only home: the answer stands, the next process solves
+        warnings.warn(f"certificate not stored in {path.parent}: {err}", stacklevel=3)
+
+
+def _store_clear() -> None:
+    folder = cache_dir()
+    if folder is not None and folder.is_dir():
+        for path in folder.glob("*.json"):
+            path.unlink(missing_ok=True)
+
+
 @functools.lru_cache(maxsize=256)
 def _certificate_cached(t_max: float, rate_max: float, key: _GainsKey) -> tuple:
+    path = _store_path(t_max, rate_max, key) if t_max != 0 else None
+    stored = _store_load(path)
+    if stored is not None:
+        return stored
+    items = _certificate_solved(t_max, rate_max, key)
+    if dict(items)["outcome"] in (FEASIBLE, INFEASIBLE):
+        _store_save(path, items)
+    return items
+
+
+def _certificate_solved(t_max: float, rate_max: float, key: _GainsKey) -> tuple:
     base = {"t_max": t_max, "rate_max": rate_max}
     if t_max == 0:
         return tuple({
@@ -1037,8 +1122,9 @@ def certificate(t_max: float, rate_max: float, gains: Gains | None = None) -> di
     ``solver``, ``status`` and ``solve_time_s`` (of the solve that produced it; 0 for T* = 0).
     T* = 0 (no delay) is certified without a solve. Results, failures included (they are
     deterministic), are cached in-process on (T*, T+) to 12 significant digits and a digest
-    of the gains, so building an environment many times solves once;
-    ``certificate.cache_clear()`` empties the cache.
+    of the gains, so building an environment many times solves once; definite answers are
+    also kept on disk between processes (:func:`cache_dir`), keyed as well by this module's
+    source and the solvers' versions. ``certificate.cache_clear()`` empties both.
     """
     if gains is None:
         gains = Gains()
@@ -1075,7 +1161,12 @@ def channel_certificate(channel, gains: Gains | None = None) -> dict:
         }
 
 
-certificate.cache_clear = _certificate_cached.cache_clear  # type: ignore[attr-defined]
+def _cache_clear() -> None:
+    _certificate_cached.cache_clear()
+    _store_clear()
+
+
+certificate.cache_clear = _cache_clear  # type: ignore[attr-defined]
 certificate.cache_info = _certificate_cached.cache_info  # type: ignore[attr-defined]
 
 

@@ -1,12 +1,49 @@
-# Fixtures shared by several test modules.
-"""Session fixtures: ``quick_out``, one quick benchmark run (``python -m benchmarks.paper
---quick --workers 2``) that the benchmark tests read and the Ray test compares against."""
+# Fixtures shared by several test modules, and the suite's set-up for running on every core.
+"""Session set-up and fixtures.
+
+* The suite runs on every core with pytest-xdist (the README's test command passes
+  ``-n auto``). Before the workers start, the controlling process runs
+  ``python -m teleop_gym.compile`` once, so the numba kernels compile once (two processes,
+  one per core) and every worker loads them from the cache instead of compiling them again.
+* Each process of the run keeps its Lemma 2 certificates in a store of its own in a temporary
+  folder (``TELEOP_GYM_CACHE_DIR``), never in the user's cache: tests that clear the store or
+  inject solver failures cannot see another worker's answers.
+* ``quick_out``: one quick benchmark run (``python -m benchmarks.paper --quick --workers 2``)
+  that the benchmark tests read and the Ray test compares against, made once per run: the
+  first worker that needs it makes it under a file lock, the others read it.
+"""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import pytest
+
+os.environ["TELEOP_GYM_CACHE_DIR"] = tempfile.mkdtemp(prefix="teleop_gym_test_store_")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controlling process of an xdist run: compile the kernels once for all workers."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    done = subprocess.run([sys.executable, "-m", "teleop_gym.compile"], capture_output=True,
+                          text=True, timeout=900)  # fmt: skip
+    if done.returncode != 0:
+        raise pytest.UsageError(
+            "python -m teleop_gym.compile failed before the tests started (exit "
+            f"{done.returncode}):\n{done.stdout}\n{done.stderr}"
+        )
+    lines = [line for line in done.stdout.splitlines() if line.startswith("teleop_gym.compile")]
+    config._teleop_gym_compile = lines[-1] if lines else ""  # reported in the header
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    return getattr(config, "_teleop_gym_compile", None)
+
 
 QUICK_ARGS = ("--quick", "--workers", "2", "--no-progress")
 
@@ -19,8 +56,16 @@ def quick_args() -> tuple[str, ...]:
 
 @pytest.fixture(scope="session")
 def quick_out(tmp_path_factory) -> Path:
+    from filelock import FileLock
+
     from benchmarks import paper
 
-    out = tmp_path_factory.mktemp("bench_quick")
-    assert paper.main([*QUICK_ARGS, "--out", str(out)]) == 0
+    # the folder all workers of this run share (each worker's basetemp is a child of it)
+    shared = tmp_path_factory.getbasetemp().parent
+    out, done = shared / "bench_quick", shared / "bench_quick.done"
+    with FileLock(str(shared / "bench_quick.lock")):
+        if not done.is_file():
+            out.mkdir(exist_ok=True)
+            assert paper.main([*QUICK_ARGS, "--out", str(out)]) == 0
+            done.write_text("ok")
     return out

@@ -404,6 +404,7 @@ def test_assets_ship_in_the_wheel(tmp_path):
     source = tmp_path / "src"
     source.mkdir()
     shutil.copy(REPO / "pyproject.toml", source)
+    shutil.copy(REPO / "LICENSE", source)  # pyproject's license-files
     readme = REPO / "README.md"
     (source / "README.md").write_text(readme.read_text() if readme.is_file() else "teleop_gym\n")
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")

@@ -1,0 +1,229 @@
+# First contact: cold and warm start of the single env, the vector env and the first engine test.
+"""Start-up times, this tree beside a previous release: ``python -m benchmarks.bench_startup``.
+
+Each figure is the wall time of a fresh interpreter (``subprocess``), so imports, numba's
+cache loading and the Lemma 2 certificate are all in it. Both trees run in the same session,
+interleaved, each with its own empty caches (``NUMBA_CACHE_DIR``, ``TELEOP_GYM_CACHE_DIR`` in a
+temporary folder); the previous release is ``git archive REF`` unpacked beside it and put first
+on ``PYTHONPATH`` (``--baseline REF``, default :data:`PREVIOUS_RELEASE`).
+
+* ``single``: the README's 30-second example, import to the last step of case 1.1
+  (``gym.make("PredPDTeleop-v0")``, 3500 agent steps on PyBullet);
+* ``vector``: ``gym.make_vec("PredPDTeleop-v0", num_envs=1024, vectorization_mode=
+  "vector_entry_point")``, reset and 100 agent steps (1 s of simulated time per env);
+* ``first engine test``: one test of ``tests/test_batch.py`` run by pytest the way each tree's
+  README test command runs the suite (this tree: ``-n auto``, whose controller runs
+  ``python -m teleop_gym.compile`` before the worker starts).
+
+Rows: ``cold`` (empty caches: what a first run pays when nothing was warmed), ``after install``
+(this tree only: the first run after the README's install line, which runs
+``python -m teleop_gym.compile``; its own time is the ``warm-up`` row) and ``warm`` (a second
+run, caches filled). The targets (issue 33): the first episode after an install within 15 s,
+a warm one within 3 s, for the single and the vector env. Writes
+``benchmarks/results/startup.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.report import update_readme_section
+
+REPO = Path(__file__).resolve().parent.parent
+RESULTS = REPO / "benchmarks" / "results"
+PREVIOUS_RELEASE = "526c8a3"  # main before issue 33 (the kernels as issue 14 left them)
+TARGET_AFTER_INSTALL_S, TARGET_WARM_S = 15.0, 3.0
+
+SINGLE = """
+import gymnasium as gym
+import numpy as np
+import teleop_gym
+env = gym.make("PredPDTeleop-v0")
+obs, info = env.reset(seed=0)
+done = False
+while not done:
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+    done = terminated or truncated
+assert info["coordination_error"] < 1e-3, info["coordination_error"]
+env.close()
+"""
+
+VECTOR = """
+import gymnasium as gym
+import numpy as np
+import teleop_gym
+envs = gym.make_vec("PredPDTeleop-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+obs, info = envs.reset(seed=0)
+for _ in range(100):
+    obs, reward, terminated, truncated, info = envs.step(np.zeros((1024, 2), dtype=np.float32))
+assert np.isfinite(obs).all()
+envs.close()
+"""
+
+PROBES = ("single", "vector", "first engine test")
+FIRST_TEST = "tests/test_batch.py::test_an_unstable_env_stops_alone_with_the_per_env_reason"
+
+
+def _unpack(ref: str, into: Path) -> Path:
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", ref], check=True,
+                             capture_output=True).stdout  # fmt: skip
+    tree = into / f"tree_{ref}"
+    tree.mkdir()
+    archive_path = into / f"{ref}.tar"
+    archive_path.write_bytes(archive)
+    with tarfile.open(archive_path) as tar:
+        tar.extractall(tree, filter="data")
+    return tree
+
+
+def _env(tree: Path, caches: Path) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(caches / "numba"),
+           "TELEOP_GYM_CACHE_DIR": str(caches / "store")}  # fmt: skip
+    env["PYTHONPATH"] = os.pathsep.join([str(tree), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
+def _timed(args: list[str], tree: Path, caches: Path) -> float:
+    start = time.perf_counter()
+    done = subprocess.run(args, cwd=tree, env=_env(tree, caches), capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} failed in {tree}:\n{done.stdout}\n{done.stderr}")
+    return seconds
+
+
+def _probe(name: str, tree: Path, caches: Path, new: bool) -> float:
+    if name == "first engine test":
+        extra = ["-n", "auto"] if new else []
+        args = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *extra, FIRST_TEST]
+        return _timed(args, tree, caches)
+    return _timed([sys.executable, "-c", SINGLE if name == "single" else VECTOR], tree, caches)
+
+
+def measure(baseline: str, probes: tuple[str, ...], progress: bool = True) -> dict:
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
+        tmp_path = Path(tmp)
+        # this tree is the working tree itself (uncommitted changes included)
+        trees = {"this tree": REPO, f"previous release ({baseline})": _unpack(baseline, tmp_path)}
+        for name in probes:
+            for label, tree in trees.items():
+                new = tree == REPO
+                caches = tmp_path / f"caches_{name.replace(' ', '_')}_{'new' if new else 'old'}"
+                row = {"probe": name, "tree": label, "cold_s": _probe(name, tree, caches, new)}
+                fresh = tmp_path / f"install_{name.replace(' ', '_')}_{'new' if new else 'old'}"
+                if new:  # the README's install line runs the warm-up: time it, then the run
+                    compile_args = [sys.executable, "-m", "teleop_gym.compile"]
+                    row["warm_up_s"] = _timed(compile_args, tree, fresh)
+                    row["after_install_s"] = _probe(name, tree, fresh, new)
+                row["warm_s"] = _probe(name, tree, caches, new)
+                rows.append(row)
+                if progress:
+                    print(_line(row), flush=True)
+    targets = {"after_install": TARGET_AFTER_INSTALL_S, "warm": TARGET_WARM_S}
+    return {"baseline": baseline, "date": time.strftime("%Y-%m-%d"), "cpus": os.cpu_count(),
+            "rows": rows, "targets_s": targets}  # fmt: skip
+
+
+def _line(row: dict) -> str:
+    parts = [f"cold {row['cold_s']:6.1f} s"]
+    if "after_install_s" in row:
+        parts.append(
+            f"warm-up {row['warm_up_s']:5.1f} s, then first run {row['after_install_s']:5.1f} s"
+        )
+    parts.append(f"warm {row['warm_s']:5.1f} s")
+    return f"{row['probe']:<18} {row['tree']:<28} " + ", ".join(parts)
+
+
+def verdicts(result: dict) -> list[str]:
+    """The targets of issue 33 for this tree's single and vector env."""
+    out = []
+    for row in result["rows"]:
+        if row["tree"] != "this tree" or row["probe"] == "first engine test":
+            continue
+        after, warm = row["after_install_s"], row["warm_s"]
+        out.append(
+            f"{row['probe']}: first run after install {after:.1f} s "
+            f"({'meets' if after <= TARGET_AFTER_INSTALL_S else 'misses'} <= "
+            f"{TARGET_AFTER_INSTALL_S:g} s), warm {warm:.1f} s "
+            f"({'meets' if warm <= TARGET_WARM_S else 'misses'} <= {TARGET_WARM_S:g} s)"
+        )
+    return out
+
+
+PAGE, README = REPO / "docs" / "speed.md", REPO / "README.md"
+TABLE_MARKERS = ("<!-- startup-table:start -->", "<!-- startup-table:end -->")
+LINE_MARKERS = ("<!-- startup-line:start -->", "<!-- startup-line:end -->")
+
+
+def _s(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f} s"
+
+
+def table(result: dict) -> str:
+    """The Markdown table of ``startup.json`` (the Speed page shows it)."""
+    lines = [
+        f"Generated by `python -m benchmarks.bench_startup` (`benchmarks/results/startup.json`), "
+        f"{result['date']}, {result['cpus']} cores; every figure the wall time of one fresh "
+        "interpreter, both trees in the same run. 'Cold': empty numba cache and certificate "
+        "store; 'after install': the first run after the README's install line, whose "
+        "`python -m teleop_gym.compile` is the 'warm-up'; 'warm': a second run.",
+        "",
+        "| probe | tree | cold | warm-up | after install | warm |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for row in result["rows"]:
+        lines.append(
+            f"| {row['probe']} | {row['tree']} | {_s(row['cold_s'])} | "
+            f"{_s(row.get('warm_up_s'))} | {_s(row.get('after_install_s'))} | "
+            f"{_s(row['warm_s'])} |"
+        )
+    lines += ["", *[f"- {line}" for line in verdicts(result)]]
+    return "\n".join(lines)
+
+
+def line(result: dict) -> str:
+    """The README's sentence on the 30-second example's start-up."""
+    (row,) = [r for r in result["rows"] if r["tree"] == "this tree" and r["probe"] == "single"]
+    (old,) = [r for r in result["rows"] if r["tree"] != "this tree" and r["probe"] == "single"]
+    return (
+        f"Measured by `python -m benchmarks.bench_startup` ({result['date']}, "
+        f"{result['cpus']} cores): {_s(row['after_install_s'])} the first time after the install "
+        f"command (whose `python -m teleop_gym.compile` took {_s(row['warm_up_s'])}), "
+        f"{_s(row['warm_s'])} warm, import to last step; with empty caches and no warm-up "
+        f"{_s(row['cold_s'])} (the previous release: {_s(old['cold_s'])} cold, "
+        f"{_s(old['warm_s'])} warm). [Start-up](docs/speed.md#start-up) has the vector env and "
+        "the test suite's first engine test."
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--baseline", default=PREVIOUS_RELEASE, help="git ref of the release to compare with"
+    )
+    parser.add_argument("--probes", nargs="+", default=list(PROBES), choices=PROBES)
+    parser.add_argument("--out", type=Path, default=RESULTS / "startup.json")
+    parser.add_argument("--no-docs", action="store_true", help="leave docs/ and README alone")
+    args = parser.parse_args(argv)
+    result = measure(args.baseline, tuple(args.probes))
+    for text in verdicts(result):
+        print(text)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    if not args.no_docs and set(args.probes) == set(PROBES):
+        update_readme_section(PAGE, TABLE_MARKERS, table(result), "startup-table")
+        update_readme_section(README, LINE_MARKERS, line(result), "startup-line")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
