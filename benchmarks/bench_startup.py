@@ -10,7 +10,8 @@ on ``PYTHONPATH`` (``--baseline REF``, default :data:`PREVIOUS_RELEASE`).
 * ``single``: the README's 30-second example, import to the last step of case 1.1
   (``gym.make("PredPDTeleop-v0")``, 3500 agent steps on PyBullet);
 * ``vector``: ``gym.make_vec("PredPDTeleop-v0", num_envs=1024, vectorization_mode=
-  "vector_entry_point")``, reset and 100 agent steps (1 s of simulated time per env);
+  "vector_entry_point")``, reset and 10 agent steps (0.1 s of simulated time per env: the
+  start-up, not the throughput, which ``bench_vector`` measures);
 * ``first engine test``: one test of ``tests/test_batch.py`` run by pytest the way each tree's
   README test command runs the suite (this tree: ``-n auto``, whose controller runs
   ``python -m teleop_gym.compile`` before the worker starts).
@@ -62,7 +63,7 @@ import numpy as np
 import teleop_gym
 envs = gym.make_vec("PredPDTeleop-v0", num_envs=1024, vectorization_mode="vector_entry_point")
 obs, info = envs.reset(seed=0)
-for _ in range(100):
+for _ in range(10):
     obs, reward, terminated, truncated, info = envs.step(np.zeros((1024, 2), dtype=np.float32))
 assert np.isfinite(obs).all()
 envs.close()
@@ -205,6 +206,40 @@ def line(result: dict) -> str:
     )
 
 
+SUITE_PAGE = REPO / "docs" / "index.md"
+SUITE_MARKERS = ("<!-- suite-line:start -->", "<!-- suite-line:end -->")
+
+
+def suite(progress: bool = True) -> dict:
+    """The README's test command's pytest part (``-n auto --dist loadgroup``) on a fresh
+    ``git clone`` of this repository's HEAD, with empty caches, install excluded: wall time,
+    the compile warm-up inside it, and pytest's closing line."""
+    with tempfile.TemporaryDirectory(prefix="bench_suite_") as tmp:
+        clone = Path(tmp) / "clone"
+        subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
+        args = [sys.executable, "-m", "pytest", "-q", "-n", "auto", "--dist", "loadgroup",
+                "-p", "no:cacheprovider"]  # fmt: skip
+        start = time.perf_counter()
+        done = subprocess.run(args, cwd=clone, env=_env(clone, Path(tmp) / "caches"),
+                              capture_output=True, text=True)  # fmt: skip
+        seconds = time.perf_counter() - start
+    closing = [ln for ln in done.stdout.splitlines() if " passed" in ln or " failed" in ln]
+    row = {"suite_s": seconds, "returncode": done.returncode,
+           "closing_line": closing[-1].strip("= ") if closing else ""}  # fmt: skip
+    if progress:
+        print(f"test suite on a fresh clone: {seconds:.0f} s, {row['closing_line']}", flush=True)
+    return row
+
+
+def suite_line(row: dict, date: str, cpus: int | None) -> str:
+    return (
+        f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on a "
+        f"fresh clone with empty caches ({date}, {cpus} cores, install excluded): "
+        f"{row['suite_s'] / 60:.1f} minutes wall, both cores busy (pytest-xdist), the kernels "
+        f"compiled once before the workers start; pytest closed with `{row['closing_line']}`."
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -213,7 +248,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--probes", nargs="+", default=list(PROBES), choices=PROBES)
     parser.add_argument("--out", type=Path, default=RESULTS / "startup.json")
     parser.add_argument("--no-docs", action="store_true", help="leave docs/ and README alone")
+    parser.add_argument(
+        "--suite", action="store_true", help="only time the test suite on a fresh clone (5 min)"
+    )
     args = parser.parse_args(argv)
+    if args.suite:
+        row = suite()
+        date, cpus = time.strftime("%Y-%m-%d"), os.cpu_count()
+        path = args.out.with_name("suite.json")
+        path.write_text(json.dumps({**row, "date": date, "cpus": cpus}, indent=2) + "\n")
+        print(f"wrote {path}")
+        if not args.no_docs and row["returncode"] == 0:
+            update_readme_section(SUITE_PAGE, SUITE_MARKERS, suite_line(row, date, cpus), "suite")
+        return row["returncode"]
     result = measure(args.baseline, tuple(args.probes))
     for text in verdicts(result):
         print(text)

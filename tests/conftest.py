@@ -2,7 +2,7 @@
 """Session set-up and fixtures.
 
 * The suite runs on every core with pytest-xdist (the README's test command passes
-  ``-n auto``). Before the workers start, the controlling process runs
+  ``-n auto --dist loadgroup``). Before the workers start, the controlling process runs
   ``python -m teleop_gym.compile`` once, so the numba kernels compile once (two processes,
   one per core) and every worker loads them from the cache instead of compiling them again.
 * Each process of the run keeps its Lemma 2 certificates in a store of its own in a temporary
@@ -39,6 +39,15 @@ def pytest_configure(config: pytest.Config) -> None:
         )
     lines = [line for line in done.stdout.splitlines() if line.startswith("teleop_gym.compile")]
     config._teleop_gym_compile = lines[-1] if lines else ""  # reported in the header
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The tests of ``quick_out`` and of the local Ray instance (``local_ray``) run on one
+    worker (``--dist loadgroup``), one after the other: no second worker waits on the lock
+    while the first makes ``quick_out``, and Ray starts once, not once per worker."""
+    for item in items:
+        if {"quick_out", "local_ray"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.xdist_group("quick_out_and_ray"))
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:

@@ -352,7 +352,7 @@ def test_ci_runs_the_readme_test_command() -> None:
     commands = _readme_commands()
     assert len(commands) == 2, commands
     test_command = commands[1]
-    assert test_command.endswith("python -m pytest -q -n auto"), test_command  # every core
+    assert test_command.endswith("python -m pytest -q -n auto --dist loadgroup"), test_command
     ci = (REPO / ".ci" / "run").read_text().splitlines()
     assert test_command in ci, f".ci/run does not run the README's test command {test_command!r}"
 

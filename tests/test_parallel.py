@@ -112,14 +112,20 @@ def test_a_raising_ray_task_is_reported_with_its_cell(local_ray) -> None:
 
 
 def test_quick_benchmark_on_ray_is_byte_identical(local_ray, quick_out, quick_args, tmp_path):
-    """``paper.py --quick --ray``: every file but the timings the same bytes as the
-    process-pool run of the same options (``quick_out``, conftest.py)."""
+    """``paper.py --quick --ray``: every file of every stage that ``--ray`` dispatches, but
+    the timings, the same bytes as the process-pool run of the same options (``quick_out``,
+    conftest.py). The statistical rows (``stats``) run on the batched engine in this process
+    whatever ``--ray`` says, so their stage is left out here (``tests/test_benchmarks.py``
+    checks it)."""
     pool, ray_out = quick_out, tmp_path / "ray"
-    assert paper.main([*quick_args, "--out", str(ray_out), "--ray"]) == 0
+    on_ray = [s for s in paper.STAGES if s != "stats"]
+    only = [arg for stage in on_ray for arg in ("--only", stage)]
+    assert paper.main([*quick_args, *only, "--out", str(ray_out), "--ray"]) == 0
 
     def files(root: Path) -> list[str]:
         return sorted(str(p.relative_to(root)) for p in root.rglob("*")
-                      if p.is_file() and p.name != "timing.json")  # fmt: skip
+                      if p.is_file() and p.name != "timing.json"
+                      and not p.name.startswith("stats"))  # fmt: skip
 
     names = files(pool)
     assert any(n.endswith(".png") for n in names) and "paper_cases.csv" in names

@@ -10,6 +10,8 @@ so that the arm behaves as the target impedance ``Mbar, Bbar`` (Lemma 1).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -20,7 +22,22 @@ __all__ = ["ImpedanceLayer", "zoh"]
 
 
 def zoh(Mbar: np.ndarray, Bbar: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ``z+ = Phi z + Gam u`` of ``Mbar ddq + Bbar dq = u`` with ``z = [q; dq]``."""
+    """Exact ``z+ = Phi z + Gam u`` of ``Mbar ddq + Bbar dq = u`` with ``z = [q; dq]``.
+
+    Each system is built with the same few ``(Mbar, Bbar, dt)`` (a batch of 1024 envs asks
+    6144 times), so the matrix exponential is kept per exact input (the arrays' bytes) and
+    each call gets its own copies: the same bits as computing it again."""
+    Mbar, Bbar = np.ascontiguousarray(Mbar, dtype=float), np.ascontiguousarray(Bbar, dtype=float)
+    key = (Mbar.shape, Mbar.tobytes(), Bbar.shape, Bbar.tobytes(), float(dt))
+    phi, gam = _zoh_exact(key)
+    return phi.copy(), gam.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _zoh_exact(key: tuple) -> tuple[np.ndarray, np.ndarray]:
+    m_shape, m_bytes, b_shape, b_bytes, dt = key
+    Mbar = np.frombuffer(m_bytes).reshape(m_shape)
+    Bbar = np.frombuffer(b_bytes).reshape(b_shape)
     n = Mbar.shape[0]
     minv = np.linalg.inv(Mbar)
     a = np.zeros((3 * n, 3 * n))
