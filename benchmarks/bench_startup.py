@@ -251,7 +251,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--suite", action="store_true", help="only time the test suite on a fresh clone (5 min)"
     )
+    parser.add_argument(
+        "--render-only", action="store_true", help="rewrite the docs from the JSON files"
+    )
     args = parser.parse_args(argv)
+    if args.render_only:
+        for name, write in (("startup.json", _render_startup), ("suite.json", _render_suite)):
+            path = args.out.with_name(name)
+            if path.is_file():
+                write(json.loads(path.read_text()))
+        return 0
     if args.suite:
         row = suite()
         date, cpus = time.strftime("%Y-%m-%d"), os.cpu_count()
@@ -259,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         path.write_text(json.dumps({**row, "date": date, "cpus": cpus}, indent=2) + "\n")
         print(f"wrote {path}")
         if not args.no_docs and row["returncode"] == 0:
-            update_readme_section(SUITE_PAGE, SUITE_MARKERS, suite_line(row, date, cpus), "suite")
+            _render_suite({**row, "date": date, "cpus": cpus})
         return row["returncode"]
     result = measure(args.baseline, tuple(args.probes))
     for text in verdicts(result):
@@ -267,9 +276,18 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.out}")
     if not args.no_docs and set(args.probes) == set(PROBES):
-        update_readme_section(PAGE, TABLE_MARKERS, table(result), "startup-table")
-        update_readme_section(README, LINE_MARKERS, line(result), "startup-line")
+        _render_startup(result)
     return 0
+
+
+def _render_startup(result: dict) -> None:
+    update_readme_section(PAGE, TABLE_MARKERS, table(result), "startup-table")
+    update_readme_section(README, LINE_MARKERS, line(result), "startup-line")
+
+
+def _render_suite(row: dict) -> None:
+    update_readme_section(SUITE_PAGE, SUITE_MARKERS, suite_line(row, row["date"], row["cpus"]),
+                          "suite")  # fmt: skip
 
 
 if __name__ == "__main__":
