@@ -86,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--part", choices=PARTS, help="run one part in this process")
+    parser.add_argument("--kernels-only", action="store_true",
+                        help="leave the certificates out (the test suite: each worker has a "
+                        "store of its own)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.part:
         print(f"teleop_gym.compile: {args.part} {_timed(args.part):.1f} s", flush=True)
@@ -101,10 +104,13 @@ def main(argv: list[str] | None = None) -> int:
     if failed:
         print(f"teleop_gym.compile: part(s) {', '.join(failed)} failed", file=sys.stderr)
         return 1
-    check = {part: _timed(part) for part in PARTS}
+    check = {
+        part: _timed(part) for part in PARTS if part != "certificates" or not args.kernels_only
+    }
     total = time.perf_counter() - start
+    solved = "" if args.kernels_only else " and the default certificates solved"
     print(
-        "teleop_gym.compile: every kernel cached and the default certificates solved in "
+        f"teleop_gym.compile: every kernel cached{solved} in "
         f"{total:.1f} s; reloading took "
         + ", ".join(f"{part} {seconds:.1f} s" for part, seconds in check.items()),
         flush=True,

@@ -3,8 +3,9 @@
 
 * The suite runs on every core with pytest-xdist (the README's test command passes
   ``-n auto --dist loadgroup``). Before the workers start, the controlling process runs
-  ``python -m teleop_gym.compile`` once, so the numba kernels compile once (two processes,
-  one per core) and every worker loads them from the cache instead of compiling them again.
+  ``python -m teleop_gym.compile --kernels-only`` once, so the numba kernels compile once
+  (two processes, one per core) and every worker loads them from the cache instead of
+  compiling them again.
 * Each process of the run keeps its Lemma 2 certificates in a store of its own in a temporary
   folder (``TELEOP_GYM_CACHE_DIR``), never in the user's cache: tests that clear the store or
   inject solver failures cannot see another worker's answers.
@@ -30,8 +31,8 @@ def pytest_configure(config: pytest.Config) -> None:
     """In the controlling process of an xdist run: compile the kernels once for all workers."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
-    done = subprocess.run([sys.executable, "-m", "teleop_gym.compile"], capture_output=True,
-                          text=True, timeout=900)  # fmt: skip
+    command = [sys.executable, "-m", "teleop_gym.compile", "--kernels-only"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=900)
     if done.returncode != 0:
         raise pytest.UsageError(
             "python -m teleop_gym.compile failed before the tests started (exit "

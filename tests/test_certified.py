@@ -56,3 +56,67 @@ def test_without_cvxpy_runs_still_work_and_say_the_certificate_was_not_computed(
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.startswith("None not computed: cvxpy not installed"), out.stdout
+
+
+# ------------------------------------------------------------ the certificates' store on disk
+
+
+def _solve_in_a_fresh_process(store, t_max: float, cwd=None) -> dict:
+    """Lemma 2's certificate of (t_max, 0.1) in a new interpreter with ``store`` as the store;
+    what it returned and whether cvxpy was imported."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import json, sys\n"
+        "from teleop_gym.stability import certificate\n"
+        f"cert = certificate({t_max!r}, 0.1)\n"
+        "print(json.dumps({'cert': cert, 'cvxpy': 'cvxpy' in sys.modules}))\n"
+    )
+    env = {**os.environ, "TELEOP_GYM_CACHE_DIR": str(store)}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, env=env, cwd=cwd)  # fmt: skip
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def test_a_solved_certificate_is_kept_on_disk_and_read_without_cvxpy(tmp_path):
+    """The first process solves and stores one file; the next returns the same answer, bit for
+    bit, without importing cvxpy (what makes a warm env's reset fast); a torn file is a miss
+    that is solved and written again; ``off`` keeps nothing."""
+    first = _solve_in_a_fresh_process(tmp_path, 0.35)
+    assert first["cvxpy"] is True and first["cert"]["certified"] is True
+    (stored,) = (tmp_path / "certificates").glob("*.json")
+    second = _solve_in_a_fresh_process(tmp_path, 0.35)
+    assert second["cvxpy"] is False and second["cert"] == first["cert"]
+    assert second["cert"]["min_gamma"] > 0  # a real solve's answer, not a default
+    stored.write_text('{"certificate": [["t_max"')  # torn by a crash mid-write
+    third = _solve_in_a_fresh_process(tmp_path, 0.35)
+    assert third["cvxpy"] is True and third["cert"]["certified"] == first["cert"]["certified"]
+    assert abs(third["cert"]["min_gamma"] - first["cert"]["min_gamma"]) < 1e-6
+    assert _solve_in_a_fresh_process(tmp_path, 0.35)["cvxpy"] is False  # rewritten whole
+    assert _solve_in_a_fresh_process("off", 0.35, cwd=tmp_path)["cvxpy"] is True
+    assert _solve_in_a_fresh_process("off", 0.35, cwd=tmp_path)["cvxpy"] is True  # solved again
+    assert not (tmp_path / "off").exists()
+
+
+def test_the_store_is_keyed_by_the_bounds_the_code_and_the_solvers(tmp_path, monkeypatch):
+    """Other bounds or another stamp (this module's source, cvxpy's or clarabel's version) are
+    other files; an infeasible answer is stored too, a solver failure is not."""
+    from teleop_gym import stability as st
+
+    monkeypatch.setenv("TELEOP_GYM_CACHE_DIR", str(tmp_path))
+    st.certificate.cache_clear()
+    try:
+        assert st.certificate(0.35, 0.1)["certified"] is True
+        assert st.certificate(60.0, 0.1)["certified"] is False  # far past any feasible T*
+        assert len(list((tmp_path / "certificates").glob("*.json"))) == 2
+        st._certificate_cached.cache_clear()  # a new process, as far as memory goes
+        monkeypatch.setattr(st, "_store_stamp", lambda: "another solver version")
+        monkeypatch.setattr(st, "_solve", lambda problem, solver: ("solver_error: test", 0.0))
+        failed = st.certificate(0.35, 0.1)
+        assert failed["certified"] is None and failed["outcome"] == st.SOLVER_FAILED
+        assert len(list((tmp_path / "certificates").glob("*.json"))) == 2  # not stored
+    finally:
+        st._certificate_cached.cache_clear()

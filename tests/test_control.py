@@ -512,3 +512,32 @@ def test_a_copied_or_pickled_controller_runs_like_one_built_by_name() -> None:
         for name in ("q_m", "q_s", "z_md", "z_sd", "tau_m", "tau_s"):
             np.testing.assert_allclose(got.series[name], ref.series[name], rtol=0, atol=1e-9,
                                        err_msg=name)  # fmt: skip
+
+
+def test_zoh_kept_per_exact_input_gives_the_same_bits_and_its_own_copies() -> None:
+    """``zoh`` keeps its matrix exponential per exact (Mbar, Bbar, dt): the kept answer is the
+    one computed afresh, bit for bit (scipy's expm of the same matrix), each call gets arrays
+    of its own, and another input (another Bbar, another dt) is another answer."""
+    from scipy.linalg import expm
+
+    from teleop_gym.control.impedance import _zoh_exact, zoh
+
+    g = Gains()
+    mbar, bbar, dt = g.Mbar_s, g.Bbar_s, 1e-3
+    n = mbar.shape[0]
+    a = np.zeros((3 * n, 3 * n))
+    a[:n, n : 2 * n] = np.eye(n)
+    a[n : 2 * n, n : 2 * n] = -np.linalg.inv(mbar) @ bbar
+    a[n : 2 * n, 2 * n :] = np.linalg.inv(mbar)
+    big = expm(a * dt)
+    _zoh_exact.cache_clear()
+    phi, gam = zoh(mbar, bbar, dt)
+    np.testing.assert_array_equal(phi, big[: 2 * n, : 2 * n])
+    np.testing.assert_array_equal(gam, big[: 2 * n, 2 * n :])
+    phi[0, 0] = np.nan  # a caller that writes into its copy changes no one else's
+    again, _ = zoh(mbar, bbar, dt)
+    assert np.isfinite(again).all() and _zoh_exact.cache_info().hits == 1
+    nudged = bbar * (1.0 + 1e-3)
+    assert not np.array_equal(zoh(mbar, nudged, dt)[0], again)
+    assert not np.array_equal(zoh(mbar, bbar, 2e-3)[0], again)
+    assert _zoh_exact.cache_info().misses == 3
