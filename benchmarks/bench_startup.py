@@ -18,7 +18,8 @@ on ``PYTHONPATH`` (``--baseline REF``, default :data:`PREVIOUS_RELEASE`).
 
 Rows: ``cold`` (empty caches: what a first run pays when nothing was warmed), ``after install``
 (this tree only: the first run after the README's install line, which runs
-``python -m teleop_gym.compile``; its own time is the ``warm-up`` row) and ``warm`` (a second
+``python -m teleop_gym.compile``, once per benchmark, each probe starting from a copy of the
+caches it filled; its own time is the ``warm-up`` column) and ``warm`` (a second
 run, caches filled). The targets (issue 33): the first episode after an install within 15 s,
 a warm one within 3 s, for the single and the vector env. Writes
 ``benchmarks/results/startup.json``.
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -115,15 +117,19 @@ def measure(baseline: str, probes: tuple[str, ...], progress: bool = True) -> di
         tmp_path = Path(tmp)
         # this tree is the working tree itself (uncommitted changes included)
         trees = {"this tree": REPO, f"previous release ({baseline})": _unpack(baseline, tmp_path)}
+        # the README's install line runs the warm-up: once, into a folder each probe's
+        # "after install" run gets a copy of, as if it came right after the install
+        installed = tmp_path / "installed"
+        warm_up_s = _timed([sys.executable, "-m", "teleop_gym.compile"], REPO, installed)
         for name in probes:
             for label, tree in trees.items():
                 new = tree == REPO
                 caches = tmp_path / f"caches_{name.replace(' ', '_')}_{'new' if new else 'old'}"
                 row = {"probe": name, "tree": label, "cold_s": _probe(name, tree, caches, new)}
-                fresh = tmp_path / f"install_{name.replace(' ', '_')}_{'new' if new else 'old'}"
-                if new:  # the README's install line runs the warm-up: time it, then the run
-                    compile_args = [sys.executable, "-m", "teleop_gym.compile"]
-                    row["warm_up_s"] = _timed(compile_args, tree, fresh)
+                if new:
+                    fresh = tmp_path / f"install_{name.replace(' ', '_')}"
+                    shutil.copytree(installed, fresh)
+                    row["warm_up_s"] = warm_up_s
                     row["after_install_s"] = _probe(name, tree, fresh, new)
                 row["warm_s"] = _probe(name, tree, caches, new)
                 rows.append(row)

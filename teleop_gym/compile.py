@@ -2,15 +2,16 @@
 """``python -m teleop_gym.compile``: fill the caches a first run would otherwise fill.
 
 A first episode pays two one-off costs that later processes load from disk: numba compiles
-the kernels (:mod:`teleop_gym.kernels`, about 45 s on 2 cores; ``cache=True`` keeps them
+the kernels (:mod:`teleop_gym.kernels`, 60-120 s on 2 cores; ``cache=True`` keeps them
 beside the sources, or in ``$NUMBA_CACHE_DIR``) and cvxpy solves the Lemma 2 certificate of
 the env's declared delay bounds (:func:`teleop_gym.stability.certificate`, kept in
 :func:`teleop_gym.stability.cache_dir`). This command pays both now, by playing the paths
 that users take: the single env on PyBullet and on the numpy plant (the compiled per-env
 tick), and ``gym.make_vec`` (the batched engine, ``prange``). The two parts compile in two
-processes at once, one per core; a last pass in this process loads every kernel again and
-reports any that still had to compile (an overload one process's index write lost to the
-other's), so that after it a first episode compiles nothing.
+processes at once, one per core; a last pass in this process plays every part again, which
+loads the kernels from the cache and compiles any overload that one process's index write lost
+to the other's, so that after it a first episode compiles nothing. It prints how long that
+pass took per part: a second or so where everything loaded.
 
 The README's install commands run it. It prints each part's wall time and exits non-zero if
 a part fails. ``--part single|vector|certificates`` runs one part in this process.
