@@ -6,8 +6,7 @@ table. In free motion the two plants integrate the same equations with the same 
 (the joint stops included), so they agree to rounding; in contact the numpy plant solves the
 contact rows exactly where PyBullet runs Gauss-Seidel, and PyBullet's speculative contact row
 applies a smaller impulse on the tick of an impact: the table says how much that moves each
-metric (in the committed run: at most 3.1e-3 relative in contact, 1.1e-9 in free motion,
-where the numpy runs are the batched engine's).
+metric, and the line under it the largest gaps, written from the CSV.
 
 Run on its own: ``python -m benchmarks.cross_backend [--quick] [--workers N] [--out DIR]``.
 """
@@ -27,7 +26,17 @@ from teleop_gym.metrics import SUMMARY_KEYS, UNITS
 from . import report
 from ._common import Play, metric_row, twin
 
-__all__ = ["COLUMNS", "CrossConfig", "assemble", "plan", "table", "write"]
+__all__ = [
+    "COLUMNS",
+    "CrossConfig",
+    "assemble",
+    "largest",
+    "plan",
+    "render",
+    "summary",
+    "table",
+    "write",
+]
 
 BACKENDS = ("pybullet", "numpy")
 CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
@@ -109,28 +118,76 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
                 + ("nan" if math.isnan(rel) else f"{rel:.1e}")
             )
         lines.append("| " + " | ".join(cells) + " |")
-    worst = {}
-    for r in rows:
-        if r["metric"] in _TABLE_METRICS and not math.isnan(r["relative_difference"]):
-            kind = "contact" if r["scenario"].endswith(".2") else "free"
-            worst[kind] = max(worst.get(kind, 0.0), r["relative_difference"])
-    lines += [
-        "",
-        f"Seed {rows[0]['seed'] if rows else 0}; relative difference |numpy - pybullet| / max(|.|)."
-        + (f" Largest in free motion: {worst['free']:.1e}." if "free" in worst else "")
-        + (f" Largest in contact: {worst['contact']:.1e}." if "contact" in worst else ""),
-    ]
+    lines += ["", f"Seed {rows[0]['seed'] if rows else 0}; " + summary(rows)]
     return "\n".join(lines) + "\n"
+
+
+# Values this small on both plants are rounding (the delay-free oracle's prediction error is
+# about 1e-14 rad): their relative difference says nothing and is left out of the largest gaps.
+FLOOR = 1e-9
+
+
+def _kind(scenario: str) -> str:
+    return "contact" if scenario.endswith(".2") else "free motion"
+
+
+def largest(rows: Sequence[dict[str, Any]], metrics: Sequence[str] | None = None,
+            ) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """The row of the largest relative difference in free motion and in contact (keys "free
+    motion", "contact"), over ``metrics`` (default: every metric of the rows), leaving out
+    NaN and values below :data:`FLOOR` on both plants."""
+    worst: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        rel = r["relative_difference"]
+        if metrics is not None and r["metric"] not in metrics:
+            continue
+        if math.isnan(rel) or max(abs(r["pybullet"]), abs(r["numpy"])) < FLOOR:
+            continue
+        kind = _kind(r["scenario"])
+        if kind not in worst or rel > worst[kind]["relative_difference"]:
+            worst[kind] = r
+    return worst
+
+
+def summary(rows: Sequence[dict[str, Any]]) -> str:
+    """How far apart the two plants are: the largest relative difference per kind of case on
+    the table's metrics and on every metric of the CSV, with where it is."""
+
+    def where(r: dict[str, Any]) -> str:
+        return f"{r['relative_difference']:.1e} ({r['scenario']} {r['controller']} {r['metric']})"
+
+    parts = []
+    for label, metrics in (("the table's metrics", _TABLE_METRICS), ("every metric", None)):
+        worst = largest(rows, metrics)
+        found = [f"{kind} {where(worst[kind])}" for kind in ("free motion", "contact")
+                 if kind in worst]  # fmt: skip
+        if found:
+            parts.append(f"on {label}: " + ", ".join(found))
+    return (
+        "relative difference |numpy - pybullet| / max(|.|); largest "
+        + "; ".join(parts)
+        + f" (values below {FLOOR:g} on both plants, rounding, left out)."
+    )
 
 
 def write(out: Path, rows: list[dict[str, Any]]) -> None:
     report.write_csv(out / "cross_backend.csv", rows, COLUMNS)
-    (out / "cross_backend.md").write_text(
+    (out / "cross_backend.md").write_text(_page(rows))
+
+
+def _page(rows: Sequence[dict[str, Any]]) -> str:
+    return (
         "# One world on both backends: paper cases on the PyBullet and the numpy plant\n\n"
         + (__doc__ or "").split("\n\n")[0].replace("\n", " ")
         + "\n\n"
         + table(rows)
     )
+
+
+def render(out: Path) -> None:
+    """Rewrite ``cross_backend.md`` from the shipped ``cross_backend.csv`` (no simulation)."""
+    rows = report.read_csv(out / "cross_backend.csv")
+    (out / "cross_backend.md").write_text(_page(rows))
 
 
 QUICK = CrossConfig(cases=("case1.1", "case1.2"), controllers=("predictive_pd", "pd"),

@@ -4,7 +4,7 @@
 Usage::
 
     python -m benchmarks.paper [--quick] [--workers N] [--seeds K] [--out benchmarks/results]
-                               [--ray [ADDRESS]]
+                               [--ray [ADDRESS]] [--render-only]
 
 One command, six stages; the simulations of the first five run in one process pool (every distinct
 simulation once):
@@ -32,6 +32,10 @@ with ``--workers`` CPUs, or on the cluster at ``ADDRESS``; the files are the sam
 that raises is reported with its cell (also in ``failures.json``, exit status 1); its rows hold
 NaN and every other result is written.
 
+``--render-only`` simulates nothing: it rewrites ``stats.md``, ``cross_backend.md`` and the
+docs' generated sections (the README's table, the Benchmark page's statistical rows and
+findings, :mod:`.findings`) from the CSVs already in ``--out``.
+
 This module owns :func:`main` and the stage registry (:data:`STAGES`); each stage module run
 alone (``python -m benchmarks.sweep``, ``.scaling``, ``.cross_backend``) calls :func:`main`
 with ``--only`` its stage from its ``__main__`` block.
@@ -54,7 +58,7 @@ from teleop_gym.metrics import SUMMARY_KEYS, UNITS
 from teleop_gym.parallel import failures as parallel_failures
 from teleop_gym.parallel import ray_available
 
-from . import clips, cross_backend, report, scaling, stats, sweep
+from . import clips, cross_backend, findings, report, scaling, stats, sweep
 from ._common import (
     LEARNED,
     NOISE_STD,
@@ -191,7 +195,7 @@ def claims(paper: Sequence[dict[str, Any]], scale: Sequence[dict[str, Any]]) -> 
     for c, c0 in zip(found, _claims(_seed0(paper), scale), strict=True):
         c["verdict_seed0"] = c0["verdict"]
         if c["verdict"] != "holds" and c["id"] in NOTES:
-            c["note"] = NOTES[c["id"]]
+            c["note"] = NOTES[c["id"]].format(**note_figures(paper, scale))
         c["joint_stops"] = _on_stops(paper if c["id"] in CLAIM_RUNS else scale, c["id"])
     return found
 
@@ -368,9 +372,9 @@ NOTES: dict[str, str] = {
         "It holds for the noiseless operator (seed 0, the paper's setting). With operator "
         "torque noise (seeds > 0) the error is dominated by the noise itself: tau_op carries "
         "band-limited noise that tau_env, a delay later, cannot follow, and even the "
-        "delay-free oracle measures about 5 % on those seeds, i.e. the threshold sits at the "
-        "noise floor. Predictive PD's bias adds to it; PD without prediction does better in "
-        "static contact (compare the pd rows)."
+        "delay-free oracle measures about {oracle_noisy} on those seeds, i.e. the threshold "
+        "sits at the noise floor. Predictive PD's bias adds to it; PD without prediction does "
+        "better in static contact (compare the pd rows)."
     ),
     "force_reflection_inaccurate_case2.2": (
         "A NaN means that run never held still in contact long enough (|dq| < 0.02 rad/s for "
@@ -379,14 +383,39 @@ NOTES: dict[str, str] = {
     ),
     "larger_impedance_improves_case2.2_costs_free_motion": (
         "Force reflection and the prediction error improve strongly and the free-motion "
-        "coordination error rises, as the paper says (seed 0: static force error 373 % at "
-        "factor 1, 4.3 % at 2, 4.9 % at 4). The delay-free deviation is not "
+        "coordination error rises, as the paper says (seed 0: static force error "
+        "{scaled_force}). The delay-free deviation is not "
         "monotone in the factor: it is measured against the delay-free run with the same "
         "scaled impedance, which is itself more sluggish, so it measures what the delay does "
         "to the scaled system rather than the loss of free-motion performance relative to "
         "eq (40)."
     ),
 }
+
+
+def _percent(x: float) -> str:
+    if not math.isfinite(x):
+        return "n/a"
+    v = 100 * x
+    return f"{v:.0f} %" if abs(v) >= 100 else f"{v:.2g} %"
+
+
+def note_figures(paper: Sequence[dict[str, Any]], scale: Sequence[dict[str, Any]]) -> dict:
+    """The figures :data:`NOTES` quote, read from the rows (``{name}`` in a note)."""
+    f = "static_force_reflection_error"
+    oracle_rows = [
+        r for r in paper if (r["scenario"], r["controller"]) == ("case1.2", "delay_free")
+    ]
+    noisy = [float(r[f]) for r in oracle_rows if r["seed"] > 0]
+    finite = [v for v in noisy if math.isfinite(v)]
+    oracle = sum(finite) / len(finite) if finite and len(finite) == len(noisy) else math.nan
+    points = sorted((r["impedance_factor"], float(r[f])) for r in scale
+                    if r["scenario"] == "case2.2")  # fmt: skip
+    scaled = ", ".join(
+        f"{_percent(v)} at {'factor ' if i == 0 else ''}{k:g}" for i, (k, v) in enumerate(points)
+    )
+    return {"oracle_noisy": f"{oracle * 100:.1g} %" if math.isfinite(oracle) else "n/a",
+            "scaled_force": scaled or "n/a"}  # fmt: skip
 
 
 # --- outputs ---------------------------------------------------------------------------------
@@ -512,8 +541,13 @@ def update_readme_stats(page: Path, out: Path) -> None:
 
 def update_readme(readme: Path, out: Path, cfg: Config) -> None:
     """Put the benchmark table of ``paper_cases.csv`` between the README's markers."""
+    report.update_readme_section(readme, _TABLE_MARKERS, readme_table(out, cfg), "benchmark-table")
+
+
+def readme_table(out: Path, cfg: Config) -> str:
+    """The README's benchmark section: the table of ``paper_cases.csv`` and its caption."""
     table = table_from_csv(out / "paper_cases.csv")
-    body = (
+    return (
         f"Generated by `python -m benchmarks.paper` from `benchmarks/results/paper_cases.csv`: "
         f"paper cases on the {cfg.backend} plant; seed 0 is the paper's noiseless scripted "
         f"operator, seeds >= 1 add {NOISE_STD} N m of operator torque noise. Units and "
@@ -521,7 +555,6 @@ def update_readme(readme: Path, out: Path, cfg: Config) -> None:
         f"\n\n"
         f"{table.strip()}"
     )
-    report.update_readme_section(readme, _TABLE_MARKERS, body, "benchmark-table")
 
 
 def results_readme(cfg: Config) -> str:
@@ -623,6 +656,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--no-learned", action="store_true",
                         help="leave out the shipped learned residuals' rows")  # fmt: skip
+    parser.add_argument("--render-only", action="store_true",
+                        help="simulate nothing: rewrite stats.md, cross_backend.md and the "
+                             "docs' generated sections from the CSVs in --out")  # fmt: skip
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                         help="run every run as a Ray task: without ADDRESS on a local Ray with "
                              "--workers CPUs, with it on that cluster (pip install "
@@ -643,6 +679,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                  stats_seeds=args.stats_seeds)  # fmt: skip
     stages = tuple(args.only or STAGES)
     out: Path = args.out
+    if args.render_only:
+        return render(out, cfg)
     out.mkdir(parents=True, exist_ok=True)
 
     start = time.perf_counter()
@@ -700,6 +738,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if out.resolve() == RESULTS.resolve() and not cfg.quick:
             update_readme(README, out, cfg)
 
+    if out.resolve() == RESULTS.resolve() and not cfg.quick and _findings_inputs(out):
+        findings.update(STATS_PAGE, out)
     (out / "README.md").write_text(results_readme(cfg))
     wall = time.perf_counter() - start
     simulated = simulated_seconds(results)
@@ -728,6 +768,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"({simulated / wall:.1f} simulated s per wall s, {where}) -> {out}"
     )
     return report_failures(out, failures(results) + parallel_failures(clip_results))
+
+
+_FINDINGS_CSVS = ("paper_cases.csv", "stats.csv", "stats_paired.csv", "stats_runs.csv",
+                  "cross_backend.csv")  # fmt: skip
+
+
+def _findings_inputs(out: Path) -> bool:
+    return all((out / name).exists() for name in _FINDINGS_CSVS)
+
+
+def render(out: Path, cfg: Config) -> int:
+    """``--render-only``: rewrite the markdown from the CSVs in ``out`` (``stats.md``,
+    ``cross_backend.md``; for the shipped results folder also the README's benchmark table and
+    the Benchmark page's statistical rows and findings) and simulate nothing; the CSVs are
+    left alone. 1 when a CSV it needs is missing."""
+    missing = [name for name in _FINDINGS_CSVS if not (out / name).exists()]
+    if missing:
+        print(f"--render-only: missing in {out}: {', '.join(missing)}", file=sys.stderr)
+        return 1
+    stats.render(out)
+    cross_backend.render(out)
+    if (out / "scaling.csv").exists():
+        found = claims(report.read_csv(out / "paper_cases.csv"),
+                       report.read_csv(out / "scaling.csv"))  # fmt: skip
+        report.write_json(out / "claims.json", {"thresholds": THRESHOLDS, "claims": found})
+        (out / "claims.md").write_text(claims_md(found, cfg.seeds))
+    if out.resolve() == RESULTS.resolve():
+        update_readme(README, out, cfg)
+        update_readme_stats(STATS_PAGE, out)
+        findings.update(STATS_PAGE, out)
+    print(f"rewrote the markdown from the CSVs in {out}")
+    return 0
 
 
 def report_failures(out: Path, found: Sequence) -> int:

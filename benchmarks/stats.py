@@ -12,8 +12,8 @@ the delay-free deviation. Every metric of the per-env path (:func:`teleop_gym.ru
 summarize_series` of the engine's series) is written per run (``stats_runs.csv``) and per
 cell as mean with a 95 % confidence interval (Student's t over the seeds, ``stats.csv``,
 ``stats.md``). PyBullet stays the physics of record: the rows of ``paper_cases.csv`` are
-PyBullet's; these rows measure the spread over operators on the analytic twin, which agrees
-with PyBullet to 1e-3 rad in the paper cases (``cross_backend.md``).
+PyBullet's; these rows measure the spread over operators on the analytic twin (how far the
+two plants differ, metric by metric: ``cross_backend.md``).
 
     python -m benchmarks.stats [--quick] [--stats-seeds 32]
 """
@@ -38,7 +38,7 @@ from teleop_gym.runner import summarize_series
 from . import report
 from ._common import NOISE_STD
 
-__all__ = ["QUICK", "StatsConfig", "interval", "paired", "run", "write"]
+__all__ = ["QUICK", "StatsConfig", "cell", "interval", "paired", "render", "run", "write"]
 
 CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 AMPLITUDE_STREAM = 7021  # the amplitude factors' stream, apart from every other draw
@@ -175,30 +175,51 @@ def markdown(table: Sequence[dict[str, Any]], cfg: StatsConfig, pairs=()) -> str
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
+    partial = []  # (scenario, controller, metric, k, n): cells resting on fewer operators
     for r in table:
         cols = [r["scenario"], r["controller"], f"{r['stable']}/{r['seeds']}"]
         for m in METRICS:
-            if not math.isfinite(r[m]):
-                cols.append("n/a")
-            elif not math.isfinite(r[f"{m}_ci_low"]):
-                cols.append(f"{r[m]:.3g}")
-            else:
-                cols.append(f"{r[m]:.3g} [{r[f'{m}_ci_low']:.3g}, {r[f'{m}_ci_high']:.3g}]")
+            cols.append(cell(r[m], r[f"{m}_ci_low"], r[f"{m}_ci_high"], r[f"{m}_n"], r["seeds"]))
+            if 0 < r[f"{m}_n"] < r["seeds"]:
+                partial.append((r["scenario"], r["controller"], m, r[f"{m}_n"], r["seeds"]))
         lines.append("| " + " | ".join(cols) + " |")
+    if partial:
+        lines += [
+            "",
+            "'(k/n)': the cell's mean and interval are over the k of its n operators where the "
+            "metric applies; the others have no value (NaN in `stats_runs.csv`; the static "
+            "force error has none where the slave never held still in contact for 0.5 s): "
+            + "; ".join(f"{c} {ctl} {m} {k}/{n}" for c, ctl, m, k, n in partial)
+            + ".",
+        ]
     if pairs:
         lines += [
             "",
             "Paired by seed (the same operator under both controllers): mean difference a - b "
-            "and its 95 % interval; an interval that excludes 0 is a difference.",
+            "and its 95 % interval; an interval that excludes 0 is a difference"
+            + (
+                "; '(k/n)': over the k of n seeds where both runs have the metric."
+                if any(r["n"] < cfg.seeds for r in pairs)
+                else "."
+            ),
             "",
             "| scenario | a - b | metric | mean difference [95 % interval] |",
             "|---|---|---|---|",
         ]
         for r in pairs:
-            effect = f"{r['mean_difference']:.3g} [{r['ci_low']:.3g}, {r['ci_high']:.3g}]"
+            effect = cell(r["mean_difference"], r["ci_low"], r["ci_high"], r["n"], cfg.seeds)
             cols = [r["scenario"], f"{r['a']} - {r['b']}", r["metric"], effect]
             lines.append("| " + " | ".join(cols) + " |")
     return "\n".join(lines) + "\n"
+
+
+def cell(mean: float, low: float, high: float, n: int, of: int) -> str:
+    """``"2.7 [2.19, 3.2] (18/32)"``: mean, 95 % interval and, when fewer than the ``of``
+    operators entered, how many did; ``"n/a"`` when the metric applies to none."""
+    if n == 0 or not math.isfinite(mean):
+        return "n/a"
+    text = f"{mean:.3g}" if not math.isfinite(low) else f"{mean:.3g} [{low:.3g}, {high:.3g}]"
+    return text + (f" ({n}/{of})" if n < of else "")
 
 
 def write(out: Path, rows: Sequence[dict[str, Any]], cfg: StatsConfig) -> list[dict[str, Any]]:
@@ -213,6 +234,19 @@ def write(out: Path, rows: Sequence[dict[str, Any]], cfg: StatsConfig) -> list[d
     report.write_csv(out / "stats_paired.csv", pairs, columns)
     (out / "stats.md").write_text(markdown(table, cfg, pairs))
     return table
+
+
+def render(out: Path, cfg: StatsConfig | None = None) -> str:
+    """Rewrite ``stats.md`` from the shipped ``stats_runs.csv`` (no simulation; the CSVs are
+    left alone) and return it: the cells and pairs are recomputed from the runs, as
+    :func:`write` computes them. ``cfg``: the run's settings (default: the full run's, with
+    as many seeds as the file holds)."""
+    rows = report.read_csv(out / "stats_runs.csv")
+    if cfg is None:
+        cfg = StatsConfig(seeds=len({r["seed"] for r in rows}))
+    text = markdown(cells(rows), cfg, paired(rows))
+    (out / "stats.md").write_text(text)
+    return text
 
 
 if __name__ == "__main__":

@@ -230,7 +230,7 @@ def test_contact_case_end_to_end(case, backend):
         # the paper's point: prediction makes static force reflection inaccurate at the large
         # delay, where PD without prediction reflects it well
         pred = rows["predictive_pd"]["static_force_reflection_error"]
-        assert not pred < 0.1, pred  # NaN (no static window) or large
+        assert math.isfinite(pred) and pred > 0.1, pred  # a static window, and a large error
 
 
 def test_the_kernel_contact_solver_equals_the_enumeration_in_numpy():
