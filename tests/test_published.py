@@ -242,3 +242,25 @@ def test_claims_page_and_its_notes_are_the_generators():
         f"{100 * force[1.0]:.0f} % at factor 1, {100 * force[2.0]:.2g} % at 2, "
         f"{100 * force[4.0]:.2g} % at 4"
     )
+
+
+def test_cluster_page_quotes_ray_overhead_json():
+    """The More-than-one-machine page's table and sizes are benchmarks/results/ray_overhead.json's
+    (``python -m benchmarks.bench_ray``)."""
+    data = json.loads((RESULTS / "ray_overhead.json").read_text())
+    text = (ROOT / "docs" / "cluster.md").read_text()
+    for name, label in (("quick", "`--quick`"), ("full", "full")):
+        g = data["grids"][name]
+        _finite(g["pool_s"], g["ray_s"], g["overhead_s"], g["overhead_ratio"])
+        assert g["same_bytes"] is True
+        row = (
+            f"| {label} | {g['runs']} | {g['pool_s']:.1f} s | {g['ray_s']:.1f} s | "
+            f"+{g['overhead_s']:.1f} s ({g['overhead_ratio']:.2f}x) |"
+        )
+        assert row in text, row
+        assert f"{100 * (g['overhead_ratio'] - 1):.0f} %" in text
+    _finite(data["ray_start_s"])
+    assert f"\n{data['ray_start_s']:.1f} s. On one machine" in text
+    assert f"({data['shipped_files']} files, {data['shipped_bytes'] / 2**20:.1f} MiB today)" in text
+    assert f"{data['task_args_bytes']} bytes of arguments" in text
+    assert f"about {data['task_result_bytes'] / 2**20:.1f} MiB comes back" in text
