@@ -247,6 +247,11 @@ def evaluate_policy_rows(
     try:
         for seed in seeds:
             series = rollout(env, policy, int(seed))
+            if "zhat" in series and series["zhat"].shape[-1] != 8:
+                # a Smith predictor's zhat is the slave's state alone, not predictive PD's of
+                # both arms (what rms_prediction_error compares with z): left out, NaN
+                for key in ("zhat", "z_md", "z_sd"):
+                    series.pop(key, None)
             free = _twin(env_kwargs, int(seed))
             m = summarize_rollout(base.scenario, series, free, base.duration)
             row = {"scenario": column, "controller": name, "seed": int(seed)}
@@ -298,6 +303,7 @@ def evaluate_operator_rows(
     agent_dt: float | None = None,
     duration: float | None = None,
     label: str | None = None,
+    controller: str | None = None,
 ) -> list[dict]:
     """Task errors (:data:`OPERATOR_COLUMNS`) of an RL operator, or of the scripted operator
     (``policy=None``), on the targets that ``reset(seed)`` draws.
@@ -307,6 +313,8 @@ def evaluate_operator_rows(
     the same over the last 2 s. The scripted operator is the scenario's own, run in role
     ``residual`` with zero action and the same target (``reset(options={"target": ...})``).
     ``delay`` (default: the task's, ``case1``) evaluates under another delay profile.
+    ``controller`` (default: the card's, else ``predictive_pd``): the teleoperation scheme
+    between operator and slave (the study runs the scripted operator through each classic).
     """
     if task not in ("reach", "press"):
         raise ValueError(f"task must be 'reach' or 'press', got {task!r}")
@@ -318,7 +326,8 @@ def evaluate_operator_rows(
     kwargs: dict[str, Any] = {"backend": backend, "agent_dt": 0.05}
     if card is not None:
         kwargs.update({k: v for k, v in card["env_kwargs"].items() if k not in TRAINING_ONLY})
-    for key, value in (("agent_dt", agent_dt), ("duration", duration), ("delay", delay)):
+    for key, value in (("agent_dt", agent_dt), ("duration", duration), ("delay", delay),
+                       ("controller", controller)):  # fmt: skip
         if value is not None:
             kwargs[key] = value
     scripted = policy is None

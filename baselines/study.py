@@ -128,8 +128,10 @@ _FORCE_REFLECTION: dict[str, Any] = dict(
         },
     },  # fmt: skip
     why="predictive PD's operator torque misses the wall's by 3.7-4.0 N m RMS in contact"
-    " here (PD's: 0.001 N m): its master half reflects the predicted slave, not the"
-    " wall; the residual sees the slave's measured tau_env in its newest packet",
+    " here (plain PD's: about 0.14-0.15 N m at the study's operator noise, the best classic"
+    " here, see the table against the classics): its master half reflects the predicted"
+    " slave, not the wall; the residual sees the slave's measured tau_env in its newest"
+    " packet",
 )
 
 _LOSSY_CHANNEL = {"forward": "case1", "backward": 0.25, "jitter": 0.002,
@@ -277,7 +279,62 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--merge", action="store_true", help="keep the other studies' episodes, report all"
     )
+    p.add_argument("--classics", nargs="*", default=None, choices=classics(),
+                   help="classical schemes run beside the reference (default: all of"
+                   " teleop_gym.control.ALL_CONTROLLERS but delay_free; none: no"
+                   " names)")  # fmt: skip
+    p.add_argument("--classic-episodes", type=int, default=3,
+                   help="evaluation seeds per profile for each classic (the first of the"
+                   " study's)")  # fmt: skip
+    p.add_argument(
+        "--classic-pybullet-episodes",
+        type=int,
+        default=1,
+        help="evaluation seeds on PyBullet for each classic (trained profile)",
+    )
+    p.add_argument(
+        "--classics-only",
+        action="store_true",
+        help="keep the episodes of study_runs.csv, evaluate the classics again",
+    )
     return p
+
+
+CLASSIC = "classic:"  # the model column of a classic's episodes: classic:<controller>
+REFERENCE_SCHEME = "predictive_pd"  # the reference's own scheme: its rows are this classic's
+
+
+def classics() -> tuple[str, ...]:
+    """The classical schemes a learned policy is held against: the built-in controllers
+    (:data:`teleop_gym.control.ALL_CONTROLLERS`) but ``delay_free``, the ideal no channel
+    gives; predictive PD, the reference, among them."""
+    from teleop_gym.control import ALL_CONTROLLERS
+
+    return tuple(c for c in ALL_CONTROLLERS if c != "delay_free")
+
+
+def is_classic(model: Any) -> bool:
+    return str(model).startswith(CLASSIC)
+
+
+def is_policy(model: Any) -> bool:
+    """A learned model's episodes (not the reference's, not a classic's)."""
+    return model != "reference" and not is_classic(model)
+
+
+def _num(value: Any) -> float:
+    """A metric as a float; NaN for an empty cell (a column of another kind of study)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _mean(values) -> float:
+    """The mean of the finite ``values``; NaN, without numpy's warning, when there are none."""
+    x = np.array([_num(v) for v in values], dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else math.nan
 
 
 def model_name(study: Study, seed: int) -> str:
@@ -387,6 +444,159 @@ def evaluate_study(study: Study, paths: list[Path], args: argparse.Namespace) ->
     return rows
 
 
+def evaluate_classics(study: Study, args: argparse.Namespace,
+                      cache: dict | None = None) -> list[dict]:  # fmt: skip
+    """Episode rows of every classic (``--classics``, all but the reference's own scheme,
+    whose rows are the reference's) on the study's cells, through the reference's own
+    evaluation (:func:`evaluate_policy_rows` with zero residual at the study's agent step, or
+    the scripted operator of :func:`evaluate_operator_rows`), on the first
+    ``--classic-episodes`` evaluation seeds of each profile and the first
+    ``--classic-pybullet-episodes`` of the PyBullet cell. ``cache``: rows by cell, shared by
+    studies on the same cells (a gated study and its ungated one)."""
+    from tqdm import tqdm
+
+    names = [c for c in (classics() if args.classics is None else args.classics)
+             if c != REFERENCE_SCHEME]  # fmt: skip
+    cache = {} if cache is None else cache
+    seeds = list(range(args.seed_start, args.seed_start + args.classic_episodes))
+    jobs = [(label, "numpy", seeds) for label in study.profiles]
+    n_pyb = min(args.classic_pybullet_episodes, args.pybullet_episodes, len(seeds))
+    if n_pyb > 0:
+        jobs.append((study.trained_profile, "pybullet", seeds[:n_pyb]))
+    agent_dt = None
+    if study.kind == "residual":
+        from .common import load_config
+
+        config = load_config("ppo", study.env_id, study.config, args.hyperparams)
+        agent_dt = config["env_kwargs"].get("agent_dt")
+    rows = []
+    steps = [(job, name) for job in jobs for name in names]
+    for (label, backend, job_seeds), name in tqdm(steps, desc=f"{study.key} classics",
+                                                  unit="scheme"):  # fmt: skip
+        delay = study.profiles[label]
+        key = (study.kind, study.scenario, study.task, json.dumps(delay, sort_keys=True),
+               backend, name, tuple(job_seeds), args.duration, agent_dt)  # fmt: skip
+        if key not in cache:
+            common = dict(delay=delay, seeds=job_seeds, duration=args.duration,
+                          backend=backend, controller=name)  # fmt: skip
+            if study.kind == "operator":
+                cache[key] = evaluate_operator_rows(None, task=study.task, **common)
+            else:
+                cache[key] = evaluate_policy_rows(None, scenario=study.scenario,
+                                                  agent_dt=agent_dt, **common)  # fmt: skip
+        for row in cache[key]:
+            rows.append({**row, "study": study.key, "profile": label, "backend": backend,
+                         "model": CLASSIC + name, "training_seed": ""})  # fmt: skip
+    return rows
+
+
+def best_classic(sel: list[dict], metric: str) -> dict | None:
+    """The classic with the lowest mean ``metric`` over its finished runs, on the seeds the
+    classics ran (the reference, predictive PD, on the same seeds): ``{"name", "score",
+    "stable", "runs", "rows"}``; None without a classic's episode; ``name`` ``"none
+    finished"`` when no classic finished a run."""
+    runs = [r for r in sel if is_classic(r["model"])]
+    if not runs:
+        return None
+    seeds = {r["seed"] for r in runs}
+    groups: dict[str, list[dict]] = {}
+    for r in runs:
+        groups.setdefault(r["model"][len(CLASSIC) :], []).append(r)
+    if REFERENCE_SCHEME not in groups:
+        reference = [r for r in sel if r["model"] == "reference"]
+        groups[REFERENCE_SCHEME] = [r for r in reference if r["seed"] in seeds]
+    order = {c: i for i, c in enumerate(classics())}
+    scored = []
+    for name, rows in groups.items():
+        score = _mean(r[metric] for r in rows if r["stable"])
+        if math.isfinite(score):
+            scored.append((score, order.get(name, len(order)), name, rows))
+    if not scored:
+        return {"name": "none finished", "score": math.nan, "stable": 0, "runs": 0, "rows": []}
+    score, _, name, rows = min(scored, key=lambda x: x[:2])
+    return {"name": name, "score": score, "stable": sum(bool(r["stable"]) for r in rows),
+            "runs": len(rows), "rows": rows}  # fmt: skip
+
+
+def paired(sel: list[dict], other: list[dict], metric: str) -> dict:
+    """The learned models' change against ``other``'s episodes over the runs that both
+    finished (same evaluation seed, neither ended unstable, both metrics finite): per
+    training seed the mean difference in % of ``other``'s mean over the same runs, its mean
+    and 95 % CI over training seeds (Student's t), the verdict, and ``n``, the pairs used."""
+    by_seed = {r["seed"]: r for r in other}
+    models = sorted({r["model"] for r in sel if is_policy(r["model"])})
+    relative, n = [], 0
+    for m in models:
+        pairs = [(_num(r[metric]), _num(by_seed[r["seed"]][metric])) for r in sel
+                 if r["model"] == m and r["seed"] in by_seed and r["stable"]
+                 and by_seed[r["seed"]]["stable"]]  # fmt: skip
+        pairs = [(a, b) for a, b in pairs if math.isfinite(a) and math.isfinite(b)]
+        if not pairs:
+            continue
+        a, b = np.array(pairs, dtype=float).T
+        n += len(pairs)
+        if b.mean() != 0.0:
+            relative.append(100.0 * (a.mean() - b.mean()) / b.mean())
+    mean, low, high = interval(relative)
+    return {"change": mean, "low": low, "high": high, "n": n, "seeds": len(relative),
+            "verdict": verdict(low, high)}  # fmt: skip
+
+
+AGAINST = ("beats every classic", "beats the reference only", "neither")
+
+
+def against_classics(vs_reference: str, vs_best: str) -> str:
+    """The verdict of a learned policy against the classics from its paired verdicts (over
+    the runs that both finished) against the reference and against the best classic:
+    ``beats every classic`` when both are ``better``, ``beats the reference only`` when
+    the reference's is and the best classic's is decided otherwise, ``neither`` when both
+    are decided and the reference's is not ``better``; else undecided (no run that both
+    finished, so no interval)."""
+    if vs_reference == "better" and vs_best == "better":
+        return AGAINST[0]
+    if vs_reference == "better" and vs_best != "n/a":
+        return AGAINST[1]
+    if vs_reference != "n/a" and vs_best != "n/a":
+        return AGAINST[2]
+    missing = [who for who, v in (("the reference", vs_reference), ("the best classic", vs_best))
+               if v == "n/a"]  # fmt: skip
+    return "undecided: no interval against " + " and ".join(missing)
+
+
+CLASSIC_COLUMNS = ("best_classic", "best_classic_score", "best_classic_stable",
+                   "vs_reference_change", "vs_reference_low", "vs_reference_high",
+                   "vs_reference_n", "vs_best_classic_change", "vs_best_classic_low",
+                   "vs_best_classic_high", "vs_best_classic_n", "reference_finished_mean",
+                   "policy_finished_mean", "against_classics")  # fmt: skip
+
+
+def _classic_columns(study: Study, sel: list[dict], metric: str) -> dict:
+    """The best classic (chosen on the study's named metric) and, on the named metric's row,
+    the paired comparisons over the runs that both finished and the verdict."""
+    best = best_classic(sel, study.metric)
+    if best is None:
+        return {}
+    out: dict[str, Any] = {
+        "best_classic": best["name"],
+        "best_classic_score": _mean(r[metric] for r in best["rows"] if r["stable"]),
+        "best_classic_stable": f"{best['stable']}/{best['runs']}",
+    }
+    if metric != study.metric:
+        return out
+    ref = [r for r in sel if r["model"] == "reference"]
+    vs_ref = paired(sel, ref, metric)
+    # the reference is the best classic: held against it on all its seeds
+    vs_best = vs_ref if best["name"] == REFERENCE_SCHEME else paired(sel, best["rows"], metric)
+    for name, got in (("vs_reference", vs_ref), ("vs_best_classic", vs_best)):
+        for key in ("change", "low", "high", "n"):
+            out[f"{name}_{key}"] = got[key]
+    out["reference_finished_mean"] = _mean(r[metric] for r in ref if r["stable"])
+    out["policy_finished_mean"] = _mean(r[metric] for r in sel
+                                        if is_policy(r["model"]) and r["stable"])  # fmt: skip
+    out["against_classics"] = against_classics(vs_ref["verdict"], vs_best["verdict"])
+    return out
+
+
 def interval(values) -> tuple[float, float, float]:
     """Mean and 95 % confidence interval (Student's t) of the finite ``values``; NaN bounds
     below two (the benchmark's :func:`benchmarks.stats.interval`, without its count)."""
@@ -416,7 +626,7 @@ def effects(study: Study, rows: list[dict]) -> list[dict]:
         for backend in ("numpy", "pybullet"):
             sel = [r for r in rows if r["profile"] == label and r["backend"] == backend]
             ref = {r["seed"]: r for r in sel if r["model"] == "reference"}
-            models = sorted({r["model"] for r in sel} - {"reference"})
+            models = sorted({r["model"] for r in sel if is_policy(r["model"])})
             if not ref or not models:
                 continue
             for metric in (study.metric, *study.others):
@@ -431,13 +641,13 @@ def effects(study: Study, rows: list[dict]) -> list[dict]:
                         absolute.append(float(d[ok].mean()))
                         relative.append(100.0 * d[ok].mean() / level[ok].mean()
                                         if level[ok].mean() != 0.0 else math.nan)  # fmt: skip
-                    pol_means.append(np.nanmean([r[metric] for r, _ in pairs]))
-                ref_mean = float(np.nanmean([r[metric] for r in ref.values()]))
+                    pol_means.append(_mean(r[metric] for r, _ in pairs))
+                ref_mean = _mean(r[metric] for r in ref.values())
                 # a reference near zero (the final error of an arm at rest) has no useful
                 # percentage: such a change is given in the metric's own unit
                 in_pct = abs(ref_mean) > NEAR_ZERO.get(metric, 1e-6)
                 mean, low, high = interval(relative if in_pct else absolute)
-                n_pol = [r for r in sel if r["model"] != "reference"]
+                n_pol = [r for r in sel if is_policy(r["model"])]
                 out.append(
                     {
                         "study": study.key,
@@ -446,7 +656,7 @@ def effects(study: Study, rows: list[dict]) -> list[dict]:
                         "metric": metric,
                         "named": metric == study.metric,
                         "reference_mean": ref_mean,
-                        "policy_mean": float(np.nanmean(pol_means)),
+                        "policy_mean": _mean(pol_means),
                         "effect": mean,
                         "ci_low": low,
                         "ci_high": high,
@@ -457,6 +667,7 @@ def effects(study: Study, rows: list[dict]) -> list[dict]:
                         "reference_stable": f"{sum(bool(r['stable']) for r in ref.values())}/"
                         f"{len(ref)}",
                         "verdict": verdict(low, high),
+                        **_classic_columns(study, sel, metric),
                     }
                 )
     return out
@@ -473,16 +684,15 @@ def _operator_effects(study: Study, rows: list[dict]) -> list[dict]:
         for backend in ("numpy", "pybullet"):
             sel = [r for r in rows if r["profile"] == label and r["backend"] == backend]
             ref = [r for r in sel if r["model"] == "reference"]
-            models = sorted({r["model"] for r in sel} - {"reference"})
+            models = sorted({r["model"] for r in sel if is_policy(r["model"])})
             if not ref or not models:
                 continue
             for metric in (study.metric, *study.others):
-                per_seed = [np.nanmean([r[metric] for r in sel if r["model"] == m])
-                            for m in models]  # fmt: skip
+                per_seed = [_mean(r[metric] for r in sel if r["model"] == m) for m in models]
                 mean, low, high = interval(per_seed)
                 named = metric == study.metric
                 meeting = sum(v < study.target for v in per_seed) if named else ""
-                pol = [r for r in sel if r["model"] != "reference"]
+                pol = [r for r in sel if is_policy(r["model"])]
                 if not named:
                     word = ""
                 elif all(v < study.target for v in per_seed):
@@ -497,7 +707,7 @@ def _operator_effects(study: Study, rows: list[dict]) -> list[dict]:
                         "metric": metric,
                         "named": named,
                         "target": study.target if named else math.nan,
-                        "scripted_mean": float(np.nanmean([r[metric] for r in ref])),
+                        "scripted_mean": _mean(r[metric] for r in ref),
                         "policy_mean": mean,
                         "ci_low": low,
                         "ci_high": high,
@@ -505,7 +715,9 @@ def _operator_effects(study: Study, rows: list[dict]) -> list[dict]:
                         "training_seeds": len(per_seed),
                         "episodes": len(ref),
                         "stable": f"{sum(bool(r['stable']) for r in pol)}/{len(pol)}",
+                        "reference_stable": f"{sum(bool(r['stable']) for r in ref)}/{len(ref)}",
                         "verdict": word,
+                        **_classic_columns(study, sel, metric),
                     }
                 )
     return out
@@ -645,6 +857,115 @@ def table(effect_rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _change(r: dict, who: str) -> str:
+    """A paired change column of :func:`classic_table`: ``-12.3 % [-15.0, -9.6] (n 40)``."""
+    mean, n = _num(r.get(f"{who}_change")), int(_num(r.get(f"{who}_n")) or 0)
+    if not math.isfinite(mean):
+        return f"n/a (n {n})"
+    text = f"{mean:+.1f} %"
+    low, high = _num(r.get(f"{who}_low")), _num(r.get(f"{who}_high"))
+    if math.isfinite(low):
+        text += f" [{low:+.1f}, {high:+.1f}]"
+    return f"{text} (n {n})"
+
+
+def _unstable(stable: str) -> str:
+    """``"43/50"`` stable as ``"7/50"`` unstable."""
+    k, _, n = str(stable).partition("/")
+    return f"{int(n) - int(k)}/{n}" if n else "n/a"
+
+
+def classic_table(effect_rows: list[dict]) -> str:
+    """The markdown table of the learned policies against the classics, on each study's
+    named metric: runs ended unstable and the mean over finished runs of the reference, of
+    the best classic and of the learned policy; the paired changes over the runs that both
+    finished (n pairs) and the verdict."""
+    lines = [
+        "| study | delay | backend | metric | reference: unstable, mean of finished | best"
+        " classic: unstable, mean of finished | learned: unstable, mean of finished | learned"
+        " vs reference, runs both finished | learned vs best classic, runs both finished |"
+        " verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in effect_rows:
+        if not r["named"] or not r.get("best_classic"):
+            continue
+        name = LABELS.get(r["metric"], r["metric"])
+        best = f"{r['best_classic']}: {_unstable(r['best_classic_stable'])}"
+        if math.isfinite(_num(r["best_classic_score"])):
+            best += f", {_num(r['best_classic_score']):.4g}"
+        lines.append(
+            f"| {r['study']} | {r['profile']} | {r['backend']} | {name} | "
+            f"{_unstable(r['reference_stable'])}, {_num(r['reference_finished_mean']):.4g} | "
+            f"{best} | {_unstable(r['stable'])}, {_num(r['policy_finished_mean']):.4g} | "
+            f"{_change(r, 'vs_reference')} | {_change(r, 'vs_best_classic')} | "
+            f"{r['against_classics']} |"
+        )
+    return "\n".join(lines) if len(lines) > 2 else ""
+
+
+def gate_rows(rows: list[dict]) -> list[dict]:
+    """Per gated study's (profile, backend): the runs ended unstable without the gate (the
+    study it takes its models from) and with it, and the gated minus the ungated named
+    metric over the runs that both finished (same training seed, same evaluation seed), in %
+    of the ungated mean per training seed, with its 95 % CI over training seeds."""
+    out = []
+    for study in STUDIES.values():
+        if not study.gate or study.models_from is None:
+            continue
+        for label in study.profiles:
+            for backend in ("numpy", "pybullet"):
+                cell = [r for r in rows if r["profile"] == label and r["backend"] == backend
+                        and is_policy(r["model"])]  # fmt: skip
+                gated = [r for r in cell if r["study"] == study.key]
+                plain = [r for r in cell if r["study"] == study.models_from]
+                if not gated or not plain:
+                    continue
+                by_run = {(r["training_seed"], r["seed"]): r for r in plain}
+                relative, n = [], 0
+                for seed in sorted({r["training_seed"] for r in gated}):
+                    pairs = [(_num(g[study.metric]), _num(by_run[k][study.metric]))
+                             for g in gated if g["training_seed"] == seed
+                             for k in [(seed, g["seed"])]
+                             if k in by_run and g["stable"] and by_run[k]["stable"]]  # fmt: skip
+                    pairs = [(a, b) for a, b in pairs if math.isfinite(a) and math.isfinite(b)]
+                    if not pairs:
+                        continue
+                    a, b = np.array(pairs, dtype=float).T
+                    n += len(pairs)
+                    if b.mean() != 0.0:
+                        relative.append(100.0 * (a.mean() - b.mean()) / b.mean())
+                mean, low, high = interval(relative)
+                out.append({
+                    "study": study.key, "ungated": study.models_from, "profile": label,
+                    "backend": backend, "metric": study.metric,
+                    "ungated_unstable": f"{sum(not r['stable'] for r in plain)}/{len(plain)}",
+                    "gated_unstable": f"{sum(not r['stable'] for r in gated)}/{len(gated)}",
+                    "change": mean, "ci_low": low, "ci_high": high, "n": n,
+                    "verdict": verdict(low, high),
+                })  # fmt: skip
+    return out
+
+
+def gate_table(rows: list[dict]) -> str:
+    """The markdown table of :func:`gate_rows`."""
+    lines = [
+        "| gated study | delay | backend | metric | runs unstable without the gate | with it |"
+        " gated vs ungated, runs both finished | verdict |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in gate_rows(rows):
+        ci = "n/a" if not math.isfinite(r["change"]) else f"{r['change']:+.1f} %"
+        if math.isfinite(r["ci_low"]):
+            ci += f" [{r['ci_low']:+.1f}, {r['ci_high']:+.1f}]"
+        lines.append(
+            f"| {r['study']} | {r['profile']} | {r['backend']} | "
+            f"{LABELS.get(r['metric'], r['metric'])} | {r['ungated_unstable']} | "
+            f"{r['gated_unstable']} | {ci} (n {r['n']}) | {r['verdict']} |"
+        )
+    return "\n".join(lines) if len(lines) > 2 else ""
+
+
 def plot_curves(studies: list[Study], models_dir: Path, out: Path) -> Path | None:
     """Training and evaluation returns of every seed of every study against agent steps."""
     import matplotlib
@@ -677,9 +998,9 @@ def plot_curves(studies: list[Study], models_dir: Path, out: Path) -> Path | Non
     return out
 
 
-def _tables(studies: list[Study], effect_rows: list[dict]) -> str:
-    """Both tables (residuals, operators) of the studies run, as baselines/README.md and
-    docs/learned.md show them."""
+def _tables(studies: list[Study], effect_rows: list[dict], rows: list[dict] = ()) -> str:
+    """The tables (residuals, operators, against the classics, the gate) of the studies
+    run, as baselines/README.md and docs/learned.md show them."""
     parts = []
     residual = [r for r in effect_rows if STUDIES[r["study"]].kind == "residual"]
     operator = [r for r in effect_rows if STUDIES[r["study"]].kind == "operator"]
@@ -687,17 +1008,59 @@ def _tables(studies: list[Study], effect_rows: list[dict]) -> str:
         parts += [table(residual), issue_table(residual)]
     if operator:
         parts.append(operator_table(operator))
-    return "\n\n".join(parts)
+    parts += [classic_table(effect_rows), gate_table(list(rows))]
+    return "\n\n".join(p for p in parts if p)
 
 
-def markdown(studies: list[Study], effect_rows: list[dict], args, seconds: float) -> str:
+def _classic_note(rows: list[dict]) -> str:
+    """What the classics' rows are, with the seeds they ran (from the rows themselves)."""
+    runs = [r for r in rows if is_classic(r["model"])]
+    if not runs:
+        return ""
+    names = sorted({r["model"][len(CLASSIC) :] for r in runs}, key=classics().index)
+    numpy_seeds = sorted({r["seed"] for r in runs if r["backend"] == "numpy"})
+    pyb = sorted({r["seed"] for r in runs if r["backend"] == "pybullet"})
+
+    def span(x: list[int]) -> str:
+        return f"{x[0]}-{x[-1]}" if len(x) > 1 else f"{x[0]}" if x else "none"
+
+    return (
+        " Classics: the reference (predictive PD) and "
+        + ", ".join(names)
+        + (" (every built-in scheme but delay_free)" if len(names) == len(classics()) - 1 else "")
+        + ", each through the reference's own"
+        " evaluation (same cells, operator and noise, zero residual; the scripted operator"
+        f" for the operator studies) on evaluation seeds {span(numpy_seeds)} on the numpy"
+        f" twin and {span(pyb)} on PyBullet (a subset, `--classic-episodes`,"
+        " `--classic-pybullet-episodes`: about 10 CPU minutes for all). The best classic: the"
+        " lowest mean of the study's named metric over its finished runs on those seeds. A"
+        " learned policy against the reference or the best classic: the paired change over the"
+        " runs that both finished (neither ended unstable; n pairs), in % of the other's mean,"
+        " per training seed, with the 95 % interval over training seeds; `beats every classic`"
+        " when both intervals lie below 0, `beats the reference only` when only the"
+        " reference's does, else `neither` (undecided where no run both finished)."
+    )
+
+
+def markdown(studies: list[Study], effect_rows: list[dict], args, seconds: float,
+             rows: list[dict] = ()) -> str:  # fmt: skip
     lines = [
         "# Learned policies where the reference is weak, and RL operators",
         "",
         (
             "Rebuilt by `python -m baselines.study --report-only` from `study_runs.csv`"
-            " (made by `python -m baselines.study`)."
+            " (made by `python -m baselines.study`"
+            + (
+                ", the classics' episodes by `--classics-only`"
+                if any(is_classic(r["model"]) for r in rows)
+                else ""
+            )
+            + ")."
             if args.report_only
+            else "The models' and the reference's episodes are those of `study_runs.csv` (made"
+            " by `python -m baselines.study`); the classics' were evaluated by `python -m"
+            f" baselines.study --classics-only` in {seconds:.0f} s."
+            if args.classics_only
             else f"Produced by `python -m baselines.study` in {seconds:.0f} s (training skipped"
             " for shipped models)."
             + (
@@ -716,16 +1079,24 @@ def markdown(studies: list[Study], effect_rows: list[dict], args, seconds: float
         f" {args.seed_start}-{args.seed_start + args.episodes - 1} on the numpy twin, the"
         f" first {args.pybullet_episodes} on PyBullet; scripted operator noise 0.1 N m"
         " (residual studies); metrics sampled once per agent step (50 ms). Lower is better"
-        " for every metric. Reach errors are in m, press errors relative to the target force.",
+        " for every metric. Reach errors are in m, press errors relative to the target force."
+        + _classic_note(list(rows)),
         "",
     ]
+    gates = {r["study"]: r for r in gate_rows(list(rows))}
     for study in studies:
-        rows = [r for r in effect_rows if r["study"] == study.key]
+        mine = [r for r in effect_rows if r["study"] == study.key]
         lines += [f"## {study.key}: {study.title}", "", f"{study.why}.", ""]
         if study.kind == "residual":
-            lines += [table(rows), "", issue_table(rows), ""]
+            lines += [table(mine), "", issue_table(mine), ""]
         else:
-            lines += [operator_table(rows), ""]
+            lines += [operator_table(mine), ""]
+        against = classic_table(mine)
+        if against:
+            lines += ["Against the classics:", "", against, ""]
+        if study.key in gates:
+            own = [r for r in rows if r["study"] in (study.key, study.models_from)]
+            lines += ["Unstable runs without and with the gate:", "", gate_table(own), ""]
     lines += ["![learning curves](study_curves.png)", ""]
     return "\n".join(lines)
 
@@ -771,31 +1142,47 @@ def main(argv: list[str] | None = None) -> dict:
     all_effects: list[dict] = []
     columns = _union(RUN_COLUMNS, COLUMNS[2:], OP_ROW_COLUMNS[2:])
     saved: list[dict] = []
-    if args.report_only or (args.merge and (out_dir / "study_runs.csv").exists()):
+    keep = args.report_only or args.classics_only  # the episodes of study_runs.csv
+    chosen = {s.key for s in studies}
+    if keep or (args.merge and (out_dir / "study_runs.csv").exists()):
         saved = read_runs(out_dir / "study_runs.csv")
-    if args.report_only:
-        studies = [s for s in studies if any(r["study"] == s.key for r in saved)]
-    run = {} if args.report_only else {s.key: s for s in studies}
-    if args.merge and not args.report_only:  # the others' episodes as they are, in order
+    if keep:
+        studies = [s for s in STUDIES.values() if any(r["study"] == s.key for r in saved)]
+        if not args.classics_only:
+            studies = [s for s in studies if s.key in chosen]
+    run = {} if keep else {s.key: s for s in studies}
+    # the studies whose classics run now: those evaluated, or with --classics-only those named
+    classic_run = set() if args.report_only else chosen if args.classics_only else set(run)
+    if args.merge and not keep:  # the others' episodes as they are, in order
         studies = [s for s in STUDIES.values()
                    if s.key in run or any(r["study"] == s.key for r in saved)]  # fmt: skip
+    cache: dict = {}
+    classic_seconds = 0.0
     for study in studies:
         if study.key in run:
             rows = evaluate_study(study, train_models(study, args), args)
         else:
             rows = [r for r in saved if r["study"] == study.key]
+        if study.key in classic_run:
+            rows = [r for r in rows if not is_classic(r["model"])]
+            tic = time.perf_counter()
+            rows += evaluate_classics(study, args, cache)
+            classic_seconds += time.perf_counter() - tic
         all_rows += rows
         all_effects += effects(study, rows)
     seconds = time.perf_counter() - start
+    if classic_run:
+        print(f"classics: {classic_seconds:.0f} s wall for {sorted(classic_run)}")
     if not args.report_only:
         _write_csv(out_dir / "study_runs.csv", all_rows, columns)
-    _write_csv(out_dir / "study.csv", all_effects, _union(EFFECT_COLUMNS, OPERATOR_COLUMNS))
+    _write_csv(out_dir / "study.csv", all_effects,
+               _union(EFFECT_COLUMNS, OPERATOR_COLUMNS, CLASSIC_COLUMNS))  # fmt: skip
     plot_curves(studies, Path(args.models_dir), out_dir / "study_curves.png")
-    (out_dir / "study.md").write_text(markdown(studies, all_effects, args, seconds))
+    (out_dir / "study.md").write_text(markdown(studies, all_effects, args, seconds, all_rows))
     if not args.no_readme:
         from benchmarks.report import update_readme_section
 
-        body = _tables(studies, all_effects)
+        body = _tables(studies, all_effects, all_rows)
         for page in README_PAGES:
             update_readme_section(page, README_MARKERS, body, "study-table")
     print(f"wrote {out_dir}/study.csv, study_runs.csv, study.md, study_curves.png "
