@@ -237,7 +237,8 @@ def test_study_trains_evaluates_and_reports_paired_effects(tmp_path):
     argv = ["--study", "force_reflection", "--seeds", "0", "1", "--episodes", "2",
             "--pybullet-episodes", "1", "--duration", "8.0", "--models-dir",
             str(tmp_path / "models"), "--log-dir", str(tmp_path / "logs"), "--out-dir",
-            str(tmp_path / "out"), "--no-readme", "--hyperparams", str(hyper)]  # fmt: skip
+            str(tmp_path / "out"), "--no-readme", "--classics", "pd", "--classic-episodes",
+            "1", "--classic-pybullet-episodes", "1", "--hyperparams", str(hyper)]  # fmt: skip
     out = study.main(argv)
     for seed in (0, 1):
         name = f"force_reflection_ppo_seed{seed}"
@@ -248,23 +249,35 @@ def test_study_trains_evaluates_and_reports_paired_effects(tmp_path):
         assert curve[0] == "kind,timesteps,mean_return" and len(curve) > 1
     rows = out["rows"]
     profiles = study.STUDIES["force_reflection"].profiles
-    # reference and two models on every profile (twin), and on the trained one (PyBullet)
-    assert len(rows) == 3 * 2 * len(profiles) + 3 * 1
+    # reference and two models on every profile (twin), and on the trained one (PyBullet);
+    # the classic (PD) on the first seed of each, through the reference's own evaluation
+    assert len(rows) == 3 * 2 * len(profiles) + 3 * 1 + 1 * (len(profiles) + 1)
     assert {r["backend"] for r in rows} == {"numpy", "pybullet"}
     for label in profiles:
         ref = {r["seed"] for r in rows if r["profile"] == label and r["model"] == "reference"}
         assert ref == {1000, 1001}
+        pd = [r for r in rows if r["profile"] == label and r["model"] == "classic:pd"]
+        assert [(r["seed"], r["backend"], r["controller"]) for r in pd if r["backend"] == "numpy"
+                ] == [(1000, "numpy", "pd")]  # fmt: skip
     effects = [e for e in out["effects"] if e["named"] and e["backend"] == "numpy"]
     assert len(effects) == len(profiles)
     for e in effects:
         assert e["training_seeds"] == 2 and e["episodes"] == 2
         assert e["ci_low"] <= e["effect"] <= e["ci_high"] and e["effect_unit"] == "%"
         assert e["verdict"] in ("better", "worse", "no clear change")
+        # the best of PD and the reference on seed 1000, and the verdict against both
+        assert e["best_classic"] in ("pd", "predictive_pd", "none finished")
+        assert e["against_classics"] in study.AGAINST or e["against_classics"].startswith(
+            "undecided"
+        )
+    assert "Against the classics" in (tmp_path / "out" / "study.md").read_text()
     for name in ("study.csv", "study_runs.csv", "study.md", "study_curves.png"):
         assert (tmp_path / "out" / name).exists(), name
     # the report rebuilt from the episode CSV gives the same effects
     again = study.main([*argv, "--report-only"])["effects"]
     assert [e["verdict"] for e in again] == [e["verdict"] for e in out["effects"]]
+    for key in ("best_classic", "against_classics"):
+        assert [e.get(key) for e in again] == [e.get(key) for e in out["effects"]]
     np.testing.assert_allclose([e["effect"] for e in again], [e["effect"] for e in out["effects"]],
                                rtol=1e-5)  # fmt: skip
     # the models are found: the second run does not train (its log dir stays empty)
@@ -279,8 +292,195 @@ def test_study_trains_evaluates_and_reports_paired_effects(tmp_path):
     after = runs.read_text().splitlines()
     assert after[: len(before)] == before and len(after) == 2 * len(before) - 1
     assert all(r["model"].endswith("+gate") for r in merged["rows"]
-               if r["study"] == "force_reflection_gated" and r["model"] != "reference")  # fmt: skip
+               if r["study"] == "force_reflection_gated"
+               and study.is_policy(r["model"]))  # fmt: skip
     assert "--merge" in (tmp_path / "out" / "study.md").read_text()
+    # --classics-only: the models' and the reference's episodes kept, the classics' again
+    kept = [r for r in merged["rows"] if not study.is_classic(r["model"])]
+    only = study.main([*argv[:-2], "--classics-only", "--classics", "wave"])
+    again = [r for r in only["rows"] if not study.is_classic(r["model"])]
+    ids = ("study", "profile", "backend", "model", "seed")
+    assert [tuple(r[k] for k in ids) for r in again] == [tuple(r[k] for k in ids) for r in kept]
+    np.testing.assert_allclose([r["rms_force_error_contact"] for r in again],
+                               [r["rms_force_error_contact"] for r in kept], rtol=1e-9)  # fmt: skip
+    # (only the named study's: the gated one keeps its PD episodes)
+    assert {(r["study"], r["model"]) for r in only["rows"] if study.is_classic(r["model"])} == {
+        ("force_reflection", "classic:wave"),
+        ("force_reflection_gated", "classic:pd"),
+    }
+
+
+def _run(seed, value, stable=True, model="m0", **kw):
+    return {"model": model, "seed": seed, "stable": stable, "x": value, **kw}
+
+
+def test_best_classic_paired_comparison_and_verdict_against_the_classics():
+    """The best classic is the lowest mean over its finished runs (a classic unstable in every
+    run is out, the reference counts as predictive PD on the classics' seeds); a learned
+    policy is compared over the runs that both finished, and the verdict reads from both."""
+    from baselines import study
+
+    ref = [_run(s, 4.0 + 0.1 * (s % 3), model="reference") for s in range(10)]
+    pd = [_run(s, 0.10 + 0.01 * s, model="classic:pd") for s in range(3)]
+    wave = [_run(s, 0.01, stable=False, model="classic:wave") for s in range(3)]
+    tdpa = [_run(s, 0.2 + 0.01 * s, model="classic:tdpa") for s in range(3)]
+    learned = [_run(s, 0.18 + 0.001 * m + 0.002 * s, model=f"m{m}") for m in range(3)
+               for s in range(10)]  # fmt: skip
+    sel = ref + pd + wave + tdpa + learned
+    best = study.best_classic(sel, "x")
+    assert best["name"] == "pd" and best["score"] == pytest.approx(0.11)
+    assert (best["stable"], best["runs"]) == (3, 3)
+    # the reference alone: predictive PD on the classics' seeds (0-2)
+    slow = [_run(s, 9.0, model="classic:wave") for s in range(3)]
+    only_ref = study.best_classic(ref + slow, "x")
+    assert only_ref["name"] == "predictive_pd" and only_ref["runs"] == 3
+    assert only_ref["score"] == pytest.approx(np.mean([4.0, 4.1, 4.2]))
+    assert study.best_classic(ref + wave, "x")["name"] == "predictive_pd"
+    assert study.best_classic(ref, "x") is None
+    vs_ref = study.paired(sel, ref, "x")
+    assert vs_ref["n"] == 30 and vs_ref["verdict"] == "better" and vs_ref["high"] < 0
+    vs_pd = study.paired(sel, pd, "x")
+    assert vs_pd["n"] == 9 and vs_pd["verdict"] == "worse" and vs_pd["low"] > 0
+    # runs that did not both finish are left out: learned unstable on seed 1, pd on seed 2
+    sel2 = [{**r, "stable": r["seed"] != 1} if r["model"] == "m0" else r for r in sel]
+    sel2 = [{**r, "stable": False} if r["model"] == "classic:pd" and r["seed"] == 2 else r
+            for r in sel2]  # fmt: skip
+    pd2 = [r for r in sel2 if r["model"] == "classic:pd"]
+    assert study.paired(sel2, pd2, "x")["n"] == 3 * 2 - 1
+    toy = study.Study(key="s", title="", env_id="", config="", scenario="", metric="x",
+                      others=())  # fmt: skip
+    got = study._classic_columns(toy, sel, "x")
+    assert got["best_classic"] == "pd" and got["vs_best_classic_n"] == 9
+    assert got["against_classics"] == "beats the reference only"
+    assert got["policy_finished_mean"] == pytest.approx(np.mean([r["x"] for r in learned]))
+    assert study.against_classics("better", "better") == "beats every classic"
+    assert study.against_classics("better", "no clear change") == "beats the reference only"
+    assert study.against_classics("worse", "worse") == "neither"
+    assert study.against_classics("no clear change", "better") == "neither"
+    assert study.against_classics("n/a", "worse").startswith("undecided: no interval against t")
+    assert study.against_classics("better", "n/a").endswith("the best classic")
+
+
+def _shipped(name: str) -> Path:
+    path = ROOT / "baselines" / "results" / name
+    if not path.exists():
+        pytest.skip(f"{path} not shipped")
+    return path
+
+
+def test_shipped_study_best_classic_and_verdict_recomputed_from_the_runs():
+    """study.csv's best classic, its score and the verdict against the classics, recomputed
+    here from study_runs.csv on their own: every classic on the same seeds, the lowest mean of
+    the named metric over finished runs, the paired changes over runs both finished (a t
+    interval over training seeds). NaN fails every comparison."""
+    from scipy import stats as st
+
+    from baselines import study
+
+    runs = study.read_runs(_shipped("study_runs.csv"))
+    with open(_shipped("study.csv")) as fh:
+        named = [e for e in csv.DictReader(fh) if e["named"] == "True"]
+    assert len(named) == sum(1 + 0 for s in study.STUDIES.values()
+                             for _ in s.profiles) + len(study.STUDIES)  # fmt: skip
+    names = list(study.classics())
+    assert "predictive_pd" in names and "delay_free" not in names and len(names) == 7
+
+    def below_zero(other, sel, metric):
+        by = {r["seed"]: r for r in other}
+        per_seed, n = [], 0
+        for m in sorted({r["model"] for r in sel if study.is_policy(r["model"])}):
+            pairs = [(r[metric], by[r["seed"]][metric]) for r in sel if r["model"] == m
+                     and r["seed"] in by and r["stable"] and by[r["seed"]]["stable"]]  # fmt: skip
+            pairs = [(a, b) for a, b in pairs if math.isfinite(a) and math.isfinite(b)]
+            if pairs:
+                a, b = np.array(pairs).T
+                n += len(pairs)
+                per_seed.append(100 * (a.mean() - b.mean()) / b.mean())
+        if len(per_seed) < 2:
+            return None, n
+        x = np.array(per_seed)
+        high = x.mean() + st.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
+        low = 2 * x.mean() - high
+        return (high < 0, low > 0), n
+
+    verdicts = {}
+    for e in named:
+        sel = [r for r in runs if (r["study"], r["profile"], r["backend"])
+               == (e["study"], e["profile"], e["backend"])]  # fmt: skip
+        metric = e["metric"]
+        classic = [r for r in sel if study.is_classic(r["model"])]
+        assert classic, f"no classic on {e['study']} / {e['profile']} / {e['backend']}"
+        seeds = {r["seed"] for r in classic}
+        scores, of = {}, {}
+        for name in names:
+            if name == "predictive_pd":
+                rows = [r for r in sel if r["model"] == "reference" and r["seed"] in seeds]
+            else:
+                rows = [r for r in classic if r["model"] == f"classic:{name}"]
+            assert sorted(r["seed"] for r in rows) == sorted(seeds), name
+            done = [r[metric] for r in rows if r["stable"] and math.isfinite(r[metric])]
+            if done:
+                scores[name], of[name] = float(np.mean(done)), rows
+        best = min(scores, key=lambda k: (scores[k], names.index(k)))
+        assert e["best_classic"] == best
+        assert math.isclose(float(e["best_classic_score"]), scores[best], rel_tol=1e-9)
+        k, n = (int(v) for v in e["best_classic_stable"].split("/"))
+        assert (k, n) == (sum(r["stable"] for r in of[best]), len(seeds))
+        ref = [r for r in sel if r["model"] == "reference"]
+        vs_ref, n_ref = below_zero(ref, sel, metric)
+        vs_best, n_best = (vs_ref, n_ref) if best == "predictive_pd" else below_zero(
+            of[best], sel, metric)  # fmt: skip
+        assert int(float(e["vs_reference_n"])) == n_ref
+        assert int(float(e["vs_best_classic_n"])) == n_best
+        if vs_ref is None or vs_best is None:
+            assert e["against_classics"].startswith("undecided"), e
+            assert not (vs_ref and vs_ref[0] and vs_best and vs_best[0])
+        elif vs_ref[0] and vs_best[0]:
+            assert e["against_classics"] == "beats every classic"
+        elif vs_ref[0]:
+            assert e["against_classics"] == "beats the reference only"
+        else:
+            assert e["against_classics"] == "neither"
+        # the learned policy's and the reference's unstable runs, counted on their own
+        pol = [r for r in sel if study.is_policy(r["model"])]
+        assert e["stable"] == f"{sum(r['stable'] for r in pol)}/{len(pol)}"
+        assert e["reference_stable"] == f"{sum(r['stable'] for r in ref)}/{len(ref)}"
+        verdicts[e["study"], e["profile"], e["backend"]] = (best, e["against_classics"])
+    # issue 31: a PD scheme, not predictive PD, is the classic to beat on the force reflection
+    best, word = verdicts["force_reflection", "case2 (trained)", "numpy"]
+    assert best not in ("predictive_pd", "none finished") and word == "beats the reference only"
+
+
+def test_shipped_study_gate_counts_the_unstable_runs_with_and_without_it():
+    """The gate table's unstable runs, per study, and its paired change over the runs that
+    both finished, recomputed from study_runs.csv."""
+    import warnings
+
+    from baselines import study
+
+    runs = study.read_runs(_shipped("study_runs.csv"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no "Mean of empty slice"
+        got = study.gate_rows(runs)
+        for s in study.STUDIES.values():
+            study.effects(s, [r for r in runs if r["study"] == s.key])
+    assert {r["study"] for r in got} == {"force_reflection_gated", "lossy_gated"}
+    for g in got:
+        for key, who in (("gated_unstable", g["study"]), ("ungated_unstable", g["ungated"])):
+            cell = [r for r in runs if study.is_policy(r["model"])
+                    and (r["study"], r["profile"], r["backend"])
+                    == (who, g["profile"], g["backend"])]  # fmt: skip
+            assert cell and g[key] == f"{sum(not r['stable'] for r in cell)}/{len(cell)}"
+        plain = {(r["training_seed"], r["seed"]): r for r in runs
+                 if r["study"] == g["ungated"] and r["profile"] == g["profile"]
+                 and r["backend"] == g["backend"] and study.is_policy(r["model"])}  # fmt: skip
+        both = [r for r in runs if r["study"] == g["study"] and r["profile"] == g["profile"]
+                and r["backend"] == g["backend"] and study.is_policy(r["model"])
+                and r["stable"] and plain[(r["training_seed"], r["seed"])]["stable"]]  # fmt: skip
+        assert g["n"] == len(both) > 0
+    random_ = next(g for g in got if g["study"] == "force_reflection_gated"
+                   and g["profile"].startswith("random"))  # fmt: skip
+    assert (random_["ungated_unstable"], random_["gated_unstable"]) == ("7/50", "3/50")
 
 
 def test_study_verdict_and_interval():
