@@ -71,7 +71,7 @@ nav:
   - Stability certificates: stability.md
   - Results:
       - Benchmark: benchmark.md
-      - The literature's baselines on one grid: grid.md
+      - "The grid: outcomes, boundaries, certificates": grid.md
       - Robustness: robustness.md
       - Speed: speed.md
   - Learned policies:

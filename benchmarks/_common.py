@@ -34,7 +34,7 @@ from tqdm import tqdm
 
 from teleop_gym import defaults
 from teleop_gym.control import Gains
-from teleop_gym.metrics import SUMMARY_KEYS
+from teleop_gym.metrics import OUTCOME_KEYS, SUMMARY_KEYS
 from teleop_gym.parallel import TaskFailure, run_tasks
 from teleop_gym.runner import delay_free_deviation, run_config
 from teleop_gym.scenarios import get_scenario
@@ -67,10 +67,21 @@ _DECIMATE = 10  # plot every 10th tick (10 ms): smooth at the figures' size, 10x
 
 @dataclass(frozen=True)
 class Play:
-    """One simulation. ``delay``: None (the scenario's), a constant (s), or
-    ``(mean, amplitude)`` (s) of ``T(t) = mean + amplitude sin t``. ``impedance``: the factor
-    on Mbar, Bbar of eq (40). ``noise_std`` (N m): the operator's torque noise. ``loss``: the
-    probability that a packet is lost, each way (Bernoulli; needs a ``delay``)."""
+    """One simulation. ``delay``: None (the scenario's), a constant (s), ``(mean, amplitude)``
+    (s) of ``T(t) = mean + amplitude sin t``, or ``("triangle", t_min, t_max, rate)`` (s, s, 1)
+    of a triangle wave whose slope is ``+-rate`` (the channel's :class:`TriangleDelay`).
+    ``impedance``: the factor on Mbar, Bbar of eq (40). ``noise_std`` (N m): the operator's
+    torque noise. ``loss`` (needs a ``delay``): the probability that a packet is lost, each
+    way (Bernoulli), ``("gilbert_elliott", rate, burst)``: bursty loss of long-run ``rate``
+    and mean burst ``burst`` packets (1 ms each), or ``("packet_rate", every)``: one packet in
+    ``every`` sent (a ``1000 / every`` Hz network).
+
+    The regime knobs (the discriminating grid, docs/grid.md): ``compensation`` (predictive
+    PD's ``auto``, ``measured`` or ``max``), ``bbar`` the factor on the target damping Bbar
+    alone, ``coupling`` the factor on Kp and Kd, ``kd`` a further factor on Kd (0.01: a
+    nearly position-only coupling), ``wall_stiffness`` (N/m; None: the default) and
+    ``operator_stiffness`` the factor on the scripted operator's stiffness K (its damping B
+    scales by its square root: the same damping ratio)."""
 
     scenario: str
     controller: str
@@ -80,17 +91,31 @@ class Play:
     backend: str = "pybullet"
     duration: float | None = None
     noise_std: float = 0.0
-    loss: float = 0.0
+    loss: Any = 0.0
+    compensation: str = "auto"
+    bbar: float = 1.0
+    coupling: float = 1.0
+    kd: float = 1.0
+    wall_stiffness: float | None = None
+    operator_stiffness: float = 1.0
 
     def delay_spec(self) -> Any:
         delay = self.delay
-        if isinstance(delay, tuple):
+        if isinstance(delay, tuple) and delay and delay[0] == "triangle":
+            _, t_min, t_max, rate = delay
+            delay = {"type": "triangle", "t_min": t_min, "t_max": t_max, "rate_max": rate}
+        elif isinstance(delay, tuple):
             mean, amplitude = delay
             delay = float(mean) if amplitude == 0 else {
                 "type": "sinusoid", "mean": mean, "amplitude": amplitude}  # fmt: skip
         if self.loss:
             if delay is None:
                 raise ValueError(f"a play with loss {self.loss!r} needs an explicit delay")
+            if isinstance(self.loss, tuple) and self.loss[0] == "packet_rate":
+                return {"delay": delay, "loss": {"type": "packet_rate", "every": self.loss[1]}}
+            if isinstance(self.loss, tuple):
+                kind, rate, burst = self.loss
+                return {"delay": delay, "loss": {"type": kind, "rate": rate, "burst": burst}}
             return {"delay": delay, "loss": float(self.loss)}
         return delay
 
@@ -147,6 +172,8 @@ def canonical(p: Play) -> Play:
         controller=controller,
         delay=0.0,
         loss=0.0,
+        # at T = 0 without loss every compensation mode is the delay-free controller
+        compensation="auto" if controller == "delay_free" else p.compensation,
     )
 
 
@@ -197,7 +224,7 @@ def _result(series, metrics, figures, wall_s: float, cpu_s: float,
         drawn[path] = buffer.getvalue()
     return {
         "figures": drawn,
-        "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, "lemma2_certified")},
+        "metrics": {k: metrics[k] for k in (*SUMMARY_KEYS, *OUTCOME_KEYS, "lemma2_certified")},
         "simulated_s": float(metrics["simulated_s"]),
         "series": {k: series[k] for k in ("t", "q_m", "q_s")} if keep else None,
         "wall_s": wall_s,
@@ -212,15 +239,28 @@ def batchable(p: Play) -> bool:
     return p.backend == "numpy" and p.controller in ENGINE_CONTROLLERS
 
 
-def play_config(p: Play):
-    """The :class:`~teleop_gym.config.TeleopConfig` that :func:`play` runs for ``p``."""
+def play_config(p: Play, controller: Any = None):
+    """The :class:`~teleop_gym.config.TeleopConfig` that :func:`play` runs for ``p``;
+    ``controller`` (a Controller or factory) replaces ``p.controller`` (a user's, e.g.
+    :func:`benchmarks.grid.evaluate`)."""
     from teleop_gym.config import TeleopConfig
 
     gains = Gains().scaled_impedance(p.impedance) if p.impedance != 1.0 else None
+    if (p.bbar, p.coupling, p.kd) != (1.0, 1.0, 1.0):
+        g = gains or Gains()
+        gains = g.replace(Bbar_m=g.Bbar_m * p.bbar, Bbar_s=g.Bbar_s * p.bbar,
+                          Kp=g.Kp * p.coupling, Kd=g.Kd * p.coupling * p.kd)  # fmt: skip
+    operator = {"noise_std": p.noise_std} if p.noise_std else {}
+    if p.operator_stiffness != 1.0:
+        scripted = get_scenario(p.scenario).make_operator()
+        operator["stiffness"] = scripted.K * p.operator_stiffness
+        operator["damping"] = scripted.B * math.sqrt(p.operator_stiffness)
+    wall = {} if p.wall_stiffness is None else {"wall_stiffness": float(p.wall_stiffness)}
     return TeleopConfig.make(
-        p.scenario, controller=_controller(p.controller), delay=p.delay_spec(), backend=p.backend,
-        gains=gains, duration=p.duration,
-        operator_kwargs={"noise_std": p.noise_std} if p.noise_std else None,
+        p.scenario, controller=_controller(p.controller) if controller is None else controller,
+        delay=p.delay_spec(), backend=p.backend, gains=gains, duration=p.duration,
+        compensation=p.compensation,
+        operator_kwargs=operator or None, **wall,
     )  # fmt: skip
 
 
@@ -282,7 +322,7 @@ def deviation(p: Play, results: dict[Play, dict]) -> float:
 
 def failed(p: Play, failure: TaskFailure) -> dict[str, Any]:
     """The result slot of a play whose run raised: every metric NaN, no series."""
-    metrics = {k: math.nan for k in (*SUMMARY_KEYS, "lemma2_certified")}
+    metrics = {k: math.nan for k in (*SUMMARY_KEYS, *OUTCOME_KEYS, "lemma2_certified")}
     return {"metrics": metrics, "simulated_s": 0.0, "series": None, "figures": {},
             "wall_s": 0.0, "cpu_s": 0.0, "failure": failure}  # fmt: skip
 
@@ -332,13 +372,7 @@ def run_plays(
         side = side_work() if side_work and side_future is None else None
         done = run_tasks(play, tasks, labels, workers=workers, ray=ray, progress=bar.update)
         if batched:
-            try:
-                done += play_batch(batched, drawings, series=series, progress=bar.update)
-            except Exception as err:  # noqa: BLE001 - every play of the batch fails, reported
-                import traceback
-
-                done += [TaskFailure(_label(p), repr(err), traceback.format_exc())
-                         for p in batched]  # fmt: skip
+            done += _run_batched(batched, drawings, series, workers if ray is None else 1, bar)
         side = side_future.result() if side_future else side
     bar.close()
     results: dict[Play, dict] = {}
@@ -349,13 +383,66 @@ def run_plays(
     return results, side
 
 
+BATCH_CHUNK = 64  # envs per engine of play_batch
+
+
+def _batch_task(plays: Sequence[Play], drawings, series: bool) -> list[Any]:
+    """One chunk of :func:`play_batch` in a worker process, on one numba thread (the
+    processes share the cores)."""
+    import numba
+
+    numba.set_num_threads(1)
+    return play_batch(plays, drawings, chunk=BATCH_CHUNK, series=series)
+
+
+def _run_batched(batched: Sequence[Play], drawings, series: bool, workers: int, bar) -> list:
+    """:func:`play_batch` over ``batched``; with ``workers > 1``, its chunks in that many
+    processes. The chunks are the same either way (the plays sorted by length, then cut every
+    :data:`BATCH_CHUNK`) and an env's run does not depend on the others of its engine, so the
+    results do not depend on ``workers``. A chunk that raises fails its plays, reported."""
+    import traceback
+
+    def failed_all(plays, err, tb):
+        return [TaskFailure(_label(p), repr(err), tb) for p in plays]
+
+    if workers == 1 or len(batched) <= BATCH_CHUNK:
+        try:
+            return play_batch(batched, drawings, chunk=BATCH_CHUNK, series=series,
+                              progress=bar.update)  # fmt: skip
+        except Exception as err:  # noqa: BLE001 - every play of the batch fails, reported
+            return failed_all(batched, err, traceback.format_exc())
+    order = sorted(range(len(batched)), key=lambda i: play_duration(batched[i]))
+    chunks = [order[i : i + BATCH_CHUNK] for i in range(0, len(order), BATCH_CHUNK)]
+    tasks = [([batched[i] for i in c], {batched[i]: drawings.get(batched[i], ()) for i in c},
+              series) for c in chunks]  # fmt: skip
+    labels = [f"batch of {len(c)} plays from {_label(batched[c[0]])}" for c in chunks]
+    sizes = iter([len(c) for c in chunks])
+    done = run_tasks(_batch_task, tasks, labels, workers=workers,
+                     progress=lambda: bar.update(next(sizes, 0)))  # fmt: skip
+    out: list[Any] = [None] * len(batched)
+    for c, result in zip(chunks, done, strict=True):
+        for k, i in enumerate(c):
+            if isinstance(result, TaskFailure):
+                out[i] = TaskFailure(_label(batched[i]), result.error, result.traceback)
+            else:
+                out[i] = result[k]
+    return out
+
+
 def _label(p: Play) -> str:
     """The benchmark cell of a play, as a failure report names it."""
     delay = "scenario delay" if p.delay is None else f"delay {p.delay!r}"
     if p.loss:
-        delay += f" / loss {p.loss:g}"
+        delay += f" / loss {p.loss!r}"
+    knobs = [f"{k} {getattr(p, k)!r}" for k, default in _KNOBS.items() if getattr(p, k) != default]
+    if knobs:
+        delay += " / " + " / ".join(knobs)
     return (f"{p.scenario} / {p.controller} / seed {p.seed} / {delay} / impedance "
             f"{p.impedance:g} / {p.backend}")  # fmt: skip
+
+
+_KNOBS = {"compensation": "auto", "bbar": 1.0, "coupling": 1.0, "kd": 1.0,
+          "wall_stiffness": None, "operator_stiffness": 1.0}  # fmt: skip
 
 
 def play_duration(p: Play) -> float:

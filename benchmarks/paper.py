@@ -605,14 +605,22 @@ def results_readme(cfg: Config) -> str:
         "| `stats_paired.csv` | paired by seed: predictive PD minus PD and minus the oracle, per "
         "case, for the coordination and force errors, mean and 95 % interval |",
         "| `timing.json` | wall time, simulated seconds per wall second |",
-        "| `grid_runs.csv` | `python -m benchmarks.grid`: one row per (controller, task, delay "
-        "kind, round trip, loss, seed) with every metric |",
-        "| `grid.csv`, `grid.md`, `grid.json` | per cell: stable seeds, mean and 95 % interval of "
-        "the task's score, the network's minimum energy, the transparency; the leaderboard; "
-        "timing and certificates |",
-        "| `fig_grid.png`, `fig_passivity.png` | stability-region heat maps per controller with "
-        "the Lemma 2 and gain-condition boundaries; port and network energies of one contact "
-        "run per controller |",
+        "| `grid_runs.csv` | `python -m benchmarks.grid`: one row per (part, controller, "
+        "task, setting, delay kind, round trip, loss, seed) with every metric, the outcome "
+        "measures and the outcome |",
+        "| `grid.csv`, `grid_leaderboard.csv`, `grid.md`, `grid.json` | per cell: runs per "
+        "outcome, the worst outcome, mean and 95 % interval of the task's score and of the "
+        "delay's cost over the runs scored (`n_scored`), the network's minimum energy, the "
+        "transparency; the leaderboard with bootstrap rank intervals; timing, configuration "
+        "and findings |",
+        "| `grid_boundaries.csv`, `grid_zwidth.csv`, `grid_certificates.csv` | per (task, "
+        "setting, controller) the largest one-way delay survived; per (controller, delay) the "
+        "stiffest wall rendered; per delay cell Lemma 2, what it covers and predictive PD's "
+        "outcomes |",
+        "| `fig_grid.png`, `fig_boundaries.png`, `fig_mechanism.png`, `fig_passivity.png` | "
+        "outcome maps per controller with the Lemma 2 cells outlined; boundaries and Z-width; "
+        "one certified run that diverges; port and network energies of one contact run per "
+        "controller |",
         "",
         "## Columns and units",
         "",

@@ -38,6 +38,7 @@ from .channel import (
     BernoulliLoss,
     ConstantDelay,
     GilbertElliottLoss,
+    PacketRate,
     RandomSmoothDelay,
     SinusoidalDelay,
     TraceDelay,
@@ -425,6 +426,10 @@ class BatchEngine:
                                                  loss.loss_bad)  # fmt: skip
             st[ib + L.BAD] = int(loss._bad)
             streams[0] = loss._u
+        elif type(loss) is PacketRate:
+            pi[L.Q_LOSS + l] = L.PACKET_RATE
+            pf[pb + L.LOSS] = loss.every
+            st[ib + L.BAD] = loss._count
         else:
             raise Unsupported(UNSUPPORTED.format(what=f"a loss model {type(loss).__name__}"))
         if link.jitter:

@@ -69,6 +69,7 @@ __all__ = [
     "GilbertElliottLoss",
     "Link",
     "LossModel",
+    "PacketRate",
     "Packet",
     "RandomSmoothDelay",
     "SinusoidalDelay",
@@ -678,18 +679,49 @@ class GilbertElliottLoss(LossModel):
         )
 
 
+class PacketRate(LossModel):
+    """A network slower than the tick: one packet in ``every`` is sent, the others never
+    leave (they count as lost), so packets go out at ``1 / (every dt)`` Hz, 100 Hz for
+    ``every=10`` at 1 kHz. Deterministic: the first packet after a reset goes, then every
+    ``every``-th; the receiver holds the newest one in between (up to ``(every - 1) dt`` of
+    extra delay, a zero-order hold at the packet rate)."""
+
+    def __init__(self, every: int) -> None:
+        self.every = checks.count("packet period every", every)
+        if self.every < 2:
+            raise ValueError(
+                f"packet period every must be >= 2 ticks (1 is every tick: no loss model), "
+                f"actual value: {every!r}"
+            )
+        self.rate = 1.0 - 1.0 / self.every
+        self._count = 0
+
+    def reset(self, rng: np.random.Generator) -> None:  # noqa: ARG002 - deterministic
+        self._count = 0
+
+    def lost(self) -> bool:
+        count = self._count
+        self._count = count + 1 if count + 1 < self.every else 0
+        return count != 0
+
+    def __repr__(self) -> str:
+        return f"PacketRate(every={self.every!r})"
+
+
 _LOSS_TYPES: dict[str, type[LossModel]] = {
     "bernoulli": BernoulliLoss,
     "gilbert_elliott": GilbertElliottLoss,
     "gilbert": GilbertElliottLoss,
+    "packet_rate": PacketRate,
 }
 
 
 def make_loss(spec: Any) -> LossModel | None:
     """A loss model from a spec: ``None`` or ``0`` (no loss), a probability (Bernoulli), a dict
     ``{"type": "bernoulli", "p": ...}``, ``{"type": "gilbert_elliott", "p_gb": ..., "p_bg":
-    ..., "loss_good": ..., "loss_bad": ...}`` or ``{"type": "gilbert_elliott", "rate": ...,
-    "burst": ...}``, or a :class:`LossModel` (returned as is)."""
+    ..., "loss_good": ..., "loss_bad": ...}``, ``{"type": "gilbert_elliott", "rate": ...,
+    "burst": ...}`` or ``{"type": "packet_rate", "every": ...}`` (:class:`PacketRate`), or a
+    :class:`LossModel` (returned as is)."""
     if spec is None or isinstance(spec, LossModel):
         return spec
     if isinstance(spec, (int, float, np.integer, np.floating)) and not isinstance(spec, bool):

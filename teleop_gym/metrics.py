@@ -62,6 +62,8 @@ __all__ = [
     "CONTACT_THRESHOLD",
     "STABILITY_BOUND",
     "STOP_TOLERANCE",
+    "OUTCOMES",
+    "OUTCOME_KEYS",
     "SUMMARY_KEYS",
     "UNITS",
     "DelayFreeDeviation",
@@ -76,6 +78,7 @@ __all__ = [
     "transparency",
     "instability",
     "operator_power",
+    "outcome",
     "prediction_error_rms",
     "rms",
     "rms_coordination_error",
@@ -157,6 +160,102 @@ UNITS = {
     "transparency_static": "1",
     "transparency_lowfreq": "1",
 }
+
+# --- outcomes of a run (docs/design.md section 18) ------------------------------------------
+# The measures summarize() adds beside SUMMARY_KEYS, from which outcome() classifies a run.
+OUTCOME_KEYS = (
+    "growth_ratio",  # 1: peak |X| over the last third of the growth window / its middle third
+    "late_peak_X",  # rad, rad/s: peak |X| over the last third of the growth window
+    "residual_motion",  # rad/s: RMS |[dq_m; dq_s]| over the run's last RESIDUAL_WINDOW s
+    "residual_decay",  # 1: that RMS / the RMS over the RESIDUAL_WINDOW s before it
+    "residual_reversals",  # 1: sign changes of the most reversing moving joint velocity over
+    # the last 2 RESIDUAL_WINDOW s
+    "rms_force_contact",  # N m: RMS |tau_env| over the contact samples (what is to be reflected)
+    "rms_motion_free",  # rad: RMS |q_m - mean q_m| over the free samples (what is to be followed)
+)
+# From best to worst; a cell of several runs takes its worst run's outcome.
+OUTCOMES = ("stable", "degraded", "oscillating", "growing", "diverged")
+GROWTH_RATIO = 2.0  # the envelope of |X| at least doubled from the middle to the last third ...
+GROWTH_FLOOR = 0.5  # ... and ends above this |X| (rad, rad/s): not a ripple of the noise floor
+RESIDUAL_WINDOW = 3.0  # s, the run's end (at least 5 s after the operator let go)
+RESIDUAL_MOTION = 0.05  # rad/s RMS: the arms still move this fast ...
+RESIDUAL_DECAY = 0.5  # ... did not halve over the window before ...
+RESIDUAL_REVERSALS = 3  # ... and goes back and forth (a joint moving at >= half RESIDUAL_MOTION
+# RMS over the last 2 RESIDUAL_WINDOW s reverses at least 3 times there: 1.5 cycles in 6 s,
+# >= 0.25 Hz, a delay-induced cycle of a 1-2 s round trip included): an oscillation that is
+# sustained or decays with a time constant of 4.3 s or more, not an arm coasting to rest
+UNITS_OUTCOME = {"growth_ratio": "1", "late_peak_X": "rad, rad/s", "residual_motion": "rad/s",
+                 "residual_decay": "1", "residual_reversals": "1", "rms_force_contact": "N m",
+                 "rms_motion_free": "rad"}  # fmt: skip
+
+
+def outcome(m: Mapping[str, Any], contact: bool) -> str:
+    """The outcome of one run from its :func:`summarize` measures, the first that applies:
+
+    - ``diverged``: a sample non-finite or ``|X| >= STABILITY_BOUND`` (``stable`` False);
+    - ``growing``: over the growth window (the scenario's longest phase, the push or the free
+      motion, where the operator's input is stationary) the ``|X|`` envelope grew
+      (``growth_ratio >= GROWTH_RATIO``) to ``late_peak_X >= GROWTH_FLOOR``: bounded only
+      because the phase ended;
+    - ``oscillating``: after the operator let go the arms do not come to rest
+      (``residual_motion >= RESIDUAL_MOTION`` over the last ``RESIDUAL_WINDOW`` s), their
+      motion does not die out (``residual_decay >= RESIDUAL_DECAY``) and it goes back and
+      forth (``residual_reversals >= RESIDUAL_REVERSALS``): a limit cycle, not an arm that
+      coasts to rest slowly on a lightly damped impedance layer;
+    - ``degraded``: bounded and at rest, but the error is as large as the signal: in contact
+      (``contact``) the RMS force error reaches the RMS wall torque it should reflect, or no
+      sample touched the wall; in free motion the RMS position error reaches the RMS motion
+      the slave should follow;
+    - ``stable``: none of these.
+
+    A NaN measure (e.g. no release, so no residual motion) does not trigger its outcome."""
+    if not m["stable"] or not math.isfinite(float(m["max_abs_X"])):
+        return "diverged"
+    if m["growth_ratio"] >= GROWTH_RATIO and m["late_peak_X"] >= GROWTH_FLOOR:
+        return "growing"
+    if (
+        m["residual_motion"] >= RESIDUAL_MOTION
+        and m["residual_decay"] >= RESIDUAL_DECAY
+        and m["residual_reversals"] >= RESIDUAL_REVERSALS
+    ):
+        return "oscillating"
+    if contact:
+        err = float(m["rms_force_error_contact"])
+        if not math.isfinite(err) or err >= m["rms_force_contact"]:
+            return "degraded"
+    elif m["rms_position_error_free"] >= m["rms_motion_free"]:
+        return "degraded"
+    return "stable"
+
+
+def _outcome_measures(t, X_norm, dq_m, dq_s, window, t_release) -> dict[str, float]:
+    """``growth_ratio``, ``late_peak_X``, ``residual_motion``, ``residual_decay`` and
+    ``residual_reversals`` of :data:`OUTCOME_KEYS`; ``window`` (bool mask) the growth
+    window."""
+    idx = np.flatnonzero(window & np.isfinite(X_norm))
+    growth = late = math.nan
+    if idx.size >= 3:
+        n = idx.size
+        mid, last = X_norm[idx[n // 3 : 2 * n // 3]], X_norm[idx[2 * n // 3 :]]
+        late = float(np.max(last))
+        peak = float(np.max(mid))
+        growth = late / peak if peak > 0 else (math.inf if late > 0 else 1.0)
+    residual = decay = reversals = math.nan
+    if t_release is not None and t[-1] - t_release >= 2 * RESIDUAL_WINDOW - _TIME_TOL:
+        v = np.column_stack([np.asarray(dq_m), np.asarray(dq_s)])
+        speed_sq = np.sum(v * v, axis=1)
+        tail = t > t[-1] - RESIDUAL_WINDOW + _TIME_TOL
+        before = (t > t[-1] - 2 * RESIDUAL_WINDOW + _TIME_TOL) & ~tail
+        residual = float(np.sqrt(np.mean(speed_sq[tail])))
+        earlier = float(np.sqrt(np.mean(speed_sq[before])))
+        decay = residual / earlier if earlier > 0 else math.nan
+        both = v[tail | before].T
+        moving = [c for c in both if np.sqrt(np.mean(c * c)) >= 0.5 * RESIDUAL_MOTION]
+        signs = [np.sign(c)[c != 0] for c in moving]  # a sample at exactly 0 is no reversal
+        reversals = float(max((np.sum(g[1:] != g[:-1]) for g in signs), default=0))
+    return {"growth_ratio": growth, "late_peak_X": late, "residual_motion": residual,
+            "residual_decay": decay, "residual_reversals": reversals}  # fmt: skip
+
 
 # Slack when comparing times built as k * dt, so that 40.000000000000004 - 35 counts as 5.
 _TIME_TOL = 1e-9
@@ -420,8 +519,9 @@ def stability(
     """Boundedness of ``X = [dq_m; dq_s; q_m - q_s]`` (eq 31; rad/s and rad).
 
     Returns ``stable`` (every sample finite and ``|X| < bound``), ``max_abs_X`` (the largest
-    Euclidean norm ``|X_k|``; ``inf`` if any sample is non-finite) and ``first_failure`` (index
-    of the first non-finite or out-of-bound sample, or None).
+    Euclidean norm ``|X_k|``; ``inf`` if any sample is non-finite), ``first_failure`` (index
+    of the first non-finite or out-of-bound sample, or None) and ``norm_X`` (``|X_k|`` per
+    sample, ``inf`` where non-finite).
     """
     arrays = {
         "q_m": _series("q_m", q_m),
@@ -437,7 +537,8 @@ def stability(
     failed = norm_X >= bound
     first = int(np.argmax(failed)) if np.any(failed) else None
     max_abs_X = float(np.max(norm_X)) if norm_X.size else 0.0
-    return {"stable": first is None, "max_abs_X": max_abs_X, "first_failure": first}
+    return {"stable": first is None, "max_abs_X": max_abs_X, "first_failure": first,
+            "norm_X": norm_X}  # fmt: skip
 
 
 def operator_power(tau_op: Any, dq_m: Any) -> np.ndarray:
@@ -618,6 +719,13 @@ def _literature(series, t, driven, contact_window, static, contact_threshold, wa
     out["rms_position_error_contact"], out["peak_position_error_contact"] = _rms_peak(e, contact)
     out["rms_force_error_free"] = _rms_peak(f, free)[0]
     out["rms_force_error_contact"], out["peak_force_error_contact"] = _rms_peak(f, contact)
+    out["rms_force_contact"] = _rms_peak(tau_env, contact)[0]
+    q_free = q_m[free]
+    out["rms_motion_free"] = (
+        float(np.sqrt(np.mean(np.sum((q_free - q_free.mean(axis=0)) ** 2, axis=1))))
+        if q_free.size
+        else math.nan
+    )
     out["energy_operator"] = float(energy(t, operator_power(tau_op, series["dq_m"]))[-1])
     out["energy_environment"] = float(energy(t, operator_power(tau_env, series["dq_s"]))[-1])
     out["energy_network_final"] = out["energy_network_min"] = math.nan
@@ -655,15 +763,18 @@ def summarize(
     wall_distance: float | None = None,
     params=None,
     dt: float | None = None,
+    growth_window: tuple[float, float] | None = None,
 ) -> dict[str, float | bool]:
-    """Every scalar metric of one run, keyed by :data:`SUMMARY_KEYS` (units in :data:`UNITS`).
+    """Every scalar metric of one run, keyed by :data:`SUMMARY_KEYS` (units in :data:`UNITS`),
+    then the measures of :data:`OUTCOME_KEYS` from which :func:`outcome` classifies the run.
 
     ``series`` holds ``t, q_m, dq_m, q_s, dq_s, tau_op, tau_env`` and optionally ``zhat`` with
     ``z`` (prediction and truth) and ``q_m_free`` with ``q_s_free`` (the delay-free run).
     ``window`` (s) is the driven window, default the whole run, used for the coordination and
     delay-free RMS; ``t_release`` (s) the time the operator lets go, None if never;
     ``contact_window`` (s) limits the static-contact search, default the whole run (free motion
-    finds none, as ``|tau_env|`` stays below ``contact_threshold``).
+    finds none, as ``|tau_env|`` stays below ``contact_threshold``); ``growth_window`` (s)
+    where :func:`outcome` looks for a growing ``|X|``, default the driven window.
 
     The literature's measures (``*_position_error_*``, ``*_force_error_*``, energies,
     transparency; docs/design.md section 16) split the driven window into samples without
@@ -712,6 +823,10 @@ def summarize(
     if "zhat" in series:
         pred = prediction_error_rms(series["zhat"], series["z"])
     stab = stability(q_m, series["dq_m"], q_s, series["dq_s"], bound=bound)
+    literature = _literature(
+        series, t, driven, contact_window, static, contact_threshold, wall_distance, params, dt
+    )
+    outcome_inputs = {k: literature.pop(k) for k in ("rms_force_contact", "rms_motion_free")}
     return {
         "rms_coordination_error": rms_coordination_error(t, q_m, q_s, window),
         "final_coordination_error": final,
@@ -725,9 +840,16 @@ def summarize(
         "time_on_stop_master": time_on_stop(t, q_m),
         "time_on_stop_slave": time_on_stop(t, q_s),
         "min_stop_margin": min(stop_margin(q_m), stop_margin(q_s)),
-        **_literature(
-            series, t, driven, contact_window, static, contact_threshold, wall_distance, params, dt
-        ),
+        **literature,
+        **_outcome_measures(
+            t,
+            stab["norm_X"],
+            series["dq_m"],
+            series["dq_s"],
+            driven if growth_window is None else window_mask(t, *growth_window),
+            t_release,
+        ),  # fmt: skip
+        **outcome_inputs,
     }
 
 

@@ -267,7 +267,7 @@ def summarize_series(
     s = dict(series)
     keep = np.isfinite(s["q_s"]).all(axis=1)
     if not keep.any():  # unstable from the first tick: nothing to measure
-        summary = {k: math.nan for k in metrics.SUMMARY_KEYS}
+        summary = {k: math.nan for k in (*metrics.SUMMARY_KEYS, *metrics.OUTCOME_KEYS)}
         summary.update(stable=False, simulated_s=float(duration))
         return summary
     if not keep.all():  # (a stable run keeps every tick: no copy of its series)
@@ -306,10 +306,23 @@ def summarize_series(
         wall_distance=wall_distance,
         params=params,
         dt=dt,
+        growth_window=None if whole else growth_window(sc, end),
     )
     summary["stable"] = bool(summary["stable"]) and bool(keep.all())
     summary["simulated_s"] = float(duration)
     return summary
+
+
+def growth_window(sc: Scenario, end: float) -> tuple[float, float] | None:
+    """The window over which :func:`teleop_gym.metrics.outcome` looks for a growing ``|X|``:
+    the scenario's longest phase (the push, or the free motion), where the operator's input is
+    stationary, cut at ``end`` (s); None (the driven window) when no phase lasts 3 s."""
+    phases = [(min(p.t_end, end) - p.t_start, p.t_start, min(p.t_end, end)) for p in sc.phases
+              if p.kind not in ("release",) and p.t_start < end]  # fmt: skip
+    if not phases or max(phases)[0] < 3.0:
+        return None
+    _, start, stop = max(phases)
+    return (start, stop)
 
 
 _SUMMARY_INPUTS = (

@@ -64,6 +64,7 @@ def test_every_paper_case_and_controller_equals_the_per_env_path() -> None:
 CHANNELS = {
     "asymmetric_bursty_jitter": {"forward": "case1", "backward": 0.2, "jitter": 0.002,
                                  "loss": {"type": "gilbert_elliott", "rate": 0.05, "burst": 4}},
+    "packet_rate_100hz": {"delay": 0.05, "loss": {"type": "packet_rate", "every": 10}},
     "bernoulli_loss": {"delay": "case2", "loss": 0.2},
     "random_smooth": {"type": "random", "t_max": 0.6, "rate_max": 0.5, "t_min": 0.05},
     "triangle": {"type": "triangle", "t_min": 0.1, "t_max": 0.5, "rate_max": 0.9},

@@ -223,6 +223,25 @@ def test_gilbert_elliott_rate_and_bursts():
     assert lost.mean() > 0 and BernoulliLoss(0.1).rate == 0.1
 
 
+def test_packet_rate_sends_one_packet_in_every_and_holds_it():
+    """A 100 Hz network at 1 kHz behind a 3-tick delay: at tick n the receiver holds the
+    packet of the newest tick j <= n - 3 with j % 10 == 0 (the first after reset goes), the
+    other nine in ten count as lost, and a reset starts the schedule over."""
+    from teleop_gym.channel import PacketRate
+
+    n = 200
+    link = Link(0.003, loss={"type": "packet_rate", "every": 10})
+    s = stamps(run_link(link, n, seed=3))
+    k = np.arange(n)
+    expected = np.where(k >= 3, ((k - 3) // 10) * 10, -1)
+    assert np.array_equal(s, expected)
+    assert link.n_sent == n and link.n_lost == n - 20
+    loss = PacketRate(4)
+    assert [loss.lost() for _ in range(6)] == [False, True, True, True, False, True]
+    loss.reset(np.random.default_rng(0))
+    assert loss.lost() is False and loss.rate == 0.75
+
+
 def test_gilbert_elliott_at_the_shortest_burst():
     """The documented minimum burst ``rate / (1 - rate)`` is accepted (p_gb = 1: a lost packet
     always follows a received one), not refused because the quotient rounds above 1 (found by
@@ -528,6 +547,8 @@ def test_trace_spacing_must_be_multiple_of_dt():
         ({"type": "gilbert_elliott", "rate": 0.1, "burst": 0.5}, "burst"),
         ({"type": "gilbert_elliott", "rate": 0.6, "burst": 1.2}, "needs a mean burst >="),
         ({"type": "gilbert_elliott", "rate": 0.1, "burst": 2, "p_bg": 0.1}, "unknown key"),
+        ({"type": "packet_rate", "every": 1}, ">= 2 ticks"),
+        ({"type": "packet_rate", "every": 2.5}, "every"),
     ],
 )
 def test_invalid_loss(loss, match):

@@ -118,6 +118,7 @@ def test_every_controller_in_free_motion_and_contact(controller, backend) -> Non
 CHANNELS = {
     "asymmetric_bursty_jitter": {"forward": "case1", "backward": 0.2, "jitter": 0.002,
                                  "loss": {"type": "gilbert_elliott", "rate": 0.05, "burst": 4}},
+    "packet_rate_100hz": {"delay": 0.05, "loss": {"type": "packet_rate", "every": 10}},
     "bernoulli_loss_time_varying": {"delay": "case2", "loss": 0.3},
     "random_smooth": {"type": "random", "t_max": 0.6, "rate_max": 0.5, "t_min": 0.05},
 }  # fmt: skip

@@ -323,7 +323,7 @@ def _run(duration: float = 40.0) -> dict[str, np.ndarray]:
 
 def test_summarize_keys_values_and_nans():
     out = metrics.summarize(_run(), window=(0.0, 30.0), t_release=30.0)
-    assert tuple(out) == metrics.SUMMARY_KEYS
+    assert tuple(out) == metrics.SUMMARY_KEYS + metrics.OUTCOME_KEYS
     assert set(metrics.UNITS) == set(metrics.SUMMARY_KEYS)
     assert out["rms_coordination_error"] == pytest.approx(0.05, rel=1e-3)
     assert out["final_coordination_error"] == 0.0
@@ -481,3 +481,58 @@ def test_the_network_energy_of_a_controller_object_uses_its_own_gains() -> None:
     assert by_name["energy_network_final"] > 0
     assert obj["energy_network_final"] == by_name["energy_network_final"]
     assert obj["energy_network_min"] == by_name["energy_network_min"]
+
+
+def _measures(**over) -> dict:
+    base = {"stable": True, "max_abs_X": 0.5, "growth_ratio": 1.0, "late_peak_X": 0.5,
+            "residual_motion": 0.001, "residual_decay": 0.3, "residual_reversals": 0,
+            "rms_force_error_contact": 0.03,
+            "rms_force_contact": 0.45, "rms_position_error_free": 0.05,
+            "rms_motion_free": 0.3}  # fmt: skip
+    base.update(over)
+    return base
+
+
+def test_outcome_takes_the_first_rule_that_applies() -> None:
+    """Each outcome of design section 18.1 at its threshold, the worse rule first, and a NaN
+    measure (no release, no contact) neither triggers nor hides the others."""
+    o = metrics.outcome
+    assert o(_measures(), contact=True) == "stable"
+    assert o(_measures(), contact=False) == "stable"
+    assert o(_measures(stable=False), contact=True) == "diverged"
+    assert o(_measures(max_abs_X=math.inf), contact=True) == "diverged"
+    assert o(_measures(growth_ratio=2.0, late_peak_X=0.5), contact=True) == "growing"
+    assert o(_measures(growth_ratio=2.0, late_peak_X=0.49), contact=True) == "stable"  # ripple
+    assert o(_measures(growth_ratio=1.99, late_peak_X=5.0), contact=True) == "stable"
+    ring = {"residual_motion": 0.05, "residual_decay": 0.5, "residual_reversals": 3}
+    assert o(_measures(**ring), contact=True) == "oscillating"
+    assert o(_measures(**dict(ring, residual_decay=0.49)), contact=True) == "stable"  # dies out
+    assert o(_measures(**dict(ring, residual_reversals=2)), contact=True) == "stable"  # coasts
+    assert o(_measures(residual_motion=math.nan), contact=True) == "stable"
+    assert o(_measures(rms_force_error_contact=0.45), contact=True) == "degraded"
+    assert o(_measures(rms_force_error_contact=math.nan), contact=True) == "degraded"  # no touch
+    assert o(_measures(rms_force_error_contact=math.nan), contact=False) == "stable"
+    assert o(_measures(rms_position_error_free=0.3), contact=False) == "degraded"
+    # the worse outcome wins where several apply
+    assert o(_measures(growth_ratio=3.0, **ring), contact=True) == "growing"  # fmt: skip
+
+
+def test_outcome_measures_of_a_growing_and_a_ringing_series() -> None:
+    """summarize() measures the envelope growth over the growth window and the residual
+    motion after release on series whose answers are known."""
+    t = np.arange(0.0, 42.0, 1e-3)
+    grow = np.where(t < 34.0, np.exp((t - 5.0) / 8.0) * 0.01 * np.sin(2 * np.pi * t), 0.0)
+    ring = np.where(t > 34.0, 0.2 * np.sin(2 * np.pi * t), 0.0)  # a limit cycle after release
+    zero = np.zeros((t.size, 2))
+    for signal, growth, residual in ((grow, True, False), (ring, False, True)):
+        q = np.column_stack([signal, np.zeros_like(t)])
+        dq = np.column_stack([np.gradient(signal, t), np.zeros_like(t)])
+        s = {"t": t, "q_m": q, "dq_m": dq, "q_s": zero, "dq_s": zero, "tau_op": zero,
+             "tau_env": zero}  # fmt: skip
+        m = metrics.summarize(s, window=(0.0, 34.0), t_release=34.0, growth_window=(5.0, 32.0))
+        assert math.isfinite(m["growth_ratio"]) and math.isfinite(m["residual_motion"])
+        assert (m["growth_ratio"] >= metrics.GROWTH_RATIO) is growth
+        assert (m["residual_motion"] >= metrics.RESIDUAL_MOTION) is residual
+        if residual:  # a sustained 1 Hz sine: the same RMS in both windows, 12 reversals in 6 s
+            assert m["residual_decay"] == pytest.approx(1.0, abs=0.01)
+            assert m["residual_reversals"] in (11.0, 12.0, 13.0)

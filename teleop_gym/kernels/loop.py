@@ -35,7 +35,7 @@ from .plant import SCRATCH, step_rows_trig, tip_trig
 
 PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA, SMITH, WAVE_INT = 0, 1, 2, 3, 4, 5, 6
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
-NO_LOSS, BERNOULLI, GILBERT = 0, 1, 2
+NO_LOSS, BERNOULLI, GILBERT, PACKET_RATE = 0, 1, 2, 3
 HOLD, SINE_REF, MINJERK = 0, 1, 2
 ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
 ROLE_OPERATOR_TASK = 3  # the operator's action is a hand force on the master tip (N)
@@ -312,6 +312,12 @@ def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
         u = _uniform(st, ub, l, 0)
         st[base + BAD] = (u >= pf[pbase + LOSS + 1]) if bad else (u < pf[pbase + LOSS])
         if lost:
+            st[base + N_LOST] += 1
+            return
+    elif loss == PACKET_RATE:  # one packet in `every` (pf LOSS) goes; BAD counts the ticks
+        count = st[base + BAD]
+        st[base + BAD] = count + 1 if count + 1 < pf[pbase + LOSS] else 0
+        if count != 0:
             st[base + N_LOST] += 1
             return
     key = k * dt
