@@ -2,12 +2,14 @@
 """Plants: the two arms, their joint stops and the slave's wall, behind one contract.
 
 A plant is any object with the methods of :class:`Plant` (a :class:`typing.Protocol`), built
-by a factory that takes the keywords of :data:`PLANT_KEYWORDS`. Two ship with the package:
+by a factory that takes the keywords of :data:`PLANT_KEYWORDS`. Three ship with the package:
 
 * ``"pybullet"``: :class:`~teleop_gym.plants.bullet.TeleopSim` (``plants/bullet.py``, the only
   module that imports PyBullet);
 * ``"numpy"``: :class:`~teleop_gym.plants.analytic.AnalyticPlant` (``plants/analytic.py``, the
-  same world in numpy).
+  same world in numpy);
+* ``"mujoco"``: :class:`~teleop_gym.plants.mujoco.MujocoPlant` (``plants/mujoco.py``, the same
+  world in MuJoCo; the ``mujoco`` extra, refused by name without it).
 
 A third backend is one file: a class that satisfies :class:`Plant`, made known with
 :func:`register_plant` (``tests/toy_plant.py`` is a worked example). The system
@@ -148,6 +150,7 @@ class Plant(Protocol):
 _REGISTRY: dict[str, str | Callable[..., Plant]] = {
     "pybullet": "teleop_gym.plants.bullet:TeleopSim",
     "numpy": "teleop_gym.plants.analytic:AnalyticPlant",
+    "mujoco": "teleop_gym.plants.mujoco:MujocoPlant",
 }
 
 
