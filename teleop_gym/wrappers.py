@@ -159,19 +159,18 @@ def _zeros(space: spaces.Space, name: str) -> np.ndarray:
     return value
 
 
-def _value(space: spaces.Space, name: str, value: Any) -> np.ndarray:
+def _value(space: spaces.Space, name: str, given: Any) -> np.ndarray:
     """A user's initial or fill value, flattened as the link carries it."""
-    if isinstance(value, str) and value == "zeros":
+    value = given
+    if isinstance(given, str) and given == "zeros":
         value = _zeros(space, name)
     elif isinstance(space, spaces.Box):
         try:
-            value = np.asarray(value, dtype=space.dtype)
+            value = np.asarray(given, dtype=space.dtype)
         except (TypeError, ValueError):
-            raise ValueError(
-                f"{name} must be a value in {space}, actual value: {value!r}"
-            ) from None
-    if not space.contains(value):
-        raise ValueError(f"{name} must be a value in {space}, actual value: {value!r}")
+            value = None
+    if value is None or not space.contains(value):
+        raise ValueError(f"{name} must be a value in {space} or 'zeros', actual value: {given!r}")
     return np.asarray(spaces.flatten(space, value), dtype=np.float64)
 
 
@@ -346,6 +345,7 @@ class _Config:
         dt: float,
         observation_space: spaces.Space,
         action_space: spaces.Space,
+        *,
         packet_period: Any,
         hold: Any,
         initial_obs: Any,
@@ -353,7 +353,9 @@ class _Config:
         fill_obs: Any,
         fill_action: Any,
         stamp: Any,
+        names: Mapping[str, str] | None = None,
     ) -> None:
+        self.names = dict(names or {})
         self.directions = checks.choice("directions", directions, DIRECTIONS)
         self.dt = dt
         self.hold = checks.choice("hold", hold, HOLDS)
@@ -375,10 +377,11 @@ class _Config:
             _flattenable(action_space, "action")
             if initial_action is None and self.hold == "newest":
                 if not isinstance(action_space, spaces.Box):
+                    name = self.names.get("initial_action", "initial_action")
                     raise ValueError(
-                        f"pass initial_action=..., the action the env applies before the first "
-                        f"action packet arrives: the action space {action_space} has no neutral "
-                        "action to assume; actual value: initial_action=None"
+                        f"pass {name}=..., the action the env applies before the first action "
+                        f"packet arrives: the action space {action_space} has no neutral action "
+                        f"to assume; actual value: {name}=None"
                     )
                 initial_action = "zeros"
             self.initial_action, self.fill_action = self._ends(
@@ -400,7 +403,8 @@ class _Config:
 
     def _ends(self, space, what, initial, fill, allow_reset):
         """(initial, fill) as flat payloads (initial may stay "reset")."""
-        name_i, name_f = f"initial_{what}", f"fill_{what}"
+        name_i = self.names.get(f"initial_{what}", f"initial_{what}")
+        name_f = self.names.get(f"fill_{what}", f"fill_{what}")
         if self.hold == "fill":
             if fill is None:
                 raise ValueError(
@@ -434,14 +438,9 @@ class _ChannelWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         env: gym.Env,
         directions: str,
         spec: Any,
-        dt,
-        packet_period,
-        hold,
-        initial_obs,
-        initial_action,
-        fill_obs,
-        fill_action,
-        stamp,
+        dt: Any,
+        names: Mapping[str, str] | None = None,
+        **options: Any,
     ) -> None:
         if not isinstance(env, gym.Env):
             raise ValueError(f"env must be a gymnasium.Env, actual value: {env!r}")
@@ -453,13 +452,8 @@ class _ChannelWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self.dt,
             env.observation_space,
             env.action_space,
-            packet_period,
-            hold,
-            initial_obs,
-            initial_action,
-            fill_obs,
-            fill_action,
-            stamp,
+            names=names,
+            **options,
         )
         self._pipe = _Pipe(self.config)
         self.observation_space = self.config.observation_space
@@ -531,13 +525,14 @@ class DelayedObservation(_ChannelWrapper):
             "observation",
             _channel_spec("observation", delay, loss, jitter),
             dt,
-            packet_period,
-            hold,
-            initial,
-            None,
-            fill,
-            None,
-            stamp,
+            names={"initial_obs": "initial", "fill_obs": "fill"},
+            packet_period=packet_period,
+            hold=hold,
+            initial_obs=initial,
+            initial_action=None,
+            fill_obs=fill,
+            fill_action=None,
+            stamp=stamp,
         )
 
 
@@ -579,13 +574,14 @@ class DelayedAction(_ChannelWrapper):
             "action",
             _channel_spec("action", delay, loss, jitter),
             dt,
-            packet_period,
-            hold,
-            "reset",
-            initial,
-            None,
-            fill,
-            False,
+            names={"initial_action": "initial", "fill_action": "fill"},
+            packet_period=packet_period,
+            hold=hold,
+            initial_obs="reset",
+            initial_action=initial,
+            fill_obs=None,
+            fill_action=fill,
+            stamp=False,
         )
 
 
@@ -631,13 +627,13 @@ class DelayedRoundTrip(_ChannelWrapper):
             "both",
             channel,
             dt,
-            packet_period,
-            hold,
-            initial_obs,
-            initial_action,
-            fill_obs,
-            fill_action,
-            stamp,
+            packet_period=packet_period,
+            hold=hold,
+            initial_obs=initial_obs,
+            initial_action=initial_action,
+            fill_obs=fill_obs,
+            fill_action=fill_action,
+            stamp=stamp,
         )
 
 
@@ -699,13 +695,13 @@ class DelayedVectorEnv(VectorWrapper):
             self.dt,
             env.single_observation_space,
             env.single_action_space,
-            packet_period,
-            hold,
-            initial_obs,
-            initial_action,
-            fill_obs,
-            fill_action,
-            stamp,
+            packet_period=packet_period,
+            hold=hold,
+            initial_obs=initial_obs,
+            initial_action=initial_action,
+            fill_obs=fill_obs,
+            fill_action=fill_action,
+            stamp=stamp,
         )
         self.pipes = [_Pipe(self.config) for _ in range(self.num_envs)]
         self.single_observation_space = self.config.observation_space
@@ -728,7 +724,7 @@ class DelayedVectorEnv(VectorWrapper):
             mask = np.asarray(options["reset_mask"], dtype=bool)  # read before the env pops it
         obs, info = self.env.reset(seed=seed, options=options)
         info = dict(info)
-        for i, single in enumerate(iterate(self.env.single_observation_space, obs)):
+        for i, single in enumerate(iterate(self.env.observation_space, obs)):
             if mask[i]:
                 self._shown[i] = self.pipes[i].start(single, seeds[i])
                 info = self._add_info(info, self.pipes[i].info(), i)
@@ -737,7 +733,7 @@ class DelayedVectorEnv(VectorWrapper):
 
     def step(self, actions):
         applied = []
-        for i, action in enumerate(iterate(self.single_action_space, actions)):
+        for i, action in enumerate(iterate(self.action_space, actions)):
             # NEXT_STEP: an env that ended last step resets now and ignores its action
             applied.append(action if self._autoreset[i] else self.pipes[i].act(action))
         batch = concatenate(
@@ -747,7 +743,7 @@ class DelayedVectorEnv(VectorWrapper):
         )
         obs, reward, terminated, truncated, info = self.env.step(batch)
         info = dict(info)
-        for i, single in enumerate(iterate(self.env.single_observation_space, obs)):
+        for i, single in enumerate(iterate(self.env.observation_space, obs)):
             if self._autoreset[i]:
                 self._shown[i] = self.pipes[i].start(single, None)
             else:
