@@ -65,6 +65,7 @@ plugins:
 nav:
   - Home: index.md
   - The environment: environment.md
+  - The channel on any environment: wrappers.md
   - Thousands of envs at once: engine.md
   - Controllers: controllers.md
   - See it and drive it: see-and-drive.md

@@ -399,9 +399,10 @@ def test_ppo_runs_on_delayed_pendulum():
     sb3 = pytest.importorskip("stable_baselines3")
     import torch
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
     torch.set_num_threads(1)
-    env = DelayedObservation(gym.make("Pendulum-v1"), 0.1, stamp=True)
+    env = Monitor(DelayedObservation(gym.make("Pendulum-v1"), 0.1, stamp=True))
     model = sb3.PPO("MlpPolicy", env, n_steps=1024, batch_size=128, n_epochs=4, seed=0,
                     device="cpu", verbose=0)  # fmt: skip
     before, _ = evaluate_policy(model, env, n_eval_episodes=2, deterministic=True)
@@ -415,3 +416,25 @@ def test_ppo_runs_on_delayed_pendulum():
     assert all(torch.isfinite(p).all() for p in model.policy.parameters())
     print(f"PPO 4096 steps on delayed Pendulum: {seconds:.1f} s, mean return {before:.0f} -> "
           f"{after:.0f}")  # fmt: skip
+
+
+def test_delayed_vector_env_on_this_projects_vector_env():
+    """The batched engine's vector env (vector_entry_point) with a 3-tick observation delay:
+    each env's observation is the undelayed one of 3 steps ago, exactly."""
+    make = functools.partial(gym.make_vec, "teleop_gym:PredPDTeleop-v0", num_envs=2,
+                             vectorization_mode="vector_entry_point")  # fmt: skip
+    vec = DelayedVectorEnv(make(), 0.03, directions="observation")
+    assert vec.dt == 0.01  # the env's agent_dt
+    raw = make()
+    shown, truth = [vec.reset(seed=3)[0]], [raw.reset(seed=3)[0]]
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        action = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+        obs, *_, info = vec.step(action)
+        shown.append(obs)
+        truth.append(raw.step(action)[0])
+    for n, obs in enumerate(shown):
+        np.testing.assert_array_equal(obs, truth[max(n - 3, 0)])
+    np.testing.assert_array_equal(info["obs_stamp"], [9, 9])
+    vec.close()
+    raw.close()
