@@ -199,6 +199,25 @@ def test_constant_action_delay_applies_the_action_of_k_steps_ago():
     assert infos[5]["action_age"] == pytest.approx(k * PENDULUM_DT)
 
 
+@pytest.mark.parametrize("hold", ["newest", "fill"])
+def test_lossy_action_link_applies_what_arrived(hold):
+    """The env applies the action whose stamp info reports (the fill, zeros, where none)."""
+    actions = _actions("Pendulum-v1", 150)
+    fill = {"fill": "zeros"} if hold == "fill" else {}
+    env = DelayedAction(gym.make("Pendulum-v1"), 0.1, loss=0.3, jitter=0.04, hold=hold, **fill)
+    shown, infos = _delayed(env, 6, actions)
+    stamps = [info["action_stamp"] for info in infos[1:]]
+    zero = np.zeros(1, np.float32)
+    truth = _undelayed("Pendulum-v1", 6, [actions[j] if j >= 0 else zero for j in stamps])
+    for obs, expected in zip(shown, truth, strict=True):
+        np.testing.assert_array_equal(obs, expected)
+    assert infos[-1]["action_lost"] > 20
+    if hold == "newest":
+        assert stamps == sorted(stamps)
+    else:
+        assert sum(j < 0 for j in stamps) > 40  # the ticks without an arrival got the fill
+
+
 def test_cartpole_action_delay_needs_an_initial_action_and_then_holds_it():
     with pytest.raises(ValueError, match="initial=None"):
         DelayedAction(gym.make("CartPole-v1"), 0.04, dt=CARTPOLE_DT)
@@ -438,3 +457,32 @@ def test_delayed_vector_env_on_this_projects_vector_env():
     np.testing.assert_array_equal(info["obs_stamp"], [9, 9])
     vec.close()
     raw.close()
+
+
+def test_delayed_vector_env_with_disabled_autoreset_and_a_reset_mask():
+    vec = gym.make_vec("CartPole-v1", 3, vectorization_mode="sync",
+                       vector_kwargs={"autoreset_mode": "Disabled"})  # fmt: skip
+    vec = DelayedVectorEnv(vec, {"delay": 0.06, "loss": 0.2}, directions="observation",
+                           dt=CARTPOLE_DT)  # fmt: skip
+    singles = [DelayedObservation(gym.make("CartPole-v1"), 0.06, loss=0.2, dt=CARTPOLE_DT)
+               for _ in range(3)]  # fmt: skip
+    obs, _ = vec.reset(seed=40)
+    expected = [s.reset(seed=40 + i)[0] for i, s in enumerate(singles)]
+    vec.action_space.seed(0)
+    resets = 0
+    for _ in range(150):
+        np.testing.assert_array_equal(obs, np.stack(expected))
+        actions = vec.action_space.sample()
+        obs, _, terminated, truncated, info = vec.step(actions)
+        expected = [s.step(a)[0] for s, a in zip(singles, actions, strict=True)]
+        done = terminated | truncated
+        if done.any():
+            np.testing.assert_array_equal(obs, np.stack(expected))
+            obs, info = vec.reset(options={"reset_mask": done})
+            resets += 1
+            for i in np.flatnonzero(done):
+                expected[i] = singles[i].reset()[0]
+                assert info["obs_stamp"][i] == 0 and info["_obs_stamp"][i]
+            assert not info["_obs_stamp"][~done].any()
+    assert resets >= 3
+    vec.close()
