@@ -1,12 +1,17 @@
-# Stage 5 of the benchmark: the paper cases on both plants, metric by metric, and how far apart.
-"""Are the PyBullet plant and the numpy plant the same world? Every paper case and controller
-(seed 0, the noiseless operator) runs on both; ``cross_backend.csv`` holds one row per
-(case, controller, metric) with both values and their difference, ``cross_backend.md`` the
-table. In free motion the two plants integrate the same equations with the same operations
-(the joint stops included), so they agree to rounding; in contact the numpy plant solves the
-contact rows exactly where PyBullet runs Gauss-Seidel, and PyBullet's speculative contact row
-applies a smaller impulse on the tick of an impact: the table says how much that moves each
-metric, and the line under it the largest gaps, written from the CSV.
+# Stage 5 of the benchmark: the paper cases on the three plants, metric by metric, and the gaps.
+"""Are the PyBullet, numpy and MuJoCo plants the same world? Every paper case and controller
+(seed 0, the noiseless operator) runs on each; ``cross_backend.csv`` holds one row per (case,
+controller, metric) with the three values and their differences, ``cross_backend.md`` the
+table and the verdicts per engine. In free motion the PyBullet and the numpy plant integrate the
+same equations with the same operations (the joint stops included), so they agree to rounding;
+in contact the numpy plant solves the contact rows exactly where PyBullet runs Gauss-Seidel,
+and PyBullet's speculative contact row applies a smaller impulse on the tick of an impact.
+MuJoCo (``teleop_gym/plants/mujoco.py``, docs/mujoco.md) integrates free motion as the numpy
+plant does (semi-implicit Euler) but its contact is its own: a soft constraint mapped to the
+same static stiffness, explicit in the penetration, with an added mass, no speculative row and
+soft (creeping) friction. The table says how much that moves each metric, the lines under it
+the largest gaps, written from the CSV, and the verdict table which verdicts change with the
+engine.
 
 Run on its own: ``python -m benchmarks.cross_backend [--quick] [--workers N] [--out DIR]``.
 """
@@ -38,13 +43,25 @@ __all__ = [
     "write",
 ]
 
-BACKENDS = ("pybullet", "numpy")
+
+def _mujoco_installed() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("mujoco") is not None
+
+
+# the MuJoCo column needs the mujoco extra; without it the column is NaN
+BACKENDS = ("pybullet", "numpy", "mujoco") if _mujoco_installed() else ("pybullet", "numpy")
+ENGINES = ("pybullet", "numpy", "mujoco")
 CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 # the metrics compared ("stable" as 0 / 1)
 METRICS = tuple(k for k in SUMMARY_KEYS if k != "stable") + ("stable",)
 
+# difference, relative_difference: numpy against pybullet; mujoco_*: mujoco against pybullet
+# and (mujoco_numpy_relative_difference) against numpy
 COLUMNS = ("scenario", "controller", "seed", "metric", "unit", "pybullet", "numpy",
-           "difference", "relative_difference")  # fmt: skip
+           "difference", "relative_difference", "mujoco", "mujoco_difference",
+           "mujoco_relative_difference", "mujoco_numpy_relative_difference")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -53,6 +70,7 @@ class CrossConfig:
     controllers: tuple[str, ...] = CONTROLLERS
     duration: float | None = None
     seed: int = 0
+    backends: tuple[str, ...] = BACKENDS
 
 
 def _play(cfg: CrossConfig, case: str, controller: str, backend: str) -> Play:
@@ -63,7 +81,7 @@ def plan(cfg: CrossConfig) -> list[Play]:
     plays = []
     for case in cfg.cases:
         for controller in cfg.controllers:
-            for backend in BACKENDS:
+            for backend in cfg.backends:
                 p = _play(cfg, case, controller, backend)
                 plays += [p, twin(p)]
     return plays
@@ -73,19 +91,27 @@ def assemble(cfg: CrossConfig, results: dict) -> list[dict[str, Any]]:
     rows = []
     for case in cfg.cases:
         for controller in cfg.controllers:
-            by_backend = {b: metric_row(_play(cfg, case, controller, b), results) for b in BACKENDS}
+            by_backend = {b: metric_row(_play(cfg, case, controller, b), results)
+                          for b in cfg.backends}  # fmt: skip
             for metric in METRICS:
-                a = float(by_backend["pybullet"][metric])
-                b = float(by_backend["numpy"][metric])
-                diff = b - a
-                scale = max(abs(a), abs(b))
-                rel = abs(diff) / scale if scale > 0 else (0.0 if diff == 0 else math.nan)
+                a, b, c = (float(by_backend[e][metric]) if e in by_backend else math.nan
+                           for e in ENGINES)  # fmt: skip
                 rows.append({
                     "scenario": case, "controller": controller, "seed": cfg.seed,
                     "metric": metric, "unit": UNITS[metric], "pybullet": a, "numpy": b,
-                    "difference": diff, "relative_difference": rel,
+                    "difference": b - a, "relative_difference": _relative(b, a),
+                    "mujoco": c, "mujoco_difference": c - a,
+                    "mujoco_relative_difference": _relative(c, a),
+                    "mujoco_numpy_relative_difference": _relative(c, b),
                 })  # fmt: skip
     return rows
+
+
+def _relative(x: float, reference: float) -> float:
+    """``|x - reference| / max(|x|, |reference|)`` (0 when both are 0, NaN with a NaN)."""
+    diff = x - reference
+    scale = max(abs(x), abs(reference))
+    return abs(diff) / scale if scale > 0 else (0.0 if diff == 0 else math.nan)
 
 
 _TABLE_METRICS = (
@@ -98,9 +124,12 @@ _TABLE_METRICS = (
 
 
 def table(rows: Sequence[dict[str, Any]]) -> str:
-    """Markdown: per case and controller, the key metrics on both plants and their gap."""
-    head = ["scenario", "controller"] + [f"{m} ({UNITS[m]}): pybullet / numpy / rel. diff"
-                                         for m in _TABLE_METRICS]  # fmt: skip
+    """Markdown: per case and controller, the key metrics on the three plants and the relative
+    gaps of numpy and of MuJoCo to PyBullet."""
+    head = ["scenario", "controller"] + [
+        f"{m} ({UNITS[m]}): pybullet / numpy / mujoco; rel. diff numpy, mujoco"
+        for m in _TABLE_METRICS
+    ]
     lines = ["| " + " | ".join(head) + " |", "|---|---|" + "---:|" * len(_TABLE_METRICS)]
     index = {(r["scenario"], r["controller"], r["metric"]): r for r in rows}
     order = {case: i for i, case in enumerate(CASES)}
@@ -109,16 +138,17 @@ def table(rows: Sequence[dict[str, Any]]) -> str:
         cells = [case, controller]
         for m in _TABLE_METRICS:
             r = index[(case, controller, m)]
-            if math.isnan(r["pybullet"]) and math.isnan(r["numpy"]):
+            values = [float(r.get(e, math.nan)) for e in ENGINES]
+            if all(math.isnan(v) for v in values):
                 cells.append("–")
                 continue
-            rel = r["relative_difference"]
-            cells.append(
-                f"{r['pybullet']:.4g} / {r['numpy']:.4g} / "
-                + ("nan" if math.isnan(rel) else f"{rel:.1e}")
-            )
+            rels = [float(r.get(k, math.nan)) for k in
+                    ("relative_difference", "mujoco_relative_difference")]  # fmt: skip
+            gaps = ", ".join("nan" if math.isnan(x) else f"{x:.1e}" for x in rels)
+            cells.append(" / ".join(f"{v:.4g}" for v in values) + "; " + gaps)
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", f"Seed {rows[0]['seed'] if rows else 0}; " + summary(rows)]
+    lines += ["", summary_mujoco(rows)]
     return "\n".join(lines) + "\n"
 
 
@@ -170,6 +200,106 @@ def summary(rows: Sequence[dict[str, Any]]) -> str:
     )
 
 
+def summary_mujoco(rows: Sequence[dict[str, Any]]) -> str:
+    """How far MuJoCo is from PyBullet and from the numpy plant: the largest relative
+    difference per kind of case over every metric, with where it is."""
+    parts = []
+    for column, against in (("mujoco_relative_difference", "pybullet"),
+                            ("mujoco_numpy_relative_difference", "numpy")):  # fmt: skip
+        worst: dict[str, dict[str, Any]] = {}
+        for r in rows:
+            rel = float(r.get(column, math.nan))
+            if math.isnan(rel) or max(abs(float(r["mujoco"])), abs(float(r[against]))) < FLOOR:
+                continue
+            kind = _kind(r["scenario"])
+            if kind not in worst or rel > float(worst[kind][column]):
+                worst[kind] = r
+        found = [f"{kind} {float(worst[kind][column]):.1e} ({worst[kind]['scenario']} "
+                 f"{worst[kind]['controller']} {worst[kind]['metric']})"
+                 for kind in ("free motion", "contact") if kind in worst]  # fmt: skip
+        if found:
+            parts.append(f"against {against}: " + ", ".join(found))
+    if not parts:
+        return "MuJoCo: not run (the mujoco extra is not installed)."
+    return (
+        "MuJoCo, relative difference |mujoco - x| / max(|.|) over every metric; largest "
+        + "; ".join(parts)
+        + f" (values below {FLOOR:g} on both plants left out)."
+    )
+
+
+_VERDICT_METRICS = ("rms_coordination_error", "static_force_reflection_error")
+
+
+def _engine_rows(rows: Sequence[dict[str, Any]], engine: str) -> list[dict[str, Any]]:
+    """The rows of one engine as paper_cases.csv rows (scenario, controller, seed, metrics)."""
+    cells: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in rows:
+        key = (r["scenario"], r["controller"])
+        cell = cells.setdefault(key, {"scenario": key[0], "controller": key[1],
+                                      "seed": r["seed"]})  # fmt: skip
+        cell[r["metric"]] = float(r.get(engine, math.nan))
+    return list(cells.values())
+
+
+def verdicts(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Every verdict the cross stage can make, per engine: the paper's four per-run claims
+    (:func:`benchmarks.paper._claims` on this stage's seed-0 runs; the fifth reads the
+    scaling stage and is not recomputed), each run's stability, and per case the best
+    controller on each of :data:`_VERDICT_METRICS`. ``changes``: whether the engines differ."""
+    from .paper import _claims
+
+    by_engine = {e: _engine_rows(rows, e) for e in ENGINES}
+    ran = [e for e in ENGINES if any(not math.isnan(float(r.get(e, math.nan))) for r in rows)]
+    out: list[dict[str, Any]] = []
+
+    def add(what: str, values: dict[str, str]) -> None:
+        seen = {values[e] for e in ran}
+        out.append({"verdict": what, **values, "changes": len(seen) > 1})
+
+    claims = {e: _claims(by_engine[e], []) for e in ENGINES}
+    for i, c in enumerate(claims["pybullet"][:4]):
+        add(f"claim {c['id']}", {e: claims[e][i]["verdict"] for e in ENGINES})
+    cells = sorted({(r["scenario"], r["controller"]) for r in rows},
+                   key=lambda k: (CASES.index(k[0]) if k[0] in CASES else 99, k[1]))  # fmt: skip
+    for case, controller in cells:
+        values = {}
+        for e in ENGINES:
+            row = next(
+                r for r in by_engine[e] if (r["scenario"], r["controller"]) == (case, controller)
+            )
+            stable = row.get("stable", math.nan)
+            values[e] = "n/a" if math.isnan(stable) else ("stable" if stable else "unstable")
+        add(f"{case} {controller}: stable", values)
+    for case in CASES:
+        for metric in _VERDICT_METRICS:
+            values = {}
+            for e in ENGINES:
+                scored = [(r[metric], r["controller"]) for r in by_engine[e]
+                          if r["scenario"] == case and r["controller"] != "delay_free"
+                          and not math.isnan(r.get(metric, math.nan))]  # fmt: skip
+                values[e] = min(scored)[1] if scored else "n/a"
+            if any(values[e] != "n/a" for e in ran):
+                add(f"{case}: lowest {metric} (delayed controllers)", values)
+    return out
+
+
+def verdict_table(rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown: each verdict on the three engines, the ones that change marked."""
+    found = verdicts(rows)
+    lines = ["| verdict | pybullet | numpy | mujoco | changes with the engine |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for v in found:
+        mark = "**yes**" if v["changes"] else "no"
+        lines.append(
+            f"| {v['verdict']} | {v['pybullet']} | {v['numpy']} | {v['mujoco']} | {mark} |"
+        )
+    changed = [v["verdict"] for v in found if v["changes"]]
+    lines += ["", f"{len(changed)} of {len(found)} verdicts change with the engine"
+              + (": " + "; ".join(changed) + "." if changed else ".")]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 def write(out: Path, rows: list[dict[str, Any]]) -> None:
     report.write_csv(out / "cross_backend.csv", rows, COLUMNS)
     (out / "cross_backend.md").write_text(_page(rows))
@@ -177,10 +307,14 @@ def write(out: Path, rows: list[dict[str, Any]]) -> None:
 
 def _page(rows: Sequence[dict[str, Any]]) -> str:
     return (
-        "# One world on both backends: paper cases on the PyBullet and the numpy plant\n\n"
+        "# One world on three engines: paper cases on the PyBullet, numpy and MuJoCo plants\n\n"
         + (__doc__ or "").split("\n\n")[0].replace("\n", " ")
         + "\n\n"
         + table(rows)
+        + "\n## Verdicts per engine\n\n"
+        + "Seed 0, the runs of the table (`python -m benchmarks.cross_backend`); the claims are "
+        + "those of `claims.md` tested on these runs alone.\n\n"
+        + verdict_table(rows)
     )
 
 
