@@ -73,6 +73,7 @@ nav:
   - Results:
       - Benchmark: benchmark.md
       - "The grid: outcomes, boundaries, certificates": grid.md
+      - "A third engine: MuJoCo": mujoco.md
       - Robustness: robustness.md
       - Speed: speed.md
   - Learned policies:

@@ -244,10 +244,10 @@ def _engine_rows(rows: Sequence[dict[str, Any]], engine: str) -> list[dict[str, 
 
 def verdicts(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Every verdict the cross stage can make, per engine: the paper's four per-run claims
-    (:func:`benchmarks.paper._claims` on this stage's seed-0 runs; the fifth reads the
+    (:func:`benchmarks.claim_rules.per_run_claims` on this stage's seed-0 runs; the fifth reads the
     scaling stage and is not recomputed), each run's stability, and per case the best
     controller on each of :data:`_VERDICT_METRICS`. ``changes``: whether the engines differ."""
-    from .paper import _claims
+    from .claim_rules import per_run_claims as _claims
 
     by_engine = {e: _engine_rows(rows, e) for e in ENGINES}
     ran = [e for e in ENGINES if any(not math.isnan(float(r.get(e, math.nan))) for r in rows)]

@@ -54,9 +54,10 @@ from pathlib import Path
 from typing import Any
 
 from teleop_gym.control import CONTROLLERS
-from teleop_gym.metrics import SUMMARY_KEYS, UNITS
+from teleop_gym.metrics import OUTCOME_KEYS, SUMMARY_KEYS, UNITS, UNITS_OUTCOME, outcome
 from teleop_gym.parallel import failures as parallel_failures
 from teleop_gym.parallel import ray_available
+from teleop_gym.scenarios import get_scenario
 
 from . import clips, cross_backend, findings, report, scaling, stats, sweep
 from ._common import (
@@ -73,23 +74,19 @@ from ._common import (
     simulated_seconds,
     twin,
 )
+from .claim_rules import CASES, THRESHOLDS
+from .claim_rules import fmt as _fmt
+from .claim_rules import per_run_claims as _claims
 
 __all__ = ["COLUMNS", "THRESHOLDS", "Config", "claims", "main", "table_from_csv"]
 
-CASES = ("case1.1", "case1.2", "case2.1", "case2.2")
 # the shipped residuals were trained on free motion under case-2-sized delays
 LEARNED_CASES = ("case2.1",)
 RESULTS = Path(__file__).resolve().parent / "results"
 STAGES = ("paper", "sweep", "scaling", "cross", "clips", "stats")
 
 COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
-           *SUMMARY_KEYS, "lemma2_certified")  # fmt: skip
-
-# Thresholds of the claim verdicts, fixed before the results were looked at.
-THRESHOLDS = {
-    "final_coordination_error_rad": 1e-3,  # coordination after release
-    "static_force_reflection_error": 0.05,  # "achieved": below 5 % of |tau_env|
-}
+           "outcome", *SUMMARY_KEYS, *OUTCOME_KEYS, "lemma2_certified")  # fmt: skip
 
 table_from_csv = report.table_from_csv
 
@@ -163,25 +160,11 @@ def paper_rows(cfg: Config, results: dict) -> list[dict[str, Any]]:
                 "duration_s": play_duration(p),
                 **metric_row(p, results),
             })  # fmt: skip
+            rows[-1]["outcome"] = outcome(rows[-1], get_scenario(case).contact)
     return rows
 
 
 # --- stage 2: claims -------------------------------------------------------------------------
-
-
-def _values(rows, key: str, **match) -> list[float]:
-    return [float(r[key]) for r in rows if all(r[k] == v for k, v in match.items())]
-
-
-def _fmt(values: Sequence[float]) -> str:
-    return "[" + ", ".join(f"{v:.3g}" for v in values) + "]"
-
-
-def _verdict(ok: list[bool], some: str = "holds for some seeds") -> str:
-    """Checks (per seed, or per part) -> verdict; NaN compares False, so a missing number fails."""
-    if not ok:
-        return "not measured"
-    return "holds" if all(ok) else ("does not hold" if not any(ok) else some)
 
 
 def _seed0(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -225,102 +208,6 @@ def _on_stops(rows: Sequence[dict[str, Any]], claim: str) -> list[str]:
                 f": master {m:.3g} s, slave {s:.3g} s on a stop"
             )
     return found
-
-
-def _claims(paper: Sequence[dict[str, Any]], scale: Sequence[dict[str, Any]]) -> list[dict]:
-    """The paper's claims, each with what was measured, the threshold and the verdict.
-
-    Per-seed claims must hold for every seed ("holds for some seeds" otherwise).
-    """
-    out = []
-    fin = THRESHOLDS["final_coordination_error_rad"]
-    per_case = {case: _values(paper, "final_coordination_error", scenario=case,
-                              controller="predictive_pd") for case in CASES}  # fmt: skip
-    ok = [v < fin for vs in per_case.values() for v in vs]
-    out.append({
-        "id": "coordination_after_release",
-        "claim": "Position coordination is achieved after the operator releases the master "
-                 "(tau_op = 0, tau_env = 0), in all four cases (Figs. 3-7).",
-        "test": f"predictive_pd: final_coordination_error < {fin:g} rad in every case and seed",
-        "measured": {case: vs for case, vs in per_case.items()},
-        "verdict": _verdict(ok),
-    })  # fmt: skip
-
-    pred = _values(paper, "rms_coordination_error", scenario="case1.1", controller="predictive_pd")
-    pd = _values(paper, "rms_coordination_error", scenario="case1.1", controller="pd")
-    out.append({
-        "id": "prediction_reduces_coordination_error",
-        "claim": "In case 1.1 the position error caused by the delay is reduced by the "
-                 "prediction, compared with PD without prediction (Figs. 3, 4).",
-        "test": "case1.1: rms_coordination_error(predictive_pd) < rms_coordination_error(pd), "
-                "per seed",
-        "measured": {"predictive_pd": pred, "pd": pd},
-        "verdict": _verdict([a < b for a, b in zip(pred, pd, strict=True)]),
-    })  # fmt: skip
-
-    lim = THRESHOLDS["static_force_reflection_error"]
-    f12 = _values(paper, "static_force_reflection_error", scenario="case1.2",
-                  controller="predictive_pd")  # fmt: skip
-    out.append({
-        "id": "static_force_reflection_case1.2",
-        "claim": "In case 1.2, in static contact, the environment force is accurately "
-                 "transmitted to the operator (Proposition 1, Fig. 5).",
-        "test": f"case1.2, predictive_pd: static_force_reflection_error < {lim:g}, per seed",
-        "measured": {"predictive_pd": f12},
-        "verdict": _verdict([v < lim for v in f12]),
-    })  # fmt: skip
-
-    f22 = _values(paper, "static_force_reflection_error", scenario="case2.2",
-                  controller="predictive_pd")  # fmt: skip
-    p12 = _values(paper, "rms_prediction_error", scenario="case1.2", controller="predictive_pd")
-    p22 = _values(paper, "rms_prediction_error", scenario="case2.2", controller="predictive_pd")
-    out.append({
-        "id": "force_reflection_inaccurate_case2.2",
-        "claim": "In case 2.2 the force reflection is not accurate, because the large delay "
-                 "increases the prediction error (Fig. 7).",
-        "test": "predictive_pd: static_force_reflection_error(case2.2) > (case1.2), per seed; "
-                f"also reported: whether case2.2 exceeds {lim:g}, and the prediction errors",
-        "measured": {"case1.2": f12, "case2.2": f22, "case2.2_above_threshold":
-                     [v > lim for v in f22], "rms_prediction_error_case1.2": p12,
-                     "rms_prediction_error_case2.2": p22},
-        "verdict": _verdict([b > a for a, b in zip(f12, f22, strict=True)]),
-    })  # fmt: skip
-
-    factors = sorted({r["impedance_factor"] for r in scale})
-    lo, hi = (factors[0], factors[-1]) if factors else (math.nan, math.nan)
-
-    def at(case: str, factor: float, key: str) -> float:
-        vs = [r[key] for r in scale if r["scenario"] == case and r["impedance_factor"] == factor]
-        return float(vs[0]) if vs else math.nan
-
-    force = [at("case2.2", f, "static_force_reflection_error") for f in factors]
-    coord = [at("case2.1", f, "rms_coordination_error") for f in factors]
-    dev = [at("case2.1", f, "rms_delay_free_deviation") for f in factors]
-    parts = {
-        "force_error_lower": at("case2.2", hi, "static_force_reflection_error")
-        < at("case2.2", lo, "static_force_reflection_error"),
-        "prediction_error_lower": at("case2.2", hi, "rms_prediction_error")
-        < at("case2.2", lo, "rms_prediction_error"),
-        "free_motion_coordination_error_higher": at("case2.1", hi, "rms_coordination_error")
-        > at("case2.1", lo, "rms_coordination_error"),
-        "free_motion_delay_free_deviation_higher": at("case2.1", hi, "rms_delay_free_deviation")
-        > at("case2.1", lo, "rms_delay_free_deviation"),
-    }
-    out.append({
-        "id": "larger_impedance_improves_case2.2_costs_free_motion",
-        "claim": "Increasing Mbar, Bbar decreases the prediction error and achieves force "
-                 "reflection in case 2.2, but degrades free-motion performance.",
-        "test": f"seed 0, factor {hi:g} vs {lo:g}: case2.2 force error and prediction error "
-                "lower, case2.1 rms coordination error and delay-free deviation higher (all "
-                "four parts)",
-        "measured": {"factors": factors, "case2.2_static_force_reflection_error": force,
-                     "case2.1_rms_coordination_error": coord,
-                     "case2.1_rms_delay_free_deviation": dev, "parts": parts},
-        "verdict": _verdict([bool(v) for v in parts.values()], "partly holds")
-        if factors
-        else "not measured",
-    })  # fmt: skip
-    return out
 
 
 def _measured_md(measured: dict[str, Any]) -> str:
@@ -429,7 +316,9 @@ def _units() -> dict[str, str]:
         "operator_noise_std": "N m",
         "backend": "",
         "duration_s": "s",
+        "outcome": "stable, degraded, oscillating, growing or diverged (metrics.outcome)",
         **UNITS,
+        **UNITS_OUTCOME,
         "lemma2_certified": "bool",
     }
 

@@ -151,6 +151,18 @@ def format_value(mean: float, std: float, n: int, of: int | None = None) -> str:
     return text
 
 
+def outcome_counts(outcomes: Sequence[str]) -> str:
+    """``"2/2 stable"``, or each outcome's count, worst first: ``"1 diverged, 1 stable"``
+    (:data:`teleop_gym.metrics.OUTCOMES`)."""
+    from teleop_gym.metrics import OUTCOMES
+
+    n = len(outcomes)
+    present = [o for o in reversed(OUTCOMES) if o in outcomes]
+    if present == ["stable"]:
+        return f"{n}/{n} stable"
+    return ", ".join(f"{sum(x == o for x in outcomes)} {o}" for o in present)
+
+
 def table_from_rows(
     rows: Sequence[Mapping[str, Any]],
     metrics: Sequence[str] = MAIN_METRICS,
@@ -170,7 +182,7 @@ def table_from_rows(
     stops = bool(rows) and all(k in rows[0] for k in STOP_COLUMNS)
     if stops:
         header.append("on a joint stop (s, master / slave)")
-    header.append("stable runs")
+    header.append("outcome (runs)" if rows and "outcome" in rows[0] else "stable runs")
     lines = [
         "| " + " | ".join(header) + " |",
         "|" + "|".join(["---"] * len(group) + ["---:"] * (len(header) - len(group))) + "|",
@@ -190,8 +202,11 @@ def table_from_rows(
                 cell = f"**{cell}**"
                 flagged = True
             cells.append(cell)
-        stable = sum(bool(r.get("stable", True)) for r in members)
-        cells.append(f"{stable}/{len(members)}")
+        if "outcome" in members[0]:
+            cells.append(outcome_counts([r["outcome"] for r in members]))
+        else:
+            stable = sum(bool(r.get("stable", True)) for r in members)
+            cells.append(f"{stable}/{len(members)}")
         lines.append("| " + " | ".join(cells) + " |")
     n_seeds = len(seeds)
     caption = (
@@ -209,6 +224,11 @@ def table_from_rows(
                 if flagged
                 else "no run touched a stop."
             )
+        )
+    if rows and "outcome" in rows[0]:
+        caption += (
+            " 'Outcome': each run's (stable, degraded, oscillating, growing or diverged; "
+            "docs/design.md section 18), over the whole protocol."
         )
     if partial:
         caption += (

@@ -78,7 +78,7 @@ def test_both_plants_satisfy_the_contract_with_the_same_keywords():
     with pytest.raises(ValueError, match="unknown plant keyword"):
         make_plant("numpy", wall_x=0.4)
     with pytest.raises(ValueError, match="backend must be one of"):
-        make_plant("mujoco")
+        make_plant("no_such_engine")
 
 
 def test_a_third_backend_is_one_file():

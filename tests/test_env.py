@@ -210,7 +210,7 @@ def test_bad_actions_raise_and_env_stays_usable():
         ({"wall_stiffness": 0}, "wall_stiffness"),
         ({"gains": {"Kq": 1}}, "Kq"),
         ({"reward_weights": {"speed": 1}}, "speed"),
-        ({"backend": "mujoco"}, "backend"),
+        ({"backend": "no_such_engine"}, "backend"),
         ({"max_residual": (1.0, -1.0)}, "max_residual"),
         ({"render_mode": "ascii"}, "render_mode"),
         ({"slave_params": {"m9": 1.0}}, "m9"),
