@@ -58,6 +58,7 @@ from .control import (
 )
 from .control.base import history_ticks
 from .operator import Hold, ImpedanceOperator, MinJerk, Piecewise, Sinusoid
+from .signals import OPERATOR_SPACES, ROLE_KINDS, Tick, Unstable, Unsupported
 
 if TYPE_CHECKING:  # (the engine takes configs, built by teleop_gym.config, which builds
     from .config import TeleopConfig  # compiled systems with this module: no import here)
@@ -78,11 +79,6 @@ UNSUPPORTED = (
     "with the scenarios' scripted operators, without faults; {what} runs on the per-env path "
     "(gymnasium.make('PredPDTeleop-v0', ...) or teleop_gym.runner.run_config)"
 )
-
-
-class Unsupported(ValueError):
-    """What the batched engine cannot run (:data:`UNSUPPORTED`'s words): such a system runs
-    on the per-env Python path."""
 
 
 _U = 4096  # variates per stream held in the kernel's ring
@@ -626,12 +622,10 @@ class CompiledTick:
     it hands out ``controller``), and the links' counters likewise.
     """
 
-    def __init__(self, config: TeleopConfig, tick_type, unstable_type) -> None:
+    def __init__(self, config: TeleopConfig) -> None:
         from .kernels.plant import SCRATCH
 
-        self._Unstable = unstable_type  # (teleop_gym.system's)
-        self._tick_type = tick_type
-        self._Tick = _kernel_tick_class(tick_type)
+        self._Tick = _kernel_tick_class(Tick)
         self._plant = self._unchecked = None
         L = _kernel()
         # the bound on |X| is the caller's (the runner's, the env's), as on the Python path
@@ -684,7 +678,7 @@ class CompiledTick:
         self.__dict__.update(state)
         L = _kernel()
         _bind(L)
-        self._Tick = _kernel_tick_class(self._tick_type)
+        self._Tick = _kernel_tick_class(Tick)
         self._args = self._arrays()
         self._plant = self._unchecked = None
 
@@ -736,7 +730,7 @@ class CompiledTick:
         reason = eng.reasons()[0]  # (the per-env path's words)
         eng.I[0, L.I_STATUS] = L.RUNNING
         if status == L.UNSTABLE_TORQUE:
-            raise self._Unstable(reason)
+            raise Unstable(reason)
         if status != L.UNSTABLE_STATE:
             raise ValueError(reason)
 
@@ -850,8 +844,7 @@ def _bind(L) -> None:
     _TICK, _SideView, _Packet = L.tick_external, SideView, Packet
 
 
-_ROLES = ("residual", "operator", "controller")  # teleop_gym.system.ROLE_KINDS
-_SPACES = ("joint", "task")  # teleop_gym.system.OPERATOR_SPACES (system imports this module)
+_ROLES, _SPACES = ROLE_KINDS, OPERATOR_SPACES
 
 
 def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[int, int]:

@@ -32,7 +32,6 @@ the benchmarks all go through it).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from math import isfinite
 
 import numpy as np
@@ -43,75 +42,12 @@ from .channel import Channel, make_channel
 from .control.base import Controller, Handshake, SideView
 from .control.couplings import resolve_compensation
 from .faults import make_faults
+from .signals import OPERATOR_SPACES, ROLE_KINDS, Role, Tick, Unstable, Unsupported
 
 __all__ = ["OPERATOR_SPACES", "ROLE_KINDS", "Role", "TeleopSystem", "Tick", "Unstable"]
 
 
-ROLE_KINDS = ("residual", "operator", "controller")
-OPERATOR_SPACES = ("joint", "task")  # what the operator role's action is: tau_op, or a tip force
-
-
-@dataclass(frozen=True, slots=True)
-class Role:
-    """Where an agent's torque enters a tick (the one mechanism of every agent).
-
-    ``kind``: ``"operator"`` (the torque is the operator's ``tau_op`` on the master, instead
-    of the scripted operator's), ``"residual"`` (added to ``side``'s half output) or
-    ``"controller"`` (replaces ``side``'s half output; the half still runs, so its packets and
-    state stay what the reference controller would have). ``side``: ``"master"`` or
-    ``"slave"`` (the operator acts on the master). ``space`` (the operator only): ``"joint"``,
-    the torque is ``tau_op`` itself, or ``"task"``, it is the operator's hand force on the
-    master tip (N, the master base frame) and ``tau_op = J_m(q_m)^T F`` with the master's
-    Jacobian at each tick's true ``q_m`` (the plant's, as the scripted operator's task space).
-    """
-
-    kind: str
-    side: str = "slave"
-    space: str = "joint"
-
-    def __post_init__(self) -> None:
-        checks.choice("role", self.kind, ROLE_KINDS)
-        checks.choice("side", self.side, ("master", "slave"))
-        checks.choice("space", self.space, OPERATOR_SPACES)
-        if self.space != "joint" and self.kind != "operator":
-            raise ValueError(
-                f"space {self.space!r} is for the operator role (a hand force on the master "
-                f"tip); the {self.kind!r} role's torque is a joint torque"
-            )
-
-    def combine(self, reference, torque):
-        """The half's torque with the agent's: ``reference + torque`` or ``torque``."""
-        return reference + torque if self.kind == "residual" else torque
-
-
 _COMPILED_OBJECTS = ("controller", "operator", "forward", "backward")
-
-
-class Unstable(ArithmeticError):
-    """A tick whose commanded torques are not finite: the run is unstable (its message is
-    the reason, as :func:`teleop_gym.metrics.instability` words it)."""
-
-
-@dataclass(slots=True)
-class Tick:
-    """Signals of one tick (all at the start of the tick, torques applied during it)."""
-
-    k: int
-    t: float
-    q_m: np.ndarray
-    dq_m: np.ndarray
-    q_s: np.ndarray
-    dq_s: np.ndarray
-    tau_op: np.ndarray
-    tau_env: np.ndarray
-    tau_m: np.ndarray
-    tau_s: np.ndarray
-    tau_m_ref: np.ndarray
-    tau_s_ref: np.ndarray
-    packet_m: object  # newest packet received at the master (from the slave), or None
-    packet_s: object  # newest packet received at the slave (from the master), or None
-    view_m: SideView  # what the master half measured (sensor faults included)
-    view_s: SideView  # what the slave half measured
 
 
 class TeleopSystem:
@@ -156,8 +92,9 @@ class TeleopSystem:
         return getattr(self, "_" + name)
 
     def _replace(self, name: str, value) -> None:
-        # a compiled episode runs what was packed at its reset: a new controller or operator
-        # is the next episode's (ticking before that reset is refused, not silently ignored)
+        # a compiled episode runs what was packed at its reset: a new controller, operator or
+        # link is the next episode's (ticking before that reset is refused, not silently
+        # ignored)
         if self._kernel is not None and value is not getattr(self, "_" + name, None):
             self._stale = tuple(n for n in self._stale if n != name)
             self._replaced = name
@@ -168,9 +105,9 @@ class TeleopSystem:
     operator = property(lambda self: self._synced("operator"),
                         lambda self, value: self._replace("operator", value))  # fmt: skip
     forward = property(lambda self: self._synced("forward"),
-                       lambda self, value: setattr(self, "_forward", value))  # fmt: skip
+                       lambda self, value: self._replace("forward", value))  # fmt: skip
     backward = property(lambda self: self._synced("backward"),
-                        lambda self, value: setattr(self, "_backward", value))  # fmt: skip
+                        lambda self, value: self._replace("backward", value))  # fmt: skip
 
     @property
     def tick_record(self) -> np.ndarray | None:
@@ -223,10 +160,10 @@ class TeleopSystem:
         self.k = 0
         self._sensed = None
         if self._compiled_config is not None and not self.faults:
-            from .batch import CompiledTick, Unsupported
+            from .batch import CompiledTick
 
             try:
-                kernel = kernel or CompiledTick(self._compiled_config, Tick, Unstable)
+                kernel = kernel or CompiledTick(self._compiled_config)
                 if hasattr(self.plant, "read_state"):
                     kernel.pack(self)
                     self._kernel = kernel

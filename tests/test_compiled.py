@@ -311,6 +311,32 @@ def test_copies_of_a_compiled_system_and_of_its_ticks() -> None:
         np.testing.assert_array_equal(clone.packet_m.payload, tick.packet_m.payload)
 
 
+@pytest.mark.parametrize("link", ["forward", "backward"])
+def test_a_link_replaced_mid_episode_is_refused_then_applied(link: str) -> None:
+    """A link swapped during a compiled episode is not silently ignored: the next tick is
+    refused with a RuntimeError naming it; after the next reset the new link runs (here a
+    link of 5 ticks instead of case 1.1's delay: the half's received stamp is 5 ticks old)."""
+    from teleop_gym.channel import make_channel
+
+    config = TeleopConfig.make("case1.1", backend="numpy")
+    system = build_system(config)
+    sc = config.scenario
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    assert system.compiled
+    system.tick()
+    fixed = getattr(make_channel(0.005, dt=config.dt), link)
+    setattr(system, link, fixed)
+    with pytest.raises(RuntimeError, match=f"system.{link} was replaced during a compiled"):
+        system.tick()
+    assert getattr(system, link) is fixed
+    system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+    assert system.compiled
+    for _ in range(50):
+        tick = system.tick()
+    packet = tick.packet_s if link == "forward" else tick.packet_m
+    assert tick.k == 49 and packet is not None and packet.stamp == 44
+
+
 def test_an_operator_replaced_mid_episode_is_the_next_episodes() -> None:
     """The kernel runs what was packed at reset: a tick after the operator was replaced is
     refused with a RuntimeError that says so, until the next reset applies it; float32 agent

@@ -258,6 +258,16 @@ def test_no_import_cycle_in_teleop_gym() -> None:
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
+def test_the_signal_types_import_nothing_of_the_project() -> None:
+    """``teleop_gym.signals`` (Role, Tick, Unstable, Unsupported) is the leaf every layer takes
+    the shared types from: at run time it imports no module of the project."""
+    graph = _graph()
+    assert "teleop_gym.signals" in graph
+    assert graph["teleop_gym.signals"] == set(), graph["teleop_gym.signals"]
+    for user in ("teleop_gym.system", "teleop_gym.batch"):
+        assert "teleop_gym.signals" in graph[user]
+
+
 def test_teleop_gym_does_not_import_benchmarks_or_baselines() -> None:
     graph = _graph()
     wrong = sorted((a, b) for a, targets in graph.items() for b in targets
