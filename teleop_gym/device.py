@@ -501,7 +501,7 @@ class UDPDevice:
                 )
             else:  # stale packets of an earlier session, before any hello
                 self.counts["strangers"] += 1
-        self._last_rx = time.monotonic()
+        self._last_rx = math.nan  # the watchdog starts at the first tick's read
 
     def read(self, t: float) -> HandSample:
         sock = self._sock
@@ -543,7 +543,7 @@ class UDPDevice:
                     "and bye packets only"
                 )
         now = time.monotonic()
-        if fresh:
+        if fresh or math.isnan(self._last_rx):  # (NaN: the first read)
             self._last_rx = now
         silence = now - self._last_rx
         if silence > self.timeout_s:
@@ -848,7 +848,9 @@ class DeviceLink:
     welcomes it (none within ``connect_timeout_s``: :class:`DevicePeerMissing`; another mode:
     :class:`DeviceProtocolError`); :meth:`send` sends a hand sample; :meth:`poll` waits up to
     ``wait`` s for packets and returns the feedback and bye packets that came, raising
-    :class:`DevicePeerLost` when the session has been silent for ``timeout_s``.
+    :class:`DevicePeerLost` when the session has been silent for ``timeout_s`` since its
+    last feedback (before the first one, which may take the session a moment to build its
+    first tick, :class:`DevicePeerMissing` after ``connect_timeout_s``).
     """
 
     def __init__(
@@ -866,6 +868,7 @@ class DeviceLink:
         self._sock: socket.socket | None = _udp_socket(parse_address(bind, "bind", True), "bind")
         self.welcome: Welcome | None = None
         self.seq = 0
+        self._welcomed = math.nan
         self._last_rx = math.nan
         self.counts = dict.fromkeys(("sent", "feedback", "strangers"), 0)
 
@@ -907,7 +910,8 @@ class DeviceLink:
                             f"{self.mode!r}"
                         )
                     self.welcome = packet
-        self._last_rx = time.monotonic()
+        self._welcomed = time.monotonic()
+        self._last_rx = math.nan  # the watchdog starts at the first feedback
         return self.welcome
 
     def send(self, stamp: float, value, rate=(0.0, 0.0)) -> int:
@@ -954,6 +958,12 @@ class DeviceLink:
         now = time.monotonic()
         if out:
             self._last_rx = now
+        elif math.isnan(self._last_rx):  # welcomed, the first tick not yet run
+            if now - self._welcomed > self.connect_timeout_s:
+                raise DevicePeerMissing(
+                    f"the session at {self.where} welcomed this device but sent no feedback "
+                    f"within connect_timeout_s = {self.connect_timeout_s:g} s"
+                )
         elif now - self._last_rx > self.timeout_s:
             raise DevicePeerLost(
                 f"the session at {self.where} went silent: no packet for "
@@ -1144,6 +1154,25 @@ class _Pacer:
         return False
 
 
+def _warm(config) -> None:
+    """What the run costs once per process, before the handshake: two ticks of the session's
+    system with a still hand (the first tick in a process loads compiled code, 0.5 s here,
+    after the device has been written: the driver would see the session fall silent for that
+    long) and the Lemma 2 certificate the runner reports (a solve of seconds when it is not on
+    disk yet: it would delay the end of the session, and the error of a lost device)."""
+    from .stability import channel_certificate
+
+    system = config.build_system(operator=HumanOperator(config.master_params or ArmParams()))
+    try:
+        sc = config.scenario
+        system.reset(np.random.default_rng(0), sc.q0_master, sc.q0_slave)
+        system.tick()
+        system.tick()
+        channel_certificate(system.channel, getattr(system.controller.master, "gains", None))
+    finally:
+        system.close()
+
+
 def run_session(
     device: Device,
     scenario: str = "case1.2",
@@ -1165,9 +1194,11 @@ def run_session(
     the wall clock (``realtime``: simulated s per wall s; > 1 runs faster, for tests), recorded
     by the runner as the GUI's session is and scored with :func:`teleop_gym.play.score`.
     ``out``: save it (:meth:`DeviceSession.save`). ``K``, ``D``, ``max_force``, ``scale``: the
-    :class:`DeviceOperator`'s. The device is closed at the end. A lost device ends the session
-    at that tick: the :class:`DevicePeerLost` is raised with ``session`` (saved to ``out``)
-    holding what was recorded; :class:`DevicePeerMissing` comes from the handshake."""
+    :class:`DeviceOperator`'s. What runs once per process runs first, without the device (two
+    ticks, the Lemma 2 certificate), then the handshake. The device is closed at the end. A
+    lost device ends the session at that tick: the :class:`DevicePeerLost` is raised with
+    ``session`` (saved to ``out``) holding what was recorded; :class:`DevicePeerMissing` comes
+    from the handshake."""
     from .config import TeleopConfig
     from .play import score
     from .runner import run_config
@@ -1179,6 +1210,7 @@ def run_session(
         )
         operator = DeviceOperator(device, config.master_params, K, D, max_force, scale)
         pacer = _Pacer(operator, config.n_ticks, realtime)
+        _warm(config)
         result = run_config(
             config, seed, delay_free_partner=False, observe=pacer, operator=operator
         )

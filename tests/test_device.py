@@ -313,19 +313,29 @@ def test_a_missing_or_wrong_peer_is_refused_within_the_timeout() -> None:
     ):
         link.connect()
     link.close()
-    link = device.DeviceLink(address, timeout_s=0.2, connect_timeout_s=2.0)
-    threading.Timer(
-        0.05,
-        lambda: silent.sendto(
-            device.encode_welcome(0, "position", 1e-3, 1.0), link._sock.getsockname()
-        ),
-    ).start()
+    welcome = device.encode_welcome(0, "position", 1e-3, 1.0)
+    fb = device.Feedback(0, 0.0, np.zeros(2), np.zeros(2), np.zeros(2), 0)
+    link = device.DeviceLink(address, timeout_s=0.2, connect_timeout_s=0.3)
+    silent.sendto(welcome, ("127.0.0.1", link._sock.getsockname()[1]))  # waits for connect()
     link.connect()
+    with pytest.raises(
+        device.DevicePeerMissing,
+        match=f"the session at {address} welcomed "
+        r"this device but sent no feedback within connect_timeout_s = 0\.3 s",
+    ):
+        while True:
+            link.poll(0.05)
+    link.close()
+    link = device.DeviceLink(address, timeout_s=0.2, connect_timeout_s=2.0)
+    for data in (welcome, device.encode_feedback(0, fb)):
+        silent.sendto(data, ("127.0.0.1", link._sock.getsockname()[1]))
+    link.connect()
+    assert [p[1].k for p in link.poll(0.05)] == [0]  # the first tick's feedback
     started = time.monotonic()
     with pytest.raises(device.DevicePeerLost, match=f"the session at {address} went silent"):
         while True:
             link.poll(0.05)
-    assert 0.2 <= time.monotonic() - started < 0.5
+    assert 0.15 <= time.monotonic() - started < 0.5
     link.close()
 
 
@@ -463,7 +473,7 @@ def test_a_peer_killed_mid_session_ends_it_with_a_named_error_within_the_timeout
     assert killed and 0.5 <= err.detected_at - killed[0] < 0.5 + 0.25
     assert raised - killed[0] < 0.5 + 1.5
     s = err.session.series
-    assert 1.2 < s["t"][-1] < 3.0  # killed about 1 s in, lost 0.5 s later
+    assert 0.3 < s["t"][-1] < 3.0  # killed about 1 s in (wall), lost 0.5 s later
     assert s["hand_seq"][-1] == -1 and np.all(s["tau_op"][-1] == 0.0)  # the hand let go
     assert np.all(s["hand_seq"][:-1] >= 0)
     summary = json.loads((tmp_path / "lost.json").read_text())
