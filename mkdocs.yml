@@ -69,6 +69,7 @@ nav:
   - Thousands of envs at once: engine.md
   - Controllers: controllers.md
   - See it and drive it: see-and-drive.md
+  - A device at the master: device.md
   - Stability certificates: stability.md
   - Results:
       - Benchmark: benchmark.md
@@ -107,3 +108,4 @@ nav:
       - teleop_gym.tasks: api/tasks.md
       - teleop_gym.runner: api/runner.md
       - teleop_gym.faults: api/faults.md
+      - teleop_gym.device: api/device.md
