@@ -68,6 +68,8 @@ def test_stats_csv_is_the_cells_of_the_runs():
         for key, value in a.items():
             if isinstance(value, float) and math.isnan(value):
                 assert math.isnan(b[key]), (a["scenario"], a["controller"], key)
+            elif isinstance(value, (str, bool)):  # (pytest >= 9 refuses approx of a str)
+                assert b[key] == value, (a["scenario"], key)
             else:
                 assert b[key] == pytest.approx(value, rel=1e-12, abs=0), (a["scenario"], key)
     pairs = report.read_csv(RESULTS / "stats_paired.csv")
