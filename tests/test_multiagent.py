@@ -425,3 +425,34 @@ def test_the_two_policy_example_runs_at_smoke_size(tmp_path) -> None:
     curve = (tmp_path / "two_agents_curves.csv").read_text().splitlines()
     assert curve[0].startswith("case,seed,iteration") and len(curve) == 1 + 2 * 2
     assert "| case1.1 | RMS coordination error (rad) |" in (tmp_path / "two_agents.md").read_text()
+
+
+def test_the_shipped_result_is_the_table_its_episodes_make(tmp_path) -> None:
+    """``baselines/results/two_agents.*`` holds the full run with its command; rebuilding the
+    summary from its episodes (``--report-only``) gives the shipped table, which is the one on
+    docs/multiagent.md."""
+    import shutil
+
+    from baselines import two_agents
+
+    shipped = two_agents.RESULTS
+    if not (shipped / "two_agents.csv").is_file():
+        pytest.skip("no baselines/results/two_agents.csv yet")
+    for name in ("two_agents.csv", "two_agents.json"):
+        shutil.copy(shipped / name, tmp_path / name)
+    two_agents.main(["--report-only", "--out", str(tmp_path)])
+    table = (tmp_path / "two_agents.md").read_text()
+    assert table == (shipped / "two_agents.md").read_text()
+    card = json.loads((shipped / "two_agents.json").read_text())
+    assert card["command"] == "python -m baselines.two_agents"
+    assert card["summary"] == json.loads((tmp_path / "two_agents.json").read_text())["summary"]
+    assert {(r["case"], r["metric"]) for r in card["summary"]} >= {
+        ("case1.1", "rms_coordination_error"),
+        ("case1.2", "rms_coordination_error"),
+    }
+    assert len(card["settings"]["seeds"]) >= 3 and all(r["training_seeds"] >= 3
+                                                      for r in card["summary"])  # fmt: skip
+    page = two_agents.PAGE.read_text()
+    start, end = two_agents.MARKERS
+    body = page.split(start, 1)[1].split(end, 1)[0]
+    assert body.strip() == table.split("\n", 2)[2].strip()
