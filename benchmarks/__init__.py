@@ -13,11 +13,13 @@ Layout (imports point down only; ``tests/test_layout.py`` checks there is no cyc
 
 * :mod:`benchmarks.report`, :mod:`benchmarks._common`: row files and tables; plays, the
   process pool, figures;
-* :mod:`benchmarks.sweep`, :mod:`benchmarks.scaling`, :mod:`benchmarks.cross_backend`: the
-  stages' plans, rows and outputs;
-* :mod:`benchmarks.paper`: the paper cases and claims, and ``main`` with the stage registry
-  (``STAGES``); a stage module run as a program hands its stage to ``paper.main`` from its
-  ``__main__`` block, which never runs when the module is imported.
+* :mod:`benchmarks.sweep`, :mod:`benchmarks.scaling`, :mod:`benchmarks.cross_backend`,
+  :mod:`benchmarks.stats`, :mod:`benchmarks.clips`: the stages' plans, rows and outputs;
+* :mod:`benchmarks.paper`: the paper cases and claims and the tables they publish;
+* :mod:`benchmarks.run`: the command line (``main``) and the stage registry (``STAGES``),
+  the only module that imports every stage; ``python -m benchmarks.paper`` runs it, and a
+  stage module run as a program hands its stage to ``run.main`` from its ``__main__``
+  block, which never runs when the module is imported (no stage imports ``run``).
 
 Importing the package imports nothing else.
 """

@@ -330,7 +330,7 @@ QUICK = CrossConfig(cases=("case1.1", "case1.2"), controllers=("predictive_pd", 
 
 if __name__ == "__main__":
     # The program ``python -m benchmarks.cross_backend``: the benchmark's main with this stage only
-    # (same options). Imported here, never at import time: paper imports this module.
-    from .paper import main
+    # (same options). Imported here, never at import time: run imports this module.
+    from .run import main
 
     sys.exit(main(["--only", "cross", *sys.argv[1:]]))

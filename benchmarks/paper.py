@@ -36,54 +36,44 @@ NaN and every other result is written.
 docs' generated sections (the README's table, the Benchmark page's statistical rows and
 findings, :mod:`.findings`) from the CSVs already in ``--out``.
 
-This module owns :func:`main` and the stage registry (:data:`STAGES`); each stage module run
-alone (``python -m benchmarks.sweep``, ``.scaling``, ``.cross_backend``) calls :func:`main`
-with ``--only`` its stage from its ``__main__`` block.
+This module is stage 1 and 2 (the paper cases and the claims) and the published tables they
+write; the command line, the stage registry and the orchestration live in
+:mod:`benchmarks.run` (``python -m benchmarks.paper`` is that command line), which imports
+the stages: no stage imports it.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
 import sys
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import OUTCOME_KEYS, SUMMARY_KEYS, UNITS, UNITS_OUTCOME, outcome
-from teleop_gym.parallel import failures as parallel_failures
-from teleop_gym.parallel import ray_available
 from teleop_gym.scenarios import get_scenario
 
-from . import clips, cross_backend, findings, report, scaling, stats, sweep
+from . import report
 from ._common import (
     LEARNED,
     NOISE_STD,
     Play,
-    default_workers,
-    failures,
-    learned_available,
     metric_row,
     noise_for_seed,
     play_duration,
-    run_plays,
-    simulated_seconds,
     twin,
 )
 from .claim_rules import CASES, THRESHOLDS
 from .claim_rules import fmt as _fmt
 from .claim_rules import per_run_claims as _claims
 
-__all__ = ["COLUMNS", "THRESHOLDS", "Config", "claims", "main", "table_from_csv"]
+__all__ = ["COLUMNS", "THRESHOLDS", "PaperConfig", "claims", "table_from_csv"]
 
 # the shipped residuals were trained on free motion under case-2-sized delays
 LEARNED_CASES = ("case2.1",)
 RESULTS = Path(__file__).resolve().parent / "results"
-STAGES = ("paper", "sweep", "scaling", "cross", "clips", "stats")
 
 COLUMNS = ("scenario", "controller", "seed", "operator_noise_std", "backend", "duration_s",
            "outcome", *SUMMARY_KEYS, *OUTCOME_KEYS, "lemma2_certified")  # fmt: skip
@@ -92,39 +82,25 @@ table_from_csv = report.table_from_csv
 
 
 @dataclass(frozen=True)
-class Config:
+class PaperConfig:
+    """What the paper stage reads of the suite's configuration (:class:`benchmarks.run.Config`
+    extends it with the other stages' configs)."""
+
     seeds: int = 2  # seed 0: the noiseless operator; seed 1: with torque noise
     backend: str = "pybullet"
     duration: float | None = None
-    sweep: sweep.SweepConfig = field(default_factory=sweep.SweepConfig)
-    scaling: scaling.ScalingConfig = field(default_factory=scaling.ScalingConfig)
     quick: bool = False
     learned: bool = False  # rows for the shipped learned residuals (needs stable-baselines3)
-    cross: cross_backend.CrossConfig = field(default_factory=cross_backend.CrossConfig)
-    clips: clips.ClipConfig = field(default_factory=clips.ClipConfig)
-    stats: stats.StatsConfig = field(default_factory=stats.StatsConfig)
-
-
-def config(quick: bool, seeds: int | None, learned: bool = False,
-           stats_seeds: int | None = None) -> Config:  # fmt: skip
-    if quick:
-        st = stats.QUICK if stats_seeds is None else replace(stats.QUICK, seeds=stats_seeds)
-        return Config(1 if seeds is None else seeds, "numpy", 6.0, sweep.QUICK, scaling.QUICK,
-                      True, learned, cross_backend.QUICK, clips.QUICK, st)  # fmt: skip
-    st = stats.StatsConfig() if stats_seeds is None else stats.StatsConfig(seeds=stats_seeds)
-    if seeds is None:
-        return Config(learned=learned, stats=st)
-    return Config(seeds=seeds, learned=learned, stats=st)
 
 
 # --- stage 1: paper cases ------------------------------------------------------------------
 
 
-def _paper_play(cfg: Config, case: str, controller: str, seed: int) -> Play:
+def _paper_play(cfg: PaperConfig, case: str, controller: str, seed: int) -> Play:
     return Play(case, controller, seed, None, 1.0, cfg.backend, cfg.duration, noise_for_seed(seed))
 
 
-def _cells(cfg: Config) -> list[tuple[str, str]]:
+def _cells(cfg: PaperConfig) -> list[tuple[str, str]]:
     """(case, controller) cells of the paper table; learned residuals where they can run."""
     cells = [(case, c) for case in CASES for c in CONTROLLERS]
     if cfg.learned:
@@ -132,7 +108,7 @@ def _cells(cfg: Config) -> list[tuple[str, str]]:
     return cells
 
 
-def paper_plan(cfg: Config) -> list[Play]:
+def paper_plan(cfg: PaperConfig) -> list[Play]:
     plays = []
     for case, c in _cells(cfg):
         for seed in range(cfg.seeds):
@@ -141,12 +117,12 @@ def paper_plan(cfg: Config) -> list[Play]:
     return plays
 
 
-def paper_figures(cfg: Config, out: Path) -> list[tuple[Play, str]]:
+def paper_figures(cfg: PaperConfig, out: Path) -> list[tuple[Play, str]]:
     return [(_paper_play(cfg, case, c, 0), str(out / f"fig_{case}_{c}.png"))
             for case in CASES for c in CONTROLLERS]  # fmt: skip
 
 
-def paper_rows(cfg: Config, results: dict) -> list[dict[str, Any]]:
+def paper_rows(cfg: PaperConfig, results: dict) -> list[dict[str, Any]]:
     rows = []
     for case, c in _cells(cfg):
         for seed in range(cfg.seeds):
@@ -323,14 +299,14 @@ def _units() -> dict[str, str]:
     }
 
 
-def write_paper(out: Path, cfg: Config, rows: list[dict[str, Any]]) -> None:
+def write_paper(out: Path, cfg: PaperConfig, rows: list[dict[str, Any]]) -> None:
     report.write_csv(out / "paper_cases.csv", rows, COLUMNS)
     report.write_json(out / "paper_cases.json", {"units": _units(), "seeds": cfg.seeds,
                                                   "noise_std_seeds_above_0": NOISE_STD,
                                                   "rows": rows})  # fmt: skip
 
 
-def summary_md(out: Path, cfg: Config, found: Sequence[dict[str, Any]]) -> str:
+def summary_md(out: Path, cfg: PaperConfig, found: Sequence[dict[str, Any]]) -> str:
     lines = [
         "# Benchmark summary",
         "",
@@ -428,12 +404,12 @@ def update_readme_stats(page: Path, out: Path) -> None:
                                  "stats-table")  # fmt: skip
 
 
-def update_readme(readme: Path, out: Path, cfg: Config) -> None:
+def update_readme(readme: Path, out: Path, cfg: PaperConfig) -> None:
     """Put the benchmark table of ``paper_cases.csv`` between the README's markers."""
     report.update_readme_section(readme, _TABLE_MARKERS, readme_table(out, cfg), "benchmark-table")
 
 
-def readme_table(out: Path, cfg: Config) -> str:
+def readme_table(out: Path, cfg: PaperConfig) -> str:
     """The README's benchmark section: the table of ``paper_cases.csv`` and its caption."""
     table = table_from_csv(out / "paper_cases.csv")
     return (
@@ -446,273 +422,9 @@ def readme_table(out: Path, cfg: Config) -> str:
     )
 
 
-def results_readme(cfg: Config) -> str:
-    lines = [
-        "# Benchmark results",
-        "",
-        "Generated by `python -m benchmarks.paper"
-        + (" --quick" if cfg.quick else "")
-        + f" --seeds {cfg.seeds}`; do not edit by hand. The CSVs are deterministic "
-        "(same numbers, same bytes, whatever `--workers`); timings are in `timing.json`.",
-        "",
-        f"- Paper cases: {cfg.backend} plant, seeds 0..{cfg.seeds - 1}; seed 0 is the noiseless "
-        f"scripted operator, seeds > 0 add band-limited operator torque noise "
-        f"(std {NOISE_STD} N m per joint, <= 2 Hz).",
-        f"- Delay sweep: {cfg.sweep.backend} plant, seed {cfg.sweep.seed}, free motion "
-        f"(`{sweep.SCENARIO}` with the delay overridden), mean delays {list(cfg.sweep.means)} s.",
-        f"- Scaling: {cfg.scaling.backend} plant, seed {cfg.scaling.seed}, factors "
-        f"{list(cfg.scaling.factors)} on Mbar, Bbar.",
-        f"- Statistical rows: the batched engine (numpy plant), {cfg.stats.seeds} operators per "
-        f"cell, torque noise std {NOISE_STD} N m, free-motion amplitude scaled by "
-        f"U{cfg.stats.amplitude}; mean and 95 % Student-t interval per cell.",
-        "- The `T = 0` partner of a run: predictive PD's is the `delay_free` run itself (the "
-        "oracle is predictive PD over a zero-delay channel); cases 1.1 and 2.1 (1.2 and 2.2) "
-        "share their partners, since they differ only in the delay.",
-        "",
-        "## Files",
-        "",
-        "| file | content |",
-        "|---|---|",
-        "| `paper_cases.csv`, `.json` | one row per (scenario, controller, seed) |",
-        "| `fig_<case>_<controller>.png` | seed 0: 2nd joint angles, 2nd joint torques, "
-        "predicted vs actual desired 2nd joint angles (paper Figs. 3-7); contact and release "
-        "phases shaded |",
-        "| `claims.md`, `.json` | the paper's claims, thresholds, measured values, verdicts |",
-        "| `summary.md` | mean ± std table over seeds, claim verdicts |",
-        "| `delay_sweep.csv`, `.json`, `.png` | metrics, stability, Lemma 2 vs mean delay |",
-        "| `scaling.csv`, `.md`, `.png` | Mbar, Bbar scaling on cases 2.1, 2.2 |",
-        "| `cross_backend.csv`, `.md` | every paper case and controller on the PyBullet and "
-        "the numpy plant, metric by metric, with the difference |",
-        "| `clips/<case>.mp4`, `clips/case2.2.png` | seed 0, predictive PD (left) and PD (right) "
-        "side by side: top view with overlays (ghost of the remote arm as each side last "
-        "received it, force arrows, delays, packet ages, phase) over a strip of the coordination "
-        "error and the forces; the still is the middle frame of case 2.2 |",
-        "| `stats_runs.csv` | statistical rows: one row per (scenario, controller, seed) on the "
-        "batched engine, with the seed's amplitude factor |",
-        "| `stats.csv`, `stats.md` | per cell: mean, 95 % interval (`_ci_low`, `_ci_high`) and "
-        "count of each metric over the seeds |",
-        "| `stats_paired.csv` | paired by seed: predictive PD minus PD and minus the oracle, per "
-        "case, for the coordination and force errors, mean and 95 % interval |",
-        "| `timing.json` | wall time, simulated seconds per wall second |",
-        "| `grid_runs.csv` | `python -m benchmarks.grid`: one row per (part, controller, "
-        "task, setting, delay kind, round trip, loss, seed) with every metric, the outcome "
-        "measures and the outcome |",
-        "| `grid.csv`, `grid_leaderboard.csv`, `grid.md`, `grid.json` | per cell: runs per "
-        "outcome, the worst outcome, mean and 95 % interval of the task's score and of the "
-        "delay's cost over the runs scored (`n_scored`), the network's minimum energy, the "
-        "transparency; the leaderboard with bootstrap rank intervals; timing, configuration "
-        "and findings |",
-        "| `grid_boundaries.csv`, `grid_zwidth.csv`, `grid_certificates.csv` | per (task, "
-        "setting, controller) the largest one-way delay survived; per (controller, delay) the "
-        "stiffest wall rendered; per delay cell Lemma 2, what it covers and predictive PD's "
-        "outcomes |",
-        "| `fig_grid.png`, `fig_boundaries.png`, `fig_mechanism.png`, `fig_passivity.png` | "
-        "outcome maps per controller with the Lemma 2 cells outlined; boundaries and Z-width; "
-        "one certified run that diverges; port and network energies of one contact run per "
-        "controller |",
-        "",
-        "## Columns and units",
-        "",
-        "| column | unit | meaning |",
-        "|---|---|---|",
-        "| `scenario`, `controller`, `seed`, `backend` | | the run |",
-    ]
-    for key, meaning in _METRIC_MEANING.items():
-        lines.append(f"| `{key}` | {UNITS[key]} | {meaning} |")
-    lines.append(
-        "| `lemma2_certified` | bool | the run's declared delay bounds (T*, T+) lie where Lemma 2 "
-        "(corrected) certifies predictive PD's prediction error, for the run's gains (None: the "
-        "solvers failed) |"
-    )
-    for key, (unit, meaning) in _EXTRA_UNITS.items():
-        lines.append(f"| `{key}` | {unit} | {meaning} |")
-    lines += [
-        "",
-        "NaN (CSV) / null (JSON): the metric does not apply (no prediction, no static contact, "
-        "no release within the run), never a stand-in for 0.",
-    ]
-    return "\n".join(lines) + "\n"
-
-
-# --- main ------------------------------------------------------------------------------------
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="smoke run (about a minute)")
-    parser.add_argument("--workers", type=int, default=default_workers(),
-                        help="parallel processes (default: all cores)")  # fmt: skip
-    parser.add_argument("--seeds", type=int, default=None,
-                        help="seeds per paper case (default 2; quick: 1)")  # fmt: skip
-    parser.add_argument("--stats-seeds", type=int, default=None,
-                        help="operators per cell of the statistical rows (default 32; quick: "
-                             "4)")  # fmt: skip
-    parser.add_argument("--out", type=Path, default=RESULTS, help="output folder")
-    parser.add_argument("--only", choices=STAGES, action="append",
-                        help="run only these stages (repeatable; default: all)")  # fmt: skip
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    parser.add_argument("--no-learned", action="store_true",
-                        help="leave out the shipped learned residuals' rows")  # fmt: skip
-    parser.add_argument("--render-only", action="store_true",
-                        help="simulate nothing: rewrite stats.md, cross_backend.md and the "
-                             "docs' generated sections from the CSVs in --out")  # fmt: skip
-    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                        help="run every run as a Ray task: without ADDRESS on a local Ray with "
-                             "--workers CPUs, with it on that cluster (pip install "
-                             "'teleop_gym[cluster]')")  # fmt: skip
-    args = parser.parse_args(argv)
-    if args.workers < 1:
-        parser.error(f"--workers must be >= 1, actual value: {args.workers}")
-    if args.seeds is not None and args.seeds < 1:
-        parser.error(f"--seeds must be >= 1, actual value: {args.seeds}")
-    if args.ray is not None and ray_available():
-        parser.error(f"--ray: {ray_available()}")
-    missing = None if args.no_learned else learned_available()
-    if missing:
-        print(f"learned residual rows left out: {missing}")
-    if args.stats_seeds is not None and args.stats_seeds < 2:
-        parser.error(f"--stats-seeds must be >= 2 (an interval), actual value: {args.stats_seeds}")
-    cfg = config(args.quick, args.seeds, learned=not args.no_learned and missing is None,
-                 stats_seeds=args.stats_seeds)  # fmt: skip
-    stages = tuple(args.only or STAGES)
-    out: Path = args.out
-    if args.render_only:
-        return render(out, cfg)
-    out.mkdir(parents=True, exist_ok=True)
-
-    start = time.perf_counter()
-    plays: list[Play] = []
-    figures: list[tuple[Play, str]] = []
-    if "paper" in stages:
-        plays += paper_plan(cfg)
-        figures += paper_figures(cfg, out)
-    if "sweep" in stages:
-        plays += sweep.plan(cfg.sweep)
-    if "scaling" in stages:
-        plays += scaling.plan(cfg.scaling)
-    if "cross" in stages:
-        plays += cross_backend.plan(cfg.cross)
-
-    def side_work():
-        t0 = time.perf_counter()
-        certs = sweep.certificates(cfg.sweep) if "sweep" in stages else None
-        return certs, time.perf_counter() - t0
-
-    results, (certs, cert_s) = run_plays(plays, args.workers, figures, side_work,
-                                         progress=not args.no_progress, ray=args.ray)  # fmt: skip
-    sim_wall = time.perf_counter() - start
-    clip_results, clips_s = [], 0.0
-    if "clips" in stages:
-        t0 = time.perf_counter()
-        clip_results = clips.run(cfg.clips, out, args.workers, args.ray)
-        clips_s = time.perf_counter() - t0
-    stats_s = 0.0
-    if "stats" in stages:  # the batched engine: both cores in one process
-        t0 = time.perf_counter()
-        stats.write(out, stats.run(cfg.stats, progress=not args.no_progress), cfg.stats)
-        stats_s = time.perf_counter() - t0
-        if out.resolve() == RESULTS.resolve() and not cfg.quick:
-            update_readme_stats(STATS_PAGE, out)
-
-    if "paper" in stages:
-        write_paper(out, cfg, paper_rows(cfg, results))
-    if "sweep" in stages:
-        sweep.write(out, sweep.assemble(cfg.sweep, results, certs), certs, cfg.sweep)
-    if "scaling" in stages:
-        scaling.write(out, scaling.assemble(cfg.scaling, results))
-    if "cross" in stages:
-        cross_backend.write(out, cross_backend.assemble(cfg.cross, results))
-    if "paper" in stages and "scaling" in stages:
-        paper = report.read_csv(out / "paper_cases.csv")
-        scale = report.read_csv(out / "scaling.csv")
-        found = claims(paper, scale)
-        report.write_json(out / "claims.json", {"thresholds": THRESHOLDS, "claims": found})
-        (out / "claims.md").write_text(claims_md(found, cfg.seeds))
-        (out / "summary.md").write_text(summary_md(out, cfg, found))
-        print("\nThe paper's claims in our simulation (details: claims.md):")
-        for c in found:
-            print(f"  {c['verdict']:>20} (seed 0: {c['verdict_seed0']}): {c['id']}")
-        if out.resolve() == RESULTS.resolve() and not cfg.quick:
-            update_readme(README, out, cfg)
-
-    if out.resolve() == RESULTS.resolve() and not cfg.quick and _findings_inputs(out):
-        findings.update(STATS_PAGE, out)
-    (out / "README.md").write_text(results_readme(cfg))
-    wall = time.perf_counter() - start
-    simulated = simulated_seconds(results)
-    timing = {
-        "wall_s": wall,
-        "simulation_wall_s": sim_wall,
-        "lemma2_certificates_s": cert_s,
-        "clips_s": clips_s,
-        "stats_s": stats_s,
-        "simulated_s": simulated,
-        "simulated_s_per_wall_s": simulated / wall,
-        "runs": len(results),
-        "workers": args.workers,
-        "stages": list(stages),
-        "quick": cfg.quick,
-        "seeds": cfg.seeds,
-        "run_wall_s_sum": sum(r["wall_s"] for r in results.values()),
-        # CPU time of the runs: wall time on an idle machine is about this over the workers
-        "run_cpu_s_sum": sum(r["cpu_s"] for r in results.values()),
-        "cpu_count": os.cpu_count(),
-    }
-    report.write_json(out / "timing.json", timing)
-    where = f"Ray ({args.ray})" if args.ray else f"{args.workers} workers"
-    print(
-        f"{len(results)} runs, {simulated:.0f} s simulated in {wall:.1f} s wall "
-        f"({simulated / wall:.1f} simulated s per wall s, {where}) -> {out}"
-    )
-    return report_failures(out, failures(results) + parallel_failures(clip_results))
-
-
-_FINDINGS_CSVS = ("paper_cases.csv", "stats.csv", "stats_paired.csv", "stats_runs.csv",
-                  "cross_backend.csv")  # fmt: skip
-
-
-def _findings_inputs(out: Path) -> bool:
-    return all((out / name).exists() for name in _FINDINGS_CSVS)
-
-
-def render(out: Path, cfg: Config) -> int:
-    """``--render-only``: rewrite the markdown from the CSVs in ``out`` (``stats.md``,
-    ``cross_backend.md``; for the shipped results folder also the README's benchmark table and
-    the Benchmark page's statistical rows and findings) and simulate nothing; the CSVs are
-    left alone. 1 when a CSV it needs is missing."""
-    missing = [name for name in _FINDINGS_CSVS if not (out / name).exists()]
-    if missing:
-        print(f"--render-only: missing in {out}: {', '.join(missing)}", file=sys.stderr)
-        return 1
-    stats.render(out)
-    cross_backend.render(out)
-    if (out / "scaling.csv").exists():
-        found = claims(report.read_csv(out / "paper_cases.csv"),
-                       report.read_csv(out / "scaling.csv"))  # fmt: skip
-        report.write_json(out / "claims.json", {"thresholds": THRESHOLDS, "claims": found})
-        (out / "claims.md").write_text(claims_md(found, cfg.seeds))
-    if out.resolve() == RESULTS.resolve():
-        update_readme(README, out, cfg)
-        update_readme_stats(STATS_PAGE, out)
-        findings.update(STATS_PAGE, out)
-    print(f"rewrote the markdown from the CSVs in {out}")
-    return 0
-
-
-def report_failures(out: Path, found: Sequence) -> int:
-    """Print the runs that raised (their rows hold NaN) and list them in ``failures.json``;
-    0 when there are none (a stale ``failures.json`` is removed), else 1."""
-    path = out / "failures.json"
-    if not found:
-        path.unlink(missing_ok=True)
-        return 0
-    report.write_json(path, [{"cell": f.label, "error": f.error, "traceback": f.traceback}
-                             for f in found])  # fmt: skip
-    print(f"\n{len(found)} run(s) failed; their rows hold NaN (details: {path}):", file=sys.stderr)
-    for f in found:
-        print(f"  {f}", file=sys.stderr)
-    return 1
-
-
 if __name__ == "__main__":
+    # The program ``python -m benchmarks.paper``: the whole suite (benchmarks.run's command
+    # line). Imported here, never at import time: run imports this module.
+    from .run import main
+
     sys.exit(main())

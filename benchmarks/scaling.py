@@ -145,7 +145,7 @@ QUICK = ScalingConfig(factors=(1.0, 4.0), backend="numpy", duration=6.0)
 
 if __name__ == "__main__":
     # The program ``python -m benchmarks.scaling``: the benchmark's main with this stage only
-    # (same options). Imported here, never at import time: paper imports this module.
-    from .paper import main
+    # (same options). Imported here, never at import time: run imports this module.
+    from .run import main
 
     sys.exit(main(["--only", "scaling", *sys.argv[1:]]))

@@ -251,9 +251,9 @@ def render(out: Path, cfg: StatsConfig | None = None) -> str:
 
 if __name__ == "__main__":
     # The program ``python -m benchmarks.stats``: the benchmark's main with this stage only
-    # (same options). Imported here, never at import time: paper imports this module.
+    # (same options). Imported here, never at import time: run imports this module.
     import sys
 
-    from .paper import main
+    from .run import main
 
     sys.exit(main(["--only", "stats", *sys.argv[1:]]))

@@ -255,7 +255,7 @@ QUICK = SweepConfig(means=(0.0, 0.5, 1.2), duration=6.0)
 
 if __name__ == "__main__":
     # The program ``python -m benchmarks.sweep``: the benchmark's main with this stage only
-    # (same options). Imported here, never at import time: paper imports this module.
-    from .paper import main
+    # (same options). Imported here, never at import time: run imports this module.
+    from .run import main
 
     sys.exit(main(["--only", "sweep", *sys.argv[1:]]))

@@ -68,7 +68,7 @@ def quick_args() -> tuple[str, ...]:
 def quick_out(tmp_path_factory) -> Path:
     from filelock import FileLock
 
-    from benchmarks import paper
+    from benchmarks import run
 
     # the folder all workers of this run share (each worker's basetemp is a child of it)
     shared = tmp_path_factory.getbasetemp().parent
@@ -76,6 +76,6 @@ def quick_out(tmp_path_factory) -> Path:
     with FileLock(str(shared / "bench_quick.lock")):
         if not done.is_file():
             out.mkdir(exist_ok=True)
-            assert paper.main([*QUICK_ARGS, "--out", str(out)]) == 0
+            assert run.main([*QUICK_ARGS, "--out", str(out)]) == 0
             done.write_text("ok")
     return out

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from benchmarks import _common as common
-from benchmarks import cross_backend, paper, report, scaling, sweep
+from benchmarks import cross_backend, paper, report, run, scaling, sweep
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.metrics import SUMMARY_KEYS
 from teleop_gym.runner import delay_free_deviation, run_scenario
@@ -116,7 +116,7 @@ def test_scaling_summary_timing(quick_out: Path) -> None:
     # distinct simulation of the four stages' plans once, for its full length
     timing = json.loads((quick_out / "timing.json").read_text())
     assert {"wall_s", "simulated_s_per_wall_s", "run_cpu_s_sum"} <= set(timing)
-    cfg = paper.config(True, None, learned=common.learned_available() is None)
+    cfg = run.config(True, None, learned=common.learned_available() is None)
     plays = paper.paper_plan(cfg) + sweep.plan(cfg.sweep) + scaling.plan(cfg.scaling)
     plays += cross_backend.plan(cfg.cross)
     distinct = {common.canonical(p) for p in plays}
@@ -126,7 +126,7 @@ def test_scaling_summary_timing(quick_out: Path) -> None:
 
 def test_csv_independent_of_workers(quick_out: Path, tmp_path: Path) -> None:
     """One worker, scaling stage only: the same bytes as the two-worker full quick run."""
-    assert paper.main(["--quick", "--workers", "1", "--out", str(tmp_path), "--only",
+    assert run.main(["--quick", "--workers", "1", "--out", str(tmp_path), "--only",
                        "scaling", "--no-progress"]) == 0  # fmt: skip
     assert (tmp_path / "scaling.csv").read_bytes() == (quick_out / "scaling.csv").read_bytes()
 

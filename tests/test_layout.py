@@ -237,7 +237,8 @@ def _one_cycle(graph: dict[str, set[str]], component: list[str]) -> list[str]:
 def test_the_graph_sees_the_imports() -> None:
     """The resolver on known edges: relative, absolute and function-level imports."""
     graph = _graph()
-    assert "benchmarks.sweep" in graph["benchmarks.paper"]  # `from . import sweep`
+    assert "benchmarks.sweep" in graph["benchmarks.run"]  # `from . import sweep`
+    assert "benchmarks.paper" in graph["benchmarks.run"]  # `from .paper import (...)`
     assert "benchmarks._common" in graph["benchmarks.paper"]  # `from ._common import ...`
     assert "benchmarks.report" in graph["benchmarks.sweep"]
     assert "baselines.policies" in graph["benchmarks._common"]  # inside a function
@@ -266,6 +267,14 @@ def test_the_signal_types_import_nothing_of_the_project() -> None:
     assert graph["teleop_gym.signals"] == set(), graph["teleop_gym.signals"]
     for user in ("teleop_gym.system", "teleop_gym.batch"):
         assert "teleop_gym.signals" in graph[user]
+
+
+def test_no_stage_imports_the_command_line() -> None:
+    """``benchmarks.run`` (the suite's command line) imports the stages; no module imports it
+    when imported (a stage run as a program reaches it from its ``__main__`` block only)."""
+    graph = _graph()
+    assert {"benchmarks.paper", "benchmarks.sweep", "benchmarks.stats"} <= graph["benchmarks.run"]
+    assert not [m for m, targets in graph.items() if "benchmarks.run" in targets]
 
 
 def test_teleop_gym_does_not_import_benchmarks_or_baselines() -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import _common, paper, report
+from benchmarks import _common, report, run
 from benchmarks._common import Play, failures, run_plays
 from teleop_gym import parallel
 from teleop_gym.parallel import TaskFailure, run_tasks
@@ -60,7 +60,7 @@ def test_a_failed_run_leaves_nan_rows_and_is_reported(monkeypatch, tmp_path: Pat
     monkeypatch.setattr(_common, "play_config", flaky)
     argv = ["--quick", "--workers", "1", "--only", "scaling", "--no-progress", "--no-learned",
             "--out", str(tmp_path)]  # fmt: skip
-    assert paper.main(argv) == 1
+    assert run.main(argv) == 1
     rows = report.read_csv(tmp_path / "scaling.csv")
     assert {r["impedance_factor"] for r in rows} == {1.0, 4.0}
     for r in rows:
@@ -69,7 +69,7 @@ def test_a_failed_run_leaves_nan_rows_and_is_reported(monkeypatch, tmp_path: Pat
     assert found and all("impedance 4 " in f["cell"] for f in found)
     assert all(f["error"] == "RuntimeError: the plant caught fire" for f in found)
     monkeypatch.setattr(_common, "play_config", real)
-    assert paper.main(argv) == 0
+    assert run.main(argv) == 0
     assert not (tmp_path / "failures.json").exists()  # a clean rerun removes the stale list
 
 
@@ -118,9 +118,9 @@ def test_quick_benchmark_on_ray_is_byte_identical(local_ray, quick_out, quick_ar
     whatever ``--ray`` says, so their stage is left out here (``tests/test_benchmarks.py``
     checks it)."""
     pool, ray_out = quick_out, tmp_path / "ray"
-    on_ray = [s for s in paper.STAGES if s != "stats"]
+    on_ray = [s for s in run.STAGES if s != "stats"]
     only = [arg for stage in on_ray for arg in ("--only", stage)]
-    assert paper.main([*quick_args, *only, "--out", str(ray_out), "--ray"]) == 0
+    assert run.main([*quick_args, *only, "--out", str(ray_out), "--ray"]) == 0
 
     def files(root: Path) -> list[str]:
         return sorted(str(p.relative_to(root)) for p in root.rglob("*")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import cross_backend, findings, paper, report, stats
+from benchmarks import cross_backend, findings, paper, report, run, stats
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -46,7 +46,7 @@ def _cell(rows, **match):
 
 
 def test_readme_benchmark_table_is_the_generators():
-    body = paper.readme_table(RESULTS, paper.config(False, None))
+    body = paper.readme_table(RESULTS, run.config(False, None))
     assert _section(README, paper._TABLE_MARKERS) == body.strip()
 
 
@@ -94,17 +94,17 @@ def test_cross_backend_page_is_the_generators():
 
 
 def test_render_only_rewrites_the_markdown_and_leaves_the_csvs(tmp_path: Path):
-    for name in (*paper._FINDINGS_CSVS, "stats.md", "cross_backend.md"):
+    for name in (*run._FINDINGS_CSVS, "stats.md", "cross_backend.md"):
         shutil.copy(RESULTS / name, tmp_path / name)
     (tmp_path / "stats.md").write_text("stale\n")
     (tmp_path / "cross_backend.md").write_text("stale\n")
-    before = {n: (tmp_path / n).read_bytes() for n in paper._FINDINGS_CSVS}
-    assert paper.main(["--render-only", "--no-learned", "--out", str(tmp_path)]) == 0
+    before = {n: (tmp_path / n).read_bytes() for n in run._FINDINGS_CSVS}
+    assert run.main(["--render-only", "--no-learned", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "stats.md").read_text() == (RESULTS / "stats.md").read_text()
     assert (tmp_path / "cross_backend.md").read_text() == (RESULTS / "cross_backend.md").read_text()
-    assert {n: (tmp_path / n).read_bytes() for n in paper._FINDINGS_CSVS} == before
+    assert {n: (tmp_path / n).read_bytes() for n in run._FINDINGS_CSVS} == before
     (tmp_path / "stats.csv").unlink()
-    assert paper.main(["--render-only", "--no-learned", "--out", str(tmp_path)]) == 1
+    assert run.main(["--render-only", "--no-learned", "--out", str(tmp_path)]) == 1
 
 
 # --- the specific figures of issue 31 ---------------------------------------------------------
@@ -199,7 +199,7 @@ def test_readme_counts_and_timing_are_the_results():
     assert text.count("32 operators per cell") == 2
     timing = json.loads((RESULTS / "timing.json").read_text())
     _finite(timing["wall_s"])
-    assert timing["stages"] == list(paper.STAGES) and not timing["quick"]
+    assert timing["stages"] == list(run.STAGES) and not timing["quick"]
     assert f"{timing['wall_s']:.0f} s here" in text
 
 
