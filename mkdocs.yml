@@ -66,6 +66,7 @@ nav:
   - Home: index.md
   - The environment: environment.md
   - The channel on any environment: wrappers.md
+  - "Master and slave as two agents": multiagent.md
   - Thousands of envs at once: engine.md
   - Controllers: controllers.md
   - See it and drive it: see-and-drive.md
@@ -109,3 +110,5 @@ nav:
       - teleop_gym.runner: api/runner.md
       - teleop_gym.faults: api/faults.md
       - teleop_gym.device: api/device.md
+      - teleop_gym.multiagent: api/multiagent.md
+      - teleop_gym.wrappers: api/wrappers.md
