@@ -25,6 +25,11 @@ from pathlib import Path
 import pytest
 
 os.environ["TELEOP_GYM_CACHE_DIR"] = tempfile.mkdtemp(prefix="teleop_gym_test_store_")
+# MuJoCo picks its OpenGL platform when it is first imported, in whichever test imports it
+# first (gymnasium's MuJoCo envs in tests/test_wrappers.py do): headless, that must be EGL, as
+# teleop_gym.plants.mujoco sets it, or the render test finds no context and skips
+if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def pytest_configure(config: pytest.Config) -> None:
