@@ -3,6 +3,7 @@
 
     python -m baselines.two_agents --smoke        # CI size: one case, one seed, 1 s episodes
     python -m baselines.two_agents                # the full run: cases 1.1 and 1.2, seeds 0-2
+    python -m baselines.two_agents --engine       # train on the batched engine instead
 
 Each agent of :func:`teleop_gym.multiagent.parallel_vector_env` (``action="residual"``: a
 torque added to its predictive PD half, at most ``max_residual`` = (1.0, 0.5) N m) has its own
@@ -11,6 +12,13 @@ out in the manner of CleanRL's ``ppo_continuous_action.py``. Each learner sees o
 side's observation (its measurements, the newest packet it received, its half's state) and
 its own reward (the shared coordination and force terms plus its own action cost); neither
 sees the other's observation, action or parameters, during training or at execution.
+
+``--engine`` trains on :func:`teleop_gym.multiagent.engine_parallel_vector_env` instead: the
+same envs on the batched engine (equal to the per-env path step by step to 1e-9, the float32
+observations to their rounding, not bit for bit, so a training run's numbers differ from the
+per-env run's after the first rounding), many times faster per agent step (docs/multiagent.md);
+``--num-envs`` sets the envs per rollout. The shipped full results were made on the per-env
+path (the default).
 
 After training, each pair of policies runs at 1 kHz inside the controller
 (:func:`teleop_gym.multiagent.agent_controller`) through :func:`teleop_gym.runner.run_config`,
@@ -98,6 +106,7 @@ class Settings:
     eval_duration: float | None = None
     workers: int = 2
     progress: bool = True  # one line per PPO iteration on stderr
+    engine: bool = False  # train on engine_parallel_vector_env (the batched engine)
     env_kwargs: dict[str, Any] = field(default_factory=lambda: {"backend": "numpy"})
 
 
@@ -260,7 +269,7 @@ def train(case: str, seed: int, s: Settings) -> tuple[dict[str, Agent], list[dic
     (one row per iteration) and the training time (s)."""
     import torch
 
-    from teleop_gym.multiagent import parallel_vector_env
+    from teleop_gym.multiagent import engine_parallel_vector_env, parallel_vector_env
 
     torch.manual_seed(seed)
     torch.set_num_threads(1)
@@ -268,7 +277,8 @@ def train(case: str, seed: int, s: Settings) -> tuple[dict[str, Agent], list[dic
     kwargs = dict(s.env_kwargs, scenario=case, operator_noise=s.operator_noise)
     if s.duration is not None:
         kwargs["duration"] = s.duration
-    venv = parallel_vector_env(s.num_envs, **kwargs)
+    make = engine_parallel_vector_env if s.engine else parallel_vector_env
+    venv = make(s.num_envs, **kwargs)
     n, T = s.num_envs, s.n_steps
     sizes = {a: venv.observation_space(a).shape[0] for a in AGENTS}
     agents = {a: Agent(a, sizes[a], s, n) for a in AGENTS}
@@ -526,7 +536,9 @@ def table(summary: list[dict], report: dict) -> str:
         f"{len(s['seeds'])} training seeds per case; each pair played by the benchmark's runner "
         f"on {len(s['eval_seeds'])} held-out seeds ({', '.join(map(str, s['eval_seeds']))}) "
         f"beside predictive PD alone on the same seeds; operator noise {s['operator_noise']} "
-        f"N m, numpy plant; {report['wall_s'] / 60:.1f} min wall on 2 processes. Predictive "
+        f"N m, numpy plant{', trained on the batched engine' if s.get('engine') else ''}; "
+        f"{report['wall_s'] / 60:.1f} min wall on {s['workers']} "
+        f"process{'es' if s['workers'] != 1 else ''}. Predictive "
         "PD: mean [95 % CI over the evaluation seeds]; two learned agents: mean [95 % CI over "
         "training seeds]; change: paired by evaluation seed, in % of predictive PD (in the "
         "metric's unit where predictive PD is near 0), mean [95 % CI over training seeds]; "
@@ -647,6 +659,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--timesteps", type=int, help="agent steps per agent and seed")
     parser.add_argument("--workers", type=int, help="processes (one job per case and seed)")
     parser.add_argument(
+        "--engine",
+        action="store_true",
+        help="train on the batched engine (engine_parallel_vector_env), not the per-env path",
+    )
+    parser.add_argument("--num-envs", type=int, help="envs per PPO rollout")
+    parser.add_argument(
         "--report-only",
         action="store_true",
         help="rebuild the summary and tables from the episodes in --out (no training)",
@@ -676,14 +694,17 @@ def main(argv: list[str] | None = None) -> dict:
             ("seeds", args.seeds),
             ("timesteps", args.timesteps),
             ("workers", args.workers),
+            ("engine", args.engine or None),
+            ("num_envs", args.num_envs),
         )
         if v is not None
     }
     if changes:
         s = Settings(**{**asdict(s), **changes})
-    for name in ("timesteps", "workers"):
+    for name in ("timesteps", "workers", "num_envs"):
         if getattr(s, name) < 1:
-            raise SystemExit(f"--{name} must be >= 1, actual value: {getattr(s, name)!r}")
+            flag = name.replace("_", "-")
+            raise SystemExit(f"--{flag} must be >= 1, actual value: {getattr(s, name)!r}")
     result = run(s)
     write(out, result, s, command)
     summary, text = report(out, page, command)

@@ -14,7 +14,11 @@ the best of :data:`REPEATS` timed windows (baselines too; a shared host's load c
 3. ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` at a 10 ms agent step and
    N = 256: agent steps/s, and the share of SB3 PPO's wall time spent in the env;
 4. the JIT: a fresh interpreter that builds an engine and runs one tick, with an empty numba
-   cache (cold) and with the cache (warm).
+   cache (cold) and with the cache (warm);
+5. two learned agents: agent steps/s (per agent, summed over envs, residual actions, 10 ms
+   agent step) of ``teleop_gym.multiagent.engine_parallel_vector_env`` (the engine,
+   ``side="both"``) beside ``parallel_vector_env`` (the per-env Python path) at N = 256 and
+   1024, and their ratio (``--two-agents``: this row alone).
 
 Writes ``benchmarks/results/vector.json``.
 """
@@ -113,6 +117,42 @@ def _steps_per_s(env, action, steps: int) -> float:
     return steps / elapsed
 
 
+def two_agent_steps(form: str, n: int, steps: int) -> float:
+    """Agent steps/s of each agent (env steps x ``n``) of a two-agent vector form, residual
+    actions of 0.1 for both agents: ``"engine"`` (the batched engine) or ``"per_env"``
+    (``parallel_vector_env``, one two-agent env after another on its Python halves)."""
+    from teleop_gym import multiagent
+
+    if form == "engine":
+        venv = multiagent.engine_parallel_vector_env(n, operator_noise=0.02)
+    else:
+        venv = multiagent.parallel_vector_env(n, backend="numpy", operator_noise=0.02)
+    actions = {a: np.full((n, 2), 0.1) for a in multiagent.AGENTS}
+    venv.reset(seed=0)
+    venv.step(actions)
+    best = 0.0
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        for _ in range(steps):
+            venv.step(actions)
+        best = max(best, n * steps / (time.perf_counter() - start))
+    venv.close()
+    return best
+
+
+def two_agents(sizes=(256, 1024), quick: bool = False) -> list[dict]:
+    """The engine's two-agent form against ``parallel_vector_env``, same N, same run."""
+    rows = []
+    print(f"{'N':>6} {'engine agent steps/s':>21} {'per-env':>10} {'ratio':>7}  (two agents)")
+    for n in sizes:
+        engine = two_agent_steps("engine", n, 20 if quick else 100)
+        per = two_agent_steps("per_env", n, 1 if quick else 3)
+        rows.append({"N": n, "engine_agent_steps_per_s": engine,
+                     "per_env_agent_steps_per_s": per, "ratio": engine / per})  # fmt: skip
+        print(f"{n:>6} {engine:>21,.0f} {per:>10,.0f} {engine / per:>6.0f}x")
+    return rows
+
+
 def ppo_share(n: int, rollouts: int) -> dict[str, float]:
     """SB3 PPO on the adapter: total wall time, time inside the env, agent steps/s."""
     from stable_baselines3 import PPO
@@ -159,8 +199,13 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer ticks, no PPO run")
     parser.add_argument("--no-jit", action="store_true", help="skip the cold/warm JIT figures")
+    parser.add_argument(
+        "--two-agents", action="store_true", help="only the two-agent row (figure 5)"
+    )
     args = parser.parse_args(argv)
     quick = args.quick
+    if args.two_agents:
+        return {"two_agents": two_agents(quick=quick)}
     base_ticks = 2000 if quick else 5000
     out: dict = {"machine": f"{os.cpu_count()} cores", "scenario": "case1.1 predictive_pd"}
     out["per_env_numpy_ticks_per_s"] = per_env(base_ticks, "numpy")
@@ -203,6 +248,7 @@ def main(argv=None) -> dict:
         print(f"SB3 PPO on the adapter, N = 256, {ppo['agent_steps']} steps: "
               f"{ppo['agent_steps_per_s']:,.0f} agent steps/s, env {ppo['env_share']:.0%} of "
               f"the wall time")  # fmt: skip
+    out["two_agents"] = two_agents(quick=quick)
     if not args.no_jit:
         out["jit_cold_s"] = jit_seconds(cold=True)
         out["jit_warm_s"] = jit_seconds(cold=False)

@@ -100,7 +100,9 @@ class BatchEngine:
     :meth:`reset` (domain randomisation), so that the arrays are sized for them.
     ``role``/``side``/``space``: where an agent's torque enters, and (the operator) whether it
     is a joint torque or a tip force (:class:`teleop_gym.system.Role`), or None for the
-    scripted operator and the halves alone. ``accumulate``: keep the env's
+    scripted operator and the halves alone; ``side="both"`` (role ``residual`` or
+    ``controller``): two agents, one per half, each by that rule, with actions (N, 4), the
+    master's pair then the slave's (:mod:`teleop_gym.multiagent`). ``accumulate``: keep the env's
     per-step reward sums (the vector env). ``stability_bound``: ``|X|`` that ends an env.
     """
 
@@ -135,8 +137,13 @@ class BatchEngine:
         if role not in (None, *_ROLES):
             raise ValueError(f"role must be one of {sorted(_ROLES)} or None, "
                              f"actual value: {role!r}")  # fmt: skip
-        if side not in ("master", "slave"):
-            raise ValueError(f"side must be 'master' or 'slave', actual value: {side!r}")
+        if side not in _SIDES:
+            raise ValueError(f"side must be one of {list(_SIDES)}, actual value: {side!r}")
+        if side == "both" and role not in ("residual", "controller"):
+            raise ValueError(
+                "side='both' (two agents, one action pair per half) takes role 'residual' or "
+                f"'controller', actual value: {role!r}"
+            )
         if space not in _SPACES or (space != "joint" and role != "operator"):
             raise ValueError(
                 "space must be 'joint', or 'task' for the operator role (a tip force), actual "
@@ -144,6 +151,7 @@ class BatchEngine:
             )
         self.role, self.side, self.space = role, side, space
         self._role, self._side = _role_codes(loop, role, side, space)
+        self.action_width = 4 if side == "both" else 2  # N m per env: one pair per agent
         sizes = [_sizes(c) for c in (*configs, *capacity)]
         self.history = max(s[0] for s in sizes)
         self.buffer = max(s[1] for s in sizes)
@@ -533,8 +541,9 @@ class BatchEngine:
 
     def step(self, n_ticks: int, actions=None, active=None, record: bool = False):
         """Advance the ``active`` envs (default: all) by ``n_ticks`` ticks with the agent's
-        ``actions`` (N, 2) N m held over them; returns the recorded ticks (N, n, N_REC) if
-        ``record``, else None. Envs that stop keep their status (:meth:`reasons`)."""
+        ``actions`` (N, 2) N m held over them ((N, 4) for ``side="both"``); returns the
+        recorded ticks (N, n, N_REC) if ``record``, else None. Envs that stop keep their
+        status (:meth:`reasons`)."""
         loop = _kernel()
         n_ticks = checks.count("n_ticks", n_ticks)
         active = np.ones(self.n, dtype=bool) if active is None else np.asarray(active, bool)
@@ -543,11 +552,13 @@ class BatchEngine:
         if (active & ~self.ready).any():
             raise ValueError(f"envs {np.flatnonzero(active & ~self.ready).tolist()} were never "
                              "reset: call reset() for them first")  # fmt: skip
+        width = self.action_width
         if actions is None:
-            actions = np.zeros((self.n, 2))
+            actions = np.zeros((self.n, width))
         actions = np.ascontiguousarray(actions, dtype=float)
-        if actions.shape != (self.n, 2):
-            raise ValueError(f"actions must have shape ({self.n}, 2) (N m), actual shape "
+        if actions.shape != (self.n, width):
+            what = " (N m)" if width == 2 else " (N m: the master's pair, then the slave's)"
+            raise ValueError(f"actions must have shape ({self.n}, {width}){what}, actual shape "
                              f"{actions.shape}")  # fmt: skip
         rec = np.full((self.n, n_ticks, loop.N_REC), np.nan) if record else self._no_rec
         done = 0
@@ -845,15 +856,19 @@ def _bind(L) -> None:
 
 
 _ROLES, _SPACES = ROLE_KINDS, OPERATOR_SPACES
+_SIDES = ("master", "slave", "both")  # both: two agents, the engine's (N, 4) actions
 
 
 def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[int, int]:
     """The kernel's codes of an agent's role and side (``kernels.loop.ROLE_*``; side 0 the
-    master, 1 the slave; the operator acts on the master, in joint or task ``space``)."""
+    master, 1 the slave, 2 both; the operator acts on the master, in joint or task
+    ``space``)."""
     code = {None: L.ROLE_NONE, "residual": L.ROLE_RESIDUAL, "operator": L.ROLE_OPERATOR,
             "controller": L.ROLE_CONTROLLER}[role]  # fmt: skip
     if space == "task":
         code = L.ROLE_OPERATOR_TASK
+    if side == "both":
+        return code, L.SIDE_BOTH
     return code, 1 if (side == "slave" and role != "operator") else 0
 
 

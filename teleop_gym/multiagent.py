@@ -34,8 +34,10 @@ both agents (the env's diagnostics: true coordination error, delays, ``tau_m_ref
 not an observation. :meth:`TeleopParallelEnv.state` is the true global state, for a
 centralised critic during training; a policy that reads it at execution breaks the rule.
 
-Vector forms (:class:`TeleopParallelVectorEnv`, :func:`engine_vector_env`) and what the batched
-engine lacks for two learned halves: docs/multiagent.md.
+Vector forms: :class:`TeleopParallelVectorEnv` (both agents, the per-env path),
+:class:`TeleopEngineParallelVectorEnv` (both agents on the batched engine, its ``side="both"``:
+the same numbers to rounding, many times faster) and :func:`engine_vector_env` (one agent on the
+engine, the other half built in); docs/multiagent.md.
 """
 
 from __future__ import annotations
@@ -60,9 +62,11 @@ __all__ = [
     "ACTIONS",
     "AGENTS",
     "AgentHalf",
+    "TeleopEngineParallelVectorEnv",
     "TeleopParallelEnv",
     "TeleopParallelVectorEnv",
     "agent_controller",
+    "engine_parallel_vector_env",
     "engine_vector_env",
     "parallel_env",
     "parallel_vector_env",
@@ -199,6 +203,19 @@ def _per_agent(name: str, value: Any, default: Mapping[str, Any]) -> dict[str, n
     return {a: pair.copy() for a in AGENTS}
 
 
+def _agent_scales(kwargs: dict[str, Any], kinds: Mapping[str, str]) -> dict[str, np.ndarray]:
+    """Each agent's N m per unit action from ``max_residual`` / ``max_torque`` (a pair, or one
+    per agent); a per-agent value is taken out of ``kwargs`` (the inner env keeps its own
+    default pair)."""
+    scales = {}
+    for kind, keyword in _SCALE_KEYWORD.items():
+        value = kwargs.get(keyword)
+        if isinstance(value, Mapping):  # per agent: the inner env takes its default pair
+            kwargs.pop(keyword)
+        scales[kind] = _per_agent(keyword, value, dict.fromkeys(AGENTS, _SCALE_DEFAULT[kind]))
+    return {a: scales[kinds[a]][a] for a in AGENTS}
+
+
 def _layout(half: Half) -> list[str]:
     """Names of a side's observation entries (the single env's ``obs_layout`` of that side)."""
     return (
@@ -235,13 +252,7 @@ class TeleopParallelEnv(_ParallelBase):
                 f"actual value(s): {[kwargs[k] for k in given]}"
             )
         self.actions = _per_agent_actions(action)
-        scales = {}
-        for kind, keyword in _SCALE_KEYWORD.items():
-            value = kwargs.get(keyword)
-            if isinstance(value, Mapping):  # per agent: the inner env takes its default pair
-                kwargs.pop(keyword)
-            scales[kind] = _per_agent(keyword, value, dict.fromkeys(AGENTS, _SCALE_DEFAULT[kind]))
-        self.scales = {a: scales[self.actions[a]][a] for a in AGENTS}
+        self.scales = _agent_scales(kwargs, self.actions)
         # the single env parses every keyword and owns the tick loop, rewards, terminations;
         # its own agent (a residual on the slave) always acts with 0
         self.env = PredPDTeleopEnv(role="residual", side="slave", **kwargs)
@@ -413,7 +424,8 @@ def _actions(actions: Any, live: list[str]) -> dict[str, np.ndarray]:
 
 class TeleopParallelVectorEnv:
     """``num_envs`` two-agent envs stepped together, each on its own system (the per-env path:
-    two learned halves need it, see docs/multiagent.md). Observations, rewards, terminations
+    any plant, mixed actions, the reference :class:`TeleopEngineParallelVectorEnv` is held
+    to; docs/multiagent.md). Observations, rewards, terminations
     and truncations are dicts agent -> array with one row per env; ``step`` takes a dict agent
     -> ``(num_envs, 2)`` actions. Gymnasium's vector semantics, as
     :class:`~teleop_gym.vector.TeleopVectorEnv`: ``reset(seed=s)`` seeds env ``i`` with
@@ -525,7 +537,7 @@ def engine_vector_env(agent: str, num_envs: int = 1, action: str = "residual", *
     the other side's half the built-in one: env ``i`` is the two-agent env seeded ``s + i``
     with the other agent acting ``"residual"`` 0 (``tests/test_multiagent.py`` checks it to
     1e-9). ``agent``'s observation and action are the two-agent env's, as fast as the engine
-    runs (docs/engine.md); what it lacks for two learned halves: docs/multiagent.md.
+    runs (docs/engine.md); both agents on the engine: :func:`engine_parallel_vector_env`.
     ``backend`` defaults to ``"numpy"`` (the engine's plant)."""
     from .vector import TeleopVectorEnv
 
@@ -540,3 +552,170 @@ def engine_vector_env(agent: str, num_envs: int = 1, action: str = "residual", *
     role = "residual" if action == "residual" else "controller"
     kwargs.setdefault("backend", "numpy")
     return TeleopVectorEnv(num_envs, role=role, side=agent, **kwargs)
+
+
+class TeleopEngineParallelVectorEnv:
+    """``num_envs`` two-agent envs on the batched engine, both agents learned: the API of
+    :class:`TeleopParallelVectorEnv` (dicts agent -> one row per env, ``(num_envs, 2)``
+    actions per agent, Gymnasium's vector semantics: ``reset(seed=s)`` seeds env ``i`` with
+    ``s + i``, ``NEXT_STEP`` autoreset, an unstable env terminates alone) and its numbers: env
+    ``i`` is :func:`parallel_env` seeded ``s + i`` (rewards, terminations and truncations to
+    1e-9, the float32 observations to their rounding, ``tests/test_multiagent.py``), on the
+    compiled kernel. Both halves act by one rule (``action="residual"`` or ``"torque"``, the
+    engine's ``side="both"``: an action row of 4, the master's pair then the slave's); each
+    agent's observation is its side's, read from the engine's arrays as
+    :class:`~teleop_gym.vector.TeleopVectorEnv` reads one side's. The keywords are
+    :func:`parallel_env`'s and the vector env's (``backend`` ``"numpy"``, the engine's plant;
+    the randomisations of :mod:`teleop_gym.vector`). ``infos[agent]``: ``t`` (s),
+    ``rms_coordination_error`` (rad) and, where an env terminated, ``termination_reason``."""
+
+    def __init__(
+        self, num_envs: int = 1, action: str | Mapping[str, str] = "residual", **kwargs: Any
+    ) -> None:
+        given = sorted(k for k in _SINGLE_AGENT_KEYWORDS if k in kwargs)
+        if given:
+            raise ValueError(
+                f"keyword(s) {given} choose the single env's one agent; the two-agent env has "
+                f"one agent per side, {list(AGENTS)}, actual value(s): "
+                f"{[kwargs[k] for k in given]}"
+            )
+        kinds = _per_agent_actions(action)
+        if kinds["master"] != kinds["slave"]:
+            raise ValueError(
+                "the engine's two-agent form applies one rule to both halves: action must be "
+                f"'residual' or 'torque' for both agents (mixed actions run on "
+                f"parallel_vector_env), actual value: {action!r}"
+            )
+        self.actions = kinds
+        self.scales = _agent_scales(kwargs, kinds)
+        kwargs.setdefault("backend", "numpy")
+        role = "residual" if kinds["master"] == "residual" else "controller"
+        self.num_envs = checks.count("num_envs", num_envs)
+        self.venv = _both_sides_class()(self.num_envs, role=role, side="slave", **kwargs)
+        venv = self.venv
+        venv.scales = np.concatenate([self.scales["master"], self.scales["slave"]])
+        controller = venv.template.system.controller
+        self.possible_agents = list(AGENTS)
+        self.agents = list(AGENTS)
+        self.obs_layout = {a: _layout(controller.half(a)) for a in AGENTS}
+        self._split = len(self.obs_layout["master"])
+        self.observation_spaces = {
+            a: spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.obs_layout[a]),), np.float32)
+            for a in AGENTS
+        }
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in AGENTS}
+        self.agent_dt, self.n_steps = venv.agent_dt, venv.n_steps
+        self._weight = venv.weights["action"]
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[_agent(agent)]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[_agent(agent)]
+
+    @property
+    def engine(self):
+        """The :class:`~teleop_gym.batch.BatchEngine` (``side="both"``) the envs run on."""
+        return self.venv.engine
+
+    def reset(self, seed: int | list | None = None, options: dict | None = None):
+        obs, info = self.venv.reset(seed=seed, options=options)
+        return self._split_obs(obs), {a: {"t": info["t"].copy()} for a in AGENTS}
+
+    def step(self, actions: Mapping[str, Any]):
+        n = self.num_envs
+        if not isinstance(actions, Mapping) or set(actions) != set(AGENTS):
+            raise ValueError(
+                f"actions must be a dict with an array of shape ({n}, 2) for each "
+                f"agent {list(AGENTS)}, actual value: {actions!r}"
+            )
+        batch = {a: _agent_batch(a, actions[a], n) for a in AGENTS}
+        resetting = self.venv._needs_reset.copy()  # NEXT_STEP: these envs restart, reward 0
+        obs, _, terminated, truncated, info = self.venv.step(
+            np.concatenate([batch["master"], batch["slave"]], axis=1)
+        )
+        terms = info["reward_terms"]
+        shared = (
+            terms["coordination"]
+            + terms["force"]
+            + terms["task"]
+            + terms["delay_free"]
+            + terms["approach"]
+        )
+        reward = {}
+        for agent in AGENTS:
+            a = batch[agent]
+            reward[agent] = shared + -self._weight * np.einsum("ij,ij->i", a, a)
+            reward[agent][resetting] = 0.0
+        infos: dict[str, dict[str, Any]] = {}
+        for agent in AGENTS:
+            infos[agent] = {
+                "t": info["t"].copy(),
+                "rms_coordination_error": info["rms_coordination_error"].copy(),
+            }
+            if terminated.any():
+                infos[agent]["termination_reason"] = info["termination_reason"].copy()
+        term = {a: terminated.copy() for a in AGENTS}
+        trunc = {a: truncated.copy() for a in AGENTS}
+        return self._split_obs(obs), reward, term, trunc, infos
+
+    def state(self) -> np.ndarray:
+        """Every env's true global state ``(q_m, dq_m, q_s, dq_s)`` (rad, rad/s), ``(num_envs,
+        8)`` float32, for a centralised critic while training; no agent observes it."""
+        from .kernels import loop as L
+
+        return self.engine.F[:, L.F_S : L.F_S + 8].astype(np.float32)
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def _split_obs(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        k = self._split
+        return {"master": obs[:, :k].copy(), "slave": obs[:, k:].copy()}
+
+
+def _agent_batch(agent: str, value: Any, n: int) -> np.ndarray:
+    """``agent``'s actions of ``n`` envs: ``(n, 2)`` finite numbers in [-1, 1]."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"actions[{agent!r}] must be {n} x 2 numbers in [-1, 1], actual value: {value!r}"
+        ) from None
+    if a.shape != (n, 2):
+        raise ValueError(f"actions[{agent!r}] must have shape ({n}, 2), actual shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = sorted({int(i) for i in np.argwhere(~np.isfinite(a))[:, 0]})
+        raise ValueError(f"actions[{agent!r}] must be finite, actual value: non-finite in env(s) "
+                         f"{bad}")  # fmt: skip
+    if np.any(np.abs(a) > 1.0 + 1e-6):
+        bad = sorted({int(i) for i in np.argwhere(np.abs(a) > 1.0 + 1e-6)[:, 0]})
+        raise ValueError(f"actions[{agent!r}] must lie in [-1, 1], actual value: out of range "
+                         f"in env(s) {bad}: {a[bad].tolist()}")  # fmt: skip
+    return a
+
+
+_BOTH_SIDES = None
+
+
+def _both_sides_class():
+    """:class:`~teleop_gym.vector.TeleopVectorEnv` with both halves acting (its
+    ``_both_sides``; built lazily, as the vector env imports the engine)."""
+    global _BOTH_SIDES
+    if _BOTH_SIDES is None:
+        from .vector import TeleopVectorEnv
+
+        class _BothSidesVectorEnv(TeleopVectorEnv):
+            _both_sides = True
+
+        _BOTH_SIDES = _BothSidesVectorEnv
+    return _BOTH_SIDES
+
+
+def engine_parallel_vector_env(
+    num_envs: int = 1, action: str | Mapping[str, str] = "residual", **kwargs: Any
+) -> TeleopEngineParallelVectorEnv:
+    """:class:`TeleopEngineParallelVectorEnv`: ``num_envs`` two-agent envs on the batched
+    engine, both agents learned (``parallel_vector_env``'s API and numbers, the engine's
+    speed; docs/multiagent.md)."""
+    return TeleopEngineParallelVectorEnv(num_envs, action=action, **kwargs)

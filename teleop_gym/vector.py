@@ -42,6 +42,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from . import checks, metrics
 from .arm import ArmParams, tip_force
 from .batch import BatchEngine
+from .control import OBS_BOUND
 from .env import PredPDTeleopEnv
 
 __all__ = ["RANDOMIZE", "EngineEnv", "SB3VecEnv", "TeleopVectorEnv"]
@@ -60,6 +61,10 @@ class TeleopVectorEnv(VectorEnv):
     """``num_envs`` teleoperators on the batched engine, with the single env's keywords."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    # True in teleop_gym.multiagent's two-agent form: both halves act (the engine's
+    # side="both", actions (N, 4): the master's pair, then the slave's) and an env's
+    # observation is the master's side observation followed by the slave's
+    _both_sides = False
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any):
         unknown = sorted(set(kwargs) - set(_ENV_KEYWORDS) - set(RANDOMIZE))
@@ -92,30 +97,50 @@ class TeleopVectorEnv(VectorEnv):
             )
         self.num_envs = int(num_envs)
         self.role, self.side = env.role, env.side
+        if self._both_sides:
+            if env.role not in ("residual", "controller"):
+                raise ValueError(f"both halves act with role 'residual' or 'controller', "
+                                 f"actual value: {env.role!r}")  # fmt: skip
+            self.side = "both"
+        # the sides whose observations an env gives, in order (the operator's is its own)
+        self._sides = (0, 1) if self._both_sides else (0 if env.side == "master" else 1,)
+        width = 2 * len(self._sides)  # one action pair per half that acts
         self.n_sub, self.agent_dt = env.n_sub, env.agent_dt
         self.n_steps = env.n_steps
         if max_episode_steps is not None:
             self.n_steps = min(self.n_steps, checks.count("max_episode_steps", max_episode_steps))
         self.scales, self.weights = env.scales, env.weights
+        if self._both_sides:  # the same pair for each half (multiagent sets one per agent)
+            self.scales = np.concatenate([env.scales, env.scales])
         self.task, self.scenario = env.task, env.scenario
         self.obs_layout = env.obs_layout
         self._randomize = _check_randomize(randomize, env.config)
         base = env.config
         capacity = [base.replace(delay=d) for d in self._randomize.get("delay_choices", ())]
         self.engine = BatchEngine(
-            base, self.num_envs, role=env.role, side=env.side, space=env.agent.space,
+            base, self.num_envs, role=env.role, side=self.side, space=env.agent.space,
             accumulate=True, stability_bound=env.stability_bound, capacity=capacity,
         )  # fmt: skip
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
+        if self._both_sides:  # "master.q1", ..., "slave.q1", ...: each side's own layout
+            ctrl = env.system.controller
+            self.obs_layout = [f"{s}.{name}" for s in ("master", "slave")
+                               for name in side_layout(ctrl.half(s))]  # fmt: skip
+            self.single_observation_space = spaces.Box(
+                -OBS_BOUND, OBS_BOUND, (len(self.obs_layout),), np.float32
+            )
+            self.single_action_space = spaces.Box(-1.0, 1.0, (width,), np.float32)
         n = self.num_envs
-        shape = (n, *env.observation_space.shape)
+        single = self.single_observation_space
+        shape = (n, *single.shape)
         self.observation_space = spaces.Box(
-            np.broadcast_to(env.observation_space.low, shape),
-            np.broadcast_to(env.observation_space.high, shape),
+            np.broadcast_to(single.low, shape),
+            np.broadcast_to(single.high, shape),
             dtype=np.float32,
         )
-        self.action_space = spaces.Box(-1.0, 1.0, (n, 2), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (n, width), np.float32)
+        self._width = width
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._needs_reset = np.ones(n, dtype=bool)
         self._last_obs = np.zeros((n, len(self.obs_layout)), dtype=np.float32)
@@ -156,7 +181,7 @@ class TeleopVectorEnv(VectorEnv):
     def step(self, actions):
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        a = _actions(actions, self.num_envs)
+        a = _actions(actions, self.num_envs, self._width)
         resetting = self._needs_reset.copy()
         if resetting.any():  # NEXT_STEP autoreset: these envs restart and ignore their action
             self._reset_envs(list(np.flatnonzero(resetting)), None)
@@ -280,21 +305,8 @@ class TeleopVectorEnv(VectorEnv):
         dt = eng.dt
         t = I[:, L.I_K] * dt
         x = F[:, L.F_S : L.F_S + 8]
-        kind = int(PI[0, L.Q_KIND])
         if self.role == "operator":
-            h = 0
-        else:
-            h = 0 if self.side == "master" else 1
-        # the layout side h receives: its half's received_fields (the template's controller is
-        # the one every env runs)
-        size = len(self.template.system.controller.half(("master", "slave")[h]).received_fields)
-        link = 1 - h
-        stamp = I[:, L.I_LINK + link * L.ILINK_W + L.HELD_STAMP]
-        held = F[:, L.F_LINK + link * L.LINK_W + L.HELD :][:, :size]
-        none = stamp < 0
-        rx = np.where(none[:, None], 0.0, held)
-        age = np.where(none, -1.0, t - stamp * dt)
-        if self.role == "operator":
+            rx, age = self._received(0, F, I, t, dt)
             target = np.zeros((len(t), 2))
             ids = range(eng.n) if env is None else [env]
             if self.task is not None:
@@ -312,31 +324,54 @@ class TeleopVectorEnv(VectorEnv):
                 parts.append(tip_force(params, rx[:, columns[0]], rx[:, columns[1]]))
             obs = np.concatenate(parts, axis=1)
         else:
-            if h == 0:
-                q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
-            else:
-                q, tau_ext = x[:, 4:8], np.empty((len(F), 2))
-                L.tau_env_rows(F, eng.PF[rows], tau_ext)
-            b = L.F_SIDE + h * L.SIDE_W
-            zd, th = F[:, b + L.ZD : b + L.ZD + 4], F[:, b + L.TH : b + L.TH + 3]
-            if kind == L.PREDICTIVE:
-                state = [zd, F[:, b + L.ZHAT : b + L.ZHAT + 8], th]
-            elif kind == L.PD_DAMPING:
-                state = [zd, F[:, b + L.REM : b + L.REM + 2], th]
-            elif kind == L.TDPA:  # remote z, the observer W = E_in,remote - E_out
-                w = F[:, b + L.T_ERX] - F[:, b + L.T_EOUT]
-                state = [zd, F[:, b + L.REM : b + L.REM + 4], w[:, None], th]
-            elif kind == L.SMITH and h == 0:
-                state = [zd, F[:, b + L.S_ZHAT : b + L.S_ZHAT + 4], th]
-            elif kind == L.WAVE_INT:  # wave_in, the wave not yet applied
-                debt = (
-                    F[:, b + L.W_RX : b + L.W_RX + 2] - F[:, b + L.W_APPLIED : b + L.W_APPLIED + 2]
-                )
-                state = [zd, F[:, b + L.REM : b + L.REM + 2], debt, th]
-            else:  # PD, WAVE and the Smith slave
-                state = [zd, F[:, b + L.REM : b + L.REM + 4], th]
-            obs = np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
+            sides = [self._side_view(h, F, I, PI, rows, t, x, dt) for h in self._sides]
+            obs = sides[0] if len(sides) == 1 else np.concatenate(sides, axis=1)
         return bounded_observation(obs)
+
+    def _received(self, h: int, F, I, t, dt):
+        """The newest packet side ``h`` has received (zeros before the first) and its age (-1
+        before the first), in the layout of its half's ``received_fields`` (the template's
+        controller is the one every env runs)."""
+        from .kernels import loop as L
+
+        size = len(self.template.system.controller.half(("master", "slave")[h]).received_fields)
+        link = 1 - h
+        stamp = I[:, L.I_LINK + link * L.ILINK_W + L.HELD_STAMP]
+        held = F[:, L.F_LINK + link * L.LINK_W + L.HELD :][:, :size]
+        none = stamp < 0
+        rx = np.where(none[:, None], 0.0, held)
+        age = np.where(none, -1.0, t - stamp * dt)
+        return rx, age
+
+    def _side_view(self, h: int, F, I, PI, rows, t, x, dt) -> np.ndarray:
+        """Side ``h``'s observation (``control.side_observation``) of the envs ``rows``."""
+        from .kernels import loop as L
+
+        eng = self.engine
+        kind = int(PI[0, L.Q_KIND])
+        rx, age = self._received(h, F, I, t, dt)
+        if h == 0:
+            q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
+        else:
+            q, tau_ext = x[:, 4:8], np.empty((len(F), 2))
+            L.tau_env_rows(F, eng.PF[rows], tau_ext)
+        b = L.F_SIDE + h * L.SIDE_W
+        zd, th = F[:, b + L.ZD : b + L.ZD + 4], F[:, b + L.TH : b + L.TH + 3]
+        if kind == L.PREDICTIVE:
+            state = [zd, F[:, b + L.ZHAT : b + L.ZHAT + 8], th]
+        elif kind == L.PD_DAMPING:
+            state = [zd, F[:, b + L.REM : b + L.REM + 2], th]
+        elif kind == L.TDPA:  # remote z, the observer W = E_in,remote - E_out
+            w = F[:, b + L.T_ERX] - F[:, b + L.T_EOUT]
+            state = [zd, F[:, b + L.REM : b + L.REM + 4], w[:, None], th]
+        elif kind == L.SMITH and h == 0:
+            state = [zd, F[:, b + L.S_ZHAT : b + L.S_ZHAT + 4], th]
+        elif kind == L.WAVE_INT:  # wave_in, the wave not yet applied
+            debt = F[:, b + L.W_RX : b + L.W_RX + 2] - F[:, b + L.W_APPLIED : b + L.W_APPLIED + 2]
+            state = [zd, F[:, b + L.REM : b + L.REM + 2], debt, th]
+        else:  # PD, WAVE and the Smith slave
+            state = [zd, F[:, b + L.REM : b + L.REM + 4], th]
+        return np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
 
     def _reset_info(self) -> dict[str, Any]:
         eng = self.engine
@@ -372,18 +407,29 @@ class TeleopVectorEnv(VectorEnv):
         return info
 
 
+def side_layout(half) -> list[str]:
+    """Names of a side's observation entries (the single env's ``obs_layout`` of that side in
+    the ``residual`` and ``controller`` roles, :func:`teleop_gym.control.side_observation`)."""
+    return (
+        ["q1", "q2", "dq1", "dq2", "tau_ext1", "tau_ext2"]
+        + [f"rx_{f}" for f in half.received_fields]
+        + ["rx_age"]
+        + list(half.state_fields)
+    )
+
+
 def _is_int(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
-def _actions(actions: Any, n: int) -> np.ndarray:
+def _actions(actions: Any, n: int, width: int = 2) -> np.ndarray:
     try:
         a = np.asarray(actions, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"actions must be {n} x 2 numbers in [-1, 1], actual value: "
+        raise ValueError(f"actions must be {n} x {width} numbers in [-1, 1], actual value: "
                          f"{actions!r}") from None  # fmt: skip
-    if a.shape != (n, 2):
-        raise ValueError(f"actions must have shape ({n}, 2), actual shape {a.shape}")
+    if a.shape != (n, width):
+        raise ValueError(f"actions must have shape ({n}, {width}), actual shape {a.shape}")
     if not np.all(np.isfinite(a)):
         bad = sorted({int(i) for i in np.argwhere(~np.isfinite(a))[:, 0]})
         raise ValueError(f"actions must be finite, actual value: non-finite in env(s) {bad}")

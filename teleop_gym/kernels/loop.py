@@ -39,6 +39,9 @@ NO_LOSS, BERNOULLI, GILBERT, PACKET_RATE = 0, 1, 2, 3
 HOLD, SINE_REF, MINJERK = 0, 1, 2
 ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
 ROLE_OPERATOR_TASK = 3  # the operator's action is a hand force on the master tip (N)
+# the side an agent acts on (role_side): the master, the slave, or both (two agents, an action
+# row of 4: the master's pair, then the slave's, each by the same residual/controller rule)
+SIDE_MASTER, SIDE_SLAVE, SIDE_BOTH = 0, 1, 2
 TASK_NONE, TASK_REACH, TASK_PRESS = 0, 1, 2
 # status of an environment: running, or why it stopped
 RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES, OVERFLOW = (
@@ -890,9 +893,13 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
     for i in range(4):
         f[out + i] = f[F_TAU_REF + i]
     if role == ROLE_RESIDUAL or role == ROLE_CONTROLLER:
-        o = out + 2 * role_side
-        for i in range(2):
-            f[o + i] = action[i] + (f[o + i] if role == ROLE_RESIDUAL else 0.0)
+        if role_side == SIDE_BOTH:  # two agents: action[0:2] the master's, [2:4] the slave's
+            for i in range(4):
+                f[out + i] = action[i] + (f[out + i] if role == ROLE_RESIDUAL else 0.0)
+        else:
+            o = out + 2 * role_side
+            for i in range(2):
+                f[o + i] = action[i] + (f[o + i] if role == ROLE_RESIDUAL else 0.0)
     t0, t1 = f[out] + o1, f[out + 1] + o2
     t2, t3 = f[out + 2], f[out + 3]
     work[W_TAU, 0], work[W_TAU, 1], work[W_TAU, 2], work[W_TAU, 3] = t0, t1, t2, t3
@@ -982,7 +989,9 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
     """Advance every env with ``active[e]`` by up to ``n_ticks`` ticks, ``prange`` over envs.
 
     ``actions`` (N, 2): the agent's torque (N m; ROLE_OPERATOR_TASK: a tip force, N), held
-    over the ticks; ``role``: a ROLE_* code, ``role_side``: 0 master, 1 slave; ``acc`` (N,
+    over the ticks; ``role``: a ROLE_* code, ``role_side``: 0 master, 1 slave, or
+    :data:`SIDE_BOTH` (ROLE_RESIDUAL or ROLE_CONTROLLER on both halves, ``actions`` (N, 4):
+    the master's pair, then the slave's); ``acc`` (N,
     N_ACC): the env's reward sums, added to if ``accumulate``; ``rec`` (N, >= rec_at +
     n_ticks, N_REC): every tick's signals from row ``rec_at`` on, if ``record`` (else any
     (N, 1, N_REC)). An env stops at the tick that ends it (``I[e, I_STATUS]``); its ticks
