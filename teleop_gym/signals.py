@@ -1,18 +1,20 @@
-# The signal types every layer shares (docs/design.md sections 1-2): no project imports.
+# The signal types every layer shares (docs/design.md sections 1-2): a leaf of the project.
 """What a tick exchanges between its layers: the agent's :class:`Role`, the :class:`Tick`
 record, and the two refusals (:class:`Unstable`, :class:`Unsupported`).
 
-This module imports nothing else of the project, so the system (``teleop_gym.system``), the
-batched engine (``teleop_gym.batch``), the env and the runner all take these types from one
-place without importing one another for them.
+At run time this module imports only :mod:`teleop_gym.checks` (which imports nothing of the
+project), so the system (``teleop_gym.system``), the batched engine (``teleop_gym.batch``),
+the env and the runner all take these types from one place without importing one another.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # (annotations only; a leaf imports nothing at run time)
+from . import checks
+
+if TYPE_CHECKING:  # (annotations only)
     import numpy as np
 
     from .control.base import SideView
@@ -21,12 +23,6 @@ __all__ = ["OPERATOR_SPACES", "ROLE_KINDS", "Role", "Tick", "Unstable", "Unsuppo
 
 ROLE_KINDS = ("residual", "operator", "controller")
 OPERATOR_SPACES = ("joint", "task")  # what the operator role's action is: tau_op, or a tip force
-
-
-def _choice(name: str, value: Any, options: tuple[str, ...]) -> None:
-    # (the words of teleop_gym.checks.choice, which this leaf does not import)
-    if not isinstance(value, str) or value not in options:
-        raise ValueError(f"{name} must be one of {list(options)}, actual value: {value!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,9 +44,9 @@ class Role:
     space: str = "joint"
 
     def __post_init__(self) -> None:
-        _choice("role", self.kind, ROLE_KINDS)
-        _choice("side", self.side, ("master", "slave"))
-        _choice("space", self.space, OPERATOR_SPACES)
+        checks.choice("role", self.kind, ROLE_KINDS)
+        checks.choice("side", self.side, ("master", "slave"))
+        checks.choice("space", self.space, OPERATOR_SPACES)
         if self.space != "joint" and self.kind != "operator":
             raise ValueError(
                 f"space {self.space!r} is for the operator role (a hand force on the master "

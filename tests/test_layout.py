@@ -259,12 +259,13 @@ def test_no_import_cycle_in_teleop_gym() -> None:
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
-def test_the_signal_types_import_nothing_of_the_project() -> None:
+def test_the_signal_types_are_a_leaf() -> None:
     """``teleop_gym.signals`` (Role, Tick, Unstable, Unsupported) is the leaf every layer takes
-    the shared types from: at run time it imports no module of the project."""
+    the shared types from: at run time it imports only ``teleop_gym.checks``, which imports
+    nothing of the project."""
     graph = _graph()
-    assert "teleop_gym.signals" in graph
-    assert graph["teleop_gym.signals"] == set(), graph["teleop_gym.signals"]
+    assert graph["teleop_gym.signals"] == {"teleop_gym.checks"}, graph["teleop_gym.signals"]
+    assert graph["teleop_gym.checks"] == set(), graph["teleop_gym.checks"]
     for user in ("teleop_gym.system", "teleop_gym.batch"):
         assert "teleop_gym.signals" in graph[user]
 
