@@ -150,6 +150,11 @@ def results_readme(cfg: Config) -> str:
         "outcome maps per controller with the Lemma 2 cells outlined; boundaries and Z-width; "
         "one certified run that diverges; port and network energies of one contact run per "
         "controller |",
+        "| `grid_engines_runs.csv`, `grid_engines_cells.csv`, `grid_engines.csv`, "
+        "`grid_engines_contact.csv`, `grid_engines.md`, `grid_engines.json` | "
+        "`python -m benchmarks.grid_engines`: the grid's verdicts on the numpy and MuJoCo "
+        "plants over a documented subset of the grid's own cells: runs, cells, every verdict "
+        "with whether it changes, contact records of the runs behind the changes, timing |",
         "",
         "## Columns and units",
         "",
