@@ -17,8 +17,10 @@ sees the other's observation, action or parameters, during training or at execut
 same envs on the batched engine (equal to the per-env path step by step to 1e-9, the float32
 observations to their rounding, not bit for bit, so a training run's numbers differ from the
 per-env run's after the first rounding), many times faster per agent step (docs/multiagent.md);
-``--num-envs`` sets the envs per rollout. The shipped full results were made on the per-env
-path (the default).
+``--num-envs`` sets the envs per rollout (``--n-steps`` and ``--minibatches`` the rest of its
+batch). The shipped ``two_agents.*`` results were made on the per-env path (the default);
+``two_agents_engine.*`` is the larger budget on the engine, from ``--engine --num-envs 64
+--minibatches 32 --timesteps 524288 --name two_agents_engine --plot``.
 
 After training, each pair of policies runs at 1 kHz inside the controller
 (:func:`teleop_gym.multiagent.agent_controller`) through :func:`teleop_gym.runner.run_config`,
@@ -33,8 +35,11 @@ Student's t interval over the training seeds: ``wins`` when the whole interval l
 The full mode writes ``baselines/results/two_agents.csv`` (every evaluation episode),
 ``two_agents.json`` (the command, settings, timings, versions and the summary),
 ``two_agents_curves.csv`` (training returns), ``two_agents.md`` (the table) and the table
-between the ``two-agents-table`` markers of ``docs/multiagent.md``. ``--out DIR`` writes
-elsewhere and leaves the page alone.
+between the ``two-agents-table`` markers of ``docs/multiagent.md``. ``--name NAME`` writes
+``NAME.csv``, ``NAME.json``, ``NAME_curves.csv``, ``NAME.md`` and the table between the
+page's ``NAME`` markers instead (``two_agents_engine``: ``two-agents-engine-table``);
+``--plot`` also draws ``NAME_curves.png``. ``--out DIR`` writes elsewhere and leaves the page
+alone.
 """
 
 from __future__ import annotations
@@ -57,7 +62,17 @@ import numpy as np
 from .common import RESULTS
 
 PAGE = Path(__file__).resolve().parent.parent / "docs" / "multiagent.md"
-MARKERS = ("<!-- two-agents-table:start -->", "<!-- two-agents-table:end -->")
+NAME = "two_agents"  # the shipped per-env run's results name
+
+
+def markers(name: str = NAME) -> tuple[str, str]:
+    """The page's markers of results ``name``: ``two-agents-table`` for the shipped run,
+    ``two-agents-engine-table`` for ``two_agents_engine``."""
+    tag = name.replace("_", "-")
+    return (f"<!-- {tag}-table:start -->", f"<!-- {tag}-table:end -->")
+
+
+MARKERS = markers()
 AGENTS = ("master", "slave")
 METRICS = (
     "rms_coordination_error",
@@ -273,6 +288,10 @@ def train(case: str, seed: int, s: Settings) -> tuple[dict[str, Agent], list[dic
 
     torch.manual_seed(seed)
     torch.set_num_threads(1)
+    if s.engine:  # one job per process: the engine's prange on one thread, as torch's
+        import numba
+
+        numba.set_num_threads(1)
     rng = np.random.default_rng(seed)
     kwargs = dict(s.env_kwargs, scenario=case, operator_noise=s.operator_noise)
     if s.duration is not None:
@@ -527,6 +546,15 @@ def _change(r: dict) -> str:
     return f"{text} [{low}, {high}]"
 
 
+def _engine_text(s: dict) -> str:
+    if not s.get("engine"):
+        return ""
+    return (
+        f", trained on the batched engine ({s['num_envs']} envs x {s['n_steps']} steps per "
+        f"PPO iteration, {s['minibatches']} minibatches x {s['epochs']} epochs)"
+    )
+
+
 def table(summary: list[dict], report: dict) -> str:
     s = report["settings"]
     lines = [
@@ -536,7 +564,7 @@ def table(summary: list[dict], report: dict) -> str:
         f"{len(s['seeds'])} training seeds per case; each pair played by the benchmark's runner "
         f"on {len(s['eval_seeds'])} held-out seeds ({', '.join(map(str, s['eval_seeds']))}) "
         f"beside predictive PD alone on the same seeds; operator noise {s['operator_noise']} "
-        f"N m, numpy plant{', trained on the batched engine' if s.get('engine') else ''}; "
+        f"N m, numpy plant{_engine_text(s)}; "
         f"{report['wall_s'] / 60:.1f} min wall on {s['workers']} "
         f"process{'es' if s['workers'] != 1 else ''}. Predictive "
         "PD: mean [95 % CI over the evaluation seeds]; two learned agents: mean [95 % CI over "
@@ -578,11 +606,11 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def write(out: Path, result: dict, s: Settings, command: str) -> None:
-    """The run's episodes, learning curves and card (``two_agents.json``, without summary)."""
+def write(out: Path, result: dict, s: Settings, command: str, name: str = NAME) -> None:
+    """The run's episodes, learning curves and card (``{name}.json``, without summary)."""
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(out / "two_agents.csv", result["rows"])
-    _write_csv(out / "two_agents_curves.csv", result["curve"])
+    _write_csv(out / f"{name}.csv", result["rows"])
+    _write_csv(out / f"{name}_curves.csv", result["curve"])
     card = {
         "command": command,
         "settings": asdict(s),
@@ -592,14 +620,14 @@ def write(out: Path, result: dict, s: Settings, command: str) -> None:
         "versions": _versions(),
         "date": time.strftime("%Y-%m-%d"),
     }
-    (out / "two_agents.json").write_text(json.dumps(card, indent=2) + "\n")
+    (out / f"{name}.json").write_text(json.dumps(card, indent=2) + "\n")
 
 
-def report(out: Path, page: Path | None, command: str) -> tuple[list[dict], str]:
-    """The summary and table from ``out``'s episodes: into ``two_agents.json``,
-    ``two_agents.md`` and, if ``page`` is given, between its markers."""
-    card = json.loads((out / "two_agents.json").read_text())
-    with open(out / "two_agents.csv", newline="") as fh:
+def report(out: Path, page: Path | None, command: str, name: str = NAME) -> tuple[list[dict], str]:
+    """The summary and table from ``out``'s episodes: into ``{name}.json``, ``{name}.md`` and,
+    if ``page`` is given, between its :func:`markers` of ``name``."""
+    card = json.loads((out / f"{name}.json").read_text())
+    with open(out / f"{name}.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     known = {f.name for f in fields(Settings)}
     settings = {k: tuple(v) if isinstance(v, list) else v for k, v in card["settings"].items()}
@@ -608,16 +636,54 @@ def report(out: Path, page: Path | None, command: str) -> tuple[list[dict], str]
     card["report_command"] = command
     card["unstable_episodes"] = sum(r["stable"] != "True" for r in rows)
     card["summary"] = summary
-    (out / "two_agents.json").write_text(json.dumps(card, indent=2) + "\n")
+    (out / f"{name}.json").write_text(json.dumps(card, indent=2) + "\n")
     text = table(summary, card)
-    (out / "two_agents.md").write_text("# Two learned agents against predictive PD\n\n" + text)
+    (out / f"{name}.md").write_text("# Two learned agents against predictive PD\n\n" + text)
     if page is not None and page.is_file():
         doc = page.read_text()
-        if all(m in doc for m in MARKERS):
-            head, rest = doc.split(MARKERS[0], 1)
-            _, tail = rest.split(MARKERS[1], 1)
-            page.write_text(f"{head}{MARKERS[0]}\n{text}{MARKERS[1]}{tail}")
+        start, end = markers(name)
+        if start in doc and end in doc:
+            head, rest = doc.split(start, 1)
+            _, tail = rest.split(end, 1)
+            page.write_text(f"{head}{start}\n{text}{end}{tail}")
     return summary, text
+
+
+def plot(out: Path, name: str = NAME) -> Path | None:
+    """``{name}_curves.png``: each agent's mean step reward per PPO iteration, one line per
+    case and training seed (None without matplotlib)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    with open(out / f"{name}_curves.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    cases = sorted({r["case"] for r in rows})
+    fig, axes = plt.subplots(
+        1, len(cases), figsize=(4.5 * len(cases), 3.2), squeeze=False, sharey=False
+    )
+    for ax, case in zip(axes[0], cases, strict=True):
+        for seed in sorted({r["seed"] for r in rows if r["case"] == case}):
+            for agent, style in zip(AGENTS, ("-", "--"), strict=True):
+                pts = [
+                    (int(r["timesteps"]), float(r["mean_step_reward"]))
+                    for r in rows
+                    if r["case"] == case and r["seed"] == seed and r["agent"] == agent
+                ]
+                ax.plot(*zip(*pts, strict=True), style, label=f"seed {seed} {agent}")
+        ax.set_title(case)
+        ax.set_xlabel("agent steps per agent")
+        ax.set_ylabel("mean step reward")
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=6)
+    fig.tight_layout()
+    path = out / f"{name}_curves.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 def run(s: Settings) -> dict:
@@ -664,6 +730,17 @@ def main(argv: list[str] | None = None) -> dict:
         help="train on the batched engine (engine_parallel_vector_env), not the per-env path",
     )
     parser.add_argument("--num-envs", type=int, help="envs per PPO rollout")
+    parser.add_argument("--n-steps", type=int, help="steps per env and PPO rollout")
+    parser.add_argument("--minibatches", type=int, help="minibatches per PPO epoch")
+    parser.add_argument(
+        "--name",
+        default=NAME,
+        help="results name: NAME.csv, NAME.json, NAME.md, NAME_curves.csv and the page's "
+        "NAME table markers (default two_agents, the shipped per-env run)",
+    )
+    parser.add_argument(
+        "--plot", action="store_true", help="also draw NAME_curves.png (matplotlib)"
+    )
     parser.add_argument(
         "--report-only",
         action="store_true",
@@ -681,7 +758,9 @@ def main(argv: list[str] | None = None) -> dict:
     out = args.out if args.out is not None else RESULTS
     page = PAGE if (args.out is None and not args.smoke) else None
     if args.report_only:
-        summary, text = report(out, page, command)
+        summary, text = report(out, page, command, args.name)
+        if args.plot:
+            plot(out, args.name)
         print(text)
         return {"summary": summary}
     if args.smoke and args.out is None:
@@ -696,18 +775,24 @@ def main(argv: list[str] | None = None) -> dict:
             ("workers", args.workers),
             ("engine", args.engine or None),
             ("num_envs", args.num_envs),
+            ("n_steps", args.n_steps),
+            ("minibatches", args.minibatches),
         )
         if v is not None
     }
     if changes:
         s = Settings(**{**asdict(s), **changes})
-    for name in ("timesteps", "workers", "num_envs"):
-        if getattr(s, name) < 1:
-            flag = name.replace("_", "-")
-            raise SystemExit(f"--{flag} must be >= 1, actual value: {getattr(s, name)!r}")
+    for key in ("timesteps", "workers", "num_envs", "n_steps", "minibatches"):
+        if getattr(s, key) < 1:
+            flag = key.replace("_", "-")
+            raise SystemExit(f"--{flag} must be >= 1, actual value: {getattr(s, key)!r}")
+    if not args.name.isidentifier():
+        raise SystemExit(f"--name must be a plain name, actual value: {args.name!r}")
     result = run(s)
-    write(out, result, s, command)
-    summary, text = report(out, page, command)
+    write(out, result, s, command, args.name)
+    summary, text = report(out, page, command, args.name)
+    if args.plot:
+        plot(out, args.name)
     print(text)
     print(f"wall {result['wall_s']:.1f} s; results in {out}")
     return {**result, "summary": summary}

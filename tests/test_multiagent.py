@@ -427,32 +427,66 @@ def test_the_two_policy_example_runs_at_smoke_size(tmp_path) -> None:
     assert "| case1.1 | RMS coordination error (rad) |" in (tmp_path / "two_agents.md").read_text()
 
 
-def test_the_shipped_result_is_the_table_its_episodes_make(tmp_path) -> None:
-    """``baselines/results/two_agents.*`` holds the full run with its command; rebuilding the
-    summary from its episodes (``--report-only``) gives the shipped table, which is the one on
-    docs/multiagent.md."""
+# the shipped runs: the per-env one, and the larger budget trained on the batched engine
+SHIPPED = {
+    "two_agents": "python -m baselines.two_agents",
+    "two_agents_engine": "python -m baselines.two_agents --engine --num-envs 64 "
+    "--minibatches 32 --timesteps 524288 --name two_agents_engine --plot",
+}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_the_shipped_result_is_the_table_its_episodes_make(tmp_path, name) -> None:
+    """``baselines/results/{name}.*`` holds the full run with its command; rebuilding the
+    summary from its episodes (``--report-only``, no training) gives the shipped table, which
+    is the one between its markers on docs/multiagent.md."""
     import shutil
 
     from baselines import two_agents
 
     shipped = two_agents.RESULTS
-    if not (shipped / "two_agents.csv").is_file():
-        pytest.skip("no baselines/results/two_agents.csv yet")
-    for name in ("two_agents.csv", "two_agents.json"):
-        shutil.copy(shipped / name, tmp_path / name)
-    two_agents.main(["--report-only", "--out", str(tmp_path)])
-    table = (tmp_path / "two_agents.md").read_text()
-    assert table == (shipped / "two_agents.md").read_text()
-    card = json.loads((shipped / "two_agents.json").read_text())
-    assert card["command"] == "python -m baselines.two_agents"
-    assert card["summary"] == json.loads((tmp_path / "two_agents.json").read_text())["summary"]
+    if not (shipped / f"{name}.csv").is_file():
+        pytest.skip(f"no baselines/results/{name}.csv yet")
+    for suffix in (".csv", ".json"):
+        shutil.copy(shipped / f"{name}{suffix}", tmp_path / f"{name}{suffix}")
+    two_agents.main(["--report-only", "--out", str(tmp_path), "--name", name])
+    table = (tmp_path / f"{name}.md").read_text()
+    assert table == (shipped / f"{name}.md").read_text()
+    card = json.loads((shipped / f"{name}.json").read_text())
+    assert card["command"] == SHIPPED[name]
+    assert card["summary"] == json.loads((tmp_path / f"{name}.json").read_text())["summary"]
     assert {(r["case"], r["metric"]) for r in card["summary"]} >= {
         ("case1.1", "rms_coordination_error"),
         ("case1.2", "rms_coordination_error"),
     }
     assert len(card["settings"]["seeds"]) >= 3 and all(r["training_seeds"] >= 3
                                                       for r in card["summary"])  # fmt: skip
+    assert card["settings"]["eval_seeds"] == [1000, 1001, 1002]
+    assert card["settings"].get("engine", False) == (name == "two_agents_engine")
+    curves = (shipped / f"{name}_curves.csv").read_text().splitlines()
+    iterations = card["settings"]["timesteps"] // (
+        card["settings"]["num_envs"] * card["settings"]["n_steps"]
+    )
+    assert len(curves) == 1 + len(card["settings"]["cases"]) * 3 * 2 * iterations
     page = two_agents.PAGE.read_text()
-    start, end = two_agents.MARKERS
+    start, end = two_agents.markers(name)
     body = page.split(start, 1)[1].split(end, 1)[0]
     assert body.strip() == table.split("\n", 2)[2].strip()
+
+
+def test_the_engine_run_scores_on_the_shipped_runs_baseline() -> None:
+    """The engine run's predictive PD episodes are the shipped run's, value for value: the
+    same scenarios, evaluation seeds and runner, so the two tables share their reference."""
+    import csv
+
+    from baselines import two_agents
+
+    shipped = two_agents.RESULTS
+    if not (shipped / "two_agents_engine.csv").is_file():
+        pytest.skip("no baselines/results/two_agents_engine.csv yet")
+
+    def baseline(name: str) -> list[dict]:
+        with open(shipped / f"{name}.csv", newline="") as fh:
+            return [r for r in csv.DictReader(fh) if r["controller"] == "predictive_pd"]
+
+    assert baseline("two_agents_engine") == baseline("two_agents")
