@@ -1249,12 +1249,17 @@ def run_session(
 # ---------------------------------------------------------------------------- command line
 
 
-def _pair(text: str) -> tuple[float, float]:
+def _move_argument(text: str) -> np.ndarray:
+    """``--move DX,DY`` (m): two finite numbers (:func:`teleop_gym.checks.vector`, as
+    :class:`VirtualHand` checks ``move``), else a usage error naming the value (exit 2)."""
     try:
-        a, b = (float(v) for v in text.split(","))
+        value: Any = [float(v) for v in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected two numbers 'DX,DY', got {text!r}") from None
-    return a, b
+        value = text  # (not numbers: refused below with the text as given)
+    try:
+        return checks.vector("--move", value, 2, "m")
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1293,7 +1298,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     peer.add_argument("--mode", default="position", help="position or force")
     peer.add_argument(
         "--move",
-        type=_pair,
+        type=_move_argument,
         default=DEFAULT_MOVE,
         help="the hand's move DX,DY (m; default: case 1.2's push)",
     )

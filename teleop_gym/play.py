@@ -13,11 +13,13 @@ loss; the target is drawn as a cross. A gamepad is not read (PyBullet's GUI has 
 events).
 
 The session runs in real time (slower if this machine cannot keep up) for ``--seconds`` or
-until the window is closed, and is recorded by the runner as the benchmark records a run: a CSV
-with one row per 1 ms tick of the same series (``t``, ``q_m1`` ... ``tau_s2``, the desired
-states, packet ages, delays; :func:`read_session` reads it back) plus the person's target, and
-beside it a JSON of the benchmark's metrics over the whole session (:func:`score`). Without a
-display it says so and exits with status 1.
+until the window is closed, printing ``session started`` at its first tick and then, each
+simulated second, the simulated time and the pace (``t = 3 s of 60 s (0.98x real time)``: a
+script driving the session reads its time there). It is recorded by the runner as the
+benchmark records a run: a CSV with one row per 1 ms tick of the same series (``t``, ``q_m1``
+... ``tau_s2``, the desired states, packet ages, delays; :func:`read_session` reads it back)
+plus the person's target, and beside it a JSON of the benchmark's metrics over the whole
+session (:func:`score`). Without a display it says so and exits with status 1.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ KEY_SPEED = 0.15  # m/s of the target while an arrow key is held
 _INPUT_EVERY = 10  # ticks between reads of the GUI's input events
 _GHOST_EVERY = 33  # ticks between updates of the ghosts and the target marker (30 per s)
 _TEXT_EVERY = 495  # ticks between updates of the texts and arrows (each waits for a frame)
+_PROGRESS_EVERY = 1000  # ticks between the progress lines on stdout (1 s of simulated time)
 
 
 class HumanOperator:
@@ -98,6 +101,7 @@ class _Session:
 
     def __init__(self, operator: HumanOperator, n: int, realtime: float) -> None:
         self.operator = operator
+        self.n = n
         self.targets = np.full((n, 2), np.nan)
         self.realtime = realtime
         self.started = None
@@ -135,6 +139,11 @@ class _Session:
             plant.show_ghosts(overlay.master.ghost, overlay.slave.ghost, target)
             if k % _TEXT_EVERY == 0:
                 plant.debug_draw(*views.gui_items(overlay, z + 0.05))
+        if (k + 1) % _PROGRESS_EVERY == 0:  # (a driver reads the simulated time here)
+            wall = time.perf_counter() - self.started
+            t = (k + 1) * system.dt
+            print(f"t = {t:g} s of {self.n * system.dt:g} s ({t / max(wall, 1e-9):.2f}x "
+                  "real time)", flush=True)  # fmt: skip
         ahead = (k + 1) * system.dt / self.realtime - (time.perf_counter() - self.started)
         if ahead > 0:
             time.sleep(ahead)

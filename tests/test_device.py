@@ -46,6 +46,11 @@ def _peer(address, *extra: str) -> subprocess.Popen:
         "peer",
         "--connect",
         f"{host}:{port}",
+        # the session's once-per-process warm-up (compiled code, the Lemma 2 solve on the
+        # tests' empty certificate store) runs before it reads the hellos: 10 s on the loaded
+        # 2-core machine, the reference peer's default connect timeout
+        "--connect-timeout",
+        "120",
         *extra,
     ]
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -230,6 +235,42 @@ def test_a_local_hand_in_force_mode_pushes_with_the_force_it_reads() -> None:
     assert tip[0] > 0.03  # towards the wall
 
 
+class _Slow(device.LocalDevice):
+    """The local hand, its writes slowed down (a loaded machine), lost at read ``lost_at``."""
+
+    def __init__(self, slow: float, lost_at: int | None = None) -> None:
+        super().__init__()
+        self.slow, self.lost_at, self.reads = slow, lost_at, 0
+
+    def read(self, t: float) -> device.HandSample:
+        self.reads += 1
+        if self.reads - 1 == self.lost_at:
+            raise device.DevicePeerLost(f"lost at t = {t:.3f} s", None, 1.0, 0.5, t)
+        return super().read(t)
+
+    def write(self, t: float, feedback: device.Feedback) -> None:
+        time.sleep(self.slow)
+        super().write(t, feedback)
+
+
+def test_a_session_behind_the_wall_clock_runs_every_tick_and_only_a_loss_cuts_it() -> None:
+    """A session that cannot keep up (each tick 2 ms of wall time at 1 ms per tick) is late,
+    not short: every tick runs, reads and writes the device once, and it ends "time up"; a
+    device lost at tick 120 ends it at that tick, recorded up to it, the hand let go there."""
+    slow = _Slow(2e-3)
+    late = device.run_session(slow, scenario="case1.2", delay=0.1, seconds=0.3)
+    assert late.ended == "time up" and len(late.series["t"]) == 300 == slow.reads
+    assert late.series["hand_seq"].tolist() == list(range(300))  # a new sample every tick
+    assert late.timing["late_ticks"] > 100 and late.timing["wall_s"] > 0.5
+    lost = _Slow(0.0, lost_at=120)
+    with pytest.raises(device.DevicePeerLost, match="lost at t = 0.120 s") as err:
+        device.run_session(lost, realtime=1e6, scenario="case1.2", delay=0.1, seconds=0.3)
+    cut = err.value.session
+    assert cut.ended == "device lost: lost at t = 0.120 s" and len(cut.series["t"]) == 121
+    assert cut.series["hand_seq"][-1] == -1 and np.all(cut.series["tau_op"][-1] == 0.0)
+    assert cut.series["hand_seq"][:-1].tolist() == list(range(120)) and lost.reads == 121
+
+
 # ---------------------------------------------------------------- the UDP bridge
 
 
@@ -361,6 +402,12 @@ def test_the_command_line_says_what_is_missing(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_:
         device.main(["session", "--listen", "localhost"])
     assert exit_.value.code == 2 and "listen must be 'HOST:PORT'" in capsys.readouterr().err
+    for move, shown in (("0.1,0.2,0.3", "[0.1, 0.2, 0.3]"), ("a,b", "'a,b'"), ("nan,0", "[nan")):
+        with pytest.raises(SystemExit) as exit_:
+            device.main(["peer", "--move", move])
+        assert exit_.value.code == 2
+        err = capsys.readouterr().err
+        assert f"--move must be 2 finite numbers (m), actual value: {shown}" in err
 
 
 # ---------------------------------------------------------------- a second process as the device
@@ -371,7 +418,7 @@ def test_a_5s_loopback_session_with_the_device_in_a_second_process(tmp_path) -> 
     hand) in another process. The slave follows the master into the wall; every feedback the
     master sent reached the peer as sent (the force in contact included), and every hand
     sample the master used is one the peer sent; scored like the GUI's session."""
-    dev = device.UDPDevice("127.0.0.1:0", timeout_s=2.0)
+    dev = device.UDPDevice("127.0.0.1:0", timeout_s=2.0, connect_timeout_s=120.0)
     record = tmp_path / "peer.csv"
     peer = _peer(dev.address, "--record", str(record))
     try:
@@ -441,7 +488,16 @@ def test_a_5s_loopback_session_with_the_device_in_a_second_process(tmp_path) -> 
     # recorded and scored like the GUI's session
     summary = json.loads((tmp_path / "session.json").read_text())
     again = play.score(play.read_session(tmp_path / "session.csv"), "case1.2")
-    assert summary["ended"] == "time up" and summary["device"]["received"] == 5000
+    assert summary["ended"] == "time up" and summary["device"] == json.loads(
+        json.dumps(session.device)
+    )
+    # the session read every hand packet the peer sent up to the newest it used, each once,
+    # in order (none lost, none stale, no strangers); the peer's answers to the last feedbacks
+    # (at least the last one's) came after the session's last read: 5000 of the 5001 read on
+    # an idle machine, a few less under load (4993 seen, the peer answering ticks late)
+    counts = session.device
+    assert counts["stale"] == 0 and counts["strangers"] == 0
+    assert counts["received"] == used[-1] + 1 <= 5000
     assert summary["metrics"]["rms_coordination_error"] == pytest.approx(
         again["rms_coordination_error"], rel=1e-12
     )
@@ -455,8 +511,9 @@ def test_a_peer_killed_mid_session_ends_it_with_a_named_error_within_the_timeout
     def kill_after_a_second() -> None:
         peer.stdout.readline()  # "connected to ...": the session starts
         time.sleep(1.0)
+        before = time.monotonic()
         peer.kill()
-        killed.append(time.monotonic())
+        killed.extend((before, time.monotonic()))
 
     threading.Thread(target=kill_after_a_second, daemon=True).start()
     try:
@@ -470,8 +527,13 @@ def test_a_peer_killed_mid_session_ends_it_with_a_named_error_within_the_timeout
     host, port = dev.peer
     assert f"the device peer {host}:{port} went silent: no new hand packet for" in str(err)
     assert "(timeout_s = 0.5 s)" in str(err) and err.silence_s > 0.5
-    assert killed and 0.5 <= err.detected_at - killed[0] < 0.5 + 0.25
-    assert raised - killed[0] < 0.5 + 1.5
+    # lost 0.5 s after the peer's last hand packet: from just before the kill up to 50 ms less
+    # (under load the peer's last packet may precede the kill, and the clock read after it
+    # come late: 0.493 s measured once from just after it), within 0.25 s more from just after
+    assert len(killed) == 2, "the session ended before the peer was killed"
+    before, after = killed
+    assert 0.5 - 0.05 <= err.detected_at - before and err.detected_at - after < 0.5 + 0.25
+    assert raised - after < 0.5 + 1.5
     s = err.session.series
     assert 0.3 < s["t"][-1] < 3.0  # killed about 1 s in (wall), lost 0.5 s later
     assert s["hand_seq"][-1] == -1 and np.all(s["tau_op"][-1] == 0.0)  # the hand let go

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -78,9 +79,11 @@ def virtual_display():
 
 
 def test_a_session_driven_by_the_keyboard_is_recorded_and_scored(virtual_display, tmp_path):
-    """Five seconds in case 1.1's world with a 0.2 s delay; the right arrow is held for 1.5 s:
-    the target and the master's tip move right, the slave follows, and the CSV holds every
-    tick of the benchmark's series, scored with the benchmark's metrics."""
+    """Five seconds in case 1.1's world with a 0.2 s delay; the right arrow is held from the
+    session's first simulated second to its second (read from its progress lines, so a session
+    slower than real time holds it as long): the target moves right at the key speed, the
+    master's tip follows, the slave follows it, and the CSV holds every tick of the benchmark's
+    series, scored with the benchmark's metrics."""
     env = {**os.environ, "DISPLAY": virtual_display}
     out = tmp_path / "session.csv"
     proc = subprocess.Popen(
@@ -88,6 +91,21 @@ def test_a_session_driven_by_the_keyboard_is_recorded_and_scored(virtual_display
          "--seconds", "5", "--out", str(out)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
     )  # fmt: skip
+    progress = re.compile(r"^t = ([0-9.]+) s of 5 s \(([0-9.]+)x real time\)$")
+    lines: list[str] = []
+
+    def simulated(at_least: float, or_end: bool = False) -> float:
+        """Read the session's lines until it has run ``at_least`` s; the time it says (the end,
+        5 s, if it ends first and ``or_end``)."""
+        for line in proc.stdout:
+            lines.append(line)
+            found = progress.match(line.strip())
+            if found and float(found.group(1)) >= at_least:
+                return float(found.group(1))
+        if or_end:
+            return 5.0
+        raise AssertionError(f"the session ended before t = {at_least} s: {lines}")
+
     try:
         deadline = time.monotonic() + 120
         for line in proc.stdout:  # wait until the first tick has run
@@ -96,19 +114,34 @@ def test_a_session_driven_by_the_keyboard_is_recorded_and_scored(virtual_display
         window = subprocess.run(["xdotool", "search", "--name", "Bullet"], env=env,
                                 capture_output=True, text=True).stdout.split()[0]  # fmt: skip
         xdo = ["xdotool"]
+        simulated(1.0)
         subprocess.run([*xdo, "keydown", "--window", window, "Right"], env=env, check=True)
-        time.sleep(1.5)
+        simulated(2.0)
         subprocess.run([*xdo, "keyup", "--window", window, "Right"], env=env, check=True)
-        rest = proc.communicate(timeout=180)[0]
+        # a second of simulated time after the keyup (a line already written before the keyup
+        # was read, or one the GUI wrote before it saw the keyup, says less)
+        released_by = simulated(simulated(0.0, or_end=True) + 1.0, or_end=True)
+        rest = proc.communicate(timeout=300)[0]
     finally:
         proc.kill()
     assert proc.returncode == 0, rest
+    said = [progress.match(line.strip()) for line in lines + rest.splitlines()]
+    assert [float(m.group(1)) for m in said if m] == [1.0, 2.0, 3.0, 4.0, 5.0]
     series = play.read_session(out)
     assert len(series["t"]) == 5000
     for key in ("q_m", "q_s", "tau_op", "tau_env", "tau_m", "tau_s", "z_md", "age_s", "target"):
         assert key in series
     target = series["target"]
     assert target[-1, 0] - target[0, 0] > 0.05 and abs(target[-1, 1] - target[0, 1]) < 1e-9
+    # the target moves right by the key speed over each input read (every 10 ticks) that saw
+    # the key: pressed once the session said t = 1 s, released after it said t = 2 s (about
+    # 100 reads), up by the time of released_by
+    step = play.KEY_SPEED * 1e-3 * 10
+    moves = np.diff(target[:, 0])
+    moved = np.flatnonzero(np.abs(moves) > 1e-12)
+    np.testing.assert_allclose(moves[moved], step, rtol=1e-9)
+    assert moved[0] >= 1000 and moved[-1] < released_by * 1000
+    assert 50 <= len(moved) <= (released_by - 1.0) * 100, (len(moved), released_by)
     params = ArmParams()
     tip_m = np.array([forward_kinematics(params, q) for q in series["q_m"]])
     tip_s = np.array([forward_kinematics(params, q) for q in series["q_s"]])
