@@ -363,14 +363,18 @@ def _bar(total: int, progress: bool):
 _TEXT = ("part", "controller", "task", "setting", "profile", "loss", "outcome")
 
 
-def load_runs(path: Path = RESULTS / "grid_runs.csv") -> list[dict[str, Any]]:
-    """The run rows of a ``grid_runs.csv`` (numbers parsed, booleans as bool)."""
+def load_runs(
+    path: Path = RESULTS / "grid_runs.csv", text: tuple[str, ...] = ()
+) -> list[dict[str, Any]]:
+    """The run rows of a ``grid_runs.csv`` (numbers parsed, booleans as bool); ``text``: more
+    columns kept as text (a stage's own, e.g. ``grid_engines``' ``engine``)."""
+    text = _TEXT + tuple(text)
     rows = []
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
             row: dict[str, Any] = {}
             for k, v in r.items():
-                if k in _TEXT:
+                if k in text:
                     row[k] = v
                 elif v in ("True", "False"):
                     row[k] = v == "True"

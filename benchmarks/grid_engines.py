@@ -231,25 +231,9 @@ def plan(grid_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]]) ->
 
 
 def load_runs(path: Path = RESULTS / "grid_engines_runs.csv") -> list[dict[str, Any]]:
-    """The rows of a ``grid_engines_runs.csv``, parsed as :func:`benchmarks.grid.load_runs`
-    parses ``grid_runs.csv`` (``engine`` a text column)."""
-    import csv
-
-    rows = []
-    with open(path, newline="") as f:
-        for r in csv.DictReader(f):
-            row: dict[str, Any] = {}
-            for k, v in r.items():
-                if k == "engine" or k in grid._TEXT:
-                    row[k] = v
-                elif v in ("True", "False"):
-                    row[k] = v == "True"
-                elif v == "":
-                    row[k] = math.nan
-                else:
-                    row[k] = float(v) if k != "seed" else int(v)
-            rows.append(row)
-    return rows
+    """The rows of a ``grid_engines_runs.csv``, parsed by :func:`benchmarks.grid.load_runs`
+    (``engine`` a text column)."""
+    return grid.load_runs(path, text=("engine",))
 
 
 def _engine(rows: Sequence[dict[str, Any]], engine: str) -> list[dict[str, Any]]:
