@@ -98,6 +98,35 @@ def checked_world(
     }  # fmt: skip
 
 
+def set_world(plant: Any, world: dict[str, Any], master_params, slave_params, wall) -> None:
+    """Set the world attributes the analytic-model plants share (the numpy and MuJoCo
+    plants: ``joint_limits``, the arms' ``*_params`` and bases, ``theta_m``/``theta_s``, the
+    wall's ``wall_enabled``, pose, ``wall_normal``, ``k``, ``c``, ``mu`` and ``tip_radius``)
+    from :func:`checked_world`'s ``world``; an arm's parameters must be an ``ArmParams`` or
+    None (the default arm)."""
+    from .. import defaults
+    from ..arm import JOINT_LIMITS
+
+    for name, params in (("master_params", master_params), ("slave_params", slave_params)):
+        if params is not None and not isinstance(params, ArmParams):
+            raise ValueError(f"{name} must be an ArmParams or None, actual value: {params!r}")
+    plant.joint_limits = JOINT_LIMITS
+    plant.master_params = master_params or ArmParams()
+    plant.slave_params = slave_params or ArmParams()
+    plant.master_base = world["master_base"]
+    plant.slave_base = world["slave_base"]
+    plant.theta_m = plant.master_params.theta
+    plant.theta_s = plant.slave_params.theta
+    plant.wall_enabled = bool(wall)
+    plant.wall_distance = world["wall_distance"]
+    angle = plant.wall_angle = world["wall_angle"]
+    plant.wall_normal = np.array([math.cos(angle), math.sin(angle)])
+    plant.k = world["wall_stiffness"]
+    plant.c = world["wall_damping"]
+    plant.mu = world["wall_friction"]
+    plant.tip_radius = defaults.TIP_RADIUS
+
+
 @runtime_checkable
 class Plant(Protocol):
     """What :class:`~teleop_gym.system.TeleopSystem` and the env need of a physics backend.

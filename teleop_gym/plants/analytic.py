@@ -55,7 +55,7 @@ import numpy as np
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, forward_kinematics, jacobian
 from ..kernels.plant import CONTACT_MARGIN, SCRATCH, STOP_ERP, step_env
-from . import PlantState, checked_world, top_view_extent
+from . import PlantState, checked_world, set_world, top_view_extent
 
 __all__ = ["CONTACT_MARGIN", "STOP_ERP", "AnalyticPlant"]
 
@@ -90,24 +90,7 @@ class AnalyticPlant:
                 "gui must be False for the numpy plant (it has no GUI; render_rgb draws it), "
                 f"actual value: {gui!r}"
             )
-        for name, params in (("master_params", master_params), ("slave_params", slave_params)):
-            if params is not None and not isinstance(params, ArmParams):
-                raise ValueError(f"{name} must be an ArmParams or None, actual value: {params!r}")
-        self.joint_limits = JOINT_LIMITS
-        self.master_params = master_params or ArmParams()
-        self.slave_params = slave_params or ArmParams()
-        self.master_base = world["master_base"]
-        self.slave_base = world["slave_base"]
-        self.theta_m = self.master_params.theta
-        self.theta_s = self.slave_params.theta
-        self.wall_enabled = bool(wall)
-        self.wall_distance = world["wall_distance"]
-        angle = self.wall_angle = world["wall_angle"]
-        self.wall_normal = np.array([math.cos(angle), math.sin(angle)])
-        self.k = world["wall_stiffness"]
-        self.c = world["wall_damping"]
-        self.mu = world["wall_friction"]
-        self.tip_radius = defaults.TIP_RADIUS
+        set_world(self, world, master_params, slave_params, wall)
         # Bullet's soft contact: error reduction and compliance (per impulse) of the normal row
         kdt = self.k * self.dt
         self._erp = kdt / (kdt + self.c)

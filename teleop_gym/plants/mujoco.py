@@ -65,7 +65,7 @@ import numpy as np
 
 from .. import checks, defaults
 from ..arm import JOINT_LIMITS, ArmParams, jacobian
-from . import CAMERA_FOV, CAMERA_HEIGHT, PlantState, checked_world
+from . import CAMERA_FOV, CAMERA_HEIGHT, PlantState, checked_world, set_world
 
 try:
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
@@ -221,24 +221,7 @@ class MujocoPlant:
                 "gui must be False for the mujoco plant (it opens no viewer; render_rgb "
                 f"draws it), actual value: {gui!r}"
             )
-        for name, params in (("master_params", master_params), ("slave_params", slave_params)):
-            if params is not None and not isinstance(params, ArmParams):
-                raise ValueError(f"{name} must be an ArmParams or None, actual value: {params!r}")
-        self.joint_limits = JOINT_LIMITS
-        self.master_params = master_params or ArmParams()
-        self.slave_params = slave_params or ArmParams()
-        self.master_base = world["master_base"]
-        self.slave_base = world["slave_base"]
-        self.theta_m = self.master_params.theta
-        self.theta_s = self.slave_params.theta
-        self.wall_enabled = bool(wall)
-        self.wall_distance = world["wall_distance"]
-        self.wall_angle = world["wall_angle"]
-        self.wall_normal = np.array([math.cos(self.wall_angle), math.sin(self.wall_angle)])
-        self.k = world["wall_stiffness"]
-        self.c = world["wall_damping"]
-        self.mu = world["wall_friction"]
-        self.tip_radius = defaults.TIP_RADIUS
+        set_world(self, world, master_params, slave_params, wall)
         self._viewer = None  # no GUI: the compiled tick may pass its checked torques as they are
         self.mjcf = world_mjcf(
             dt=self.dt, master_params=self.master_params, slave_params=self.slave_params,
