@@ -101,6 +101,7 @@ nav:
       - teleop_gym.channel: api/channel.md
       - teleop_gym.control: api/control.md
       - teleop_gym.vector: api/vector.md
+      - teleop_gym.sb3: api/sb3.md
       - teleop_gym.batch: api/batch.md
       - teleop_gym.metrics: api/metrics.md
       - teleop_gym.stability: api/stability.md

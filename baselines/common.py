@@ -206,11 +206,12 @@ def make_vec_env(
     monitor: str | None = None,
 ):
     """``n_envs`` envs of ``env_id`` on the batched engine as one stable-baselines3 ``VecEnv``
-    (``gym.make_vec`` with the vector entry point, :class:`teleop_gym.vector.SB3VecEnv`, a
+    (``gym.make_vec`` with the vector entry point, :class:`teleop_gym.sb3.SB3VecEnv`, a
     ``VecMonitor`` writing ``monitor``), env ``i`` seeded ``seed + i``; ``reward`` as
     :func:`make_env`, where ``termination_penalty`` is :class:`VecTerminationPenalty` and
     ``delay_free_weight`` is refused (it needs a delay-free twin per env, a per-env feature)."""
-    from teleop_gym.vector import SB3VecEnv, TeleopVectorEnv
+    from teleop_gym.sb3 import SB3VecEnv
+    from teleop_gym.vector import TeleopVectorEnv
 
     reward = dict(reward or {})
     unknown = sorted(set(reward) - set(REWARD_OPTIONS))

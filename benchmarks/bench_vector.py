@@ -157,7 +157,7 @@ def ppo_share(n: int, rollouts: int) -> dict[str, float]:
     """SB3 PPO on the adapter: total wall time, time inside the env, agent steps/s."""
     from stable_baselines3 import PPO
 
-    from teleop_gym.vector import SB3VecEnv
+    from teleop_gym.sb3 import SB3VecEnv
 
     venv = SB3VecEnv(n, seed=0)
     spent = [0.0]

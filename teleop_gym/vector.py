@@ -23,8 +23,9 @@ Domain randomisation, per env and episode, drawn from the env's own generator at
 | `operator_noise_range` | uniform on `(lo, hi)` N m | the scripted operator's torque noise std |
 | `operator_amplitude_range` | uniform on `(lo, hi)` | the free-motion amplitude (cases x.1) |
 
-:class:`SB3VecEnv` adapts it to stable-baselines3's ``VecEnv`` (autoreset in the same step,
-``info["terminal_observation"]``, ``TimeLimit.truncated``), so PPO and SAC train on it directly.
+:class:`teleop_gym.sb3.SB3VecEnv` adapts it to stable-baselines3's ``VecEnv`` (autoreset in
+the same step, ``info["terminal_observation"]``, ``TimeLimit.truncated``), so PPO and SAC train
+on it directly.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from .batch import BatchEngine
 from .control import OBS_BOUND
 from .env import PredPDTeleopEnv
 
-__all__ = ["RANDOMIZE", "EngineEnv", "SB3VecEnv", "TeleopVectorEnv"]
+__all__ = ["RANDOMIZE", "EngineEnv", "TeleopVectorEnv"]
 
 RANDOMIZE = (
     "delay_choices",
@@ -473,87 +474,6 @@ def _check_randomize(randomize: dict, config) -> dict:
             )
         out[key] = (lo, hi)
     return out
-
-
-class SB3VecEnv:
-    """stable-baselines3 ``VecEnv`` over :class:`TeleopVectorEnv` (built lazily: SB3 is the
-    ``rl`` extra). ``SB3VecEnv(num_envs, seed=0, **keywords)`` or ``SB3VecEnv(vector_env)``."""
-
-    def __new__(cls, *args: Any, **kwargs: Any):
-        return _sb3_class()(*args, **kwargs)
-
-
-_SB3 = None
-
-
-def _sb3_class():
-    global _SB3
-    if _SB3 is not None:
-        return _SB3
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-
-    class _TeleopSB3VecEnv(VecEnv):
-        def __init__(self, env: Any = 1, seed: int | None = None, **kwargs: Any) -> None:
-            self.venv = env if isinstance(env, TeleopVectorEnv) else TeleopVectorEnv(env, **kwargs)
-            v = self.venv
-            super().__init__(v.num_envs, v.single_observation_space, v.single_action_space)
-            self._seed = seed
-            self._actions = np.zeros((v.num_envs, 2))
-
-        def reset(self):
-            obs, _ = self.venv.reset(seed=self._seed)
-            self._seed = None  # later resets continue each env's generator
-            self.reset_infos = [{} for _ in range(self.num_envs)]
-            return obs
-
-        def step_async(self, actions) -> None:
-            self._actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-
-        def step_wait(self):
-            v = self.venv
-            obs, reward, terminated, truncated, info = v._advance(
-                _actions(self._actions, v.num_envs), np.ones(v.num_envs, dtype=bool)
-            )
-            done = terminated | truncated
-            infos: list[dict[str, Any]] = [{} for _ in range(v.num_envs)]
-            reasons = info.get("termination_reason")
-            for i in np.flatnonzero(done):
-                infos[i]["terminal_observation"] = obs[i].copy()
-                infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                if reasons is not None and terminated[i]:
-                    infos[i]["termination_reason"] = reasons[i]
-            if done.any():  # SB3's autoreset: in the same step
-                v._reset_envs(list(np.flatnonzero(done)), None)
-                obs[done] = v._last_obs[done]
-            terms = info["reward_terms"]
-            for i in range(v.num_envs):
-                infos[i]["rms_coordination_error"] = float(info["rms_coordination_error"][i])
-                infos[i]["task_error"] = float(info["task_error"][i])
-                infos[i]["reward_terms"] = {k: float(x[i]) for k, x in terms.items()}
-            return obs, reward.astype(np.float32), done, infos
-
-        def close(self) -> None:
-            self.venv.close()
-
-        def get_attr(self, attr_name, indices=None):
-            return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
-
-        def set_attr(self, attr_name, value, indices=None) -> None:
-            setattr(self.venv, attr_name, value)
-
-        def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
-            method = getattr(self.venv, method_name)
-            return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            return [False for _ in self._get_indices(indices)]
-
-        def seed(self, seed: int | None = None):
-            self._seed = seed
-            return [None if seed is None else seed + i for i in range(self.num_envs)]
-
-    _SB3 = _TeleopSB3VecEnv
-    return _SB3
 
 
 class EngineEnv:

@@ -333,7 +333,7 @@ def _third_party(paths: list[Path], local: set[str]) -> dict[str, list[str]]:
         (
             "teleop_gym",
             ("certificates", "render", "cluster", "video", "rl"),
-        ),  # imported on first use only (rl: the SB3 adapter of teleop_gym.vector)
+        ),  # imported on first use only (rl: the SB3 adapter, teleop_gym.sb3)
         ("benchmarks", ("bench", "rl")),  # rl: the learned rows, PPO in bench_vector
         ("baselines", ("rl", "cluster", "offline")),
         ("tests", ("test",)),

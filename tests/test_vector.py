@@ -194,7 +194,7 @@ def test_ppo_trains_on_the_sb3_adapter_saves_and_reloads(tmp_path) -> None:
     pytest.importorskip("stable_baselines3", reason="needs the rl extra")
     from stable_baselines3 import PPO
 
-    from teleop_gym.vector import SB3VecEnv
+    from teleop_gym.sb3 import SB3VecEnv
 
     venv = SB3VecEnv(16, seed=0, duration=0.3, operator_noise=0.1)
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=128, n_epochs=1, device="cpu", seed=0)
@@ -205,3 +205,25 @@ def test_ppo_trains_on_the_sb3_adapter_saves_and_reloads(tmp_path) -> None:
     action, _ = again.predict(obs, deterministic=True)
     obs, reward, done, infos = venv.step(action)
     assert obs.shape == (16, len(venv.venv.obs_layout)) and np.isfinite(reward).all()
+
+
+def test_sb3_adapter_takes_both_halves_actions() -> None:
+    """Over the two-agent vector env (both halves act: actions (N, 4)) the SB3 adapter steps
+    with 4-wide actions and gives what the vector env itself gives for them."""
+    pytest.importorskip("stable_baselines3", reason="needs the rl extra")
+    from teleop_gym.multiagent import _both_sides_class
+    from teleop_gym.sb3 import SB3VecEnv
+
+    keywords = dict(role="residual", duration=0.2, operator_noise=0.1)
+    venv = SB3VecEnv(_both_sides_class()(3, **keywords), seed=4)
+    ref = _both_sides_class()(3, **keywords)
+    assert venv.action_space.shape == (4,)
+    obs, (ref_obs, _) = venv.reset(), ref.reset(seed=4)
+    np.testing.assert_array_equal(obs, ref_obs)
+    actions = np.tile([0.5, -0.25, 0.75, -1.0], (3, 1))
+    venv.step_async(actions)
+    obs, reward, done, infos = venv.step_wait()
+    ref_obs, ref_reward, *_ = ref.step(actions)
+    np.testing.assert_array_equal(obs, ref_obs)
+    np.testing.assert_array_equal(reward, ref_reward.astype(np.float32))
+    assert not done.any() and infos[0]["reward_terms"]["action"] < 0
