@@ -12,7 +12,10 @@ the best of :data:`REPEATS` timed windows (baselines too; a shared host's load c
 2. the per-env tick on PyBullet, compiled (the env's path) and on the Python objects, beside
    the raw PyBullet plant tick (``bench_plant``), with the 1.5x target's verdict;
 3. ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` at a 10 ms agent step and
-   N = 256: agent steps/s, and the share of SB3 PPO's wall time spent in the env;
+   N = 256: agent steps/s, and the share of SB3 PPO's wall time spent in the env; what the
+   Gymnasium layer keeps of the engine: ``make_vec`` at N = 1024 in env-ticks/s against the
+   bare engine's N = 1024 row (target >= 80 %), one ``gym.make`` numpy env against the
+   compiled per-env tick (target >= 60 %);
 4. the JIT: a fresh interpreter that builds an engine and runs one tick, with an empty numba
    cache (cold) and with the cache (warm);
 5. two learned agents: agent steps/s (per agent, summed over envs, residual actions, 10 ms
@@ -103,6 +106,27 @@ def single_env(steps: int, backend: str = "numpy") -> float:
 
     env = gym.make("PredPDTeleop-v0", backend=backend)
     return _steps_per_s(env, np.zeros(2, dtype=np.float32), steps)
+
+
+def gym_layer(out: dict, quick: bool) -> dict:
+    """What the Gymnasium layer keeps of the engine's rate (issue 32's targets): ``make_vec``
+    at N = 1024 and a 10 ms agent step (10 ticks) in env-ticks/s against the bare engine's
+    N = 1024 row, and one ``gym.make`` numpy env against the compiled per-env tick."""
+    from teleop_gym.env import PredPDTeleopEnv
+
+    n_sub = PredPDTeleopEnv(backend="numpy").n_sub
+    bare = next(row["env_ticks_per_s"] for row in out["batched"] if row["N"] == 1024)
+    vec = n_sub * vector_env(1024, 20 if quick else 100)
+    single = n_sub * out["single_env_agent_steps_per_s"]
+    tick = out["per_env_compiled_numpy_ticks_per_s"]
+    row = {"vector_env_ticks_per_s_N1024": vec, "bare_engine_ticks_per_s_N1024": bare,
+           "vector_over_bare": vec / bare, "single_env_ticks_per_s": single,
+           "compiled_tick_ticks_per_s": tick, "single_over_tick": single / tick}  # fmt: skip
+    print(f"gym.make_vec, N = 1024, 10 ms agent step: {vec:,.0f} env-ticks/s, the bare engine "
+          f"{bare:,.0f}: {vec / bare:.0%} (target >= 80 %)")  # fmt: skip
+    print(f"gym.make, numpy plant, 10 ms agent step: {single:,.0f} env-ticks/s, the compiled "
+          f"per-env tick {tick:,.0f}: {single / tick:.0%} (target >= 60 %)")  # fmt: skip
+    return row
 
 
 def _steps_per_s(env, action, steps: int) -> float:
@@ -242,6 +266,7 @@ def main(argv=None) -> dict:
     print(f"gym.make_vec, N = 256, 10 ms agent step: "
           f"{out['vector_env_agent_steps_per_s_N256']:,.0f} agent steps/s (one gym.make env, "
           f"numpy plant: {out['single_env_agent_steps_per_s']:,.0f})")  # fmt: skip
+    out["gym_layer"] = gym_layer(out, quick)
     if not quick:
         ppo = ppo_share(256, 3)
         out["ppo_N256"] = ppo

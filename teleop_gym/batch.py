@@ -86,10 +86,16 @@ _BLOCK = 1024  # variates drawn from a generator at a time (channel._BLOCK)
 _CHUNK = 1024  # ticks per kernel call of a long run (variates are fed between calls)
 
 
-def _kernel():
-    from .kernels import loop
+_LOOP = None  # kernels.loop, once loaded (an import statement costs tens of us per step)
 
-    return loop
+
+def _kernel():
+    global _LOOP
+    if _LOOP is None:
+        from .kernels import loop
+
+        _LOOP = loop
+    return _LOOP
 
 
 class BatchEngine:
@@ -178,6 +184,7 @@ class BatchEngine:
         self.acc = z((n, L.N_ACC))
         self._no_rec = z((n, 1, L.N_REC))
         self._streams: list[list[list[Any]]] = [[[None, None], [None, None]] for _ in range(n)]
+        self._in_use = np.zeros((n, 2, 2), dtype=bool)  # which of those streams exist
         self.systems: list[Any] = [None] * n
         self._built_for: list[Any] = [None] * n
         self.targets: list[Any] = [None] * n
@@ -438,6 +445,7 @@ class BatchEngine:
             raise Unsupported(UNSUPPORTED.format(what=f"a loss model {type(loss).__name__}"))
         if link.jitter:
             streams[1] = link._jitter_u
+        self._in_use[e, l] = (streams[0] is not None, streams[1] is not None)
         for stream, uniforms in enumerate(streams):
             if uniforms is not None:  # what is left of the block the generator drew last
                 left = list(uniforms._it)
@@ -529,11 +537,12 @@ class BatchEngine:
         if need + _BLOCK > _U:
             raise ValueError(f"at most {(_U - _BLOCK - 2) // 2} ticks per kernel call")
         avail = self._counters("UWRITE") - self._counters("UREAD")
-        for e in np.flatnonzero(active & (avail < need).any(axis=(1, 2))):
+        short = self._in_use & (avail < need)
+        for e in np.flatnonzero(active & short.any(axis=(1, 2))):
             for l in range(2):
                 for st in range(2):
                     uniforms = self._streams[e][l][st]
-                    while uniforms is not None and avail[e, l, st] < need:
+                    while short[e, l, st] and avail[e, l, st] < need:
                         self._feed(e, l, st, uniforms._rng.random(_BLOCK))
                         avail[e, l, st] += _BLOCK
 
@@ -583,24 +592,23 @@ class BatchEngine:
     def reasons(self) -> list[str | None]:
         """Why each env stopped (the per-env path's words), or None while it runs."""
         loop = _kernel()
-        out: list[str | None] = []
-        for code, t, value in zip(self.status, self.F[:, loop.F_STATUS_T],
-                                  self.F[:, loop.F_STATUS_V], strict=True):  # fmt: skip
-            if code == loop.RUNNING:
-                out.append(None)
-            elif code == loop.UNSTABLE_STATE:
-                out.append(metrics.instability(float(value), float(t), self.bound))
+        out: list[str | None] = [None] * self.n
+        status = self.status
+        for e in np.flatnonzero(status != loop.RUNNING):  # (most steps: none)
+            code, t, value = status[e], self.F[e, loop.F_STATUS_T], self.F[e, loop.F_STATUS_V]
+            if code == loop.UNSTABLE_STATE:
+                out[e] = metrics.instability(float(value), float(t), self.bound)
             elif code == loop.UNSTABLE_TORQUE:
-                out.append(f"unstable: non-finite torque at t = {t:.3f} s")
+                out[e] = f"unstable: non-finite torque at t = {t:.3f} s"
             elif code == loop.DELAY_RANGE:
-                out.append(f"delay at t={t!r} s must be in [0, t_max] s, actual value: {value!r}")
+                out[e] = f"delay at t={t!r} s must be in [0, t_max] s, actual value: {value!r}"
             elif code == loop.DELAY_RATE:
-                out.append(f"delay profile violates Assumption 1 (|dT/dt| < 1) at t={t!r} s: "
-                           f"t - T(t) went back to {value!r} s")  # fmt: skip
+                out[e] = (f"delay profile violates Assumption 1 (|dT/dt| < 1) at t={t!r} s: "
+                          f"t - T(t) went back to {value!r} s")  # fmt: skip
             elif code == loop.OVERFLOW:
-                out.append(f"internal error: a link's packet buffer overflowed at t={t!r} s")
+                out[e] = f"internal error: a link's packet buffer overflowed at t={t!r} s"
             else:
-                out.append("internal error: the loss or jitter variates ran out")
+                out[e] = "internal error: the loss or jitter variates ran out"
         return out
 
     @property

@@ -42,7 +42,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import checks, metrics
 from .arm import ArmParams, tip_force
-from .batch import BatchEngine
+from .batch import BatchEngine, _kernel
 from .control import OBS_BOUND
 from .env import PredPDTeleopEnv
 
@@ -250,7 +250,7 @@ class TeleopVectorEnv(VectorEnv):
 
     def _advance(self, a: np.ndarray, active: np.ndarray):
         engine, w, n_sub = self.engine, self.weights, self.n_sub
-        from .kernels import loop as L
+        L = _kernel()
 
         engine.acc[:] = 0.0
         engine.step(n_sub, actions=a * self.scales, active=active)
@@ -281,10 +281,12 @@ class TeleopVectorEnv(VectorEnv):
         e = x[:, 0:2] - x[:, 4:6]
         norm_sq = (e * e).sum(axis=1) + (x[:, 2:4] ** 2).sum(axis=1) + (x[:, 6:8] ** 2).sum(axis=1)
         t = engine.t
-        for i in np.flatnonzero(active):
-            if reasons[i] is None:
-                reasons[i] = metrics.instability(float(norm_sq[i]), float(t[i]), engine.bound)
-        terminated = np.array([r is not None for r in reasons]) & active
+        running = engine.status == L.RUNNING
+        # metrics.instability's criterion, screened over all envs at once (NaN fails "<")
+        unstable = active & running & ~(norm_sq < engine.bound * engine.bound)
+        for i in np.flatnonzero(unstable):
+            reasons[i] = metrics.instability(float(norm_sq[i]), float(t[i]), engine.bound)
+        terminated = (~running | unstable) & active
         truncated = ~terminated & (engine.ticks >= self.n_steps * n_sub) & active
         obs = self._observe()
         obs[terminated] = self._last_obs[terminated]  # the last finite observation
@@ -298,7 +300,8 @@ class TeleopVectorEnv(VectorEnv):
     def _observe(self, env: int | None = None) -> np.ndarray:
         """Each env's observation (the single env's ``_observe``), all envs or one."""
         from .control import bounded_observation
-        from .kernels import loop as L
+
+        L = _kernel()
 
         eng = self.engine
         rows = slice(None) if env is None else slice(env, env + 1)
@@ -333,7 +336,7 @@ class TeleopVectorEnv(VectorEnv):
         """The newest packet side ``h`` has received (zeros before the first) and its age (-1
         before the first), in the layout of its half's ``received_fields`` (the template's
         controller is the one every env runs)."""
-        from .kernels import loop as L
+        L = _kernel()
 
         size = len(self.template.system.controller.half(("master", "slave")[h]).received_fields)
         link = 1 - h
@@ -346,7 +349,7 @@ class TeleopVectorEnv(VectorEnv):
 
     def _side_view(self, h: int, F, I, PI, rows, t, x, dt) -> np.ndarray:
         """Side ``h``'s observation (``control.side_observation``) of the envs ``rows``."""
-        from .kernels import loop as L
+        L = _kernel()
 
         eng = self.engine
         kind = int(PI[0, L.Q_KIND])
@@ -379,7 +382,7 @@ class TeleopVectorEnv(VectorEnv):
         return {"t": eng.t.copy()}
 
     def _step_info(self, terms, reasons, terminated) -> dict[str, Any]:
-        from .kernels import loop as L
+        L = _kernel()
 
         eng = self.engine
         ticks = np.maximum(self._ticks, 1.0)
