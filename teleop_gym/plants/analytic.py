@@ -117,10 +117,15 @@ class AnalyticPlant:
         self._wrench[:] = 0.0
 
     def step(self, tau_master, tau_slave) -> None:
-        tau = self._tau
-        tau[:2] = _torque(tau_master, "tau_master")
-        tau[2:] = _torque(tau_slave, "tau_slave")
-        step_env(self._s, tau, self.theta_m, self.theta_s, self._limits, self.dt,
+        self.step_unchecked((*_torque(tau_master, "tau_master"), *_torque(tau_slave, "tau_slave")))
+
+    _viewer = None  # no GUI: the compiled tick may hand over its checked torques as they are
+
+    def step_unchecked(self, tau) -> None:
+        """:meth:`step` with ``tau = (tau_m1, tau_m2, tau_s1, tau_s2)``, four finite floats the
+        caller has checked (the compiled tick's): no conversion."""
+        self._tau[:] = tau
+        step_env(self._s, self._tau, self.theta_m, self.theta_s, self._limits, self.dt,
                  self.wall_enabled, self._geometry, self._contact, self._wrench,
                  self._scratch)  # fmt: skip
 
