@@ -729,6 +729,72 @@ class CompiledTick:
         self.record = r
         return self._Tick(system.k, r, self._layout)
 
+    def can_advance(self, plant) -> bool:
+        """Whether :meth:`advance` may step ``plant``: the numpy plant, whose state the kernel
+        steps in its row exactly as the plant would (its parameters are the row's)."""
+        from .plants.analytic import AnalyticPlant
+
+        return type(plant) is AnalyticPlant and plant is self._plant
+
+    def advance(self, system, n: int, torque, role, acc: np.ndarray, bound: float):
+        """``n`` ticks of ``system`` in one kernel call (the batched engine's tick: its numpy
+        plant stepped in the row, then written back into the plant), each tick's reward sums
+        added to ``acc`` (``kernels.loop.ACC_*``: the env's ``_accumulate``, in its order)
+        and ``|X| < bound`` checked at each tick's start. Returns the ticks played, and None,
+        None while the run goes on, or the last played tick's :class:`Tick` and the reason a
+        tick ended the run (that tick is played, as on the per-tick path; a non-finite
+        torque's is not); a channel error is a ``ValueError``, as per tick."""
+        L = _kernel()
+        eng = self.engine
+        if self._left < n:
+            eng._top_up(_CHUNK, self._active)
+            self._left = _CHUNK
+        self._left -= n
+        if role is None:
+            code, side, action = self._no_role, 0, self._zero
+        else:
+            code, side = self._roles.get(role) or self._role(role)
+            action = torque
+        F, I, PF = eng.F, eng.I, eng.PF
+        k0 = int(I[0, L.I_K])
+        rec = np.empty((1, n, L.N_REC + L.N_SNAP))  # each tick's record: the last one's Tick
+        PF[0, L.P_BOUND] = bound
+        try:
+            L._run_env(F, I, PF, eng.PI, eng.G, eng.hist, eng.rstamp, eng.buf, eng.ub, eng.lmat,
+                       eng.noise, eng.trace_table, n, eng.dt,
+                       np.array(action, dtype=float).reshape(1, -1), code, side, True,
+                       acc.reshape(1, -1), True, rec, 0, 0)  # fmt: skip
+        finally:
+            PF[0, L.P_BOUND] = 1e300  # the per-tick path leaves the bound to its caller
+        plant = self._plant
+        plant._s[:] = F[0, L.F_S : L.F_S + 8]
+        plant._wrench[:] = F[0, L.F_WRENCH : L.F_WRENCH + 3]
+        played = int(I[0, L.I_K]) - k0
+        status = int(I[0, L.I_STATUS])
+        if status == L.RUNNING:
+            return played, None, None
+        # the run ends in this block: the Tick of its last played tick, for the caller's info
+        # (the snapshot is the row now; after a non-finite torque, the row of that tick, whose
+        # packets were already received)
+        tick = None
+        if played:
+            r = rec[0, played - 1]
+            r[L.N_REC + L.SNAP_REF : L.N_REC + L.SNAP_REF + 4] = F[0, L.F_TAU_REF : L.F_TAU_REF + 4]
+            for l in range(2):
+                r[L.N_REC + L.SNAP_STAMP + l] = I[0, L.I_LINK + l * L.ILINK_W + L.HELD_STAMP]
+                at, held = L.N_REC + L.SNAP_HELD + l * L.PAYLOAD, L.F_LINK + l * L.LINK_W + L.HELD
+                r[at : at + L.PAYLOAD] = F[0, held : held + L.PAYLOAD]
+            self.record = r[: L.N_REC].copy()
+            tick = self._Tick(k0 + played - 1, r.copy(), self._layout)
+        t, value = float(F[0, L.F_STATUS_T]), float(F[0, L.F_STATUS_V])
+        reason = eng.reasons()[0]
+        I[0, L.I_STATUS] = L.RUNNING  # (as _stopped: the caller ends the run)
+        if status == L.UNSTABLE_STATE:
+            return played, tick, metrics.instability(value, t, bound)
+        if status == L.UNSTABLE_TORQUE:
+            return played, tick, reason
+        raise ValueError(reason)
+
     def _arrays(self) -> tuple:
         """The kernel's arrays (and views of the row the tick reads) as the tick passes them."""
         L = _kernel()

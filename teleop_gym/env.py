@@ -336,7 +336,13 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         reason = None
         tick = None
         n = 0
-        for _ in range(self.n_sub):
+        played = 0
+        if self.n_sub > 1 and self.twin is None and self.target is None and system.can_advance:
+            # all ticks but the last in one kernel call, with these sums in this order (the
+            # last tick's Tick is what the observation and the info read)
+            played, tick, reason = self._advance(self.n_sub - 1, torque, sums)
+            n = played
+        for _ in range(self.n_sub - played if reason is None else 0):
             try:
                 tick = system.tick(torque, agent)
             except Unstable as err:
@@ -378,6 +384,23 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         info = self._info(tick, terms, reason)
         info["task_error"] = sums[2] / n  # the task's error, mean over the step (unweighted)
         return obs, reward, terminated, truncated, info
+
+    def _advance(self, ticks: int, torque, sums: list):
+        """``ticks`` ticks on the compiled kernel (:meth:`TeleopSystem.advance`), their terms
+        added to ``sums`` and to the episode's counts as :meth:`_accumulate` adds them, in the
+        same order (the kernel starts from the episode's running sums)."""
+        from .batch import _kernel
+
+        L = _kernel()
+        acc = np.zeros(L.N_ACC)
+        acc[L.ACC_COORD_SQ], acc[L.ACC_TICKS] = self._sum_coord_sq, self._n_ticks
+        acc[L.ACC_STOP_M], acc[L.ACC_STOP_S] = self._stop_ticks
+        played, tick, reason = self.system.advance(ticks, torque, self.agent, acc,
+                                                   self.stability_bound)  # fmt: skip
+        sums[0], sums[1] = float(acc[L.ACC_COORD]), float(acc[L.ACC_FORCE])
+        self._sum_coord_sq, self._n_ticks = float(acc[L.ACC_COORD_SQ]), int(acc[L.ACC_TICKS])
+        self._stop_ticks = [int(acc[L.ACC_STOP_M]), int(acc[L.ACC_STOP_S])]
+        return played, tick, reason
 
     def _accumulate(self, tick, sums: list) -> str | None:
         """Add this tick's reward terms; the reason when the state is unstable."""

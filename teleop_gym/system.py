@@ -243,6 +243,33 @@ class TeleopSystem:
             tau_m_ref, tau_s_ref, packet_m, packet_s, view_m, view_s,
         )  # fmt: skip
 
+    @property
+    def can_advance(self) -> bool:
+        """Whether :meth:`advance` may run: a compiled episode on the numpy plant."""
+        return self._kernel is not None and self._kernel.can_advance(self.plant)
+
+    def advance(self, n: int, torque, role: Role | None, acc: np.ndarray, bound: float):
+        """``n`` ticks in one call of the compiled kernel, the numpy plant stepped in its row
+        (:attr:`can_advance`): the numbers of ``n`` calls of :meth:`tick`, without their
+        :class:`Tick` objects. Each tick's reward sums go into ``acc`` (``kernels.loop``'s
+        ``ACC_*``) and ``|X| < bound`` is checked at each tick's start. Returns ``(played,
+        tick, reason)``: the ticks played, and None, None, or the last played tick and why the
+        run ended (:meth:`teleop_gym.batch.CompiledTick.advance`)."""
+        if not self.can_advance:
+            raise RuntimeError("advance() needs a compiled episode on the numpy plant "
+                               "(system.can_advance)")  # fmt: skip
+        if self._replaced:
+            raise RuntimeError(f"system.{self._replaced} was replaced during a compiled "
+                               "episode: it takes effect at the next reset()")  # fmt: skip
+        if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
+            what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
+            torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
+        self._stale = _COMPILED_OBJECTS
+        played, tick, reason = self._kernel.advance(self, checks.count("n", n), torque, role,
+                                                    acc, bound)  # fmt: skip
+        self.k += played
+        return played, tick, reason
+
     def _tip_force_torque(self, q_m, force) -> np.ndarray:
         """``J_m(q_m)^T F``: the master's joint torque of a hand force ``F`` on its tip (N),
         term by term as the compiled tick (``kernels.loop._control``) computes it."""

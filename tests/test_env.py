@@ -427,3 +427,71 @@ def test_delay_free_reward_term_uses_a_twin_at_zero_delay():
 def test_delay_free_reward_refused_for_the_operator_role():
     with pytest.raises(ValueError, match="delay_free"):
         gym.make("PredPDTeleopReach-v0", reward_weights={"delay_free": 1.0})
+
+
+def _info_equal(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_info_equal(a[k], b[k]) for k in a)
+    if isinstance(a, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b or (a != a and b != b)  # (NaN == NaN here)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(scenario="case1.1", operator_noise=0.1),
+        dict(scenario="case1.2", role="residual"),
+        dict(scenario="case2.2", role="residual", side="master", controller="pd"),
+        dict(scenario="case2.1", role="controller", controller="tdpa"),
+        dict(
+            scenario="case1.2", role="operator", delay={"delay": 0.2, "loss": 0.3, "jitter": 0.004}
+        ),
+        # a run that turns unstable within a step: test_instability_terminates_with_reason's
+        dict(scenario="case1.1", role="controller", side="slave", max_torque=(40.0, 20.0)),
+    ],
+)
+def test_the_compiled_step_in_one_kernel_call_is_the_tick_by_tick_step(kwargs, monkeypatch):
+    """On the numpy plant ``step`` plays all its ticks but the last in one kernel call
+    (``TeleopSystem.advance``): observations, rewards, terminations and infos are those of
+    the tick-by-tick step, bit for bit, to the end of the episode or its termination."""
+    from teleop_gym.system import TeleopSystem
+
+    fast = gym.make("PredPDTeleop-v0", backend="numpy", duration=3.0, **kwargs).unwrapped
+    slow = gym.make("PredPDTeleop-v0", backend="numpy", duration=3.0, **kwargs).unwrapped
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (fast.n_steps, *fast.action_space.shape)).astype(np.float32)
+    unstable = "max_torque" in kwargs
+    if unstable:
+        actions[:] = (1.0, -1.0)
+    ended_in_a_block = []
+    advance = TeleopSystem.advance
+
+    def counted(self, *args):
+        played, tick, reason = advance(self, *args)
+        ended_in_a_block.append(reason is not None)
+        return played, tick, reason
+
+    runs = []
+    for env, blocks in ((fast, True), (slow, False)):
+        with monkeypatch.context() as m:
+            if not blocks:
+                m.setattr(TeleopSystem, "can_advance", property(lambda self: False))
+            else:
+                m.setattr(TeleopSystem, "advance", counted)
+                assert env.system.can_advance is False  # (before the first reset)
+            steps = [env.reset(seed=7)]
+            assert env.system.can_advance is blocks
+            for a in actions:
+                steps.append(env.step(a))
+                if steps[-1][2] or steps[-1][3]:
+                    break
+            runs.append(steps)
+    assert len(runs[0]) == len(runs[1]) > 2
+    for got, want in zip(*runs, strict=True):
+        for x, y in zip(got, want, strict=True):
+            assert _info_equal(x, y)
+    assert len(ended_in_a_block) == len(runs[0]) - 1  # every step went through advance()
+    if unstable:
+        assert runs[0][-1][2] and "unstable" in runs[0][-1][4]["termination_reason"]
+        assert ended_in_a_block[-1]  # the run ended within the kernel call
