@@ -57,7 +57,7 @@ from .control import (
     WaveIntegralHalf,
 )
 from .control.base import history_ticks
-from .operator import Hold, ImpedanceOperator, MinJerk, Piecewise, Sinusoid
+from .operator import ImpedanceOperator
 from .signals import OPERATOR_SPACES, ROLE_KINDS, Tick, Unstable, Unsupported
 
 if TYPE_CHECKING:  # (the engine takes configs, built by teleop_gym.config, which builds
@@ -178,7 +178,7 @@ class BatchEngine:
         self.buf = z((n, 2, self.buffer, 2 + L.PAYLOAD))
         self.ub = z((n, 2, 2, _U))
         self.lmat = z((n, 8, 28))
-        self.noise = z((n, self.noise_terms, L.NOISE_W))
+        self.noise = z((n, self.noise_terms, L._op.NOISE_W))
         self.trace_table = z((n, 2, 3, self.trace))
         self.accumulate = bool(accumulate)
         self.acc = z((n, L.N_ACC))
@@ -265,7 +265,6 @@ class BatchEngine:
         else:
             system.plant.read_state(f[L.F_S : L.F_WRENCH + 3])
         f[L.F_STATUS_T] = f[L.F_STATUS_V] = math.nan
-        st[L.I_NOISE_K] = -1  # no noise sinusoid computed yet
         master, slave = system.controller.master, system.controller.slave
         kind = _kind(L, master, slave)
         pi[L.Q_KIND] = kind
@@ -453,65 +452,22 @@ class BatchEngine:
                 self._feed(e, l, stream, np.array(left, dtype=float))
 
     def _pack_operator(self, L, e: int, operator) -> None:
-        pf, pi = self.PF[e], self.PI[e]
-        pi[L.Q_N_PH] = 1
-        pi[L.Q_N_SEG] = 1
+        """The operator's own rows into env ``e``'s (``ImpedanceOperator.write_row``)."""
         if operator is None:
             return
         if type(operator) is not ImpedanceOperator:
             raise Unsupported(UNSUPPORTED.format(what=f"an operator {type(operator).__name__}"))
-        pi[L.Q_OP_ON] = 1
-        pi[L.Q_OP_SPACE] = 0 if operator.space == "joint" else 1
-        pf[L.P_OP_K : L.P_OP_K + 4] = operator._K
-        pf[L.P_OP_B : L.P_OP_B + 4] = operator._B
-        pf[L.P_OP_TMAX : L.P_OP_TMAX + 2] = operator._tau_max
-        pf[L.P_OP_L : L.P_OP_L + 2] = (operator.params.l1, operator.params.l2)
-        if operator._noise_on:
-            n = operator._noise_omega.shape[0]
-            if n > self.noise_terms:
-                raise Unsupported(f"operator n_noise={n}: the batch holds {self.noise_terms} "
-                                 "(pass the config in capacity=)")  # fmt: skip
-            pi[L.Q_NOISE_ON] = 1
-            pi[L.Q_NOISE_N] = n
-            omega = operator._noise_omega
-            self.noise[e, :n, L.N_OMEGA : L.N_OMEGA + 2] = omega
-            self.noise[e, :n, L.N_PHASE : L.N_PHASE + 2] = operator._noise_phase
-            step = omega * self.dt  # one tick's rotation of each sinusoid
-            self.noise[e, :n, L.N_ROT : L.N_ROT + 4 : 2] = np.cos(step)
-            self.noise[e, :n, L.N_ROT + 1 : L.N_ROT + 4 : 2] = np.sin(step)
-            pf[L.P_OP_NGAIN : L.P_OP_NGAIN + 2] = operator._noise_gain
-        phases = operator.phases
-        if len(phases) > L.PHASES:
-            raise Unsupported(f"{len(phases)} operator phases: the batched engine holds "
-                             f"<= {L.PHASES}")  # fmt: skip
-        pi[L.Q_N_PH] = len(phases)
-        for i, phase in enumerate(phases):
-            pf[L.P_PH_START + i] = phase.t_start
-            pi[L.Q_PH_RELEASE + i] = phase.kind == "release"
-        ref = operator.reference_fn
-        segments = [(0.0, ref)]
-        if type(ref) is Piecewise:
-            segments = list(zip(ref.starts, ref.references, strict=True))
-        if len(segments) > L.SEGMENTS:
-            raise Unsupported(f"{len(segments)} reference segments: the batched engine holds "
-                             f"<= {L.SEGMENTS}")  # fmt: skip
-        pi[L.Q_N_SEG] = len(segments)
-        for i, (start, seg) in enumerate(segments):
-            pf[L.P_SEG_START + i] = start
-            p = pf[L.P_SEG + 8 * i : L.P_SEG + 8 * i + 8]
-            if type(seg) is Hold and seg.value.shape == (2,):
-                pi[L.Q_SEG_KIND + i] = L.HOLD
-                p[:2] = seg.value
-            elif type(seg) is Sinusoid and seg._scalars is not None:
-                pi[L.Q_SEG_KIND + i] = L.SINE_REF
-                (c1, a1, w1, p1, _), (c2, a2, w2, p2, _) = seg._scalars
-                p[:] = (c1, c2, a1, a2, w1, w2, p1, p2)
-            elif type(seg) is MinJerk and seg.start.shape == (2,):
-                pi[L.Q_SEG_KIND + i] = L.MINJERK
-                p[:6] = (*seg.start, *seg.goal, seg.t0, seg.duration)
-            else:
-                raise Unsupported(UNSUPPORTED.format(
-                    what=f"an operator reference {type(seg).__name__}"))  # fmt: skip
+        if operator._refused is not None:
+            raise Unsupported(UNSUPPORTED.format(what=operator._refused))
+        n = operator.n_noise
+        if operator._noise_on and n > self.noise_terms:
+            raise Unsupported(f"operator n_noise={n}: the batch holds {self.noise_terms} "
+                              "(pass the config in capacity=)")  # fmt: skip
+        if len(operator.phases) > L._op.PHASES:
+            raise Unsupported(f"{len(operator.phases)} operator phases: the batched engine "
+                              f"holds <= {L._op.PHASES}")  # fmt: skip
+        operator.write_row(self.PF[e, L.P_OP :], self.PI[e, L.Q_OP :], self.I[e, L.I_OP :],
+                           self.noise[e], self.dt)  # fmt: skip
 
     # ------------------------------------------------------------------ variates
 
@@ -838,9 +794,7 @@ class CompiledTick:
         elif name == "operator":
             operator = system._operator
             if operator is not None:
-                operator.n_active = int(st[L.I_OP_ACTIVE])
-                operator.n_saturated = int(st[L.I_OP_SATURATED])
-                operator.last_saturated = bool(st[L.I_OP_LAST])
+                operator.read_counters(st[L.I_OP :])
         else:
             l = 0 if name == "forward" else 1
             link = system._forward if l == 0 else system._backward

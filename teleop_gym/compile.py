@@ -29,12 +29,14 @@ PARTS = ("single", "vector", "certificates")
 
 def _warm_single() -> None:
     """The per-env paths: ``gym.make`` on both plants, the compiled tick of the built-in
-    controllers and the Python tick (a controller object) with its impedance kernel."""
+    controllers and the Python tick (a controller object) with its impedance and operator
+    kernels."""
     import gymnasium as gym
     import numpy as np
 
     import teleop_gym  # noqa: F401  (registers the envs)
     from teleop_gym.control import make_controller
+    from teleop_gym.operator import ImpedanceOperator, Sinusoid
 
     for backend in ("pybullet", "numpy"):
         for controller in ("predictive_pd", "wave", make_controller("pd")):
@@ -43,6 +45,12 @@ def _warm_single() -> None:
             for _ in range(3):
                 env.step(np.zeros(2, dtype=np.float32))
             env.close()
+    # the scripted operator's own entry points: a reference's call, its torque and noise
+    operator = ImpedanceOperator(Sinusoid([0.0, 0.0], 0.1, 1.0), noise_std=0.1)
+    operator.reset(np.random.default_rng(0))
+    operator.torque(0.0, np.zeros(2), np.zeros(2))
+    operator.noise(0.0)
+    operator.reference_fn(0.0)
 
 
 def _warm_vector() -> None:

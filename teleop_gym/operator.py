@@ -10,6 +10,13 @@ The operator, :class:`ImpedanceOperator`, is the human arm as a spring-damper pu
 master towards the reference. It sees only master-local signals (``t``, ``q_m``, ``dq_m``):
 the information-structure rule of docs/design.md section 1. A list of :class:`Phase` tags the run;
 in a ``"release"`` phase the operator lets go and ``tau_op`` is exactly zero.
+
+The per-tick arithmetic is the compiled kernel :mod:`teleop_gym.kernels.operator`, once: each
+object here checks its inputs and writes its parameters into a row of that module's layout
+(a reference's parameters; the operator's gains, reference, phases, noise and counters), and
+the batched engine copies the operator's row into its env's (:meth:`ImpedanceOperator.write_row`).
+A reference the kernel cannot run (:class:`SmoothRandom`, a user's callable) is called in
+Python and its value handed to the kernel.
 """
 
 from __future__ import annotations
@@ -82,31 +89,58 @@ class ReferencePoint(NamedTuple):
     dx: FloatArray
 
 
+_K = None  # the kernels.operator module, loaded when the first reference or operator is built
+
+
+def _kernels():
+    global _K
+    if _K is None:  # (numba loads here, not when the package is imported)
+        from .kernels import operator
+
+        _K = operator
+    return _K
+
+
+class _Row:
+    """A reference of the kernel's kinds: its parameters as one row (the layout of
+    :func:`teleop_gym.kernels.operator.component`) and the shape of its value."""
+
+    def _set_row(self, kind: int, shape: tuple[int, ...], *parts) -> None:
+        self._kind, self._shape = kind, shape
+        self._n = math.prod(shape)
+        self._p = np.concatenate([np.broadcast_to(np.asarray(x, dtype=float), shape).ravel()
+                                  for x in parts])  # fmt: skip
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
+        value, rate = np.empty(self._shape), np.empty(self._shape)
+        _kernels().evaluate(self._kind, self._p, self._n, float(t), value.reshape(-1),
+                            rate.reshape(-1))  # fmt: skip
+        return value, rate
+
+
 def _reset_child(reference: object, rng: np.random.Generator) -> None:
     reset = getattr(reference, "reset", None)
     if callable(reset):
         reset(rng)
 
 
-class Hold:
+class Hold(_Row):
     """A constant reference ``value`` with zero rate."""
 
     def __init__(self, value) -> None:
         self.value = checks.finite_array("value", value)
-
-    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
-        return self.value.copy(), np.zeros_like(self.value)
+        self._set_row(_kernels().HOLD, self.value.shape, self.value)
 
     def __repr__(self) -> str:
         return f"Hold({self.value.tolist()})"
 
 
-class Sinusoid:
+class Sinusoid(_Row):
     """``center + amplitude * sin(2 pi t / period + phase)``, per component.
 
     ``period`` in s (> 0), ``phase`` in rad; all four broadcast against each other, so one
     period may serve both joints or each joint may have its own. They are fixed at
-    construction (the per-tick arithmetic is prepared from them): build a new one to change.
+    construction (the kernel's row is written from them): build a new one to change.
     """
 
     def __init__(self, center, amplitude, period, phase=0.0) -> None:
@@ -116,38 +150,19 @@ class Sinusoid:
         self.phase = checks.finite_array("phase", phase)
         if not np.all(self.period > 0):
             raise ValueError(f"period must be > 0 s, actual value: {period!r}")
-        self._omega = 2.0 * math.pi / self.period
+        omega = 2.0 * math.pi / self.period
         shape = np.broadcast_shapes(
-            self.center.shape, self.amplitude.shape, self._omega.shape, self.phase.shape
+            self.center.shape, self.amplitude.shape, omega.shape, self.phase.shape
         )
-        self._rate_gain = np.broadcast_to(self.amplitude * self._omega, shape).copy()
-        # the same arithmetic on Python floats for the per-tick case of two components
-        self._scalars = None
-        if shape == (2,):
-            b = lambda x: np.broadcast_to(x, shape).tolist()  # noqa: E731
-            self._scalars = tuple(
-                zip(b(self.center), b(self.amplitude), b(self._omega), b(self.phase),
-                    b(self._rate_gain), strict=True)
-            )  # fmt: skip
-
-    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
-        if self._scalars is not None and type(t) is float and math.isfinite(t):
-            (c1, a1, w1, p1, r1), (c2, a2, w2, p2, r2) = self._scalars
-            angle1, angle2 = w1 * t + p1, w2 * t + p2
-            return (
-                np.array((c1 + a1 * math.sin(angle1), c2 + a2 * math.sin(angle2))),
-                np.array((r1 * math.cos(angle1), r2 * math.cos(angle2))),
-            )
-        angle = self._omega * t + self.phase
-        value = self.center + self.amplitude * np.sin(angle)
-        return value, self._rate_gain * np.cos(angle)
+        self._set_row(_kernels().SINE_REF, shape, self.center, self.amplitude, omega, self.phase)
 
 
-class MinJerk:
+class MinJerk(_Row):
     """Minimum-jerk move from ``start`` (at ``t0``) to ``goal`` (at ``t0 + duration``).
 
     ``s = (t - t0) / duration`` clipped to [0, 1]; ``value = start + (goal - start) p(s)`` with
     ``p = 10 s^3 - 15 s^4 + 6 s^5``: zero rate and acceleration at both ends, constant outside.
+    Fixed at construction, as :class:`Sinusoid`.
     """
 
     def __init__(self, start, goal, t0: float, duration: float) -> None:
@@ -157,13 +172,8 @@ class MinJerk:
             raise ValueError(f"start {self.start.shape} and goal {self.goal.shape} shapes differ")
         self.t0 = checks.finite("t0", t0)
         self.duration = checks.positive("duration", duration, "s")
-
-    def __call__(self, t: float) -> tuple[FloatArray, FloatArray]:
-        s = min(max((t - self.t0) / self.duration, 0.0), 1.0)
-        p = s**3 * (10.0 + s * (-15.0 + 6.0 * s))
-        dp = 30.0 * s**2 * (1.0 - s) ** 2 / self.duration
-        delta = self.goal - self.start
-        return self.start + delta * p, delta * dp
+        self._set_row(_kernels().MINJERK, self.start.shape, self.start, self.goal)
+        self._p = np.append(self._p, (self.t0, self.duration))
 
 
 class SmoothRandom:
@@ -274,14 +284,6 @@ def inverse_kinematics(params: ArmParams, x, elbow: float = 1.0) -> FloatArray:
     return np.array([math.remainder(q1, 2.0 * math.pi), q2])
 
 
-def _difference(a, b: FloatArray) -> list[float]:
-    """``a - b`` as a list of floats, for a reference value ``a`` and a measured (2,) ``b``."""
-    if type(a) is np.ndarray and a.shape == (2,) and b.shape == (2,):
-        (a1, a2), (b1, b2) = a.tolist(), b.tolist()
-        return [a1 - b1, a2 - b2]  # the per-tick case: the same subtraction on floats
-    return (np.asarray(a, dtype=float) - b).tolist()
-
-
 def _gain_matrix(value, name: str) -> FloatArray:
     """A 2x2 gain from a scalar, a diagonal (2,) or a full (2, 2) array; symmetric PSD."""
     try:
@@ -351,14 +353,12 @@ class ImpedanceOperator:
             raise ValueError(
                 f"reference must be callable t -> (value, rate), actual value: {reference!r}"
             )
-        self.reference_fn: Callable[[float], tuple[FloatArray, FloatArray]] = reference
         self.space = space
         joint = space == "joint"
         default_k = DEFAULT_JOINT_STIFFNESS if joint else DEFAULT_TASK_STIFFNESS
         default_b = DEFAULT_JOINT_DAMPING if joint else DEFAULT_TASK_DAMPING
         self.K = _gain_matrix(default_k if stiffness is None else stiffness, "stiffness")
         self.B = _gain_matrix(default_b if damping is None else damping, "damping")
-        self.phases = (Phase("free", 0.0, math.inf, "free"),) if not phases else tuple(phases)
         tau_max = np.array(tau_max, dtype=float) * np.ones(2)
         if tau_max.shape != (2,) or not np.all(tau_max > 0):
             raise ValueError(f"tau_max must be > 0 N m per joint, actual value: {tau_max}")
@@ -368,31 +368,126 @@ class ImpedanceOperator:
         self.n_noise = checks.count("n_noise", n_noise)
         self.params = ArmParams() if params is None else params
         self.elbow = float(elbow)
-        self._noise_omega: FloatArray | None = None
-        self._noise_phase: FloatArray | None = None
-        self._noise_gain = self.noise_std * math.sqrt(2.0 / self.n_noise)
         self._noise_on = bool(np.any(self.noise_std > 0))
-        self._K = self.K.ravel().tolist()  # scalar copies for the per-tick arithmetic
-        self._B = self.B.ravel().tolist()
-        self._tau_max = self.tau_max.tolist()
-        self._reset_counters()
+        self._drawn = False  # the noise's sinusoids drawn (reset)
+        # the kernel's rows (kernels.operator's layout): the state (the counters, the noise's
+        # tick) and the noise table here; the parameters, which follow the reference and the
+        # phases, in _write
+        k = _kernels()
+        self._st = np.zeros(k.OST_W, dtype=np.int64)
+        self._st[k.OST_NOISE_K] = -1
+        self._noise = np.zeros((self.n_noise, k.NOISE_W))
+        self._reference_fn = reference
+        self.phases = (Phase("free", 0.0, math.inf, "free"),) if not phases else tuple(phases)
 
-    def _reset_counters(self) -> None:
-        self.n_active = 0
-        self.n_saturated = 0
-        self.last_saturated = False
+    def _write(self) -> None:
+        """The parameter rows (kernels.operator's OPF_* and OPI_* blocks) from the gains, the
+        reference and the phases."""
+        k = _kernels()
+        phases = self._phases
+        pf = np.zeros(k.OPF_PH_START + len(phases))
+        pi = np.zeros(k.OPI_PH_RELEASE + len(phases), dtype=np.int64)
+        pf[k.OPF_K : k.OPF_K + 4] = self.K.ravel()
+        pf[k.OPF_B : k.OPF_B + 4] = self.B.ravel()
+        pf[k.OPF_TMAX : k.OPF_TMAX + 2] = self.tau_max
+        pf[k.OPF_NGAIN : k.OPF_NGAIN + 2] = self.noise_std * math.sqrt(2.0 / self.n_noise)
+        pf[k.OPF_L : k.OPF_L + 2] = (self.params.l1, self.params.l2)
+        pi[k.OPI_ON] = 1
+        pi[k.OPI_SPACE] = self.space == "task"
+        pi[k.OPI_NOISE_ON] = self._noise_on
+        pi[k.OPI_NOISE_N] = self.n_noise
+        ref = self._reference_fn
+        segments = [(0.0, ref)]
+        if type(ref) is Piecewise:
+            segments = list(zip(ref.starts, ref.references, strict=True))
+        # a reference the kernel cannot run is called in Python (torque), and _refused says
+        # why the batched engine takes no such operator
+        self._refused = None
+        if len(segments) > k.SEGMENTS:
+            self._refused = (f"{len(segments)} reference segments: the batched engine holds "
+                             f"<= {k.SEGMENTS}")  # fmt: skip
+        for i, (start, seg) in enumerate(segments):
+            if self._refused is None and (
+                type(seg) not in (Hold, Sinusoid, MinJerk) or seg._shape != (2,)
+            ):
+                self._refused = f"an operator reference {type(seg).__name__}"
+            if self._refused is not None:
+                break
+            pf[k.OPF_SEG_START + i] = start
+            pi[k.OPI_SEG_KIND + i] = seg._kind
+            o = k.OPF_SEG + k.SEG_W * i
+            pf[o : o + seg._p.size] = seg._p
+        pi[k.OPI_N_SEG] = len(segments) if self._refused is None else 0
+        pi[k.OPI_N_PH] = len(phases)
+        for i, phase in enumerate(phases):
+            pf[k.OPF_PH_START + i] = phase.t_start
+            pi[k.OPI_PH_RELEASE + i] = phase.kind == "release"
+        self._pf, self._pi = pf, pi
+
+    def write_row(self, pf, pi, st, noise, dt: float) -> None:
+        """Copy this operator's rows into another store's: the batched engine's env rows
+        (``pf``, ``pi``, ``st``: its blocks; ``noise``: its table), with the noise's rotation
+        of one tick of ``dt`` s (:func:`teleop_gym.kernels.operator.noise_tick`)."""
+        k = _kernels()
+        pf[: self._pf.size] = self._pf
+        pi[: self._pi.size] = self._pi
+        st[: k.OST_W] = self._st
+        if self._noise_on:
+            n = self.n_noise
+            noise[:n, : k.N_ROT] = self._noise[:, : k.N_ROT]
+            step = self._noise[:, k.N_OMEGA : k.N_OMEGA + 2] * dt  # one tick's rotation
+            noise[:n, k.N_ROT : k.N_ROT + 4 : 2] = np.cos(step)
+            noise[:n, k.N_ROT + 1 : k.N_ROT + 4 : 2] = np.sin(step)
+
+    def read_counters(self, st) -> None:
+        """Take the saturation counters from another store's state block ``st``."""
+        k = _kernels()
+        self._st[: k.OST_NOISE_K] = st[: k.OST_NOISE_K]
+
+    @property
+    def reference_fn(self) -> Callable[[float], tuple[FloatArray, FloatArray]]:
+        """The reference ``t -> (value, rate)`` (assigning one rewrites the kernel's row)."""
+        return self._reference_fn
+
+    @reference_fn.setter
+    def reference_fn(self, reference) -> None:
+        if not callable(reference):
+            raise ValueError(
+                f"reference must be callable t -> (value, rate), actual value: {reference!r}"
+            )
+        self._reference_fn = reference
+        self._write()
+
+    @property
+    def n_active(self) -> int:
+        """Calls of :meth:`torque` outside a release phase since the reset."""
+        return int(self._st[_kernels().OST_ACTIVE])
+
+    @property
+    def n_saturated(self) -> int:
+        """Of those, the calls whose torque was clipped to ``tau_max``."""
+        return int(self._st[_kernels().OST_SATURATED])
+
+    @property
+    def last_saturated(self) -> bool:
+        """Whether the last call was clipped (False after a call in a release phase)."""
+        return bool(self._st[_kernels().OST_LAST])
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the noise and any random reference from ``rng``; zero the saturation counters."""
+        k = _kernels()
         shape = (self.n_noise, 2)
-        self._noise_omega = 2.0 * math.pi * rng.uniform(0.0, self.noise_bandwidth, shape)
-        self._noise_phase = rng.uniform(0.0, 2.0 * math.pi, shape)
-        _reset_child(self.reference_fn, rng)
-        self._reset_counters()
+        omega = 2.0 * math.pi * rng.uniform(0.0, self.noise_bandwidth, shape)
+        self._noise[:, k.N_OMEGA : k.N_OMEGA + 2] = omega
+        self._noise[:, k.N_PHASE : k.N_PHASE + 2] = rng.uniform(0.0, 2.0 * math.pi, shape)
+        self._drawn = True
+        _reset_child(self._reference_fn, rng)
+        self._st[:] = 0
+        self._st[k.OST_NOISE_K] = -1
 
     @property
     def phases(self) -> tuple[Phase, ...]:
-        """The scenario's phases (assigning new ones drops the cached phase interval)."""
+        """The scenario's phases (assigning new ones rewrites the kernel's row)."""
         return self._phases
 
     @phases.setter
@@ -402,6 +497,7 @@ class ImpedanceOperator:
             raise ValueError("phases must hold at least one Phase")
         self._phases = phases
         self._phase_window = (math.inf, -math.inf, phases[0])  # (start, end, phase): empty
+        self._write()
 
     def phase_at(self, t: float) -> Phase:
         """The :class:`Phase` that holds at ``t`` s."""
@@ -420,56 +516,48 @@ class ImpedanceOperator:
         """The kind of the phase at ``t`` s (one of PHASE_KINDS)."""
         return self.phase_at(t).kind
 
+    def _check_drawn(self) -> None:
+        if not self._drawn:
+            raise RuntimeError("operator noise is on: call reset(rng) before torque()")
+
     def noise(self, t: float) -> FloatArray:
         """The operator's torque noise at ``t`` (N m); zeros when ``noise_std`` is 0."""
         if not self._noise_on:
             return np.zeros(2)
-        if self._noise_omega is None:
-            raise RuntimeError("operator noise is on: call reset(rng) before torque()")
-        return np.sum(self._noise_gain * np.sin(self._noise_omega * t + self._noise_phase), axis=0)
+        self._check_drawn()
+        return np.array(_kernels().operator_noise(self._pf, self._pi, self._noise, float(t)))
 
     def torque(self, t: float, q_m, dq_m) -> FloatArray:
-        """``tau_op`` (N m, shape (2,)) from the master's own joint angles and rates only."""
-        if self.phase(t) == "release":
-            self.last_saturated = False
-            return np.zeros(2)
+        """``tau_op`` (N m, shape (2,)) from the master's own joint angles and rates only (the
+        kernel :func:`teleop_gym.kernels.operator.torque`, its noise exact at ``t``)."""
         q_m = np.asarray(q_m, dtype=float)
         dq_m = np.asarray(dq_m, dtype=float)
-        value, rate = self.reference_fn(t)
-        if self.space == "joint":
-            e = _difference(value, q_m)
-            de = _difference(rate, dq_m)
-        else:
-            J = jacobian(self.params, q_m)
-            e = (value - forward_kinematics(self.params, q_m)).tolist()
-            de = (rate - J @ dq_m).tolist()
-        k11, k12, k21, k22 = self._K
-        b11, b12, b21, b22 = self._B
-        u1 = k11 * e[0] + k12 * e[1] + b11 * de[0] + b12 * de[1]
-        u2 = k21 * e[0] + k22 * e[1] + b21 * de[0] + b22 * de[1]
-        if self.space == "task":
-            (j11, j12), (j21, j22) = J.tolist()
-            u1, u2 = j11 * u1 + j21 * u2, j12 * u1 + j22 * u2  # J^T force
-        if self._noise_on:
-            n1, n2 = self.noise(t).tolist()
-            u1 += n1
-            u2 += n2
-        m1, m2 = self._tau_max
-        c1 = min(max(u1, -m1), m1)
-        c2 = min(max(u2, -m2), m2)
-        self.last_saturated = c1 != u1 or c2 != u2
-        self.n_active += 1
-        self.n_saturated += self.last_saturated
+        if q_m.shape != (2,) or dq_m.shape != (2,):
+            q_m, dq_m = np.broadcast_to(q_m, (2,)), np.broadcast_to(dq_m, (2,))
+        q1, q2 = q_m.tolist()
+        w1, w2 = dq_m.tolist()
+        t = float(t)
+        r0 = r1 = r2 = r3 = 0.0
+        if self._refused is not None or self._noise_on:
+            released = self.phase(t) == "release"
+            if self._noise_on and not released:
+                self._check_drawn()
+            if self._refused is not None and not released:  # the reference runs in Python
+                value, rate = self._reference_fn(t)
+                r0, r1 = np.broadcast_to(np.asarray(value, dtype=float), (2,)).tolist()
+                r2, r3 = np.broadcast_to(np.asarray(rate, dtype=float), (2,)).tolist()
+        c1, c2 = _kernels().operator_torque(self._st, self._pf, self._pi, self._noise, t, q1, q2,
+                                            w1, w2, r0, r1, r2, r3)  # fmt: skip
         return np.array((c1, c2))
 
     def info(self) -> dict[str, float | int | bool]:
         """Saturation report: last call, counts and fraction of the non-released calls."""
-        fraction = self.n_saturated / self.n_active if self.n_active else 0.0
+        n_active, n_saturated = self.n_active, self.n_saturated
         return {
             "tau_op_saturated": self.last_saturated,
-            "tau_op_saturation_count": self.n_saturated,
-            "tau_op_active_count": self.n_active,
-            "tau_op_saturation_fraction": fraction,
+            "tau_op_saturation_count": n_saturated,
+            "tau_op_active_count": n_active,
+            "tau_op_saturation_fraction": n_saturated / n_active if n_active else 0.0,
         }
 
     def reference(self, t: float) -> ReferencePoint:

@@ -5,6 +5,8 @@ it refuses."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -193,25 +195,35 @@ def test_classics_on_the_engine_equal_the_per_env_path(controller) -> None:
 
 
 def test_the_operator_noise_is_its_sinusoids_at_each_tick_whatever_ticks_were_skipped() -> None:
-    """The kernel's noise (exact sin/cos every NOISE_ANCHOR ticks, one tick's rotation in
-    between) equals ImpedanceOperator.noise(k dt) to 1e-12 N m over 15 s of ticks, and a
-    tick reached by a jump (as after a release phase) gives the same value as the same tick
-    reached tick by tick: a function of the tick alone."""
+    """The engine's noise (exact sin every NOISE_ANCHOR ticks, one tick's rotation in between)
+    is the exact sum of the operator's sinusoids ``gain sum sin(omega k dt + phase)`` (its
+    ``noise``): the same bits at the anchors, within 1e-12 N m in between, over 15 s of ticks;
+    and a tick reached by a jump (as after a release phase) gives the same value as the same
+    tick reached tick by tick: a function of the tick alone."""
     from teleop_gym.kernels import loop as L
+    from teleop_gym.kernels import operator as K
 
     config = TeleopConfig.make("case1.1", backend="numpy", operator_noise=0.3)
     engine = BatchEngine(config, 1)
     engine.reset([0], [np.random.default_rng(7)])
     operator = engine.systems[0].operator
     st, pf, pi, noise = engine.I[0], engine.PF[0], engine.PI[0], engine.noise[0]
-    assert pi[L.Q_NOISE_ON] == 1 and pi[L.Q_NOISE_N] == 16
+    assert pi[L.Q_OP + K.OPI_NOISE_ON] == 1 and pi[L.Q_OP + K.OPI_NOISE_N] == 16
+    omega = noise[:16, K.N_OMEGA : K.N_OMEGA + 2]
+    phase = noise[:16, K.N_PHASE : K.N_PHASE + 2]
+    gain = 0.3 * math.sqrt(2.0 / 16)
     dt = config.dt
     consecutive = {}
     for k in range(15_000):
-        value = L._noise(st, pf, pi, noise, k, dt)
+        value = K.noise_tick(st, L.I_OP, pf, L.P_OP, pi, L.Q_OP, noise, k, dt)
         consecutive[k] = value
-        if k % 97 == 0 or k % L.NOISE_ANCHOR in (0, L.NOISE_ANCHOR - 1):
-            np.testing.assert_allclose(value, operator.noise(k * dt), rtol=0, atol=1e-12)
+        exact = operator.noise(k * dt)
+        if k % K.NOISE_ANCHOR == 0:
+            assert value == tuple(exact)
+        if k % 97 == 0 or k % K.NOISE_ANCHOR in (0, K.NOISE_ANCHOR - 1):
+            np.testing.assert_allclose(value, exact, rtol=0, atol=1e-12)
+            formula = gain * np.sin(omega * (k * dt) + phase).sum(axis=0)
+            np.testing.assert_allclose(exact, formula, rtol=0, atol=1e-13)
     assert np.std([v[0] for v in consecutive.values()]) > 0.2  # noise_std 0.3 N m
     for k in (14_999, 3, 5_000, 5_001, 5_063, 5_064, 130, 129, 12_345):  # jumps, both ways
-        assert L._noise(st, pf, pi, noise, k, dt) == consecutive[k]
+        assert K.noise_tick(st, L.I_OP, pf, L.P_OP, pi, L.Q_OP, noise, k, dt) == consecutive[k]

@@ -64,35 +64,27 @@ def test_sinusoid_values():
 
 
 @pytest.mark.parametrize("period", [3.0, [4.0, 2.0]])
-def test_sinusoid_scalar_path_matches_array_formula(period):
-    """Two components at a finite float ``t`` run on Python floats; anything else (more
-    components, numpy or float32 times, inf) on numpy. Both give the formula's values, bit
-    for bit where this platform's np.sin/np.cos agree with math.sin/math.cos."""
+def test_sinusoid_is_its_formula_for_any_number_of_components(period):
+    """``center + amplitude sin(omega t + phase)`` and its rate ``amplitude omega cos(...)``,
+    per component, at any time (float, numpy, float32; inf gives NaN): the kernel's
+    ``component``, whose bits do not depend on how many components the reference has."""
     center, amplitude, phase = np.array([1.0, -0.5]), np.array([0.2, 0.4]), np.array([0.3, 0.5])
     ref = Sinusoid(center, amplitude, period, phase)
     period3 = np.append(np.broadcast_to(period, 2), 1.0)
     wide = Sinusoid([1.0, -0.5, 0.0], [0.2, 0.4, 0.1], period3, [0.3, 0.5, 0.0])
-    assert ref._scalars is not None and wide._scalars is None
-    omega = 2 * np.pi / np.asarray(period, dtype=float)
-    for t in [*np.linspace(0.0, 50.0, 101).tolist(), 1234.5678]:
-        angle = omega * t + phase
-        expected = (center + amplitude * np.sin(angle), amplitude * omega * np.cos(angle))
-        value, rate = ref(t)
-        same_libm = all(
-            np.sin(a) == math.sin(a) and np.cos(a) == math.cos(a) for a in angle.tolist()
-        )
-        for got, want in zip((value, rate), expected, strict=True):
-            if same_libm:
-                assert got.tobytes() == want.tobytes()
-            np.testing.assert_allclose(got, want, rtol=1e-15, atol=1e-16)
-        np.testing.assert_allclose(wide(t)[0][:2], value, rtol=1e-15)
-        np.testing.assert_allclose(wide(t)[1][:2], rate, rtol=1e-15, atol=1e-16)
-    # times the float path does not take: float32 keeps numpy's promotion, inf gives NaN
-    t32 = np.float32(1000.3)
-    angle32 = omega * t32 + phase
-    np.testing.assert_array_equal(ref(t32)[0], center + amplitude * np.sin(angle32))
-    with np.errstate(invalid="ignore"):
-        assert np.isnan(ref(math.inf)[0]).all() and np.isnan(ref(math.inf)[1]).all()
+    omega = (2 * math.pi / np.broadcast_to(np.asarray(period, dtype=float), 2)).tolist()
+    times = [*np.linspace(0.0, 50.0, 101).tolist(), 1234.5678, np.float64(3.25), np.float32(1000.3)]
+    for t in times:
+        angle = [w * float(t) + p for w, p in zip(omega, phase.tolist(), strict=True)]
+        value = [c + a * math.sin(x) for c, a, x in zip(center, amplitude, angle, strict=True)]
+        rate = [a * w * math.cos(x) for a, w, x in zip(amplitude, omega, angle, strict=True)]
+        got, got_rate = ref(t)
+        assert got.shape == got_rate.shape == (2,)
+        np.testing.assert_allclose(got, value, rtol=1e-15, atol=1e-16)
+        np.testing.assert_allclose(got_rate, rate, rtol=1e-15, atol=1e-16)
+        assert wide(t)[0][:2].tobytes() == got.tobytes()
+        assert wide(t)[1][:2].tobytes() == got_rate.tobytes()
+    assert np.isnan(ref(math.inf)[0]).all() and np.isnan(ref(math.inf)[1]).all()
 
 
 def test_joint_operator_broadcasts_scalar_measurements():
@@ -355,3 +347,95 @@ def test_operator_phase_matches_phase_at_in_any_call_order(starts):
     np.testing.assert_array_equal(op.torque(3.0, [1.0, 1.0], [0.0, 0.0]), [0.0, 0.0])
     with pytest.raises(ValueError, match="at least one"):
         op.phases = []
+
+
+def _spring(K, B, e, de):
+    return np.asarray(K) @ e + np.asarray(B) @ de
+
+
+def test_joint_torque_is_the_spring_damper_plus_the_noise_at_chosen_states():
+    """``K (q_ref - q) + B (dq_ref - dq) + noise(t)`` with full 2x2 gains, a sinusoid and the
+    noise on (no bound), at random states and times: to 1e-12 N m (the kernel's sums)."""
+    K = [[12.0, 2.0], [2.0, 5.0]]
+    B = [[2.5, -0.4], [-0.4, 1.0]]
+    ref = Sinusoid([0.2, 0.9], [0.3, 0.1], [5.0, 3.0], [0.1, 0.4])
+    op = ImpedanceOperator(ref, stiffness=K, damping=B, tau_max=math.inf, noise_std=[0.4, 0.2])
+    op.reset(np.random.default_rng(5))
+    rng = np.random.default_rng(6)
+    for t in rng.uniform(0.0, 30.0, 50):
+        q, dq = rng.normal(size=2), rng.normal(size=2)
+        value, rate = ref(t)
+        want = _spring(K, B, value - q, rate - dq) + op.noise(t)
+        got = op.torque(t, q, dq)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        assert np.all(np.abs(op.noise(t)) > 0)
+    assert op.info()["tau_op_active_count"] == 50 and op.info()["tau_op_saturation_count"] == 0
+
+
+def test_task_torque_is_the_jacobian_transpose_of_the_hand_force_at_chosen_states():
+    """``J^T (K (x_ref - FK(q)) + B (dx_ref - J dq)) + noise(t)`` (arm.py's FK and Jacobian),
+    for a min-jerk tip move in a Piecewise, to 1e-12 N m."""
+    params = ArmParams(l1=0.35, l2=0.3)
+    ref = Piecewise([(0.0, Hold([0.3, 0.25])), (1.0, MinJerk([0.3, 0.25], [0.4, 0.1], 1.0, 2.0))])
+    op = ImpedanceOperator(ref, "task", stiffness=[[150.0, 10.0], [10.0, 120.0]], damping=20.0,
+                           tau_max=math.inf, noise_std=0.1, params=params)  # fmt: skip
+    op.reset(np.random.default_rng(1))
+    rng = np.random.default_rng(2)
+    for t in [0.0, 0.5, 1.0, 1.7, 2.9, 3.0, 8.0]:
+        q, dq = rng.uniform(-1.0, 1.0, 2), rng.normal(size=2)
+        value, rate = ref(t)
+        J = jacobian(params, q)
+        force = _spring(op.K, op.B, value - forward_kinematics(params, q), rate - J @ dq)
+        np.testing.assert_allclose(op.torque(t, q, dq), J.T @ force + op.noise(t), atol=1e-12)
+
+
+def test_phases_switch_at_their_start_times():
+    """A release phase gives exactly zero from its start time on, and the spring is back at
+    the next phase's start; only the calls outside a release are counted."""
+    phases = [Phase("a", 0.0, 1.0, "free"), Phase("b", 1.0, 2.0, "release"),
+              Phase("c", 2.0, 3.0, "hold")]  # fmt: skip
+    op = ImpedanceOperator(Hold([1.0, -1.0]), stiffness=(10.0, 6.0), damping=0.0, phases=phases)
+    op.reset(np.random.default_rng(0))
+    q = [0.0, 0.0]
+    spring = [10.0, -5.0]  # K (q_ref - q) = (10, -6), the second clipped to tau_max 5
+    np.testing.assert_array_equal(op.torque(math.nextafter(1.0, 0.0), q, q), spring)
+    np.testing.assert_array_equal(op.torque(1.0, q, q), [0.0, 0.0])
+    np.testing.assert_array_equal(op.torque(math.nextafter(2.0, 0.0), q, q), [0.0, 0.0])
+    assert op.info()["tau_op_saturated"] is False  # a release call clears the flag
+    np.testing.assert_array_equal(op.torque(2.0, q, q), spring)
+    info = op.info()
+    assert info["tau_op_active_count"] == 2 and info["tau_op_saturation_count"] == 2
+    assert info["tau_op_saturated"] is True and info["tau_op_saturation_fraction"] == 1.0
+
+
+def test_a_python_reference_is_called_and_its_value_used():
+    """A reference the kernel cannot run (a user's callable, SmoothRandom) is called in
+    Python, its value and rate go through the same kernel: the bits of the kernel's Hold for
+    the same numbers, and the spring-damper of SmoothRandom's value at each t; the engine
+    says why it refuses such an operator, and a release never calls the reference."""
+    calls = []
+
+    def user(t):
+        calls.append(t)
+        return np.array([0.4, -0.3]), np.array([0.1, 0.2])
+
+    phases = [Phase("a", 0.0, 1.0, "free"), Phase("b", 1.0, 2.0, "release")]
+    mine = ImpedanceOperator(user, noise_std=0.3, phases=phases)
+    built_in = ImpedanceOperator(Hold([0.4, -0.3]), noise_std=0.3, phases=phases)
+    for op in (mine, built_in):
+        op.reset(np.random.default_rng(3))
+    assert mine._refused == "an operator reference function" and built_in._refused is None
+    q, dq = np.array([0.1, 0.2]), np.array([-0.5, 0.3])
+    got = mine.torque(0.5, q, dq)
+    want = built_in.torque(0.5, q, dq) + mine.B @ np.array([0.1, 0.2])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(mine.torque(1.5, q, dq), [0.0, 0.0])
+    assert calls == [0.5]
+    smooth = SmoothRandom([0.0, 1.0], 0.3, 0.5)
+    op = ImpedanceOperator(smooth, tau_max=math.inf)
+    op.reset(np.random.default_rng(4))
+    assert op._refused == "an operator reference SmoothRandom"
+    for t in (0.0, 0.3, 7.0):
+        value, rate = smooth(t)
+        np.testing.assert_allclose(op.torque(t, q, dq), _spring(op.K, op.B, value - q, rate - dq),
+                                   rtol=0, atol=1e-13)  # fmt: skip

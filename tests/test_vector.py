@@ -187,7 +187,7 @@ def test_domain_randomisation_draws_each_env_and_episode_from_its_seed() -> None
         assert pf[L.P_CONTACT] == pytest.approx(k * dt / (k * dt + b), rel=1e-15)
         assert pf[L.P_CONTACT + 1] == pytest.approx(1.0 / ((k * dt + b) * dt), rel=1e-15)
         noise = c.operator_kwargs["noise_std"] * np.sqrt(2.0 / 16)
-        np.testing.assert_allclose(pf[L.P_OP_NGAIN : L.P_OP_NGAIN + 2], [noise, noise])
+        np.testing.assert_allclose(pf[L.P_OP + L._op.OPF_NGAIN :][:2], [noise, noise])
 
 
 def test_ppo_trains_on_the_sb3_adapter_saves_and_reloads(tmp_path) -> None:

@@ -9,7 +9,8 @@ that could drift. Kernels are compiled on first use and cached on disk (``cache=
 
 The kernels: the analytic plant (joint stops, the soft wall with Coulomb friction), per env
 and batched (:func:`teleop_gym.kernels.plant.step_batch`); the adaptive impedance layer
-(:func:`teleop_gym.kernels.impedance.impedance_step`); and the whole closed-loop tick of the
+(:func:`teleop_gym.kernels.impedance.impedance_step`); the scripted operator, its references
+and noise (:func:`teleop_gym.kernels.operator.torque`); and the whole closed-loop tick of the
 built-in pieces (operator, halves, channel, plant, rewards) in :mod:`teleop_gym.kernels.loop`,
 which the batched engine and the per-env system's compiled tick both run (design section 15).
 """

@@ -8,7 +8,8 @@ gives ``tau_op``, each half emits its packet, the two links carry them (delay pr
 jitter, newest packet held), each half acts on its side's view and the newest packet, and the
 plant steps (:func:`teleop_gym.kernels.plant.step_env`, the numpy plant's own kernel). The
 impedance layer is :func:`teleop_gym.kernels.impedance.impedance_step`, the per-env halves'
-own kernel. Parameters and every random draw come from a per-env system that the engine
+own kernel, and the operator's :func:`teleop_gym.kernels.operator.torque`, the operator
+object's own. Parameters and every random draw come from a per-env system that the engine
 builds and resets in Python (:func:`teleop_gym.batch.pack`), so the engine parses no
 configuration and draws no random number of its own: the loss and jitter variates are the
 links' own generators' streams, copied into ring buffers between calls.
@@ -30,13 +31,15 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from . import impedance as _imp
+from . import operator as _op
 from .impedance import impedance_step_trig
 from .plant import SCRATCH, step_rows_trig, tip_trig
+from .plant import tip_jacobian as _tip
+from .plant import tip_jacobian_trig as _tip_trig
 
 PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA, SMITH, WAVE_INT = 0, 1, 2, 3, 4, 5, 6
 CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
 NO_LOSS, BERNOULLI, GILBERT, PACKET_RATE = 0, 1, 2, 3
-HOLD, SINE_REF, MINJERK = 0, 1, 2
 ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
 ROLE_OPERATOR_TASK = 3  # the operator's action is a hand force on the master tip (N)
 # the side an agent acts on (role_side): the master, the slave, or both (two agents, an action
@@ -127,11 +130,8 @@ I_K, I_STATUS, I_SIDE = 0, 1, 2
 OWN_NEWEST, REC_NEWEST, STALE, ISIDE_W = 0, 1, 2, 3
 I_LINK = I_SIDE + 2 * ISIDE_W
 HELD_STAMP, N_SENT, N_LOST, HEAD, LEN, BAD, UREAD, UWRITE, ILINK_W = 0, 1, 2, 3, 4, 5, 6, 8, 10
-I_OP_ACTIVE = I_LINK + 2 * ILINK_W
-I_OP_SATURATED = I_OP_ACTIVE + 1
-I_OP_LAST = I_OP_SATURATED + 1
-I_NOISE_K = I_OP_LAST + 1  # the tick whose noise sinusoids noise[:, 8:12] hold (-1: none)
-NI = I_NOISE_K + 1
+I_OP = I_LINK + 2 * ILINK_W  # the operator's state (kernels.operator's OST_* block)
+NI = I_OP + _op.OST_W
 # PF, float parameters (N, NPF)
 P_THETA_M, P_THETA_S, P_WALL, P_GEOMETRY, P_CONTACT, P_SIDE = 0, 3, 6, 7, 13, 16
 MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN, PSIDE_W = 0, 4, 8, 12, 21, 25, 49, 50
@@ -151,26 +151,15 @@ PROF, BOUND, JITTER, LOSS, PLINK_W = (
     PROFILE_WIDTH + 2,
     (PROFILE_WIDTH + 6),
 )
-SEGMENTS, PHASES = 4, 8
-P_OP_K = P_LINK + 2 * PLINK_W  # (4)
-P_OP_B = P_OP_K + 4  # (4)
-P_OP_TMAX = P_OP_B + 4  # (2)
-P_OP_NGAIN = P_OP_TMAX + 2  # (2)
-P_OP_L = P_OP_NGAIN + 2  # (2)
-P_SEG_START = P_OP_L + 2  # (SEGMENTS)
-P_SEG = P_SEG_START + SEGMENTS  # (SEGMENTS, 8)
-P_PH_START = P_SEG + 8 * SEGMENTS  # (PHASES)
-P_TARGET = P_PH_START + PHASES  # (2)
+P_OP = P_LINK + 2 * PLINK_W  # the operator's parameters (kernels.operator's OPF_* block)
+P_TARGET = P_OP + _op.OPF_W  # (2)
 P_BOUND = P_TARGET + 2
 P_MASTER_L = P_BOUND + 1  # (2) the master's link lengths (m), for a tip-force operator
 NPF = P_MASTER_L + 2
 # PI, int parameters (N, NPI)
 Q_KIND, Q_MEASURED, Q_KMAX, Q_HLEN, Q_PROF, Q_LOSS, Q_TRACE_N = 0, 1, 2, 3, 4, 6, 8
-Q_OP_ON, Q_OP_SPACE, Q_NOISE_ON, Q_NOISE_N, Q_SEG_KIND = 10, 11, 12, 13, 14
-Q_N_SEG = Q_SEG_KIND + SEGMENTS
-Q_PH_RELEASE = Q_N_SEG + 1
-Q_N_PH = Q_PH_RELEASE + PHASES
-Q_TASK = Q_N_PH + 1
+Q_OP = 10  # the operator's int parameters (kernels.operator's OPI_* block)
+Q_TASK = Q_OP + _op.OPI_W
 Q_PROF_SAME = Q_TASK + 1  # 1: both links have one delay profile (computed once a tick)
 NPI = Q_PROF_SAME + 1
 # G, constants of the batch (NG,): joint stops, the off-stop bands, the contact threshold
@@ -178,13 +167,9 @@ G_LIMITS, G_BANDS, G_CONTACT, NG = 0, 4, 8, 9
 # other arrays: hist (N, 2, H, 20): per side and tick the own payload (6), the prediction (8)
 # and the received payload (6); rstamp (N, 2, H) the received stamps; buf (N, 2, B, 8) the
 # links' packets in flight (arrival key, stamp, payload); ub (N, 2, 2, U) the loss and jitter
-# variates; lmat (N, 8, 28) the predictor maps; noise (N, n, NOISE_W) the operator's noise
-# (omega, phase per joint; the rotation of one tick, cos and sin of omega dt per joint; the
-# sinusoids' sin and cos per joint at tick I_NOISE_K); trace (N, 2, 3, n) trace delays
-# (times, delays, slopes)
+# variates; lmat (N, 8, 28) the predictor maps; noise (N, n, kernels.operator.NOISE_W) the
+# operator's noise table; trace (N, 2, 3, n) trace delays (times, delays, slopes)
 H_OWN, H_ZHAT, H_REC, H_W = 0, PAYLOAD, PAYLOAD + 8, 2 * PAYLOAD + 8
-N_OMEGA, N_PHASE, N_ROT, N_SC, NOISE_W = 0, 2, 4, 8, 12
-NOISE_ANCHOR = 64  # ticks between the noise's exact sin/cos (the rotations in between)
 # a side's z_d, theta_hat and its parameters are kernels.impedance's rows, in place
 assert (TH - ZD, MINV, BBAR, GAIN, GAM, LAM, PHIG, SIGN) == (
     _imp.TH,
@@ -385,133 +370,6 @@ def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, kr, dt, delay):
                 hist[h, r, H_REC + i] = buf[l, slot, 2 + i]
             rstamp[h, r] = stamp
             st[newest] = stamp
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _reference(pf, pi, t):
-    """The operator's reference value (2) and rate (2) at ``t`` (operator.Piecewise of Hold,
-    Sinusoid and MinJerk)."""
-    index = 0
-    for i in range(pi[Q_N_SEG]):
-        if t >= pf[P_SEG_START + i]:
-            index = i
-    kind = pi[Q_SEG_KIND + index]
-    o = P_SEG + 8 * index  # the segment's parameters pf[o : o + 8]
-    if kind == HOLD:
-        return pf[o], pf[o + 1], 0.0, 0.0
-    if kind == SINE_REF:  # center (2), amplitude (2), omega (2), phase (2)
-        a1 = pf[o + 4] * t + pf[o + 6]
-        a2 = pf[o + 5] * t + pf[o + 7]
-        r0 = pf[o] + pf[o + 2] * math.sin(a1)
-        r1 = pf[o + 1] + pf[o + 3] * math.sin(a2)
-        return r0, r1, pf[o + 2] * pf[o + 4] * math.cos(a1), pf[o + 3] * pf[o + 5] * math.cos(a2)
-    # MINJERK: start (2), goal (2), t0, duration
-    s = min(max((t - pf[o + 4]) / pf[o + 5], 0.0), 1.0)
-    pp = s**3 * (10.0 + s * (-15.0 + 6.0 * s))
-    dp = 30.0 * s**2 * (1.0 - s) ** 2 / pf[o + 5]
-    d1, d2 = pf[o + 2] - pf[o], pf[o + 3] - pf[o + 1]
-    return pf[o] + d1 * pp, pf[o + 1] + d2 * pp, d1 * dp, d2 * dp
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _tip(l1, l2, q1, q2):
-    """The tip ``(x, y)`` and Jacobian ``j11, j12, j21, j22`` of a 2-link arm (arm.py's
-    forward_kinematics and jacobian, in the same operations)."""
-    s1, c1, s12, c12 = tip_trig(q1, q2)
-    return _tip_trig(l1, l2, s1, c1, s12, c12)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _tip_trig(l1, l2, s1, c1, s12, c12):
-    """:func:`_tip` from the sines and cosines of ``q1`` and ``q1 + q2``."""
-    x = l1 * c1 + l2 * c12
-    y = l1 * s1 + l2 * s12
-    return x, y, -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _noise(st, pf, pi, noise, k, dt):
-    """The operator's torque noise at tick ``k`` (ImpedanceOperator.noise at ``t = k dt``).
-
-    Each sinusoid ``sin(omega t + phase)`` is exact (libm) at every ``NOISE_ANCHOR``-th tick
-    and advanced by one tick's rotation in between (``sin(a + w dt) = s cos(w dt) + c sin(w
-    dt)``, and ``cos`` likewise): 6 flops a sinusoid a tick instead of a ``sin``, within
-    about 1e-14 of it (64 rotations' rounding). The value is a function of ``k`` alone: a
-    tick that does not follow the one held (a release phase skipped some) starts again from
-    its anchor."""
-    n_terms = pi[Q_NOISE_N]
-    held = st[I_NOISE_K]
-    if held != k:
-        base = k - k % NOISE_ANCHOR
-        if held >= base and held < k:  # advance from the tick held
-            first = held
-        else:  # exact at the anchor
-            first = base
-            tb = base * dt
-            for n in range(n_terms):
-                a1 = noise[n, N_OMEGA] * tb + noise[n, N_PHASE]
-                a2 = noise[n, N_OMEGA + 1] * tb + noise[n, N_PHASE + 1]
-                noise[n, N_SC] = math.sin(a1)
-                noise[n, N_SC + 1] = math.cos(a1)
-                noise[n, N_SC + 2] = math.sin(a2)
-                noise[n, N_SC + 3] = math.cos(a2)
-        for _ in range(k - first):
-            for n in range(n_terms):
-                r1, i1 = noise[n, N_ROT], noise[n, N_ROT + 1]
-                r2, i2 = noise[n, N_ROT + 2], noise[n, N_ROT + 3]
-                s1, c1 = noise[n, N_SC], noise[n, N_SC + 1]
-                s2, c2 = noise[n, N_SC + 2], noise[n, N_SC + 3]
-                noise[n, N_SC] = s1 * r1 + c1 * i1
-                noise[n, N_SC + 1] = c1 * r1 - s1 * i1
-                noise[n, N_SC + 2] = s2 * r2 + c2 * i2
-                noise[n, N_SC + 3] = c2 * r2 - s2 * i2
-        st[I_NOISE_K] = k
-    n1 = 0.0
-    n2 = 0.0
-    for n in range(n_terms):
-        n1 += noise[n, N_SC]
-        n2 += noise[n, N_SC + 2]
-    return pf[P_OP_NGAIN] * n1, pf[P_OP_NGAIN + 1] * n2
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _operator(st, pf, pi, noise, k, dt, q1, q2, w1, w2):
-    """The scripted operator's ``tau_op`` (operator.ImpedanceOperator.torque) at the master's
-    ``q, dq``, at tick ``k``."""
-    t = k * dt
-    index = 0
-    for i in range(pi[Q_N_PH]):
-        if t >= pf[P_PH_START + i]:
-            index = i
-    if pi[Q_PH_RELEASE + index]:
-        st[I_OP_LAST] = 0
-        return 0.0, 0.0
-    r0, r1, r2, r3 = _reference(pf, pi, t)
-    j11 = j12 = j21 = j22 = 0.0
-    task = pi[Q_OP_SPACE] != 0
-    if not task:  # joint space
-        e1, e2, de1, de2 = r0 - q1, r1 - q2, r2 - w1, r3 - w2
-    else:  # task space: the tip in the master base frame
-        x1, x2, j11, j12, j21, j22 = _tip(pf[P_OP_L], pf[P_OP_L + 1], q1, q2)
-        e1, e2 = r0 - x1, r1 - x2
-        de1, de2 = r2 - (j11 * w1 + j12 * w2), r3 - (j21 * w1 + j22 * w2)
-    K, B = P_OP_K, P_OP_B
-    u1 = pf[K] * e1 + pf[K + 1] * e2 + pf[B] * de1 + pf[B + 1] * de2
-    u2 = pf[K + 2] * e1 + pf[K + 3] * e2 + pf[B + 2] * de1 + pf[B + 3] * de2
-    if task:
-        u1, u2 = j11 * u1 + j21 * u2, j12 * u1 + j22 * u2  # J^T force
-    if pi[Q_NOISE_ON]:
-        n1, n2 = _noise(st, pf, pi, noise, k, dt)
-        u1 += n1
-        u2 += n2
-    m1, m2 = pf[P_OP_TMAX], pf[P_OP_TMAX + 1]
-    c1 = min(max(u1, -m1), m1)
-    c2 = min(max(u2, -m2), m2)
-    saturated = c1 != u1 or c2 != u2
-    st[I_OP_LAST] = saturated
-    st[I_OP_ACTIVE] += 1
-    st[I_OP_SATURATED] += saturated
-    return c1, c2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -862,8 +720,9 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
         _, _, j11, j12, j21, j22 = _tip(pf[P_MASTER_L], pf[P_MASTER_L + 1], qm1, qm2)
         f1, f2 = action[0], action[1]
         o1, o2 = j11 * f1 + j21 * f2, j12 * f1 + j22 * f2
-    elif pi[Q_OP_ON]:
-        o1, o2 = _operator(st, pf, pi, noise, k, dt, qm1, qm2, wm1, wm2)
+    elif pi[Q_OP + _op.OPI_ON]:
+        o1, o2 = _op.torque(st, I_OP, pf, P_OP, pi, Q_OP, noise, t, k, dt, qm1, qm2, wm1, wm2,
+                            0.0, 0.0, 0.0, 0.0)  # fmt: skip
     else:
         o1, o2 = 0.0, 0.0
     f[F_TAU_OP], f[F_TAU_OP + 1] = o1, o2

@@ -214,6 +214,22 @@ def tip_trig(q1, q2):
     return math.sin(q1), math.cos(q1), math.sin(q12), math.cos(q12)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def tip_jacobian(l1, l2, q1, q2):
+    """The tip ``(x, y)`` and Jacobian ``j11, j12, j21, j22`` of a 2-link arm (arm.py's
+    forward_kinematics and jacobian, in the same operations)."""
+    s1, c1, s12, c12 = tip_trig(q1, q2)
+    return tip_jacobian_trig(l1, l2, s1, c1, s12, c12)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def tip_jacobian_trig(l1, l2, s1, c1, s12, c12):
+    """:func:`tip_jacobian` from the sines and cosines of ``q1`` and ``q1 + q2``."""
+    x = l1 * c1 + l2 * c12
+    y = l1 * s1 + l2 * s12
+    return x, y, -l1 * s1 - l2 * s12, -l2 * s12, l1 * c1 + l2 * c12, l2 * c12
+
+
 @njit(cache=True)
 def arm_step(th1, th2, th3, q1, q2, w1, w2, tau1, tau2, dt, lo1, hi1, lo2, hi2, wall, l1, l2,
              n1, n2, wall_distance, tip_radius, erp, cfm, mu, s1, c1, s2, c2, s12, c12,
