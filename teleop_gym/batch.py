@@ -290,7 +290,7 @@ class BatchEngine:
                 self.rstamp[e, h] = -1
             elif kind == L.SMITH and h == 0:
                 f[b + L.INIT_OWN : b + L.INIT_OWN + 4] = half.own.initial
-            for attr, at, width in state_fields(L, kind, h):
+            for attr, at, width in row_fields(L, half):
                 value = getattr(half, attr)
                 if width:
                     f[b + at : b + at + width] = value
@@ -936,45 +936,46 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
 # ---------------------------------------------------------------------- helpers
 
 
-def state_fields(L, kind: int, h: int) -> tuple[tuple[str, int, int], ...]:
-    """The state of side ``h``'s half of controller ``kind`` in the kernel's side row: its
-    attribute, offset in the row and width (0: a float). :meth:`BatchEngine._pack` writes
-    them into the row and :func:`unpack_halves` reads them back, so the two agree by
+def _slot(L, name: str) -> int:
+    """A half's slot ``"NAME"`` or ``"NAME+k"`` (``row_fields``, ``row_state``) in the side row."""
+    base, _, plus = name.partition("+")
+    return getattr(L, base) + (int(plus) if plus else 0)
+
+
+def row_fields(L, half) -> tuple[tuple[str, int, int], ...]:
+    """The state of ``half`` (a built-in half) in the kernel's side row: its attribute, offset
+    in the row and width (0: a float), from the half's ``row_fields``. :meth:`BatchEngine._pack`
+    writes them into the row and :func:`unpack_halves` reads them back, so the two agree by
     construction."""
-    if kind == L.PREDICTIVE:
-        return (("zhat", L.ZHAT, 8),)
-    if kind == L.PD or (kind == L.SMITH and h == 1):
-        return (("remote_z", L.REM, 4),)
-    if kind == L.TDPA:
-        return (("remote_z", L.REM, 4), ("energy_in", L.T_EIN, 0), ("energy_out", L.T_EOUT, 0),
-                ("remote_energy_in", L.T_ERX, 0), ("dissipated", L.T_DISS, 0),
-                ("min_observer", L.T_MINW, 0))  # fmt: skip
-    if kind == L.PD_DAMPING:
-        return (("remote_q", L.REM, 2),)
-    if kind == L.SMITH:
-        return (("zm", L.S_ZM, 4), ("zhat", L.S_ZHAT, 4))
-    if kind == L.WAVE_INT:
-        return (("wave_in", L.REM, 2), ("sent_integral", L.W_SENT, 2),
-                ("sent_energy", L.W_SENT_E, 0), ("rx_integral", L.W_RX, 2),
-                ("rx_energy", L.W_RX_E, 0), ("applied_integral", L.W_APPLIED, 2),
-                ("taken_energy", L.W_TAKEN, 0), ("energy_in", L.ENERGY, 0))  # fmt: skip
-    # WAVE: the incoming wave, the remote q_d, the outgoing wave and the port's energy
-    return (("wave_in", L.REM, 2), ("remote_q", L.REM + 2, 2), ("wave_out", L.WOUT, 2),
-            ("energy_in", L.ENERGY, 0))  # fmt: skip
+    return tuple((attr, _slot(L, slot), width) for attr, slot, width in type(half).row_fields)
+
+
+def row_state(L, half_type: type, side: np.ndarray) -> list[np.ndarray]:
+    """The part of ``half_type``'s ``state()`` between ``z_d`` and ``theta_hat``, read off
+    side rows ``side`` (N, SIDE_W) by its ``row_state``: the vector env's observations."""
+    out = []
+    for slot, width in half_type.row_state:
+        first, _, minus = slot.partition("-")
+        at = _slot(L, first)
+        cols = side[:, at : at + width]
+        if minus:
+            at = _slot(L, minus)
+            cols = cols - side[:, at : at + width]
+        out.append(cols)
+    return out
 
 
 def unpack_halves(engine: BatchEngine, e: int, controller) -> None:
     """Copy env ``e``'s live half state from the kernel's row into ``controller``'s Python
     halves: the impedance layer's ``z_d`` and ``theta_hat``, the fields of
-    :func:`state_fields`, the stale-packet count and the newest packet's age. The halves'
+    :func:`row_fields`, the stale-packet count and the newest packet's age. The halves'
     histories stay the kernel's (a compiled system never steps its Python halves)."""
     L = _kernel()
     f, st = engine.F[e], engine.I[e]
-    kind = int(engine.PI[e, L.Q_KIND])
     for h, half in enumerate((controller.master, controller.slave)):
         b = L.F_SIDE + h * L.SIDE_W
         half.layer._state[:7] = f[b + L.ZD : b + L.ZD + 7]
-        for attr, at, width in state_fields(L, kind, h):
+        for attr, at, width in row_fields(L, half):
             setattr(half, attr, f[b + at : b + at + width].copy() if width else float(f[b + at]))
         half.stale_packets = int(st[L.I_SIDE + h * L.ISIDE_W + L.STALE])
         half.last_age = float(f[b + L.AGE])

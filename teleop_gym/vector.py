@@ -42,7 +42,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import checks, metrics
 from .arm import ArmParams, tip_force
-from .batch import BatchEngine, _kernel
+from .batch import BatchEngine, _kernel, row_state
 from .control import OBS_BOUND
 from .env import PredPDTeleopEnv
 
@@ -115,6 +115,9 @@ class TeleopVectorEnv(VectorEnv):
             self.scales = np.concatenate([env.scales, env.scales])
         self.task, self.scenario = env.task, env.scenario
         self.obs_layout = env.obs_layout
+        # the halves every env runs (the template's): where their state sits in the rows
+        self._half_types = tuple(type(h) for h in (env.system.controller.master,
+                                                    env.system.controller.slave))  # fmt: skip
         self._randomize = _check_randomize(randomize, env.config)
         base = env.config
         capacity = [base.replace(delay=d) for d in self._randomize.get("delay_choices", ())]
@@ -352,7 +355,6 @@ class TeleopVectorEnv(VectorEnv):
         L = _kernel()
 
         eng = self.engine
-        kind = int(PI[0, L.Q_KIND])
         rx, age = self._received(h, F, I, t, dt)
         if h == 0:
             q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
@@ -360,21 +362,9 @@ class TeleopVectorEnv(VectorEnv):
             q, tau_ext = x[:, 4:8], np.empty((len(F), 2))
             L.tau_env_rows(F, eng.PF[rows], tau_ext)
         b = L.F_SIDE + h * L.SIDE_W
-        zd, th = F[:, b + L.ZD : b + L.ZD + 4], F[:, b + L.TH : b + L.TH + 3]
-        if kind == L.PREDICTIVE:
-            state = [zd, F[:, b + L.ZHAT : b + L.ZHAT + 8], th]
-        elif kind == L.PD_DAMPING:
-            state = [zd, F[:, b + L.REM : b + L.REM + 2], th]
-        elif kind == L.TDPA:  # remote z, the observer W = E_in,remote - E_out
-            w = F[:, b + L.T_ERX] - F[:, b + L.T_EOUT]
-            state = [zd, F[:, b + L.REM : b + L.REM + 4], w[:, None], th]
-        elif kind == L.SMITH and h == 0:
-            state = [zd, F[:, b + L.S_ZHAT : b + L.S_ZHAT + 4], th]
-        elif kind == L.WAVE_INT:  # wave_in, the wave not yet applied
-            debt = F[:, b + L.W_RX : b + L.W_RX + 2] - F[:, b + L.W_APPLIED : b + L.W_APPLIED + 2]
-            state = [zd, F[:, b + L.REM : b + L.REM + 2], debt, th]
-        else:  # PD, WAVE and the Smith slave
-            state = [zd, F[:, b + L.REM : b + L.REM + 4], th]
+        side = F[:, b : b + L.SIDE_W]
+        zd, th = side[:, L.ZD : L.ZD + 4], side[:, L.TH : L.TH + 3]
+        state = [zd, *row_state(L, self._half_types[h], side), th]
         return np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
 
     def _reset_info(self) -> dict[str, Any]:

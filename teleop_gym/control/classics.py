@@ -114,6 +114,8 @@ class PDDampingHalf(_CouplingHalf):
 
     packet_fields = ("q_d1", "q_d2")
     state_fields = (*_Z_D, "q_rd1", "q_rd2", *_THETA_HAT)
+    row_fields = (("remote_q", "REM", 2),)
+    row_state = (("REM", 2),)
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT,
                  damping=DEFAULT_DAMPING) -> None:  # fmt: skip
@@ -161,6 +163,11 @@ class TDPAHalf(PDHalf):
 
     packet_fields = (*_Z_D, "energy_in")
     state_fields = (*_Z_D, "q_rd1", "q_rd2", "dq_rd1", "dq_rd2", "observer", *_THETA_HAT)
+    # the energies (J) sit in the predictor's slots; the observer W = E_in,remote - E_out
+    row_fields = (("remote_z", "REM", 4), ("energy_in", "T_EIN", 0), ("energy_out", "T_EOUT", 0),
+                  ("remote_energy_in", "T_ERX", 0), ("dissipated", "T_DISS", 0),
+                  ("min_observer", "T_MINW", 0))  # fmt: skip
+    row_state = (("REM", 4), ("T_ERX-T_EOUT", 1))
 
     def reset(self, handshake: Handshake) -> None:
         super().reset(handshake)
@@ -252,6 +259,8 @@ class SmithMasterHalf(_CouplingHalf):
     packet_fields = _Z_D
     remote_packet_fields = SmithSlaveHalf.packet_fields
     state_fields = (*_Z_D, "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2", *_THETA_HAT)
+    row_fields = (("zm", "S_ZM", 4), ("zhat", "S_ZHAT", 4))
+    row_state = (("S_ZHAT", 4),)
 
     def __init__(self, side: str = "master", gains: Gains | None = None, theta_hat0=None,
                  dt: float = DT) -> None:  # fmt: skip
@@ -338,6 +347,13 @@ class WaveIntegralHalf(_CouplingHalf):
 
     packet_fields = ("wave_integral1", "wave_integral2", "wave_energy")
     state_fields = (*_Z_D, "wave_in1", "wave_in2", "wave_debt1", "wave_debt2", *_THETA_HAT)
+    # wave_in, then the integrals and energies in the predictor's slots; the debt: the wave
+    # received and not yet applied
+    row_fields = (("wave_in", "REM", 2), ("sent_integral", "W_SENT", 2),
+                  ("sent_energy", "W_SENT_E", 0), ("rx_integral", "W_RX", 2),
+                  ("rx_energy", "W_RX_E", 0), ("applied_integral", "W_APPLIED", 2),
+                  ("taken_energy", "W_TAKEN", 0), ("energy_in", "ENERGY", 0))  # fmt: skip
+    row_state = (("REM", 2), ("W_RX-W_APPLIED", 2))
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT,
                  b=None) -> None:  # fmt: skip

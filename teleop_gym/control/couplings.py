@@ -123,7 +123,19 @@ def predictor_map(gains: Gains, dt: float) -> np.ndarray:
 
 
 class _CouplingHalf(Half):
-    """Common plumbing: the impedance layer, received-packet bookkeeping, diagnostics."""
+    """Common plumbing: the impedance layer, received-packet bookkeeping, diagnostics.
+
+    A built-in half also says where it lives in the compiled kernel's side row (slots of
+    :mod:`teleop_gym.kernels.loop` by name, ``"NAME"`` or ``"NAME+k"``), so that the batched
+    engine, the compiled tick and the vector env's observations read it from this one place:
+    ``row_fields``, its state attributes there (``(attribute, slot, width)``, width 0 a float;
+    written at reset, read back when the Python half is handed out), and ``row_state``, the
+    part of :meth:`state` between ``z_d`` and ``theta_hat`` read off a row (``(slot, width)``,
+    or ``("A-B", width)`` for a difference of two slots).
+    """
+
+    row_fields: tuple[tuple[str, str, int], ...] = ()
+    row_state: tuple[tuple[str, int], ...] = ()
 
     def __init__(self, side: str, gains: Gains | None, theta_hat0, dt: float) -> None:
         super().__init__(side)
@@ -173,6 +185,8 @@ class PredictivePDHalf(_CouplingHalf):
         "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2",
         *_THETA_HAT,
     )  # fmt: skip
+    row_fields = (("zhat", "ZHAT", 8),)
+    row_state = (("ZHAT", 8),)
 
     def __init__(
         self,
@@ -337,6 +351,8 @@ class PDHalf(_CouplingHalf):
 
     packet_fields = _Z_D
     state_fields = (*_Z_D, "q_rd1", "q_rd2", "dq_rd1", "dq_rd2", *_THETA_HAT)
+    row_fields = (("remote_z", "REM", 4),)
+    row_state = (("REM", 4),)
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT):
         super().__init__(side, gains, theta_hat0, dt)
@@ -374,6 +390,10 @@ class WaveHalf(_CouplingHalf):
 
     packet_fields = ("wave1", "wave2", "q_d1", "q_d2")
     state_fields = (*_Z_D, "wave_in1", "wave_in2", "q_rd1", "q_rd2", *_THETA_HAT)
+    # the incoming wave, the remote q_d, the outgoing wave and the port's energy
+    row_fields = (("wave_in", "REM", 2), ("remote_q", "REM+2", 2), ("wave_out", "WOUT", 2),
+                  ("energy_in", "ENERGY", 0))  # fmt: skip
+    row_state = (("REM", 4),)
 
     def __init__(
         self,
