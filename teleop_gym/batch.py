@@ -29,7 +29,7 @@ import copy
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -60,8 +60,28 @@ from .control.base import history_ticks
 from .operator import ImpedanceOperator
 from .signals import OPERATOR_SPACES, ROLE_KINDS, Tick, Unstable, Unsupported
 
-if TYPE_CHECKING:  # (the engine takes configs, built by teleop_gym.config, which builds
-    from .config import TeleopConfig  # compiled systems with this module: no import here)
+
+class EngineConfig(Protocol):
+    """What the engine reads of an env's configuration: a
+    :class:`teleop_gym.config.TeleopConfig` is the one implementation. The engine does not
+    import that module (it builds systems whose compiled tick is this module's), so the
+    dependency goes one way: config -> system -> batch, and the engine takes its configs as
+    this interface."""
+
+    dt: float
+    delay: Any
+    controller: Any
+    faults: Any
+    operator_kwargs: Any
+    scenario: Any
+
+    def replace(self, **changes: Any) -> EngineConfig: ...
+
+    def make_operator(self, target: Any = None) -> Any: ...
+
+    def build_system(self, operator: Any = "scripted", copy_controller: bool = True,
+                     compiled: bool = True) -> Any: ...  # fmt: skip
+
 
 __all__ = [
     "BatchEngine",
@@ -114,7 +134,7 @@ class BatchEngine:
 
     def __init__(
         self,
-        configs: TeleopConfig | Sequence[TeleopConfig],
+        configs: EngineConfig | Sequence[EngineConfig],
         num_envs: int | None = None,
         *,
         role: str | None = None,
@@ -122,7 +142,7 @@ class BatchEngine:
         space: str = "joint",
         accumulate: bool = False,
         stability_bound: float = metrics.STABILITY_BOUND,
-        capacity: Sequence[TeleopConfig] = (),
+        capacity: Sequence[EngineConfig] = (),
     ) -> None:
         loop = _kernel()
         if _is_config(configs):
@@ -597,7 +617,7 @@ class CompiledTick:
     it hands out ``controller``), and the links' counters likewise.
     """
 
-    def __init__(self, config: TeleopConfig) -> None:
+    def __init__(self, config: EngineConfig) -> None:
         from .kernels.plant import SCRATCH
 
         self._Tick = _kernel_tick_class(Tick)
@@ -900,7 +920,7 @@ def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[i
     return code, 1 if (side == "slave" and role != "operator") else 0
 
 
-def system_task(config: TeleopConfig) -> str | None:
+def system_task(config: EngineConfig) -> str | None:
     return config.scenario.name if config.scenario.name in ("reach", "press") else None
 
 
@@ -994,7 +1014,7 @@ def _count(n: Any) -> int:
     return int(n)
 
 
-def _refuse_unsupported(config: TeleopConfig) -> None:
+def _refuse_unsupported(config: EngineConfig) -> None:
     """The engine's refusals that a config alone decides: faults, a controller not by name."""
     if config.faults:
         raise Unsupported(UNSUPPORTED.format(what=f"a config with faults ({config.faults!r})"))
@@ -1003,7 +1023,7 @@ def _refuse_unsupported(config: TeleopConfig) -> None:
         raise Unsupported(UNSUPPORTED.format(what=f"the controller {spec!r}"))
 
 
-def _system(config: TeleopConfig):
+def _system(config: EngineConfig):
     """The per-env system the engine copies an env from (numpy plant, no faults)."""
     _refuse_unsupported(config)
     # (on the Python objects: the engine packs them itself; a compiled system would take the
@@ -1028,7 +1048,7 @@ def _limits() -> list[float]:
     return [*JOINT_LIMITS[0], *JOINT_LIMITS[1]]
 
 
-def _sizes(config: TeleopConfig) -> tuple[int, int, int, int]:
+def _sizes(config: EngineConfig) -> tuple[int, int, int, int]:
     """History ticks, link buffer, trace length and operator noise terms ``config`` needs
     (from its channel alone: a whole system is built only at reset)."""
     _refuse_unsupported(config)

@@ -1,6 +1,7 @@
 # The signal types every layer shares (docs/design.md sections 1-2): a leaf of the project.
-"""What a tick exchanges between its layers: the agent's :class:`Role`, the :class:`Tick`
-record, and the two refusals (:class:`Unstable`, :class:`Unsupported`).
+"""What a tick exchanges between its layers: a side's :class:`SideView`, the agent's
+:class:`Role`, the :class:`Tick` record, and the two refusals (:class:`Unstable`,
+:class:`Unsupported`).
 
 At run time this module imports only :mod:`teleop_gym.checks` (which imports nothing of the
 project), so the system (``teleop_gym.system``), the batched engine (``teleop_gym.batch``),
@@ -17,12 +18,27 @@ from . import checks
 if TYPE_CHECKING:  # (annotations only)
     import numpy as np
 
-    from .control.base import SideView
-
-__all__ = ["OPERATOR_SPACES", "ROLE_KINDS", "Role", "Tick", "Unstable", "Unsupported"]
+__all__ = [
+    "OPERATOR_SPACES", "ROLE_KINDS", "Role", "SideView", "Tick", "Unstable", "Unsupported",
+]  # fmt: skip
 
 ROLE_KINDS = ("residual", "operator", "controller")
 OPERATOR_SPACES = ("joint", "task")  # what the operator role's action is: tau_op, or a tip force
+
+
+@dataclass(slots=True)
+class SideView:
+    """What one side measures at the start of tick ``tick``.
+
+    ``tau_ext`` is the measured external torque: ``tau_op`` at the master, ``tau_env`` at the
+    slave (N m). ``q`` in rad, ``dq`` in rad/s, ``t = tick * dt`` in s.
+    """
+
+    tick: int
+    t: float
+    q: np.ndarray
+    dq: np.ndarray
+    tau_ext: np.ndarray
 
 
 @dataclass(frozen=True, slots=True)

@@ -4,7 +4,8 @@
 * ``import teleop_gym`` in a fresh interpreter loads none of the heavy or optional modules;
 * ``benchmarks/`` and ``baselines/`` never touch ``sys.path`` (they are packages run from the
   repository root: ``python -m benchmarks.paper``, ``python -m baselines.train``);
-* the graph of intra-project imports (module level and inside functions) has no cycle;
+* the graph of intra-project imports (module level, inside functions and under
+  ``TYPE_CHECKING``) has no cycle;
 * every third-party module a package imports is a dependency it declares in
   ``pyproject.toml`` (teleop_gym: core; benchmarks: core + ``bench``; baselines: core + ``rl``;
   tests: core + ``test``);
@@ -97,11 +98,14 @@ def _is_type_checking(node: ast.stmt) -> bool:
     )
 
 
-def _imports(tree: ast.Module, skip_guarded: bool = False) -> Iterator[ast.Import | ast.ImportFrom]:
+def _imports(
+    tree: ast.Module, skip_guarded: bool = False, type_checking: bool = False
+) -> Iterator[ast.Import | ast.ImportFrom]:
     """Every import statement that runs when the module is imported or its functions are
-    called: module level and inside functions; not under ``if TYPE_CHECKING:`` or a main guard
-    at module level. ``skip_guarded``: leave out imports in a ``try`` that catches ImportError
-    (optional imports)."""
+    called: module level and inside functions; not under a main guard at module level, nor
+    under ``if TYPE_CHECKING:`` unless ``type_checking`` (a type checker follows those: a
+    circle through them is a circle of the design). ``skip_guarded``: leave out imports in a
+    ``try`` that catches ImportError (optional imports)."""
 
     def catches_import_error(node: ast.Try) -> bool:
         for handler in node.handlers:
@@ -115,7 +119,7 @@ def _imports(tree: ast.Module, skip_guarded: bool = False) -> Iterator[ast.Impor
         for child in ast.iter_child_nodes(node):
             if isinstance(child, (ast.Import, ast.ImportFrom)):
                 yield child
-            elif _is_type_checking(child):
+            elif _is_type_checking(child) and not type_checking:
                 continue
             elif skip_guarded and isinstance(child, ast.Try) and catches_import_error(child):
                 for part in (child.handlers, child.orelse, child.finalbody):
@@ -175,9 +179,10 @@ def _resolve(module: str, node: ast.Import | ast.ImportFrom) -> list[str]:
 
 
 def _graph() -> dict[str, set[str]]:
+    """Intra-project imports, module -> the modules it imports (``TYPE_CHECKING`` ones too)."""
     graph: dict[str, set[str]] = {name: set() for name in MODULES}
     for name, path in MODULES.items():
-        for node in _imports(_parse(path)):
+        for node in _imports(_parse(path), type_checking=True):
             graph[name].update(t for t in _resolve(name, node) if t != name)
     return graph
 

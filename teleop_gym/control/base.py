@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from .. import checks
+from ..signals import SideView  # (a signal type: defined with Tick, used by every half)
 
 __all__ = [
     "OBS_BOUND",
@@ -66,21 +67,6 @@ __all__ = [
 SIDES = ("master", "slave")
 HISTORY_MARGIN = 3.0  # s of history kept beyond the declared delay bound T*
 OBS_BOUND = 1e4  # |entry| bound of observation vectors; unstable runs stop long before
-
-
-@dataclass(slots=True)
-class SideView:
-    """What one side measures at the start of tick ``tick``.
-
-    ``tau_ext`` is the measured external torque: ``tau_op`` at the master, ``tau_env`` at the
-    slave (N m). ``q`` in rad, ``dq`` in rad/s, ``t = tick * dt`` in s.
-    """
-
-    tick: int
-    t: float
-    q: np.ndarray
-    dq: np.ndarray
-    tau_ext: np.ndarray
 
 
 @dataclass(frozen=True)
