@@ -23,7 +23,8 @@ the best of :data:`REPEATS` timed windows (baselines too; a shared host's load c
    ``side="both"``) beside ``parallel_vector_env`` (the per-env Python path) at N = 256 and
    1024, and their ratio (``--two-agents``: this row alone).
 
-Writes ``benchmarks/results/vector.json``.
+Writes ``benchmarks/results/vector.json`` and the engine table of ``docs/speed.md`` (between
+its ``vector-table`` markers; ``--render-only`` rewrites it from the shipped JSON).
 """
 
 from __future__ import annotations
@@ -219,6 +220,70 @@ def jit_seconds(cold: bool) -> float:
     return import_seconds(cold, ENGINE_TICK)
 
 
+PAGE = Path(__file__).resolve().parents[1] / "docs" / "speed.md"
+TABLE_MARKERS = ("<!-- vector-table:start -->", "<!-- vector-table:end -->")
+
+
+def table(out: dict) -> str:
+    """The Speed page's engine table, from a run's ``vector.json``."""
+    base = out["per_env_numpy_ticks_per_s"]
+    rows = ["| what | figure | baseline in the same run |", "|---|---:|---|"]
+    for i, row in enumerate(out["batched"]):
+        what = f"batched engine, N = {row['N']}" if i == 0 else f"N = {row['N']}"
+        baseline = (f"per-env numpy path on the Python objects {base / 1e3:.1f}k env-ticks/s "
+                    f"({row['speedup_vs_per_env']:.0f}x)" if i == 0
+                    else f"{row['speedup_vs_per_env']:.0f}x")  # fmt: skip
+        rows.append(f"| {what} | {row['env_ticks_per_s'] / 1e6:.2f} M env-ticks/s | {baseline} |")
+    tick = out["per_env_compiled_numpy_ticks_per_s"]
+    rows.append(f"| per-env numpy path, compiled tick | {tick / 1e3:.0f}k env-ticks/s | Python "
+                f"objects {base / 1e3:.1f}k ({tick / base:.1f}x) |")  # fmt: skip
+    raw = out["raw_pybullet_plant_ticks_per_s"]
+    bullet = out["per_env_compiled_pybullet_ticks_per_s"]
+    py_bullet = out["per_env_pybullet_ticks_per_s"]
+    rows.append(f"| per-env PyBullet path, compiled tick (`gym.make`'s) | {1e6 / bullet:.1f} us a "
+                f"tick | raw PyBullet plant tick {1e6 / raw:.1f} us ({raw / bullet:.2f}x); Python "
+                f"objects {1e6 / py_bullet:.1f} us ({bullet / py_bullet:.1f}x) |")  # fmt: skip
+    per = out["batched"][-1]["bytes_per_env"] / 2**20
+    rows.append(f"| memory per env | {per:.2f} MiB | - |")
+    rows.append(
+        f"| `gym.make_vec`, N = 256, 10 ms agent step | "
+        f"{out['vector_env_agent_steps_per_s_N256'] / 1e3:.0f}k agent steps/s | one "
+        f"`gym.make` env, numpy plant: {out['single_env_agent_steps_per_s'] / 1e3:.1f}k |"
+    )
+    g = out.get("gym_layer")
+    if g:
+        rows.append(f"| `gym.make_vec`, N = 1024, 10 ms agent step | "
+                    f"{g['vector_env_ticks_per_s_N1024'] / 1e6:.2f} M env-ticks/s | the bare "
+                    f"engine, N = 1024: {g['bare_engine_ticks_per_s_N1024'] / 1e6:.2f} M "
+                    f"({g['vector_over_bare']:.0%}; target >= 80 %) |")  # fmt: skip
+        rows.append(f"| one `gym.make` env, numpy plant, 10 ms agent step | "
+                    f"{g['single_env_ticks_per_s'] / 1e3:.0f}k env-ticks/s | the compiled "
+                    f"per-env tick {g['compiled_tick_ticks_per_s'] / 1e3:.0f}k "
+                    f"({g['single_over_tick']:.0%}; target >= 60 %) |")  # fmt: skip
+    ppo = out.get("ppo_N256")
+    if ppo:
+        rows.append(f"| SB3 PPO on `SB3VecEnv`, N = 256, {ppo['agent_steps'] / 1e3:.0f}k agent "
+                    f"steps | {ppo['agent_steps_per_s'] / 1e3:.1f}k agent steps/s; the env "
+                    f"{ppo['env_share']:.0%} of the wall time | - |")  # fmt: skip
+    for row in out.get("two_agents") or ():
+        rows.append(f"| two agents on the engine, N = {row['N']} | "
+                    f"{row['engine_agent_steps_per_s'] / 1e3:.0f}k agent steps/s | "
+                    f"`parallel_vector_env` {row['per_env_agent_steps_per_s'] / 1e3:.1f}k "
+                    f"({row['ratio']:.0f}x) |")  # fmt: skip
+    if "jit_cold_s" in out:
+        rows.append(
+            f"| JIT: first engine tick in a fresh interpreter | {out['jit_cold_s']:.1f} s "
+            f"with an empty numba cache, {out['jit_warm_s']:.1f} s cached | - |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+def _render(out: dict) -> None:
+    from .report import update_readme_section
+
+    update_readme_section(PAGE, TABLE_MARKERS, table(out), "vector-table")
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer ticks, no PPO run")
@@ -226,12 +291,21 @@ def main(argv=None) -> dict:
     parser.add_argument(
         "--two-agents", action="store_true", help="only the two-agent row (figure 5)"
     )
+    parser.add_argument(
+        "--render-only", action="store_true",
+        help="rewrite the Speed page's table from the shipped vector.json",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.render_only:
+        out = json.loads((RESULTS / "vector.json").read_text())
+        _render(out)
+        return out
     quick = args.quick
     if args.two_agents:
         return {"two_agents": two_agents(quick=quick)}
     base_ticks = 2000 if quick else 5000
-    out: dict = {"machine": f"{os.cpu_count()} cores", "scenario": "case1.1 predictive_pd"}
+    out: dict = {"machine": f"{os.cpu_count()} cores", "scenario": "case1.1 predictive_pd",
+                 "date": time.strftime("%Y-%m-%d")}  # fmt: skip
     out["per_env_numpy_ticks_per_s"] = per_env(base_ticks, "numpy")
     out["per_env_compiled_numpy_ticks_per_s"] = per_env(base_ticks, "numpy", compiled=True)
     out["per_env_pybullet_ticks_per_s"] = per_env(base_ticks, "pybullet")
@@ -281,6 +355,7 @@ def main(argv=None) -> dict:
     if not quick:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / "vector.json").write_text(json.dumps(out, indent=2) + "\n")
+        _render(out)
     return out
 
 
