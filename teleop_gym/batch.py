@@ -178,7 +178,8 @@ class BatchEngine:
         self.role, self.side, self.space = role, side, space
         self._role, self._side = _role_codes(loop, role, side, space)
         self.action_width = 4 if side == "both" else 2  # N m per env: one pair per agent
-        sizes = [_sizes(c) for c in (*configs, *capacity)]
+        # (once per distinct config: a batch of one config is one object N times)
+        sizes = list({id(c): _sizes(c) for c in (*configs, *capacity)}.values())
         self.history = max(s[0] for s in sizes)
         self.buffer = max(s[1] for s in sizes)
         self.trace = max(s[2] for s in sizes)
@@ -234,7 +235,7 @@ class BatchEngine:
                                  f"{config.dt!r}")  # fmt: skip
         for e, rng, target, config in zip(ids, rngs, targets, configs, strict=True):
             self.ready[e] = False  # until packed: a failed pack leaves the env unusable
-            if config is not None:
+            if config is not None and config is not self.configs[e]:
                 history, buffer, trace, noise = _sizes(config)
                 if (history > self.history or buffer > self.buffer or trace > self.trace
                         or noise > self.noise_terms):  # fmt: skip

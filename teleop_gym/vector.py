@@ -222,7 +222,8 @@ class TeleopVectorEnv(VectorEnv):
             self._ticks[i] = 0.0
             self._stops[i] = 0.0
             self._needs_reset[i] = False
-            self._last_obs[i] = self._observe(i)[0]
+        if ids:  # their first observations, all at once
+            self._last_obs[ids] = self._observe(ids)
 
     def _draw_config(self, rng: np.random.Generator):
         r = self._randomize
@@ -300,14 +301,17 @@ class TeleopVectorEnv(VectorEnv):
 
     # ---------------------------------------------------------------- views
 
-    def _observe(self, env: int | None = None) -> np.ndarray:
-        """Each env's observation (the single env's ``_observe``), all envs or one."""
+    def _observe(self, env: int | list[int] | None = None) -> np.ndarray:
+        """Each env's observation (the single env's ``_observe``): all envs, one, or a list."""
         from .control import bounded_observation
 
         L = _kernel()
 
         eng = self.engine
-        rows = slice(None) if env is None else slice(env, env + 1)
+        if env is None:
+            rows = slice(None)
+        else:
+            rows = slice(env, env + 1) if isinstance(env, int) else np.asarray(env)
         F, I, PI = eng.F[rows], eng.I[rows], eng.PI[rows]
         dt = eng.dt
         t = I[:, L.I_K] * dt
@@ -315,7 +319,7 @@ class TeleopVectorEnv(VectorEnv):
         if self.role == "operator":
             rx, age = self._received(0, F, I, t, dt)
             target = np.zeros((len(t), 2))
-            ids = range(eng.n) if env is None else [env]
+            ids = range(eng.n) if env is None else [env] if isinstance(env, int) else env
             if self.task is not None:
                 target = np.array([self.task.vector(eng.targets[i]) for i in ids])
             params = self.template.master_params
