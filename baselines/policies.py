@@ -114,10 +114,13 @@ def load_residual(name: str | Path) -> Policy:
     return load_policy(name)
 
 
-def residual_controller(name: str | Path, label: str | None = None):
+def residual_controller(name: str | Path, label: str | None = None,
+                        energy_budget: float | None = None):  # fmt: skip
     """The shipped residual ``name`` as a :class:`~teleop_gym.control.Controller`: its card's
     reference controller with the policy on its side, acting every ``agent_dt`` at the card's
-    ``max_residual`` scale, as in training; it runs in ``run_scenario`` and the benchmarks."""
+    ``max_residual`` scale, as in training; it runs in ``run_scenario`` and the benchmarks.
+    ``energy_budget`` (J): behind the safety layer (:class:`~teleop_gym.control.ResidualHalf`:
+    the residual never injects more than that); None: unbounded, as trained."""
     from teleop_gym.channel import make_channel
     from teleop_gym.control import make_controller, with_residual
 
@@ -136,6 +139,7 @@ def residual_controller(name: str | Path, label: str | None = None):
         scale=kwargs.get("max_residual", (1.0, 0.5)),
         ticks_per_action=ticks,
         name=label or f"{base}+residual_{card['algo']}",
+        energy_budget=energy_budget,
     )
 
 
