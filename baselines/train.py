@@ -194,6 +194,16 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
     n_envs = int(args.n_envs or cfg.get("n_envs", 1))
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, actual value: {n_envs!r}")
+    # evaluation stays on one per-env env at the env's nominal cell: the domain randomisation
+    # keywords are the batched engine's (teleop_gym.vector.RANDOMIZE), not the single env's
+    from teleop_gym.vector import RANDOMIZE
+
+    single_kwargs = {k: v for k, v in env_kwargs.items() if k not in RANDOMIZE}
+    if n_envs == 1 and len(single_kwargs) < len(env_kwargs):
+        raise ValueError(
+            f"domain randomisation {sorted(set(env_kwargs) - set(single_kwargs))} "
+            f"runs on the batched engine: n_envs must be > 1, actual: {n_envs}"
+        )
     if n_envs > 1:  # the batched engine: env i of the training batch seeded seed + i
         # evaluation stays one per-env env on purpose (the path of record), which SB3 flags
         import warnings
@@ -205,7 +215,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
         env = Monitor(make_env(args.env, env_kwargs, reward), str(run_dir / "monitor.csv"))
     (run_dir / "eval").mkdir(exist_ok=True)
     eval_env = Monitor(
-        make_env(args.env, env_kwargs, reward), str(run_dir / "eval" / "monitor.csv")
+        make_env(args.env, single_kwargs, reward), str(run_dir / "eval" / "monitor.csv")
     )
     eval_env.reset(seed=10_000 + args.seed)  # evaluation episodes: seeds apart from training's
     normalize = cfg.get("normalize")
@@ -218,7 +228,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
             env = DummyVecEnv([lambda e=env: e])
         else:  # the eval env wrapped as the training env (SB3 syncs the two chains in step)
             eval_env.close()
-            eval_env = _vec_eval_env(args.env, env_kwargs, reward, run_dir / "eval")
+            eval_env = _vec_eval_env(args.env, single_kwargs, reward, run_dir / "eval")
         env = VecNormalize(env, **options)
         if n_envs == 1:
             eval_env = DummyVecEnv([lambda e=eval_env: e])

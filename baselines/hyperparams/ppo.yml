@@ -317,3 +317,53 @@ PredPDTeleop-Case1.1-v0:
     gamma: 0.98
     gae_lambda: 0.95
     policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+
+PredPDTeleop-Case1.2-v0:
+  # Issue 36: one residual for the grid's contact task (case 1.2, its whole 42 s protocol), on
+  # the master half of predictive PD (force reflection, the grid's contact score), trained
+  # with domain randomisation over the grid's axes: one-way delays 0.05-0.45 s constant, as
+  # T (1 + 0.4 sin t) and with 50 ms loss bursts (none of them a grid cell: the grid's round
+  # trips 0.2-0.8 s are interpolation, 0.008 and 1.1 s extrapolation; its 200 ms outages and
+  # 100 Hz network are held out), walls log-uniform on 2e3-2e4 N/m (the grid's 5e3 inside,
+  # its 1e5 outside), operator noise 0-0.1 N m (the grid's 0.02 inside). The contact task has
+  # no free-motion amplitude to randomise (operator_amplitude_range is for cases x.1).
+  # Everything else as Case2.2's residual_master_engine, for a like-for-like comparison.
+  residual_grid_engine:
+    n_timesteps: 1000000
+    n_envs: 64
+    policy: MlpPolicy
+    env_kwargs:
+      backend: numpy
+      side: master
+      agent_dt: 0.05
+      operator_noise: 0.02
+      max_residual: [4.0, 2.0]
+      reward_weights: {coordination: 2.0, force: 1.0, action: 0.1}
+      delay_choices:
+        - 0.05
+        - 0.15
+        - 0.25
+        - 0.35
+        - 0.45
+        - {type: sinusoid, mean: 0.05, amplitude: 0.02}
+        - {type: sinusoid, mean: 0.15, amplitude: 0.06}
+        - {type: sinusoid, mean: 0.25, amplitude: 0.1}
+        - {type: sinusoid, mean: 0.35, amplitude: 0.14}
+        - {type: sinusoid, mean: 0.45, amplitude: 0.18}
+        - {delay: 0.05, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+        - {delay: 0.15, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+        - {delay: 0.25, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+        - {delay: 0.35, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+        - {delay: 0.45, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+      wall_stiffness_range: [2000.0, 20000.0]
+      operator_noise_range: [0.0, 0.1]
+    reward:
+      termination_penalty: 1.0
+    eval: {eval_freq: 100000, n_eval_episodes: 2}
+    n_steps: 64
+    batch_size: 1024
+    n_epochs: 10
+    learning_rate: 0.0003
+    gamma: 0.98
+    gae_lambda: 0.95
+    policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
