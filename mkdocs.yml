@@ -93,6 +93,7 @@ nav:
       - Grid leaderboard: benchmarks/results/grid.md
       - Robustness report: benchmarks/results/robustness.md
       - Learned policies' studies: baselines/results/study.md
+      - Learned residuals on the grid: baselines/results/grid_learned.md
       - Older learned models: baselines/results/learned.md
       - Behaviour cloning: baselines/results/offline.md
   - API reference:

@@ -292,6 +292,12 @@ def _parser() -> argparse.ArgumentParser:
         default=1,
         help="evaluation seeds on PyBullet for each classic (trained profile)",
     )
+    p.add_argument("--grid", action="store_true",
+                   help="the grid stage (issue 36): train the grid residuals not shipped, evaluate"
+                   " them unbounded and bounded on grid cells beside every classic")  # fmt: skip
+    p.add_argument("--grid-report-only", action="store_true",
+                   help="the grid stage's tables from grid_learned_runs.csv")  # fmt: skip
+    p.add_argument("--workers", type=int, default=1, help="grid stage: processes")
     p.add_argument(
         "--classics-only",
         action="store_true",
@@ -1134,6 +1140,8 @@ def main(argv: list[str] | None = None) -> dict:
     from .policies import OPERATOR_COLUMNS as OP_ROW_COLUMNS
 
     args = _parser().parse_args(argv)
+    if args.grid or args.grid_report_only:
+        return grid_stage(args)
     studies = [STUDIES[k] for k in (args.study or STUDIES)]
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -1188,6 +1196,471 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"wrote {out_dir}/study.csv, study_runs.csv, study.md, study_curves.png "
           f"in {seconds:.0f} s")  # fmt: skip
     return {"rows": all_rows, "effects": all_effects}
+
+
+# --- the grid stage (issue 36): one domain-randomised residual beside every classic -------
+
+GRID_KEY = "grid_residual"  # its models: models/study/grid_residual_ppo_seed<S>
+GRID_ENV, GRID_CONFIG = "PredPDTeleop-Case1.2-v0", "residual_grid_engine"
+GRID_SEEDS = (100, 200, 300, 400, 500)  # training seeds: envs seed..seed+63, none a grid seed
+ENERGY_BUDGET = 1.0  # J: the safety layer's budget (ResidualHalf), fixed before evaluation
+GRID_MARKERS = ("<!-- grid-learned:start -->", "<!-- grid-learned:end -->")
+BOUNDED = "_bounded"
+
+
+def grid_eval_config():
+    """The grid cells the learned residuals are evaluated on (a subset of ``python -m
+    benchmarks.grid``'s, the same seeds, operator noise and loss draws): contact, constant
+    delay, round trips 0.4, 0.8 and 1.1 s without loss and with 200 ms outages, and the
+    1e5 N/m wall at a 0.2 s round trip (a boundary cell); the first 2 of the grid's seeds."""
+    from benchmarks.grid import GridConfig
+
+    return GridConfig(round_trips=(0.4, 0.8, 1.1), losses=("none", "outages_200ms"),
+                      profiles=("constant",), tasks=("contact",), seeds=2,
+                      settings=("wall_1e5",), ladder=(0.1,), boundary_seeds=2)  # fmt: skip
+
+
+def held_out(cell: dict, training: dict) -> str:
+    """How a grid cell relates to the training distribution (the config's ``env_kwargs``):
+    ``interpolation`` or ``extrapolation`` per axis (delay, loss, wall stiffness)."""
+    delays, losses = [], set()
+    for spec in training.get("delay_choices", ()):
+        inner = spec.get("delay", spec) if isinstance(spec, dict) and "delay" in spec else spec
+        if isinstance(spec, dict) and "loss" in spec:
+            losses.add(json.dumps(spec["loss"], sort_keys=True))
+        delays.append(float(inner["mean"]) if isinstance(inner, dict) else float(inner))
+    t = 0.5 * float(cell["round_trip_s"])
+    parts = []
+    if delays:
+        inside = min(delays) <= t <= max(delays) and t not in delays
+        parts.append(f"delay {'interpolation' if inside else 'extrapolation'}"
+                     if t not in delays else "delay trained")  # fmt: skip
+    loss = cell["loss"]
+    parts.append("loss trained" if loss == "none" or loss == "bursts_50ms" else
+                 f"loss held out ({loss})")  # fmt: skip
+    lo, hi = training.get("wall_stiffness_range", (5000.0, 5000.0))
+    k = 1e5 if cell["setting"] == "wall_1e5" else 5000.0
+    parts.append("wall interpolation" if lo <= k <= hi else "wall extrapolation")
+    return ", ".join(parts)
+
+
+def load_training_kwargs(hyperparams: str | None = None) -> dict:
+    """The grid residuals' training ``env_kwargs`` (``hyperparams/ppo.yml``)."""
+    from .common import load_config
+
+    return load_config("ppo", GRID_ENV, GRID_CONFIG, hyperparams)["env_kwargs"]
+
+
+GRID_TIMESTEPS = 196_608  # 3 x 65,536 agent steps per seed: what fit here (see the cards)
+GRID_NOTES = {
+    "trained_on": "case 1.2 (the grid's contact task, its whole 42 s protocol), residual on the"
+    " master half of predictive PD, 64 envs of the batched engine, each episode drawn from:"
+    " one-way delay 0.05, 0.15, 0.25, 0.35 or 0.45 s, constant, as T (1 + 0.4 sin t), or"
+    " constant with Gilbert-Elliott loss (10 %, 50 ms bursts); wall log-uniform on 2e3-2e4"
+    " N/m; operator noise uniform on 0-0.1 N m (env_kwargs)",
+    "held_out": "the grid's cells: round trips 0.4 and 0.8 s (delay interpolation), 1.1 s"
+    " (extrapolation), 200 ms outages (a loss not trained), the 1e5 N/m wall (stiffness"
+    " extrapolation); the grid's operator seeds 0-1 (training envs seeded from the training"
+    " seed on, 100 and up; EvalCallback seeds 10,000 and up)",
+    "budget": "{n:,} agent steps per seed ({k:g} PPO rollouts of 64 envs x 1024 steps): the"
+    " agent steps/s measured here (agent_steps_per_s: 64 envs, one torch thread, 2 cores"
+    " shared with other work) put 1M steps per seed past the session's training time; the"
+    " issue's 10M would take hours per seed here",
+}
+
+
+def annotate_grid_card(path: Path) -> dict:
+    """The shipped card of a grid residual with what it was trained on, what was held out,
+    its budget and the agent steps/s of its run (from its own ``n_timesteps`` and
+    ``training_time_s``); written back when it lacks them."""
+    card_path = path.with_suffix(".json")
+    card = json.loads(card_path.read_text())
+    n = int(card["n_timesteps"])
+    notes = {**GRID_NOTES, "budget": GRID_NOTES["budget"].format(n=n, k=n / 65536),
+             "agent_steps_per_s": round(n / card["training_time_s"], 1)}  # fmt: skip
+    if any(card.get(k) != v for k, v in notes.items()):
+        card.update(notes)
+        card_path.write_text(json.dumps(card, indent=2) + "\n")
+    return card
+
+
+def train_grid_models(args: argparse.Namespace) -> list[Path]:
+    """The grid residuals of ``--seeds`` (default :data:`GRID_SEEDS`), trained where not
+    shipped (``--retrain``: again), at ``--timesteps`` (default :data:`GRID_TIMESTEPS`)."""
+    from . import train
+
+    models = Path(args.models_dir)
+    models.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for seed in GRID_SEEDS if args.seeds is None else args.seeds:
+        name = f"{GRID_KEY}_ppo_seed{seed}"
+        path = models / name
+        if args.retrain or not path.with_suffix(".json").exists():
+            argv = ["--algo", "ppo", "--env", GRID_ENV, "--config", GRID_CONFIG, "--seed",
+                    str(seed), "--timesteps", str(args.timesteps or GRID_TIMESTEPS),
+                    "--eval-freq", "65536", "--name", name, "--log-dir", args.log_dir,
+                    "--no-progress"]  # fmt: skip
+            if args.hyperparams:
+                argv += ["--hyperparams", args.hyperparams]
+            train.main(argv)
+            run = Path(args.log_dir) / name
+            shutil.copy(run / "model.zip", path.with_suffix(".zip"))
+            shutil.copy(run / "model.json", path.with_suffix(".json"))
+            _write_curve(run, models / f"{name}_curve.csv")
+        annotate_grid_card(path)
+        paths.append(path)
+    return paths
+
+
+def _grid_factory(path: str, budget: float | None, label: str):
+    from .policies import residual_controller
+
+    return residual_controller(path, label=label, energy_budget=budget)
+
+
+def grid_models(models_dir: Path) -> list[Path]:
+    """The shipped grid residuals (paths without suffix), by training seed."""
+    found = sorted(models_dir.glob(f"{GRID_KEY}_ppo_seed*.json"),
+                   key=lambda p: int(p.stem.split("seed")[-1]))  # fmt: skip
+    return [p.with_suffix("") for p in found]
+
+
+def evaluate_grid(models: list[Path], workers: int = 1) -> list[dict]:
+    """Run rows (``grid_runs.csv``'s columns) of every model, unbounded and behind the safety
+    layer (``ENERGY_BUDGET``), on :func:`grid_eval_config`'s cells."""
+    from functools import partial
+
+    from benchmarks import grid
+
+    cfg = grid_eval_config()
+    rows = []
+    for path in models:
+        seed = path.name.split("seed")[-1]
+        for budget in (None, ENERGY_BUDGET):
+            name = f"{GRID_KEY}_s{seed}" + (BOUNDED if budget is not None else "")
+            factory = partial(_grid_factory, str(path), budget, name)
+            rows += grid.evaluate(factory, name, cfg, workers=workers, progress=False)
+    return rows
+
+
+RULE_CELL = (0.8, "none", 0)  # round trip (s), loss, seed: a contact cell of the grid stage
+RULE_COLUMNS = ("policy", "round_trip_s", "loss", "seed", "budget_J", "energy_max_J",
+                "energy_end_J", "cut_ticks", "ticks", "rms_force_error_contact")  # fmt: skip
+
+
+def rule_record(path: Path) -> dict:
+    """What the safety layer did to the model ``path`` on one grid cell (:data:`RULE_CELL`,
+    the whole contact protocol): the observed energy's largest and final value (J) and the
+    ticks at which the rule scaled the residual down, with :data:`ENERGY_BUDGET`."""
+    from benchmarks import grid
+    from benchmarks._common import play_config, play_duration
+    from teleop_gym.runner import run_config
+
+    from .policies import residual_controller
+
+    rt, loss, seed = RULE_CELL
+    cfg = grid.GridConfig(round_trips=(rt,), losses=(loss,), profiles=("constant",),
+                          tasks=("contact",), seeds=2, settings=())  # fmt: skip
+    p = next(p for key, p in grid.plays(cfg, "pd") if key[0] == "grid" and p.seed == seed)
+    ctrl = residual_controller(str(path), energy_budget=ENERGY_BUDGET)
+    config = play_config(p, ctrl)
+    metrics = run_config(config, p.seed, delay_free_partner=False).metrics
+    half = config.controller.master if ctrl.master.energy_budget else config.controller.slave
+    return {"policy": f"{GRID_KEY}_s{path.name.split('seed')[-1]}{BOUNDED}", "round_trip_s": rt,
+            "loss": loss, "seed": seed, "budget_J": ENERGY_BUDGET,
+            "energy_max_J": half.energy_max, "energy_end_J": half.energy,
+            "cut_ticks": half.cut_ticks, "ticks": round(play_duration(p) / 1e-3),
+            "rms_force_error_contact": metrics["rms_force_error_contact"]}  # fmt: skip
+
+
+def rule_markdown(records: list[dict]) -> str:
+    """The safety layer's record per bounded policy, as sentences."""
+    lines = []
+    for r in records:
+        lines.append(
+            f"- `{r['policy']}` (round trip {float(r['round_trip_s']):g} s, loss"
+            f" {r['loss']}, seed {int(r['seed'])}, budget {float(r['budget_J']):g} J): the"
+            f" observed energy peaks at {float(r['energy_max_J']):.3g} J and ends at"
+            f" {float(r['energy_end_J']):.3g} J; the rule scaled the residual down at"
+            f" {int(r['cut_ticks'])} of {int(r['ticks'])} ticks."
+        )
+    return "\n".join(lines)
+
+
+def _cells_of(rows: list[dict]) -> dict[tuple, dict[str, list[dict]]]:
+    from benchmarks.grid import CELL_KEYS
+
+    keys = [k for k in CELL_KEYS if k != "controller"]
+    out: dict[tuple, dict[str, list[dict]]] = {}
+    for r in rows:
+        if r["part"] == "delay_free":
+            continue
+        out.setdefault(tuple(r[k] for k in keys), {}).setdefault(r["controller"], []).append(r)
+    return out
+
+
+GRID_VERDICTS = ("better than every classic", "better than the reference only",
+                 "no better than the reference")  # fmt: skip
+
+
+def beats(mine: list[dict], other: list[dict], metric: str) -> tuple[bool, dict]:
+    """Whether the runs ``mine`` beat ``other`` on the same seeds: fewer failed runs
+    (oscillating, growing, diverged), or as many and the paired score difference (mine minus
+    other, seed by seed, over the seeds neither failed) has its whole 95 % Student's t
+    interval below 0. Also the paired difference ``{"change", "low", "high", "n",
+    "fails"}``."""
+    from benchmarks.grid import FAILED
+    from benchmarks.stats import interval as t_interval
+
+    by_seed = {r["seed"]: r for r in other}
+    runs = [(r, by_seed[r["seed"]]) for r in mine if r["seed"] in by_seed]
+    fails_a = sum(a["outcome"] in FAILED for a, _ in runs)
+    fails_b = sum(b["outcome"] in FAILED for _, b in runs)
+    diffs = [a[metric] - b[metric] for a, b in runs
+             if a["outcome"] not in FAILED and b["outcome"] not in FAILED
+             and math.isfinite(a[metric]) and math.isfinite(b[metric])]  # fmt: skip
+    mean, low, high, n = t_interval(diffs)
+    got = {"change": mean, "low": low, "high": high, "n": n, "fails": (fails_a, fails_b)}
+    if fails_a != fails_b:
+        return fails_a < fails_b, got
+    return bool(math.isfinite(high) and high < 0), got
+
+
+def grid_verdicts(learned: list[dict], builtin: list[dict], training: dict) -> list[dict]:
+    """Per grid cell and learned policy: its outcome and score beside the reference's
+    (predictive PD, its base) and the best classic's (the grid's rows, same cells and seeds),
+    the paired differences, and the verdict (:data:`GRID_VERDICTS`): better than every
+    classic when it :func:`beats` each of them, better than the reference only when it
+    beats predictive PD alone, else no better than the reference."""
+    from benchmarks.grid import FAILED, GRID_CONTROLLERS, SCORES, worst
+
+    seeds = {r["seed"] for r in learned}
+    cells = _cells_of(learned + [r for r in builtin if r["seed"] in seeds])
+    out = []
+    for key, by in cells.items():
+        cell = dict(zip(("part", "task", "setting", "profile", "round_trip_s", "loss"), key,
+                        strict=True))  # fmt: skip
+        metric = SCORES[cell["task"]]
+        classics_here = [c for c in GRID_CONTROLLERS if c in by]
+        if "predictive_pd" not in classics_here:
+            continue
+
+        def summary(runs, metric=metric):
+            ok = [r[metric] for r in runs if r["outcome"] not in FAILED]
+            return (worst([r["outcome"] for r in runs]),
+                    sum(r["outcome"] in FAILED for r in runs), _mean(ok))  # fmt: skip
+
+        def rank(c, summary=summary, by=by):  # fewest failed runs, then the lowest score
+            _, fails, score = summary(by[c])
+            return fails, score if math.isfinite(score) else math.inf
+
+        ranked = sorted(classics_here, key=rank)
+        best = ranked[0]
+        for name in sorted(c for c in by if c not in GRID_CONTROLLERS):
+            mine = by[name]
+            wins = {c: beats(mine, by[c], metric) for c in classics_here}
+            if all(w for w, _ in wins.values()):
+                word = GRID_VERDICTS[0]
+            elif wins["predictive_pd"][0]:
+                word = GRID_VERDICTS[1]
+            else:
+                word = GRID_VERDICTS[2]
+            outcome_l, fails_l, score_l = summary(mine)
+            outcome_r, fails_r, score_r = summary(by["predictive_pd"])
+            outcome_b, fails_b, score_b = summary(by[best])
+            vs_ref, vs_best = wins["predictive_pd"][1], wins[best][1]
+            out.append({**cell, "held_out": held_out(cell, training), "policy": name,
+                        "runs": len(mine), "outcome": outcome_l, "unstable": fails_l,
+                        "score": score_l, "reference_outcome": outcome_r,
+                        "reference_unstable": fails_r, "reference_score": score_r,
+                        "best_classic": best, "best_classic_outcome": outcome_b,
+                        "best_classic_unstable": fails_b, "best_classic_score": score_b,
+                        "vs_reference": vs_ref["change"], "vs_reference_low": vs_ref["low"],
+                        "vs_reference_high": vs_ref["high"], "vs_reference_n": vs_ref["n"],
+                        "vs_best": vs_best["change"], "vs_best_low": vs_best["low"],
+                        "vs_best_high": vs_best["high"], "vs_best_n": vs_best["n"],
+                        "classics_beaten": sum(w for w, _ in wins.values()),
+                        "classics": len(wins), "verdict": word,
+                        "score_metric": metric})  # fmt: skip
+    out.sort(key=lambda r: (r["part"], r["setting"], r["round_trip_s"], r["loss"], r["policy"]))
+    return out
+
+
+GRID_COLUMNS = ("part", "task", "setting", "profile", "round_trip_s", "loss", "held_out",
+                "policy", "runs", "outcome", "unstable", "score", "reference_outcome",
+                "reference_unstable", "reference_score", "best_classic", "best_classic_outcome",
+                "best_classic_unstable", "best_classic_score", "vs_reference",
+                "vs_reference_low", "vs_reference_high", "vs_reference_n", "vs_best",
+                "vs_best_low", "vs_best_high", "vs_best_n", "classics_beaten", "classics",
+                "verdict", "score_metric")  # fmt: skip
+
+
+def _diff(mean: float, low: float, high: float, n: int) -> str:
+    if not math.isfinite(mean):
+        return f"n/a (n {n})"
+    text = f"{mean:+.3g}"
+    if math.isfinite(low):
+        text += f" [{low:+.3g}, {high:+.3g}]"
+    return f"{text} (n {n})"
+
+
+def _score(outcome: str, unstable: int, runs: int, score: float) -> str:
+    return f"{outcome}, {unstable}/{runs} unstable, {score:.4g}"
+
+
+def grid_summary(verdicts: list[dict], learned: list[dict]) -> list[dict]:
+    """Per learned policy: cells better than every classic, better than the reference only,
+    no better, and its unstable runs (oscillating, growing, diverged) of all its runs."""
+    from benchmarks.grid import FAILED
+
+    out = []
+    for name in sorted({v["policy"] for v in verdicts}):
+        mine = [v for v in verdicts if v["policy"] == name]
+        runs = [r for r in learned if r["controller"] == name and r["part"] != "delay_free"]
+        out.append({"policy": name, "cells": len(mine),
+                    **{w: sum(v["verdict"] == w for v in mine) for w in GRID_VERDICTS},
+                    "unstable_runs": sum(r["outcome"] in FAILED for r in runs),
+                    "runs": len(runs)})  # fmt: skip
+    return out
+
+
+def grid_markdown(verdicts: list[dict], summary: list[dict], board_md: str) -> str:
+    """The grid stage's tables: the summary per policy, the verdict per cell, the
+    leaderboard over the evaluated cells."""
+    lines = []
+    for s in summary:
+        lines.append(
+            f"- `{s['policy']}`: better than every classic in {s[GRID_VERDICTS[0]]} of"
+            f" {s['cells']} cells, better than the reference only in {s[GRID_VERDICTS[1]]},"
+            f" no better than the reference in {s[GRID_VERDICTS[2]]}; {s['unstable_runs']}"
+            f" of its {s['runs']} runs unstable (oscillating, growing or diverged)."
+        )
+    lines += [
+        "",
+        "| learned policy | cells | better than every classic | better than the reference"
+        " only | no better than the reference | unstable runs |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for s in summary:
+        lines.append(
+            f"| `{s['policy']}` | {s['cells']} | "
+            + " | ".join(str(s[w]) for w in GRID_VERDICTS)
+            + f" | {s['unstable_runs']}/{s['runs']} |"
+        )
+    lines += [
+        "",
+        "| cell | held out | policy | learned | reference (predictive PD) | best classic |"
+        " learned - reference (N m) | learned - best classic (N m) | verdict |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for v in verdicts:
+        cell = f"{v['setting']}, {v['profile']}, {v['round_trip_s']:g} s, {v['loss']}"
+        lines.append(
+            f"| {cell} | {v['held_out']} | `{v['policy']}` | "
+            f"{_score(v['outcome'], v['unstable'], v['runs'], v['score'])} | "
+            f"{_score(v['reference_outcome'], v['reference_unstable'], v['runs'], v['reference_score'])} | "  # noqa: E501
+            f"{v['best_classic']}: {_score(v['best_classic_outcome'], v['best_classic_unstable'], v['runs'], v['best_classic_score'])} | "  # noqa: E501
+            f"{_diff(v['vs_reference'], v['vs_reference_low'], v['vs_reference_high'], v['vs_reference_n'])} | "  # noqa: E501
+            f"{_diff(v['vs_best'], v['vs_best_low'], v['vs_best_high'], v['vs_best_n'])} | "
+            f"{v['verdict']} |"
+        )
+    return "\n".join(lines) + "\n\n" + board_md
+
+
+def read_rule(path: Path) -> list[dict]:
+    """The rows of ``grid_learned_rule.csv`` (:data:`RULE_COLUMNS`)."""
+    with open(path, newline="") as fh:
+        return [{k: v if k in ("policy", "loss") else float(v) for k, v in r.items()}
+                for r in csv.DictReader(fh)]  # fmt: skip
+
+
+def grid_report(learned: list[dict], out_dir: Path, training: dict,
+                pages: tuple[Path, ...] = (), rules: list[dict] = ()) -> dict:  # fmt: skip
+    """Verdicts, summary and leaderboard of the learned rows beside the shipped grid's
+    (``benchmarks/results/grid_runs.csv``) on the same cells and seeds; writes
+    ``grid_learned.csv``, ``grid_learned_leaderboard.csv``, ``grid_learned.md`` and the
+    ``grid-learned`` section of ``pages``."""
+    from benchmarks import grid
+
+    builtin = grid.load_runs()
+    verdicts = grid_verdicts(learned, builtin, training)
+    summary = grid_summary(verdicts, learned)
+    keys = {(r["part"], r["task"], r["setting"], r["profile"], r["round_trip_s"], r["loss"],
+             r["seed"]) for r in learned}  # fmt: skip
+    same = [r for r in builtin if (r["part"], r["task"], r["setting"], r["profile"],
+                                   r["round_trip_s"], r["loss"], r["seed"]) in keys]  # fmt: skip
+    board = grid.leaderboard(same + learned)
+    cfg = grid_eval_config()
+    board_md = (
+        grid.leaderboard_markdown(board, cfg)
+        .replace("x constant and time-varying delay;", "x constant delay;")
+        .replace(
+            "Generated by `python -m benchmarks.grid` from `benchmarks/results/grid_runs.csv`.",
+            "The classics' runs are those of `benchmarks/results/grid_runs.csv` on the same cells"
+            " and seeds; generated by `python -m baselines.study --grid-report-only` from"
+            " `baselines/results/grid_learned_runs.csv`.",
+        )
+    )
+    _write_csv(out_dir / "grid_learned.csv", verdicts, GRID_COLUMNS)
+    _write_csv(out_dir / "grid_learned_leaderboard.csv", board, grid.LEADER_COLUMNS)
+    body = grid_markdown(verdicts, summary, board_md)
+    if rules:
+        body += (
+            "\nThe safety layer's observer (`energy_budget`) on one cell, the whole protocol"
+            " (`grid_learned_rule.csv`):\n\n" + rule_markdown(rules) + "\n"
+        )
+    (out_dir / "grid_learned.md").write_text(
+        "# One domain-randomised residual beside every classic, on grid cells\n\n" + body
+    )
+    from benchmarks.report import update_readme_section
+
+    for page in pages:
+        update_readme_section(page, GRID_MARKERS, body.rstrip("\n"), "grid-learned")
+    return {"verdicts": verdicts, "summary": summary, "leaderboard": board}
+
+
+def grid_stage(args: argparse.Namespace) -> dict:
+    """``--grid``: evaluate the shipped grid residuals (``--grid-report-only``: from
+    ``grid_learned_runs.csv``) and write the grid stage's tables."""
+    from benchmarks import grid
+
+    out_dir = Path(args.out_dir)
+    runs_csv = out_dir / "grid_learned_runs.csv"
+    if args.grid_report_only:
+        learned = grid.load_runs(runs_csv)
+    else:
+        from benchmarks.report import write_csv
+
+        models = train_grid_models(args)
+        kept = grid.load_runs(runs_csv) if runs_csv.exists() else []
+        have = {r["controller"] for r in kept}
+        # a model whose runs are in the CSV is not evaluated again (unless --retrain)
+        todo = [m for m in models if args.retrain
+                or f"{GRID_KEY}_s{m.name.split('seed')[-1]}" not in have]  # fmt: skip
+        tic = time.perf_counter()
+        new = evaluate_grid(todo, workers=args.workers)
+        print(f"grid stage: {len(new)} runs in {time.perf_counter() - tic:.0f} s")
+        done = {r["controller"] for r in new}
+        learned = [r for r in kept if r["controller"] not in done] + new
+        learned.sort(key=lambda r: int(r["controller"].split("_s")[-1].split("_")[0]))
+        write_csv(runs_csv, learned, grid.RUN_COLUMNS)
+        rule_csv = out_dir / "grid_learned_rule.csv"
+        records = read_rule(rule_csv) if rule_csv.exists() else []
+        known = {r["policy"] for r in records}
+        for m in models:
+            name = f"{GRID_KEY}_s{m.name.split('seed')[-1]}{BOUNDED}"
+            if args.retrain or name not in known:
+                records = [r for r in records if r["policy"] != name] + [rule_record(m)]
+        records.sort(key=lambda r: int(r["policy"].split("_s")[-1].split("_")[0]))
+        write_csv(rule_csv, records, RULE_COLUMNS)
+    training = load_training_kwargs(args.hyperparams)
+    pages = () if args.no_readme else README_PAGES[1:]
+    rule_csv = out_dir / "grid_learned_rule.csv"
+    rules = read_rule(rule_csv) if rule_csv.exists() else []
+    curves = Study(key=GRID_KEY, title="", env_id=GRID_ENV, config=GRID_CONFIG,
+                   scenario="case1.2", metric="rms_force_error_contact", others=())  # fmt: skip
+    plot_curves([curves], Path(args.models_dir), out_dir / "grid_learned_curves.png")
+    return grid_report(learned, out_dir, training, pages, rules)
 
 
 if __name__ == "__main__":
