@@ -40,6 +40,7 @@ REPORTS = (
     "benchmarks/results/grid.md",
     "benchmarks/results/robustness.md",
     "baselines/results/study.md",
+    "baselines/results/grid_learned.md",
     "baselines/results/learned.md",
     "baselines/results/offline.md",
 )
