@@ -76,12 +76,12 @@ def test_held_out_labels_follow_the_training_ranges():
     assert wall.endswith("wall extrapolation")
 
 
-def test_randomisation_needs_the_batched_engine():
+def test_randomisation_needs_the_batched_engine(tmp_path):
     from baselines import train
 
     with pytest.raises(ValueError, match="n_envs must be > 1"):
         train.main(["--algo", "ppo", "--env", study.GRID_ENV, "--config", study.GRID_CONFIG,
-                    "--n-envs", "1", "--log-dir", "/tmp/none"])  # fmt: skip
+                    "--n-envs", "1", "--log-dir", str(tmp_path)])  # fmt: skip
 
 
 @pytest.mark.skipif(not (RESULTS / "grid_learned_runs.csv").exists(), reason="not shipped")
