@@ -54,7 +54,11 @@ OPERATOR_COLUMNS = (
     "task", "operator", "seed", "target", "task_error", "final_task_error",
     "rms_coordination_error", "stable", "time_on_stop_master", "time_on_stop_slave",
 )  # fmt: skip
-TRAINING_ONLY = ("duration", "delay")  # env_kwargs that evaluation sets itself
+# env_kwargs that evaluation sets itself, and the batched engine's domain randomisation
+# (teleop_gym.vector.RANDOMIZE: a single env evaluates one cell)
+TRAINING_ONLY = ("duration", "delay", "delay_choices", "wall_stiffness_range",
+                 "mass_scale_range", "operator_noise_range",
+                 "operator_amplitude_range")  # fmt: skip
 NO_LIMIT = 10**9  # max_episode_steps: the env's own duration ends the episode at any agent_dt
 _TWINS: dict[tuple, dict] = {}
 

@@ -150,7 +150,11 @@ def test_shipped_model_runs_one_short_episode(name):
     for key in ("command", "seed", "versions", "training_time_s", "env_kwargs"):
         assert key in card
     policy = policies.load_policy(name)
-    kwargs = {k: v for k, v in card["env_kwargs"].items() if k != "duration"}
+    # (the domain randomisation keywords are the batched engine's, not the single env's)
+    from teleop_gym.vector import RANDOMIZE
+
+    kwargs = {k: v for k, v in card["env_kwargs"].items()
+              if k != "duration" and k not in RANDOMIZE}  # fmt: skip
     env = gym.make(card["env_id"], **kwargs, duration=2.0)
     obs, _ = env.reset(seed=123)
     while True:

@@ -102,3 +102,10 @@ def test_shipped_grid_tables_regenerate_from_the_shipped_runs(tmp_path):
     # the safety layer's record: the observed energy never passes the budget
     assert rules and all(r["energy_max_J"] <= r["budget_J"] + 1e-12 for r in rules)
     assert all(math.isfinite(r["energy_end_J"]) and r["ticks"] > 0 for r in rules)
+
+
+def test_evaluation_drops_every_randomisation_keyword():
+    from baselines.policies import TRAINING_ONLY
+    from teleop_gym.vector import RANDOMIZE
+
+    assert set(RANDOMIZE) <= set(TRAINING_ONLY)
