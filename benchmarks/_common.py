@@ -164,6 +164,10 @@ def noise_for_seed(seed: int) -> float:
 def canonical(p: Play) -> Play:
     """The play actually simulated for ``p`` (same result, shared with other specs)."""
     if not p.is_delay_free():
+        if p.controller == "predictive_pd" and p.compensation == "auto" and p.loss:
+            # any loss makes the channel asymmetric, which resolves 'auto' to 'max'
+            # (control.couplings.resolve_compensation): the same run as 'max'
+            return dataclasses.replace(p, compensation="max")
         return p
     controller = "delay_free" if p.controller in ("predictive_pd", "delay_free") else p.controller
     return dataclasses.replace(

@@ -1191,6 +1191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "runs": len(rows),
             "failed": len(failed),
             "runs_wall_s": round(runs_s, 1),
+            "load_average": [round(x, 2) for x in os.getloadavg()],
             "total_wall_s": round(time.perf_counter() - start, 1),
             "workers": args.workers,
             "config": {

@@ -48,6 +48,7 @@ are NaN, never 0, so that "did not happen" and "perfect" stay apart.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -310,6 +311,11 @@ def _mask(mask: Any, n: int) -> np.ndarray:
 
 
 def _norms(x: np.ndarray) -> np.ndarray:
+    if x.ndim == 2 and x.shape[1] == 2:
+        # np.linalg.norm(x, axis=1)'s own sum for two columns (x0^2 + x1^2, then sqrt), bit
+        # for bit, without its per-row reduction loop
+        sq = x * x
+        return np.sqrt(sq[:, 0] + sq[:, 1])
     return np.linalg.norm(x, axis=1) if x.ndim == 2 else np.abs(x)
 
 
@@ -605,23 +611,35 @@ def coupling_torque(z_d: Any, tau_ext: Any, Mbar: Any, Bbar: Any, dt: float,
     from the zero-order-hold step of the impedance layer: ``dq_d+ = Phi dq_d + Gam u``, so
     ``u = Gam^-1 (dq_d+ - Phi dq_d)``. ``z_d`` (N, 4) the desired states at each tick's
     start; ``sign`` +1 at the master, -1 at the slave. The last row is NaN (no next state)."""
-    from scipy.linalg import expm
-
     z_d = _series("z_d", z_d, ncols=(4,))
     tau_ext = _series("tau_ext", tau_ext, ncols=(2,))
     _same_length(z_d=z_d, tau_ext=tau_ext)
     dt = checks.positive("dt", dt, "s")
-    minv = np.linalg.inv(np.asarray(Mbar, dtype=float))
-    a = np.zeros((4, 4))
-    a[:2, :2] = -minv @ np.asarray(Bbar, dtype=float)
-    a[:2, 2:] = minv
-    big = expm(a * dt)  # [[Phi, Gam], [0, I]] of the velocity subsystem
-    phi, gam = big[:2, :2], big[:2, 2:]
+    Mbar = np.ascontiguousarray(Mbar, dtype=float)
+    Bbar = np.ascontiguousarray(Bbar, dtype=float)
+    phi, gam = _velocity_zoh(Mbar.shape, Mbar.tobytes(), Bbar.shape, Bbar.tobytes(), float(dt))
     out = np.full_like(tau_ext, np.nan)
     dq = z_d[:, 2:]
     u = np.linalg.solve(gam, (dq[1:] - dq[:-1] @ phi.T).T).T
     out[:-1] = u - sign * tau_ext[:-1]
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _velocity_zoh(m_shape, m_bytes, b_shape, b_bytes, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(Phi, Gam)`` of ``Mbar ddq + Bbar dq = u`` over one tick, velocity part, kept per
+    exact input (the arrays' bytes: the same bits as computing it again; read-only)."""
+    from scipy.linalg import expm
+
+    minv = np.linalg.inv(np.frombuffer(m_bytes).reshape(m_shape))
+    a = np.zeros((4, 4))
+    a[:2, :2] = -minv @ np.frombuffer(b_bytes).reshape(b_shape)
+    a[:2, 2:] = minv
+    big = expm(a * dt)  # [[Phi, Gam], [0, I]] of the velocity subsystem
+    phi, gam = big[:2, :2].copy(), big[:2, 2:].copy()
+    phi.setflags(write=False)
+    gam.setflags(write=False)
+    return phi, gam
 
 
 def network_energy(dt: float, dq_md: Any, tau_md: Any, dq_sd: Any, tau_sd: Any) -> np.ndarray:
@@ -672,25 +690,32 @@ def transparency(
         l1, l2 = arm.l1, arm.l2
         q = _series("q", q, ncols=(2,))
         tau = _series("tau", tau, ncols=(2,))
+        _same_length(q=q, tau=tau)
         keep = _mask(mask, q.shape[0])
+        # only the samples of the mask: the same values, element by element, as over the whole
+        # series (which costs a trigonometric pass over every tick of a 40 s run)
+        q, tau = q[keep], tau[keep]
         q1, q12 = q[:, 0], q[:, 0] + q[:, 1]
-        j11, j12 = -l1 * np.sin(q1) - l2 * np.sin(q12), -l2 * np.sin(q12)
-        j21, j22 = l1 * np.cos(q1) + l2 * np.cos(q12), l2 * np.cos(q12)
+        s1, s12, c1, c12 = np.sin(q1), np.sin(q12), np.cos(q1), np.cos(q12)
+        j11, j12 = -l1 * s1 - l2 * s12, -l2 * s12
+        j21, j22 = l1 * c1 + l2 * c12, l2 * c12
         with np.errstate(divide="ignore", invalid="ignore"):  # singular poses: not in contact
             force = (j22 * tau[:, 0] - j21 * tau[:, 1]) / (j11 * j22 - j12 * j21)  # J^-T tau, x
-        depth = l1 * np.cos(q1) + l2 * np.cos(q12) - contact_x
-        out.append(stiffness(force, depth, keep))
+        depth = l1 * c1 + l2 * c12 - contact_x
+        out.append(stiffness(force, depth))
     return out[0], out[1]
 
 
-def _lowpass(t: np.ndarray, x: np.ndarray, width: float) -> np.ndarray:
+def _lowpass(t: np.ndarray, x: np.ndarray, width: float, at: Any = None) -> np.ndarray:
     """Centred moving average of ``x`` (N, k) over ``width`` s (a ~1/width Hz low-pass), by
-    cumulative sums; near the ends the box holds only the samples that exist (no padding)."""
+    cumulative sums; near the ends the box holds only the samples that exist (no padding).
+    ``at``: a boolean mask of the outputs wanted (their rows only; None: every row)."""
     step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     n = max(1, int(round(width / step))) if step > 0 else 1
     m = x.shape[0]
     c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])  # c[i] = sum x[:i]
-    end = np.arange(m) + (n - 1) // 2 + 1  # the box of output i is x[end - n : end]
+    rows = np.arange(m) if at is None else np.flatnonzero(_mask(at, m))
+    end = rows + (n - 1) // 2 + 1  # the box of output i is x[end - n : end]
     lo, hi = np.maximum(end - n, 0), np.minimum(end, m)
     return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
@@ -738,10 +763,12 @@ def _literature(series, t, driven, contact_window, static, contact_threshold, wa
     felt = env = low = math.nan
     if wall_distance is not None and contact.any():
         felt, env = transparency(q_m, tau_op, q_s, tau_env, wall_distance, static, params)
-        lp = {k: _lowpass(t, np.asarray(series[k]), 1.0) for k in ("q_m", "tau_op", "q_s")}
-        lp_env = _lowpass(t, tau_env, 1.0)
+        # the low-passed signals at the contact samples only (all that the stiffness reads)
+        lp = {k: _lowpass(t, np.asarray(series[k]), 1.0, contact)
+              for k in ("q_m", "tau_op", "q_s")}  # fmt: skip
+        lp_env = _lowpass(t, tau_env, 1.0, contact)
         lf_felt, lf_env = transparency(lp["q_m"], lp["tau_op"], lp["q_s"], lp_env,
-                                       wall_distance, contact, params)  # fmt: skip
+                                       wall_distance, None, params)  # fmt: skip
         low = lf_felt / lf_env if lf_env and math.isfinite(lf_env) else math.nan
     out["felt_stiffness"], out["environment_stiffness"] = felt, env
     out["transparency_static"] = felt / env if env and math.isfinite(env) else math.nan

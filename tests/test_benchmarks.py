@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib
 import itertools
 import json
@@ -184,6 +185,24 @@ def test_canonical_sharing() -> None:
     assert common.canonical(p) == p
     assert common.canonical(Play("case1.1", "pd", 0, (0.0, 0.0))) == Play("case1.1", "pd", 0, 0.0)
     assert set(SUMMARY_KEYS) <= set(paper.COLUMNS)
+
+
+def test_predictive_pd_auto_under_loss_is_the_max_run() -> None:
+    """Any loss makes the channel asymmetric, so 'auto' resolves to 'max': canonical() runs
+    the two specs once; simulated apart (per-env path) they give the same metrics."""
+    from teleop_gym.runner import run_config
+
+    Play = common.Play
+    lossy = Play("case1.2", "predictive_pd", 1, 0.2, 1.0, "numpy", 6.0, 0.02,
+                 ("gilbert_elliott", 0.2, 50.0))  # fmt: skip
+    as_max = dataclasses.replace(lossy, compensation="max")
+    assert common.canonical(lossy) == common.canonical(as_max) == as_max
+    no_loss = dataclasses.replace(lossy, loss=0.0)
+    assert common.canonical(no_loss) == no_loss  # 'measured' on a symmetric channel
+    a, b = (run_config(common.play_config(p), p.seed, delay_free_partner=False).metrics
+            for p in (lossy, as_max))  # fmt: skip
+    assert math.isfinite(a["rms_coordination_error"])
+    assert repr(a) == repr(b)
 
 
 def _fake_clock(step: float):
