@@ -81,7 +81,9 @@ class Play:
     alone, ``coupling`` the factor on Kp and Kd, ``kd`` a further factor on Kd (0.01: a
     nearly position-only coupling), ``wall_stiffness`` (N/m; None: the default) and
     ``operator_stiffness`` the factor on the scripted operator's stiffness K (its damping B
-    scales by its square root: the same damping ratio)."""
+    scales by its square root: the same damping ratio); ``tuning`` ``"paper"`` or
+    ``"common"``, the common tuning rule (:func:`teleop_gym.control.common_tuning`: the same
+    delay-free static stiffness for every scheme)."""
 
     scenario: str
     controller: str
@@ -98,6 +100,7 @@ class Play:
     kd: float = 1.0
     wall_stiffness: float | None = None
     operator_stiffness: float = 1.0
+    tuning: str = "paper"
 
     def delay_spec(self) -> Any:
         delay = self.delay
@@ -263,7 +266,7 @@ def play_config(p: Play, controller: Any = None):
     return TeleopConfig.make(
         p.scenario, controller=_controller(p.controller) if controller is None else controller,
         delay=p.delay_spec(), backend=p.backend, gains=gains, duration=p.duration,
-        compensation=p.compensation,
+        compensation=p.compensation, tuning=p.tuning,
         operator_kwargs=operator or None, **wall,
     )  # fmt: skip
 
@@ -446,7 +449,7 @@ def _label(p: Play) -> str:
 
 
 _KNOBS = {"compensation": "auto", "bbar": 1.0, "coupling": 1.0, "kd": 1.0,
-          "wall_stiffness": None, "operator_stiffness": 1.0}  # fmt: skip
+          "wall_stiffness": None, "operator_stiffness": 1.0, "tuning": "paper"}  # fmt: skip
 
 
 def play_duration(p: Play) -> float:

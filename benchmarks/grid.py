@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from teleop_gym import checks
-from teleop_gym.control import Controller
+from teleop_gym.control import Controller, common_tuning, coupling_stiffness
 from teleop_gym.metrics import OUTCOME_KEYS, OUTCOMES, SUMMARY_KEYS, outcome
 
 from . import report
@@ -84,6 +84,14 @@ ROWS = {
     "wave_matched": ("wave_matched", "auto"),
 }
 GRID_CONTROLLERS = tuple(ROWS)
+# The common tuning rule (teleop_gym.control.common_tuning): every scheme's coupling gives the
+# operator the same delay-free static stiffness, eq (40)'s Kp. A row whose scheme the rule
+# changes (the wave schemes: b) gets a row '<row>_common' over the grid's cells; the others
+# meet the rule with the paper's gains, so their paper row is their common row (COMMON_ROWS).
+TUNED_ROWS = {f"{r}_common": r for r, (c, _) in ROWS.items() if common_tuning(c)}
+COMMON_ROWS = tuple(f"{r}_common" if f"{r}_common" in TUNED_ROWS else r for r in ROWS)
+ALL_ROWS = (*GRID_CONTROLLERS, *TUNED_ROWS)
+RULE_TOLERANCE = 0.1  # relative: a row meets the rule if its felt stiffness is within 10 %
 PASSIVE = ("wave", "wave_matched", "tdpa", "pd_damping")  # the passivity-based schemes
 # Loss cells: name -> Play.loss (gilbert_elliott: long-run rate, mean burst in 1 ms packets;
 # packet_rate: one packet in `every` sent).
@@ -181,14 +189,20 @@ class GridConfig:
     ladder: tuple[float, ...] = LADDER
     boundary_seeds: int = 2
     durations: tuple[tuple[str, float], ...] = field(default=())  # s; () the whole protocols
+    # the common tuning rule's rows (TUNED_ROWS) and the loss cells they run (every grid cell
+    # of those losses, with the rows' delay-free runs; no boundaries)
+    tuned: tuple[str, ...] = tuple(TUNED_ROWS)
+    tuned_losses: tuple[str, ...] = tuple(LOSSES)
 
     def __post_init__(self) -> None:
         for rt in self.round_trips:
             checks.positive("round trip", rt, "s")
         for t in self.ladder:
             checks.positive("ladder delay", t, "s")
-        for p in self.losses:
+        for p in (*self.losses, *self.tuned_losses):
             checks.choice("loss", p, tuple(LOSSES))
+        for r in self.tuned:
+            checks.choice("tuned row", r, tuple(TUNED_ROWS))
         for p in self.profiles:
             checks.choice("profile", p, PROFILES)
         for t in self.tasks:
@@ -217,6 +231,8 @@ QUICK = GridConfig(
     controllers=("predictive_pd", "predictive_pd_max", "pd", "wave"),
     settings=("paper", "bbar_0.1", "wall_1e5"),
     ladder=(0.1, 0.55),
+    tuned=("wave_common",),
+    tuned_losses=("none",),
 )
 
 
@@ -244,19 +260,24 @@ def cells(cfg: GridConfig) -> list[tuple[str, str, float, str]]:
 
 def _play(row: str, task: str, seed: int, delay: Any, loss: Any, cfg: GridConfig,
           knobs=()) -> Play:  # fmt: skip
-    controller, compensation = ROWS[row]
+    tuning = "common" if row in TUNED_ROWS else "paper"
+    controller, compensation = ROWS[TUNED_ROWS.get(row, row)]
     return replace(
         Play(TASKS[task], controller, seed, delay, 1.0, "numpy", cfg.duration(task), NOISE_STD,
-             loss, compensation),
+             loss, compensation, tuning=tuning),
         **dict(knobs),
     )  # fmt: skip
 
 
 def plays(cfg: GridConfig, controller: str) -> list[tuple[tuple, Play]]:
     """``(key, play)`` of one row over the grid, its delay-free cells and the boundary
-    settings; ``key`` is :data:`CELL_KEYS` + (seed,)."""
+    settings; ``key`` is :data:`CELL_KEYS` + (seed,). A common tuning row
+    (:data:`TUNED_ROWS`): the grid's cells of ``cfg.tuned_losses`` and its delay-free runs."""
+    tuned = controller in TUNED_ROWS
     out = []
     for task, profile, rt, loss in cells(cfg):
+        if tuned and loss not in cfg.tuned_losses:
+            continue
         for seed in range(cfg.seeds):
             p = _play(controller, task, seed, delay_spec(profile, rt), LOSSES[loss], cfg)
             out.append((("grid", controller, task, "paper", profile, rt, loss, seed), p))
@@ -265,7 +286,7 @@ def plays(cfg: GridConfig, controller: str) -> list[tuple[tuple, Play]]:
             p = _play(controller, task, seed, 0.0, 0.0, cfg)
             out.append((("delay_free", controller, task, "paper", "constant", 0.0, "none", seed),
                         p))  # fmt: skip
-    for setting in (s for s in SETTINGS if s.name in cfg.settings):
+    for setting in (s for s in SETTINGS if s.name in cfg.settings and not tuned):
         for task in (t for t in setting.tasks if t in cfg.tasks):
             for t in cfg.ladder:
                 for seed in range(cfg.boundary_seeds):
@@ -290,7 +311,7 @@ def _row(key: tuple, metrics: dict[str, Any], duration: float) -> dict[str, Any]
 
 def run(cfg: GridConfig, workers: int, progress: bool = True) -> tuple[list[dict], list]:
     """Every row over the grid and the boundaries: the run rows and the failures."""
-    keyed = [kp for c in cfg.controllers for kp in plays(cfg, c)]
+    keyed = [kp for c in (*cfg.controllers, *cfg.tuned) for kp in plays(cfg, c)]
     results, _ = run_plays([p for _, p in keyed], workers, progress=progress, series=False)
     from ._common import canonical, play_duration
 
@@ -332,7 +353,7 @@ def evaluate(
     from ._common import play_config, play_duration
 
     cfg = cfg or GridConfig()
-    if not isinstance(name, str) or not name or name in GRID_CONTROLLERS:
+    if not isinstance(name, str) or not name or name in ALL_ROWS:
         raise ValueError(f"name must be a new, non-empty label, actual value: {name!r}")
     if not (isinstance(controller, Controller) or callable(controller)):
         raise ValueError(f"controller must be a Controller or a factory, actual: {controller!r}")
@@ -604,6 +625,126 @@ def leaderboard_markdown(board: Sequence[dict[str, Any]], cfg: GridConfig | None
     return "\n".join(lines) + "\n"
 
 
+# --- the common tuning rule ----------------------------------------------------------------
+
+
+def _rule_parameters(row: str) -> dict[str, Any]:
+    """The scheme parameters a row runs with (:func:`~teleop_gym.control.common_tuning`'s for
+    a common row; {}: the gains of eq (40) and the scheme's published parameters)."""
+    if row not in TUNED_ROWS:
+        return {}
+    rule = common_tuning(ROWS[TUNED_ROWS[row]][0])
+    return dict(rule.get("wave") or rule.get("options") or {})
+
+
+def _published(scheme: str) -> dict[str, Any]:
+    """A scheme's own published parameters beside eq (40)'s gains (the paper rows')."""
+    from teleop_gym.control import WAVE_DEFAULTS, Gains
+    from teleop_gym.control.classics import DEFAULT_DAMPING
+
+    return {"wave": dict(WAVE_DEFAULTS), "wave_matched": {"b": tuple(np.diag(Gains().Bbar_m))},
+            "pd_damping": {"damping": DEFAULT_DAMPING}}.get(scheme, {})  # fmt: skip
+
+
+def tuning_table(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rule checked on the grid's own delay-free runs: per row, its scheme, tuning and
+    parameters, the delay-free static coupling stiffness the rule computes
+    (:func:`~teleop_gym.control.coupling_stiffness`, N m/rad per joint), the stiffness the
+    operator felt in the delay-free contact runs (``felt_stiffness``, N/m, mean with 95 %
+    interval over the seeds), its ratio to predictive PD's (the rule's reference: eq (40)'s
+    ``Kp``), whether that ratio is within :data:`RULE_TOLERANCE` of 1, and the delay-free
+    scores of both tasks."""
+    free = [r for r in rows if r["part"] == "delay_free"]
+    felt = {}
+    for r in free:
+        if r["task"] == "contact" and math.isfinite(r["felt_stiffness"]):
+            felt.setdefault(r["controller"], []).append(r["felt_stiffness"])
+    if "predictive_pd" not in felt:
+        return []
+    target = float(np.mean(felt["predictive_pd"]))
+    out = []
+    for row in (c for c in ALL_ROWS if c in felt):
+        scheme = ROWS[TUNED_ROWS.get(row, row)][0]
+        params = _rule_parameters(row)
+        k = coupling_stiffness(scheme, **params)
+        mean, lo, hi, _ = interval(felt[row])
+        scores = {task: [r[SCORES[task]] for r in free if r["controller"] == row
+                         and r["task"] == task] for task in TASKS}  # fmt: skip
+        shown = params or _published(scheme)
+        out.append({
+            "row": row, "scheme": scheme, "tuning": "common" if row in TUNED_ROWS else "paper",
+            "parameters": "; ".join(f"{n} = {' '.join(f'{v:g}' for v in vals)}"
+                                    for n, vals in shown.items()) or "eq (40)",
+            "coupling_stiffness_1": float(k[0]), "coupling_stiffness_2": float(k[1]),
+            "n": len(felt[row]), "felt_stiffness": mean, "felt_stiffness_ci_low": lo,
+            "felt_stiffness_ci_high": hi, "felt_ratio": mean / target,
+            "meets_rule": bool(abs(mean / target - 1.0) <= RULE_TOLERANCE),
+            "delay_free_free_score": float(np.mean(scores["free"])),
+            "delay_free_contact_score": float(np.mean(scores["contact"])),
+        })  # fmt: skip
+    return out
+
+
+TUNING_COLUMNS = ("row", "scheme", "tuning", "parameters", "coupling_stiffness_1",
+                  "coupling_stiffness_2", "n", "felt_stiffness", "felt_stiffness_ci_low",
+                  "felt_stiffness_ci_high", "felt_ratio", "meets_rule", "delay_free_free_score",
+                  "delay_free_contact_score")  # fmt: skip
+
+
+def common_markdown(board: Sequence[dict[str, Any]], table: Sequence[dict[str, Any]],
+                    cfg: GridConfig | None = None) -> str:  # fmt: skip
+    """The common tuning section of docs/grid.md: the rule checked on the delay-free runs and
+    the leaderboard of :data:`COMMON_ROWS`."""
+    cfg = cfg or GridConfig()
+    lines = [
+        "Generated by `python -m benchmarks.grid` from `benchmarks/results/grid_runs.csv`.",
+        "",
+        "**The rule, checked** (delay-free contact runs, case 1.2, "
+        f"{table[0]['n'] if table else 0} operators per row): `coupling` is the delay-free "
+        "static stiffness the rule computes per joint (N m/rad), `felt` the stiffness the "
+        "operator felt at the master against the 5000 N/m wall (N/m, mean [95 % CI]), `ratio` "
+        f"felt over predictive PD's; the rule holds within {RULE_TOLERANCE:.0%} where it says "
+        "yes. Delay-free scores: free motion `rms_position_error_free` (rad), contact "
+        "`rms_force_error_contact` (N m).",
+        "",
+        "| row | tuning | parameters | coupling (N m/rad) | felt (N/m) | ratio | holds | "
+        "delay-free free | delay-free contact |",
+        "|---|---|---|---|---|---:|---|---:|---:|",
+    ]
+    for t in table:
+        lines.append(
+            f"| `{t['row']}` | {t['tuning']} | {t['parameters']} | "
+            f"{t['coupling_stiffness_1']:.4g}, {t['coupling_stiffness_2']:.4g} | "
+            f"{t['felt_stiffness']:.4g} [{t['felt_stiffness_ci_low']:.4g}, "
+            f"{t['felt_stiffness_ci_high']:.4g}] | {t['felt_ratio']:.3f} | "
+            f"{'yes' if t['meets_rule'] else '**no**'} | {_g(t['delay_free_free_score'])} | "
+            f"{_g(t['delay_free_contact_score'])} |"
+        )
+    losses = ", ".join(cfg.tuned_losses)
+    rts = ", ".join(f"{r:g}" for r in cfg.round_trips)
+    names = ", ".join(f"`{r}`" for r in COMMON_ROWS)
+    lines += [
+        "",
+        f"**Leaderboard under the common rule**: the rows {names} "
+        f"over the cells the common rows ran (round trip {rts} s x loss cells "
+        f"{losses} x constant and time-varying delay; {cfg.seeds} operators per cell), ranked "
+        "as the leaderboard above (mean rank, 95 % bootstrap interval over the seeds, places "
+        "shared where intervals overlap).",
+        "",
+        "| task | place | controller | mean rank [95 % CI] | cells | stable | degraded | "
+        "oscillating | growing | diverged | median score | median delay's cost |",
+        "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in board:
+        lines.append(
+            f"| {r['task']} | {r['place']} | `{r['controller']}` | {r['mean_rank']:.2f} "
+            f"[{r['rank_ci_low']:.2f}, {r['rank_ci_high']:.2f}] | {r['cells']} | "
+            + " | ".join(str(r[o]) for o in OUTCOMES)
+            + f" | {_g(r['median_score'])} | {_g(r['median_delay_cost'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 # --- boundaries, Z-width, certificates -----------------------------------------------------
 
 
@@ -751,7 +892,10 @@ def findings(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     - ``certified_failures``: delay cells that Lemma 2 certifies where predictive PD
       oscillated, grew or diverged (the certificate is not a closed-loop stability boundary);
     - ``mode_cost``: per task, predictive PD's median score in ``max`` mode over ``auto`` mode
-      at 0 loss, and ``loss_cost``: ``max`` mode's median score at each loss over none."""
+      at 0 loss, and ``loss_cost``: ``max`` mode's median score at each loss over none.
+
+    Over the paper's rows: the common tuning rows (:data:`TUNED_ROWS`) are left out."""
+    rows = [r for r in rows if r["controller"] not in TUNED_ROWS]
     bounds = boundaries(rows)
     by = {(b["task"], b["setting"], b["controller"]): b for b in bounds}
     passive = []
@@ -1105,29 +1249,44 @@ def passivity_record(path: Path, cfg: GridConfig) -> dict[str, float]:
 
 _MARKERS = ("<!-- grid-leaderboard:start -->", "<!-- grid-leaderboard:end -->")
 _FINDINGS = ("<!-- grid-findings:start -->", "<!-- grid-findings:end -->")
+_COMMON = ("<!-- grid-common:start -->", "<!-- grid-common:end -->")
 # the documentation site's page of the grid, which shows the leaderboard between _MARKERS
 PAGE = Path(__file__).resolve().parent.parent / "docs" / "grid.md"
 
 
-def update_readme(page: Path, table: str, found: str | None = None) -> None:
-    """Put the leaderboard (and the findings) between the markers of ``page`` (:data:`PAGE`)."""
+def update_readme(page: Path, table: str, found: str | None = None,
+                  common: str | None = None) -> None:  # fmt: skip
+    """Put the leaderboard (and the findings, and the common tuning section) between the
+    markers of ``page`` (:data:`PAGE`)."""
     report.update_readme_section(page, _MARKERS, table, "grid-leaderboard")
     if found is not None:
         report.update_readme_section(page, _FINDINGS, found, "grid-findings")
+    if common is not None:
+        report.update_readme_section(page, _COMMON, common, "grid-common")
 
 
 # the files write_tables makes from grid_runs.csv alone (tests/test_grid.py rebuilds them)
 TABLE_FILES = ("grid.csv", "grid_leaderboard.csv", "grid.md", "grid_boundaries.csv",
-               "grid_zwidth.csv", "grid_certificates.csv")  # fmt: skip
+               "grid_zwidth.csv", "grid_certificates.csv", "grid_tuning.csv",
+               "grid_leaderboard_common.csv")  # fmt: skip
 
 
 def write_tables(out: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig) -> dict[str, Any]:
-    """Every table and figure made from the run rows; returns the findings and the texts."""
+    """Every table and figure made from the run rows; returns the findings and the texts.
+    The common tuning rows (:data:`TUNED_ROWS`) enter the cell table, the rule's check and
+    the common leaderboard only; every other table and figure is the paper rows'."""
     report.write_csv(out / "grid.csv", cell_table(rows), CELL_COLUMNS)
+    tuned = tuning_table(rows)
+    report.write_csv(out / "grid_tuning.csv", tuned, TUNING_COLUMNS)
+    common_rows = [r for r in rows if r["controller"] in COMMON_ROWS]
+    common = leaderboard(common_rows) if any(r["controller"] in TUNED_ROWS for r in rows) else []
+    report.write_csv(out / "grid_leaderboard_common.csv", common, LEADER_COLUMNS)
+    common_text = common_markdown(common, tuned, cfg)
+    rows = [r for r in rows if r["controller"] not in TUNED_ROWS]
     board = leaderboard(rows)
     report.write_csv(out / "grid_leaderboard.csv", board, LEADER_COLUMNS)
     table = leaderboard_markdown(board, cfg)
-    (out / "grid.md").write_text(table)
+    (out / "grid.md").write_text(table + "\n## Under the common tuning rule\n\n" + common_text)
     bounds = boundaries(rows)
     report.write_csv(out / "grid_boundaries.csv", bounds, BOUNDARY_COLUMNS)
     zw = zwidth(rows)
@@ -1137,7 +1296,7 @@ def write_tables(out: Path, rows: Sequence[dict[str, Any]], cfg: GridConfig) -> 
     text = findings_markdown(found, bounds)
     heatmaps(out / "fig_grid.png", rows, cfg)
     boundary_figure(out / "fig_boundaries.png", bounds, zw)
-    return {"findings": found, "table": table, "findings_text": text}
+    return {"findings": found, "table": table, "findings_text": text, "common_text": common_text}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1181,7 +1340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.tables_only:
         print(made["table"])
         if publish:
-            update_readme(PAGE, made["table"], made["findings_text"])
+            update_readme(PAGE, made["table"], made["findings_text"], made["common_text"])
         return 0
     mechanism = mechanism_figure(args.out / "fig_mechanism.png")
     mins = passivity_record(args.out / "fig_passivity.png", cfg)
@@ -1206,6 +1365,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "settings": {s.name: s.meaning for s in SETTINGS if s.name in cfg.settings},
                 "ladder_one_way_s": cfg.ladder,
                 "boundary_seeds": cfg.boundary_seeds,
+                "tuned_rows": {r: TUNED_ROWS[r] for r in cfg.tuned},
+                "tuned_losses": cfg.tuned_losses,
             },
             "findings": made["findings"],
             "mechanism": mechanism,
@@ -1219,7 +1380,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{time.perf_counter() - start:.0f} s; results in {args.out}"
     )
     if publish:
-        update_readme(PAGE, made["table"], made["findings_text"])
+        update_readme(PAGE, made["table"], made["findings_text"], made["common_text"])
     return 1 if failed else 0
 
 

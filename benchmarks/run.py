@@ -146,6 +146,9 @@ def results_readme(cfg: Config) -> str:
         "setting, controller) the largest one-way delay survived; per (controller, delay) the "
         "stiffest wall rendered; per delay cell Lemma 2, what it covers and predictive PD's "
         "outcomes |",
+        "| `grid_tuning.csv`, `grid_leaderboard_common.csv` | the common tuning rule (the same "
+        "delay-free static stiffness for every scheme) checked per row on its delay-free "
+        "contact runs; the leaderboard of the rule's rows |",
         "| `fig_grid.png`, `fig_boundaries.png`, `fig_mechanism.png`, `fig_passivity.png` | "
         "outcome maps per controller with the Lemma 2 cells outlined; boundaries and Z-width; "
         "one certified run that diverges; port and network energies of one contact run per "

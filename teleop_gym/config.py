@@ -23,7 +23,7 @@ from typing import Any
 from . import checks, defaults
 from .arm import ArmParams
 from .channel import make_channel
-from .control import COMPENSATION_MODES, Controller, Gains, make_controller
+from .control import COMPENSATION_MODES, TUNINGS, Controller, Gains, make_controller
 from .faults import FaultSet, make_faults
 from .scenarios import Scenario, get_scenario
 
@@ -44,6 +44,7 @@ class TeleopConfig:
     | `gains` | :class:`~teleop_gym.control.Gains` |
     | `theta_hat` | the controllers' initial parameter estimate (None: the nominal arm's) |
     | `compensation` | predictive PD's `"auto"`, `"measured"` or `"max"` |
+    | `tuning` | `"paper"`, or `"common"`: the common tuning rule (`control.common_tuning`) |
     | `master_params`, `slave_params` | the true plants (None: the URDF arm) |
     | `wall`, `wall_distance` | whether the wall exists; its face from the slave base, m |
     | `wall_stiffness`, `wall_damping`, `wall_friction` | N/m, N s/m, Coulomb coefficient |
@@ -61,6 +62,7 @@ class TeleopConfig:
     gains: Gains = field(default_factory=Gains)
     theta_hat: Any = None
     compensation: str = "auto"
+    tuning: str = "paper"
     master_params: ArmParams | None = None
     slave_params: ArmParams | None = None
     wall: bool = False
@@ -85,6 +87,7 @@ class TeleopConfig:
         gains: Any = None,
         theta_hat: Any = None,
         compensation: str = "auto",
+        tuning: str = "paper",
         master_params: Any = None,
         slave_params: Any = None,
         wall: bool | None = None,
@@ -121,6 +124,10 @@ class TeleopConfig:
                 f"actual value: {controller!r}"
             )
         checks.choice("compensation", compensation, COMPENSATION_MODES)
+        checks.choice("tuning", tuning, TUNINGS)
+        if tuning != "paper" and not isinstance(controller, str):
+            raise ValueError(f"tuning={tuning!r} applies to a controller by name, actual "
+                             f"controller: {controller!r}")  # fmt: skip
         noise = checks.nonnegative("operator_noise", operator_noise, "N m")
         op_kwargs = dict(operator_kwargs or {})
         if noise:
@@ -132,6 +139,7 @@ class TeleopConfig:
             gains=Gains.from_spec(gains),
             theta_hat=theta_hat,
             compensation=compensation,
+            tuning=tuning,
             master_params=_params("master_params", master_params),
             slave_params=_params("slave_params", slave_params),
             wall=sc.contact if wall is None else checks.boolean("wall", wall),
@@ -205,6 +213,7 @@ class TeleopConfig:
             compensation=self.compensation,
             rate_max=rate,
             delay_bounds=(channel.forward.t_max, channel.backward.t_max),
+            tuning=self.tuning,
         )
 
 

@@ -19,7 +19,7 @@ RESULTS = Path(grid.__file__).resolve().parent / "results"
 # a tiny grid for the mechanics: one task, one cell, no boundaries, the free motion cut to 4 s
 TINY = grid.GridConfig(round_trips=(0.2,), losses=("outages_200ms",), profiles=("varying",),
                        tasks=("free",), seeds=2, controllers=("pd", "tdpa"), settings=(),
-                       durations=(("free", 4.0),))  # fmt: skip
+                       durations=(("free", 4.0),), tuned=())  # fmt: skip
 
 
 def test_the_quick_grid_writes_every_table_and_regenerates_them_byte_for_byte(tmp_path) -> None:
@@ -33,8 +33,10 @@ def test_the_quick_grid_writes_every_table_and_regenerates_them_byte_for_byte(tm
     per_row = (len(grid.cells(q)) * q.seeds + len(q.tasks) * q.seeds
                + sum(len([t for t in s.tasks if t in q.tasks]) for s in grid.SETTINGS
                      if s.name in q.settings) * len(q.ladder) * q.boundary_seeds)  # fmt: skip
-    assert len(rows) == per_row * len(q.controllers)
-    assert {r["controller"] for r in rows} == set(q.controllers)
+    per_tuned = (len([c for c in grid.cells(q) if c[3] in q.tuned_losses]) * q.seeds
+                 + len(q.tasks) * q.seeds)  # fmt: skip
+    assert len(rows) == per_row * len(q.controllers) + per_tuned * len(q.tuned)
+    assert {r["controller"] for r in rows} == set(q.controllers) | set(q.tuned)
     assert {r["outcome"] for r in rows} <= set(grid.OUTCOMES)
     assert {r["duration_s"] for r in rows if r["part"] == "grid"} == {35.0, 42.0}  # whole
     for f in ("fig_grid.png", "fig_boundaries.png", "fig_mechanism.png", "fig_passivity.png"):
@@ -43,7 +45,7 @@ def test_the_quick_grid_writes_every_table_and_regenerates_them_byte_for_byte(tm
     assert grid.main(["--quick", "--out", str(out), "--tables-only"]) == 0
     for f, data in written.items():
         assert (out / f).read_bytes() == data, f
-    board = grid.leaderboard(rows)
+    board = grid.leaderboard([r for r in rows if r["controller"] in q.controllers])
     for task in q.tasks:
         ranks = [r["mean_rank"] for r in board if r["task"] == task]
         n = len(q.controllers)
@@ -207,7 +209,10 @@ def test_the_shipped_grid_runs_whole_protocols_and_every_cell(shipped) -> None:
     for r in shipped:
         assert r["duration_s"] == {"free": 35.0, "contact": 42.0}[r["task"]], r
     g = [r for r in shipped if r["part"] == "grid"]
-    assert len(g) == len(grid.cells(cfg)) * cfg.seeds * len(cfg.controllers)
+    tuned = len([c for c in grid.cells(cfg) if c[3] in cfg.tuned_losses]) * cfg.seeds
+    assert len(g) == (len(grid.cells(cfg)) * cfg.seeds * len(cfg.controllers)
+                      + tuned * len(cfg.tuned))  # fmt: skip
+    assert {r["controller"] for r in g} == set(cfg.controllers) | set(cfg.tuned)
     assert {r["outcome"] for r in shipped} <= set(grid.OUTCOMES)
 
 
@@ -220,6 +225,7 @@ def test_the_shipped_tables_are_what_the_runs_give(shipped, tmp_path) -> None:
     page = grid.PAGE.read_text()
     assert made["table"].strip() in page
     assert made["findings_text"].strip() in page
+    assert made["common_text"].strip() in page
 
 
 def test_a_passivity_based_scheme_survives_where_pd_or_predictive_pd_does_not(shipped) -> None:
@@ -245,7 +251,8 @@ def test_where_predictive_pd_is_best_is_what_the_cells_say(shipped) -> None:
     """The cells where predictive PD scores best (or none) are recomputed from the CSV: each
     listed cell is stable for it and its score is below every other row's there."""
     best = grid.findings(shipped)["predictive_best"]
-    cells = [c for c in grid.cell_table(shipped) if c["part"] == "grid"]
+    cells = [c for c in grid.cell_table(shipped) if c["part"] == "grid"
+             and c["controller"] in grid.GRID_CONTROLLERS]  # fmt: skip
     for b in best:
         here = [c for c in cells if (c["task"], c["profile"], c["round_trip_s"], c["loss"])
                 == (b["task"], b["profile"], b["round_trip_s"], b["loss"])]  # fmt: skip
@@ -254,3 +261,74 @@ def test_where_predictive_pd_is_best_is_what_the_cells_say(shipped) -> None:
         others = [c["score"] for c in here if not c["controller"].startswith("predictive_pd")
                   and c["outcome"] not in grid.FAILED]  # fmt: skip
         assert all(mine["score"] < s for s in others if math.isfinite(s))
+
+
+# --- the common tuning rule -----------------------------------------------------------------
+
+
+def test_the_common_rule_gives_every_scheme_the_paper_stiffness_and_refuses_bad_input() -> None:
+    """:func:`common_tuning` inverts :func:`coupling_stiffness`: every scheme's delay-free
+    static stiffness is eq (40)'s Kp; the published wave parameters are 500 times stiffer;
+    the halves get the rule's b; bad input is named."""
+    import numpy as np
+
+    from teleop_gym.config import TeleopConfig
+    from teleop_gym.control import ALL_CONTROLLERS, Gains, common_tuning, coupling_stiffness
+
+    kp = np.diag(Gains().Kp)
+    for spec in ALL_CONTROLLERS:
+        rule = common_tuning(spec)
+        params = dict(rule.get("wave") or rule.get("options") or {})
+        assert coupling_stiffness(spec, **params) == pytest.approx(kp, rel=1e-12), spec
+    assert coupling_stiffness("wave") == pytest.approx((3001.0, 1000.3))  # b / dt + K_w
+    wave = make_controller("wave", tuning="common")
+    assert wave.master.b == pytest.approx((kp - (1.0, 0.3)) * 1e-3)
+    assert make_controller("wave_matched", tuning="common").slave.b == pytest.approx(kp * 1e-3)
+    assert make_controller("pd", tuning="common").master.gains.Kp == pytest.approx(Gains().Kp)
+    with pytest.raises(ValueError, match="tuning"):
+        make_controller("pd", tuning="equal")
+    with pytest.raises(ValueError, match="wave="):
+        make_controller("wave", tuning="common", wave={"b": (1.0, 1.0)})
+    with pytest.raises(ValueError, match="Controller object"):
+        make_controller(make_controller("pd"), tuning="common")
+    with pytest.raises(ValueError, match="Kp > K_w"):
+        common_tuning("wave", gains={"Kp": [0.5, 2.0]})
+    with pytest.raises(ValueError, match="tuning"):
+        TeleopConfig.make("case1.2", controller=make_controller("pd"), tuning="common")
+    with pytest.raises(ValueError, match="tuned row"):
+        grid.GridConfig(tuned=("pd_common",))
+
+
+def test_the_common_rule_holds_in_a_simulation() -> None:
+    """Delay-free case 1.2 (operator seed 1) on the engine: under the rule the wave schemes'
+    felt stiffness is predictive PD's within the rule's tolerance; with their published b it
+    is tens of times stiffer (the check fails if the rule's b does not reach the halves)."""
+    from benchmarks._common import NOISE_STD, Play, play_batch
+
+    plays = [Play("case1.2", c, 1, 0.0, 1.0, "numpy", None, NOISE_STD, tuning=t)
+             for c, t in (("predictive_pd", "paper"), ("wave", "common"),
+                          ("wave_matched", "common"), ("wave", "paper"))]  # fmt: skip
+    felt = [r["metrics"]["felt_stiffness"] for r in play_batch(plays, series=False)]
+    assert 10.0 < felt[0] < 1000.0  # N/m, finite and a spring
+    for f in felt[1:3]:
+        assert abs(f / felt[0] - 1.0) <= grid.RULE_TOLERANCE
+    assert felt[3] / felt[0] > 10.0
+
+
+def test_the_shipped_rule_check_and_common_leaderboard(shipped) -> None:
+    """From the shipped CSV: every row of the common leaderboard meets the rule (its
+    delay-free felt stiffness within 10 % of predictive PD's), the published wave rows do
+    not, and the common leaderboard ranks exactly those rows over the tuned rows' cells."""
+    table = {t["row"]: t for t in grid.tuning_table(shipped)}
+    assert set(grid.COMMON_ROWS) <= set(table)
+    for row in grid.COMMON_ROWS:
+        t = table[row]
+        assert t["n"] == grid.GridConfig().seeds and math.isfinite(t["felt_stiffness"])
+        assert abs(t["felt_ratio"] - 1.0) <= grid.RULE_TOLERANCE and t["meets_rule"], t
+    for row in grid.TUNED_ROWS.values():
+        assert table[row]["felt_ratio"] > 10.0 and not table[row]["meets_rule"]
+    board = grid.leaderboard([r for r in shipped if r["controller"] in grid.COMMON_ROWS])
+    assert {r["controller"] for r in board} == set(grid.COMMON_ROWS)
+    cfg = grid.GridConfig()
+    cells = len([c for c in grid.cells(cfg) if c[3] in cfg.tuned_losses]) // len(cfg.tasks)
+    assert all(r["cells"] == cells for r in board)

@@ -29,7 +29,14 @@ from .classics import (
     WaveIntegralHalf,
     pd_damping_condition,
 )
-from .couplings import COMPENSATION_MODES, PDHalf, PredictivePDHalf, WaveHalf, resolve_compensation
+from .couplings import (
+    COMPENSATION_MODES,
+    WAVE_DEFAULTS,
+    PDHalf,
+    PredictivePDHalf,
+    WaveHalf,
+    resolve_compensation,
+)
 from .gains import PAPER_E, Gains
 from .impedance import ImpedanceLayer
 from .residual import ResidualHalf, with_residual
@@ -62,6 +69,10 @@ __all__ = [
     "PredictivePDHalf",
     "SideView",
     "WaveHalf",
+    "TUNINGS",
+    "WAVE_DEFAULTS",
+    "common_tuning",
+    "coupling_stiffness",
     "make_controller",
     "resolve_compensation",
 ]
@@ -72,6 +83,83 @@ CLASSICS = ("pd_damping", "tdpa", "smith", "wave_matched")
 ALL_CONTROLLERS = CONTROLLERS + CLASSICS
 # the controllers the compiled kernel runs (teleop_gym.kernels.loop's kinds): every built-in one
 ENGINE_CONTROLLERS = ALL_CONTROLLERS
+# how a named controller's scheme parameters are chosen: "paper" (eq (40) and each scheme's
+# published defaults) or "common" (the common tuning rule, :func:`common_tuning`)
+TUNINGS = ("paper", "common")
+
+
+def coupling_stiffness(
+    spec: str, gains: Gains | dict | None = None, dt: float = DT, **params: Any
+) -> np.ndarray:
+    """The delay-free static stiffness (N m/rad per joint, length 2) of a scheme's coupling:
+    the torque per radian that the operator feels at the master while the slave is held, once
+    everything is at rest, on a channel of zero delay (a packet sent at tick ``k`` is used at
+    tick ``k``). ``params``: the scheme's own parameters (``b``, ``K_w``, ``damping``; default:
+    its published ones).
+
+    - ``predictive_pd``, ``delay_free``, ``pd``, ``tdpa``, ``smith``: ``Kp``. At rest the
+      ``Kd`` term, the passivity controller and the Smith model's correction vanish; the
+      predictions equal the states.
+    - ``pd_damping``: ``Kp`` (the local damping ``D`` acts on velocity only).
+    - ``wave``: ``K_w + b / dt``. With the slave held, the master's wave ``u(k) = sqrt(2b)
+      dq_md(k) - v(k - 1)`` and the slave's ``v(k) = -u(k - 1)`` give ``u(k) = sqrt(2b)
+      dq_md(k) + u(k - 2)``: ``u = sqrt(2b) dq / (2 dt)`` per radian moved, and the torque
+      ``sqrt(2b) u = b / dt`` per radian. With a one-way delay ``T`` the same argument gives
+      ``b / T``: the wave's stiffness falls with the delay (Niemeyer and Slotine's transmission
+      line behaves as a spring of stiffness ``b / T`` at low frequency).
+    - ``wave_matched``: ``b / dt`` (the same waves, no drift spring).
+    """
+    checks.choice("controller", spec, ALL_CONTROLLERS)
+    gains = Gains.from_spec(gains)
+    dt = checks.positive("dt", dt, "s")
+    kp = np.diag(gains.Kp).astype(float)
+    if spec == "wave":
+        checks.keys("wave parameters", params, ("b", "K_w"))
+        b = checks.positive_vector("wave impedance b", params.get("b", WAVE_DEFAULTS["b"]), 2,
+                                   "N m s/rad")  # fmt: skip
+        k_w = checks.nonnegative_vector("drift gain K_w", params.get("K_w", WAVE_DEFAULTS["K_w"]),
+                                        2, "N m/rad")  # fmt: skip
+        return k_w + b / dt
+    if spec == "wave_matched":
+        checks.keys("wave_matched parameters", params, ("b",))
+        b = params.get("b", np.diag(gains.Bbar_m))  # matched: b = Bbar (WaveIntegralHalf)
+        return checks.positive_vector("wave impedance b", b, 2, "N m s/rad") / dt
+    checks.keys(f"{spec} parameters", params, ("damping",) if spec == "pd_damping" else ())
+    return kp
+
+
+def common_tuning(spec: str, gains: Gains | dict | None = None, dt: float = DT) -> dict:
+    """The common tuning rule: every scheme's coupling is tuned so that, without delay, the
+    operator feels the same static stiffness, the paper's coupling ``Kp`` (eq (40): 6 and
+    2 N m/rad per joint), so that a comparison at a delay compares how each scheme handles the
+    delay, not how stiff it was made (:func:`coupling_stiffness` gives each scheme's
+    stiffness). Returns the scheme's parameters under the rule, the keywords of
+    :func:`make_controller` that set them (``{"wave": ...}`` or ``{"options": ...}``; ``{}``
+    where eq (40)'s gains and the scheme's defaults already meet the rule):
+
+    - ``predictive_pd``, ``delay_free``, ``pd``, ``tdpa``, ``smith``, ``pd_damping``: their
+      static stiffness is ``Kp`` already; nothing changes (each keeps its own damping: ``Kd``,
+      or ``D`` for PD + damping, which the rule leaves to the scheme).
+    - ``wave``: ``K_w`` kept, ``b = (Kp - K_w) dt`` per joint (needs ``Kp > K_w``); the
+      published ``b = (3, 1)`` is ``b / dt`` = 3000 and 1000 N m/rad, 500 times ``Kp``.
+    - ``wave_matched``: ``b = Kp dt`` (no longer matched to ``Bbar``).
+
+    ``gains``: the gains whose ``Kp`` is the target (None: eq (40)); ``dt`` the control tick
+    (s). The rule fixes the stiffness without delay only: a wave's ``b / T`` falls with the
+    delay, a PD's ``Kp`` does not."""
+    checks.choice("controller", spec, ALL_CONTROLLERS)
+    gains = Gains.from_spec(gains)
+    dt = checks.positive("dt", dt, "s")
+    kp = np.diag(gains.Kp).astype(float)
+    if spec == "wave":
+        k_w = np.array(WAVE_DEFAULTS["K_w"])
+        if not np.all(kp > k_w):
+            raise ValueError(f"the common tuning of 'wave' needs Kp > K_w = {k_w.tolist()} per "
+                             f"joint, actual Kp diagonal: {kp.tolist()}")  # fmt: skip
+        return {"wave": {"b": tuple((kp - k_w) * dt), "K_w": tuple(k_w)}}
+    if spec == "wave_matched":
+        return {"options": {"b": tuple(kp * dt)}}
+    return {}
 
 
 def make_controller(
@@ -85,6 +173,7 @@ def make_controller(
     symmetric: bool | None = None,
     delay_bounds: tuple[float, float] | None = None,
     options: dict | None = None,
+    tuning: str = "paper",
 ) -> Controller:
     """Build a controller by name, or pass a user's :class:`Controller` through.
 
@@ -105,11 +194,20 @@ def make_controller(
     ``{"damping": D}``; its gain condition is checked against ``delay_bounds = (T*_f, T*_b)``
     (s), stored as ``controller.gain_condition`` and warned about when it fails),
     ``"tdpa"``, ``"smith"`` and ``"wave_matched"`` (options ``{"b": ...}``).
+
+    ``tuning``: ``"paper"`` (the gains and each scheme's published parameters) or
+    ``"common"``, the common tuning rule (:func:`common_tuning`: the same delay-free static
+    stiffness for every scheme), which sets the wave schemes' ``b`` itself (``wave`` and
+    ``options`` must then be left out).
     """
     checks.choice("compensation", compensation, COMPENSATION_MODES)
+    checks.choice("tuning", tuning, TUNINGS)
     if symmetric is not None:
         checks.boolean("symmetric", symmetric)
     if isinstance(spec, Controller):
+        if tuning != "paper":
+            raise ValueError(f"tuning={tuning!r} applies to a controller by name, not to a "
+                             f"Controller object ({spec!r})")  # fmt: skip
         if symmetric is None:
             return spec
         return resolve_compensation(spec, bool(symmetric) or spec.zero_delay)
@@ -119,6 +217,14 @@ def make_controller(
             f"{spec!r}"
         )
     gains = Gains.from_spec(gains)
+    if tuning == "common":
+        if wave is not None or options:
+            raise ValueError(
+                f"tuning='common' sets {spec!r}'s parameters itself; leave out wave= and "
+                f"options=, actual values: wave={wave!r}, options={options!r}"
+            )
+        rule = common_tuning(spec, gains, dt)
+        wave, options = rule.get("wave"), rule.get("options")
     theta = _theta_per_side(theta_hat)
     if wave is not None and spec != "wave":
         raise ValueError(f"wave options given for controller {spec!r}; they apply to 'wave' only")

@@ -58,6 +58,8 @@ from .impedance import ImpedanceLayer, zoh
 __all__ = ["PDHalf", "PredictivePDHalf", "WaveHalf", "predictor_map", "resolve_compensation"]
 
 COMPENSATION_MODES = ("auto", "measured", "max")
+# WaveHalf's published parameters: wave impedance b (N m s/rad), drift gain K_w (N m/rad)
+WAVE_DEFAULTS = {"b": (3.0, 1.0), "K_w": (1.0, 0.3)}
 ASYMMETRIC_MEASURED_WARNING = (
     "compensation='measured' on a channel whose two directions do not carry the same delay "
     "(different delay profiles, or loss or jitter): the master feeds its predictor copy the "
@@ -401,8 +403,8 @@ class WaveHalf(_CouplingHalf):
         gains: Gains | None = None,
         theta_hat0=None,
         dt: float = DT,
-        b=(3.0, 1.0),
-        K_w=(1.0, 0.3),
+        b=WAVE_DEFAULTS["b"],
+        K_w=WAVE_DEFAULTS["K_w"],
         rate_max: float = 0.0,
     ) -> None:
         super().__init__(side, gains, theta_hat0, dt)
