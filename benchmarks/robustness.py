@@ -33,13 +33,15 @@ from teleop_gym.config import TeleopConfig, build_system
 from teleop_gym.control import CONTROLLERS
 from teleop_gym.operator import Phase
 from teleop_gym.parallel import failures, run_tasks
+from teleop_gym.runner import growth_window
 from teleop_gym.scenarios import get_scenario
 from teleop_gym.system import Unstable
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DT = defaults.DT  # s, the control tick
 
-# (approach end, push end) s; retract takes 1 s, release 5.5 s (the final error needs 5 s).
+# (approach end, push end) s; retract takes 1 s, release 6.5 s (the final error needs 5 s, the
+# outcome's residual motion the last 2 x metrics.RESIDUAL_WINDOW = 6 s after the release).
 TIMINGS = {"full": (3.0, 11.0), "quick": (2.0, 6.0)}
 
 
@@ -97,17 +99,17 @@ LONG_RUN_FAULTS = [
 
 
 def scenario_for(mode: str):
-    """Paper case 1.2 shortened: approach, push, retract (1 s), release (5 s)."""
+    """Paper case 1.2 shortened: approach, push, retract (1 s), release (6.5 s)."""
     a, p = TIMINGS[mode]
     phases = (
         Phase("approach", 0.0, a, "approach"),
         Phase("push", a, p, "push"),
         Phase("retract", p, p + 1.0, "retract"),
-        Phase("release", p + 1.0, p + 6.5, "release"),
+        Phase("release", p + 1.0, p + 7.5, "release"),
     )
     return get_scenario(
         "case1.2",
-        duration=p + 6.5,
+        duration=p + 7.5,
         phases=phases,
         driven_window=(0.0, p + 1.0),
         t_release=p + 1.0,
@@ -161,9 +163,12 @@ def run_case(controller: str, fault: str, spec: list, mode: str, seed: int = 0) 
             window=sc.driven_window,
             t_release=sc.t_release if not reason else None,
             contact_window=sc.contact_window,
+            growth_window=growth_window(sc, float(series["t"][-1])),
         )
         row.update(s)
         row["stable"] = bool(s["stable"]) and not reason
+    # the grid's classifier (docs/grid.md): a run that stopped or raised is diverged
+    row["outcome"] = metrics.outcome(row, contact=True) if row["stable"] else "diverged"
     ctrl = system.controller
     stale = sum(h.info().get("stale_packets", 0.0) for h in (ctrl.master, ctrl.slave))
     row["stale_packets"] = int(stale)
@@ -235,10 +240,11 @@ def long_run(seconds: float, seed: int = 0) -> dict:
 # ---------------------------------------------------------------------------- report
 
 COLUMNS = (
-    "controller", "fault", "stable", "reason", "rms_coordination_error", "coord_ratio",
-    "final_coordination_error", "static_force_reflection_error", "rms_deviation_from_nominal",
-    "max_abs_X", "time_on_stop_master", "time_on_stop_slave", "min_stop_margin",
-    "stale_packets", "lost_packets", "max_packet_age_s", "wall_s",
+    "controller", "fault", "stable", "reason", "outcome", "rms_coordination_error",
+    "coord_ratio", "final_coordination_error", "static_force_reflection_error",
+    "rms_deviation_from_nominal", "max_abs_X", "time_on_stop_master", "time_on_stop_slave",
+    "min_stop_margin", "stale_packets", "lost_packets", "max_packet_age_s",
+    "rms_force_error_contact", "rms_force_contact", *metrics.OUTCOME_KEYS, "wall_s",
 )  # fmt: skip
 
 
@@ -283,7 +289,13 @@ def write_report(rows: list[dict], long: dict, mode: str, seconds: float, out: P
         "delay `case1` (T* = 0.35 s), numpy plant, seed 0, one run per cell: "
         "one run is not a benchmark.",
         "",
-        "## Survival (stable = bounded, finite, no exception)",
+        "## Survival and outcome",
+        "",
+        "`yes` = bounded, finite, no exception; in brackets the run's outcome by the grid's "
+        "classifier (`teleop_gym.metrics.outcome`, docs/grid.md: `stable`, `degraded` = the "
+        "RMS force error in contact reaches the RMS wall torque, `oscillating` = still moving "
+        "back and forth after release, `growing` = the `|X|` envelope doubles over the push, "
+        "`diverged`), from the measures in `robustness.csv`.",
         "",
         "| fault | " + " | ".join(controllers) + " |",
         "|---|" + "---|" * len(controllers),
@@ -292,7 +304,10 @@ def write_report(rows: list[dict], long: dict, mode: str, seconds: float, out: P
         cells = []
         for c in controllers:
             r = by[(c, fault)]
-            cells.append("yes" if r["stable"] else f"**no** ({r['reason']})")
+            if r["stable"]:
+                cells.append(f"yes ({r['outcome']})")
+            else:
+                cells.append(f"**no** ({r['outcome']}: {r['reason']})")
         lines.append(f"| {fault} | " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -304,8 +319,9 @@ def write_report(rows: list[dict], long: dict, mode: str, seconds: float, out: P
         "`stale` = packets older than the halves' T* history; `lost` = packets lost on the "
         "links (faults included); `age` = largest packet age seen (s).",
         "",
-        "| controller | fault | coord | ratio | final | force | dev | stale | lost | age |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| controller | fault | outcome | coord | ratio | final | force | dev | stale | lost "
+        "| age |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in controllers:
         for fault in faults:
@@ -315,7 +331,8 @@ def write_report(rows: list[dict], long: dict, mode: str, seconds: float, out: P
                 "static_force_reflection_error", "rms_deviation_from_nominal",
                 "stale_packets", "lost_packets", "max_packet_age_s",
             )  # fmt: skip
-            lines.append(f"| {c} | {fault} | " + " | ".join(_fmt(r.get(k)) for k in keys) + " |")
+            lines.append(f"| {c} | {fault} | {r['outcome']} | "
+                         + " | ".join(_fmt(r.get(k)) for k in keys) + " |")  # fmt: skip
     lines += [
         "",
         "## Long run (memory)",

@@ -1,6 +1,7 @@
 # Robustness (issue 8): fault injection, input validation properties, memory, leaks, pickling.
 from __future__ import annotations
 
+import csv
 import gc
 import math
 import multiprocessing
@@ -14,8 +15,9 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import teleop_gym  # noqa: F401  (registers the ids)
+from teleop_gym import metrics
 from teleop_gym.channel import Link, make_channel
-from teleop_gym.control import Controller, make_controller
+from teleop_gym.control import CONTROLLERS, Controller, make_controller
 from teleop_gym.faults import (
     DelaySpike,
     FaultSet,
@@ -567,15 +569,44 @@ def test_report_smoke(tmp_path):
                             "quick"),
     ]  # fmt: skip
     assert all(r["stable"] for r in rows) and rows[1]["lost_packets"] > 0
+    # the grid's classifier on the run's own measures: the release is long enough for the
+    # residual motion (NaN would hide an oscillation) and the push for the growth window
+    for r in rows:
+        assert math.isfinite(r["residual_motion"]) and math.isfinite(r["growth_ratio"])
+        assert r["outcome"] == metrics.outcome(r, contact=True) == "stable"
     long = robustness.long_run(8.0)
     robustness.write_report(rows, long, "quick", 1.0, tmp_path)
     text = (tmp_path / "robustness.md").read_text()
-    assert "| outage | yes |" in text and "Long run" in text
-    assert (tmp_path / "robustness.csv").read_text().count("\n") == 3
+    assert "| outage | yes (stable) |" in text and "Long run" in text
+    assert "| pd | outage | stable |" in text
+    with open(tmp_path / "robustness.csv", newline="") as f:
+        written = list(csv.DictReader(f))
+    assert [r["outcome"] for r in written] == ["stable", "stable"]
     with pytest.raises(SystemExit):
         robustness.main(["--jobs", "0"])
     with pytest.raises(SystemExit):
         robustness.main(["--long-run-s", "nan"])
+
+
+def test_shipped_report_outcomes_recompute_from_its_measures():
+    """Every row of the shipped robustness.csv carries the outcome that the grid's classifier
+    gives its own measures, and the markdown report shows it per controller and fault."""
+    from benchmarks import robustness
+
+    with open(robustness.RESULTS / "robustness.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    text = (robustness.RESULTS / "robustness.md").read_text()
+    assert len(rows) == len(robustness.faults_for("full")) * len(CONTROLLERS)
+    for r in rows:
+        m = {k: (r[k] == "True") if k == "stable" else float(r[k] or "nan")
+             for k in ("stable", "max_abs_X", "rms_force_error_contact", "rms_force_contact",
+                       *metrics.OUTCOME_KEYS)}  # fmt: skip
+        if m["stable"]:
+            # every measure the classifier reads is there (a NaN would pass as 'stable')
+            assert all(math.isfinite(m[k]) for k in m if k != "stable"), r
+        want = metrics.outcome(m, contact=True) if m["stable"] else "diverged"
+        assert r["outcome"] == want in metrics.OUTCOMES, r
+        assert f"| {r['controller']} | {r['fault']} | {r['outcome']} |" in text
 
 
 @pytest.mark.parametrize(
