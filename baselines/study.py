@@ -1582,7 +1582,8 @@ def grid_report(learned: list[dict], out_dir: Path, training: dict,
     ``grid-learned`` section of ``pages``."""
     from benchmarks import grid
 
-    builtin = grid.load_runs()
+    # the paper's rows (the common tuning rule's rows rank in the grid's own second board)
+    builtin = [r for r in grid.load_runs() if r["controller"] in grid.GRID_CONTROLLERS]
     verdicts = grid_verdicts(learned, builtin, training)
     summary = grid_summary(verdicts, learned)
     keys = {(r["part"], r["task"], r["setting"], r["profile"], r["round_trip_s"], r["loss"],
