@@ -101,6 +101,8 @@ UNSUPPORTED = (
 )
 
 
+_ROW_PROFILES = (ConstantDelay, SinusoidalDelay, RandomSmoothDelay, TriangleDelay, TraceDelay)
+_ROW_LOSSES = (BernoulliLoss, GilbertElliottLoss, PacketRate)  # (the kernel's; not subclasses)
 _U = 4096  # variates per stream held in the kernel's ring
 _BLOCK = 1024  # variates drawn from a generator at a time (channel._BLOCK)
 _CHUNK = 1024  # ticks per kernel call of a long run (variates are fed between calls)
@@ -368,9 +370,10 @@ class BatchEngine:
         self._pack_operator(L, e, system.operator)
         for l, link in enumerate((system.forward, system.backward)):
             self._pack_link(L, e, l, link)
-        width = slice(L.P_LINK + L.PROF, L.P_LINK + L.PROF + L.PROFILE_WIDTH)
+        width = slice(L.P_LINK + L.PROF, L.P_LINK + L.PROF + L._cr.PROFILE_W)
         other = slice(width.start + L.PLINK_W, width.stop + L.PLINK_W)
-        pi[L.Q_PROF_SAME] = int(pi[L.Q_PROF] == pi[L.Q_PROF + 1] != L.TRACE
+        kind, other_kind = (pi[L.Q_LINK + l * L._cr.QL_W + L._cr.QL_PROF] for l in range(2))
+        pi[L.Q_PROF_SAME] = int(kind == other_kind != L._cr.TRACE
                                 and np.array_equal(pf[width], pf[other]))  # fmt: skip
         task = {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(
             system_task(self.configs[e]), L.TASK_NONE
@@ -398,79 +401,30 @@ class BatchEngine:
         return cached[1]
 
     def _pack_link(self, L, e: int, l: int, link) -> None:
-        f, st, pf, pi = self.F[e], self.I[e], self.PF[e], self.PI[e]
+        """Link ``l``'s own rows (its profile's and loss model's) into env ``e``'s blocks, and
+        what is left of its variates' blocks into the env's rings."""
         if type(link).__name__ != "Link":
             raise Unsupported(UNSUPPORTED.format(what=f"a wrapped link ({type(link).__name__})"))
-        profile = link.profile
-        pb = L.P_LINK + l * L.PLINK_W
-        p = pf[pb + L.PROF : pb + L.PROF + L.PROFILE_WIDTH]
-        if type(profile) is ConstantDelay:
-            pi[L.Q_PROF + l] = L.CONSTANT
-            p[0] = profile.delay
-        elif type(profile) is SinusoidalDelay:
-            pi[L.Q_PROF + l] = L.SINUSOID
-            p[:4] = (profile.mean, profile.amplitude, profile.omega, profile.phase)
-        elif type(profile) is RandomSmoothDelay:
-            pi[L.Q_PROF + l] = L.SMOOTH
-            terms = profile._terms
-            if 4 + 3 * len(terms) > L.PROFILE_WIDTH:
-                raise ValueError(
-                    f"a smooth random delay of {len(terms)} terms: the batched engine holds at "
-                    f"most {(L.PROFILE_WIDTH - 4) // 3}"
-                )
-            p[:4] = (profile._centre, profile.t_min, profile.t_max, len(terms))
-            for i, term in enumerate(terms):
-                p[4 + 3 * i : 7 + 3 * i] = term
-        elif type(profile) is TriangleDelay:
-            pi[L.Q_PROF + l] = L.TRIANGLE
-            p[:4] = (profile.t_min, profile._range, profile.rate_max, profile.phase)
-        elif type(profile) is TraceDelay:
-            pi[L.Q_PROF + l] = L.TRACE
-            n = len(profile._times)
-            pi[L.Q_TRACE_N + l] = n
-            table = self.trace_table[e, l]
-            table[:] = 0.0
-            table[0, :n] = profile._times
-            table[1, :n] = profile._delays
-            table[2, : n - 1] = profile._slopes
-        else:
+        profile, loss = link.profile, link.loss
+        if type(profile) not in _ROW_PROFILES:
             raise Unsupported(UNSUPPORTED.format(what=f"a delay profile {type(profile).__name__}"))
-        pf[pb + L.BOUND] = link._profile_bound
-        pf[pb + L.JITTER] = link.jitter
-        fb = L.F_LINK + l * L.LINK_W
-        f[fb + L.HORIZON] = -math.inf
-        f[fb + L.DELAY] = math.nan
-        ib = L.I_LINK + l * L.ILINK_W
-        st[ib + L.HELD_STAMP] = -1
-        loss = link.loss
-        streams = self._streams[e][l]
-        streams[0] = streams[1] = None
-        if loss is None:
-            pi[L.Q_LOSS + l] = L.NO_LOSS
-        elif type(loss) is BernoulliLoss:
-            pi[L.Q_LOSS + l] = L.BERNOULLI
-            pf[pb + L.LOSS] = loss.p
-            streams[0] = loss._u
-        elif type(loss) is GilbertElliottLoss:
-            pi[L.Q_LOSS + l] = L.GILBERT
-            pf[pb + L.LOSS : pb + L.LOSS + 4] = (loss.p_gb, loss.p_bg, loss.loss_good,
-                                                 loss.loss_bad)  # fmt: skip
-            st[ib + L.BAD] = int(loss._bad)
-            streams[0] = loss._u
-        elif type(loss) is PacketRate:
-            pi[L.Q_LOSS + l] = L.PACKET_RATE
-            pf[pb + L.LOSS] = loss.every
-            st[ib + L.BAD] = loss._count
-        else:
+        if loss is not None and type(loss) not in _ROW_LOSSES:
             raise Unsupported(UNSUPPORTED.format(what=f"a loss model {type(loss).__name__}"))
-        if link.jitter:
-            streams[1] = link._jitter_u
+        C = L._cr
+        fb, ib = L.F_LINK + l * L.LINK_W, L.I_LINK + l * L.ILINK_W
+        pb, qb = L.P_LINK + l * L.PLINK_W, L.Q_LINK + l * C.QL_W
+        pf, pi, st = self.PF[e, pb : pb + C.PL_W], self.PI[e, qb : qb + C.QL_W], self.I[e, ib:]
+        link.write_row(self.F[e, fb : fb + C.LF_W], st, pf)
+        profile.write_row(pf[C.PL_PROF : C.PL_PROF + C.PROFILE_W], pi, self.trace_table[e, l])
+        streams = self._streams[e][l]
+        streams[:] = [None, link._jitter if link.jitter else None]
+        if loss is not None:
+            loss.write_row(pf, pi, st)
+            streams[0] = loss._variates
         self._in_use[e, l] = (streams[0] is not None, streams[1] is not None)
-        for stream, uniforms in enumerate(streams):
-            if uniforms is not None:  # what is left of the block the generator drew last
-                left = list(uniforms._it)
-                uniforms._it = iter(left)  # (the link's own stream stays as it was)
-                self._feed(e, l, stream, np.array(left, dtype=float))
+        for stream, variates in enumerate(streams):
+            if variates is not None:  # what is left of the block the generator drew last
+                self._feed(e, l, stream, variates.left())
 
     def _pack_operator(self, L, e: int, operator) -> None:
         """The operator's own rows into env ``e``'s (``ImpedanceOperator.write_row``)."""
@@ -819,9 +773,7 @@ class CompiledTick:
         else:
             l = 0 if name == "forward" else 1
             link = system._forward if l == 0 else system._backward
-            ib = L.I_LINK + l * L.ILINK_W
-            link.n_sent = int(st[ib + L.N_SENT])
-            link.n_lost = int(st[ib + L.N_LOST])
+            link.read_counters(st[L.I_LINK + l * L.ILINK_W :])
 
 
 _TICK = _SideView = _Packet = None  # bound on first use (numba loads then)

@@ -1,5 +1,5 @@
 # Delay profiles, packet loss and jitter, and the two-way packet channel between master and slave.
-"""The communication channel of a bilateral teleoperator (pure numpy, no physics).
+"""The communication channel of a bilateral teleoperator (no physics).
 
 A :class:`DelayProfile` gives the delay ``T(t)`` (seconds) experienced by a packet that is
 received at time ``t``; it declares its bounds ``T*`` (``t_max``) and ``T+`` (``rate_max``)
@@ -42,12 +42,10 @@ A :class:`Channel` is two links, ``forward`` (master -> slave) and ``backward``
 
 from __future__ import annotations
 
-import bisect
 import copy
 import csv
 import math
 import os
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +56,7 @@ import numpy as np
 from . import checks
 from ._spec import build
 from .defaults import DT
+from .kernels import channel_row as _kc
 
 __all__ = [
     "DT",
@@ -83,6 +82,25 @@ __all__ = [
 
 _TOL = 1e-9  # s; arrival and bound tolerance, far below one tick
 _BLOCK = 1024  # uniform variates drawn from the generator at a time
+_RING = 2 * _BLOCK  # the variates a row's own ring holds (a tick reads 2 at most)
+_KC = None  # kernels.channel, loaded on the first call of a link's kernel
+
+
+def _k():
+    """:mod:`teleop_gym.kernels.channel`, the links' kernels (numba loads with it: on first
+    use, not when the scenarios build their channels at import)."""
+    global _KC
+    if _KC is None:
+        from .kernels import channel
+
+        _KC = channel
+    return _KC
+
+
+# the profile row of a delay the caller gives the link's kernel (kind -1), and the packet
+# ring of a link that has sent nothing yet
+_GIVEN = (np.zeros(1), np.full(_kc.QL_W, -1, np.int64), np.zeros((1, _kc.TR_W, 1)))
+_EMPTY = np.zeros((1, 1, 2))
 
 
 def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
@@ -93,21 +111,31 @@ def _spawn(rng: np.random.Generator, n: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in np.random.SeedSequence(entropy).spawn(n)]
 
 
-class _Uniforms:
-    """Uniform variates on [0, 1) served one at a time from blocks (no per-call numpy work)."""
+class _Variates:
+    """Uniform variates on [0, 1) of stream ``stream`` of a kernel row (a loss model's or a
+    link's): drawn from ``rng`` in blocks of ``_BLOCK`` into the row's ring ``ub[0, stream]``,
+    whose read and write counts are the row's ``st[LS_UREAD + stream]``,
+    ``st[LS_UWRITE + stream]``; the kernel reads them one at a time."""
 
-    __slots__ = ("_it", "_rng")
+    __slots__ = ("_rng", "_st", "_stream", "_ub")
 
-    def __init__(self, rng: np.random.Generator) -> None:
-        self._rng = rng
-        self._it = iter(())
+    def __init__(self, rng: np.random.Generator, st: np.ndarray, ub: np.ndarray, stream: int):
+        self._rng, self._st, self._ub, self._stream = rng, st, ub, stream
+        st[_kc.LS_UREAD + stream] = st[_kc.LS_UWRITE + stream] = 0
 
-    def next(self) -> float:
-        try:
-            return next(self._it)
-        except StopIteration:
-            self._it = iter(self._rng.random(_BLOCK).tolist())
-            return next(self._it)
+    def need(self, n: int) -> None:
+        """At least ``n`` unread variates in the ring (a block drawn where fewer are)."""
+        st, w = self._st, _kc.LS_UWRITE + self._stream
+        if st[w] - st[_kc.LS_UREAD + self._stream] < n:
+            size = self._ub.shape[2]
+            self._ub[0, self._stream, (st[w] + np.arange(_BLOCK)) % size] = self._rng.random(_BLOCK)
+            st[w] += _BLOCK
+
+    def left(self) -> np.ndarray:
+        """The unread variates, in order (a copy: the ring stays as it is)."""
+        st, s = self._st, self._stream
+        read = np.arange(st[_kc.LS_UREAD + s], st[_kc.LS_UWRITE + s])
+        return self._ub[0, s, read % self._ub.shape[2]]
 
 
 # --- delay profiles ---------------------------------------------------------------------
@@ -137,16 +165,67 @@ class DelayProfile:
         return None
 
 
-class ConstantDelay(DelayProfile):
+class _RowProfile(DelayProfile):
+    """A built-in profile: its parameters are a row of :mod:`teleop_gym.kernels.channel`
+    (``_pf``, ``_pi``, ``_table``, written from :meth:`_row` at construction, at :meth:`reset`
+    and when a public attribute is assigned), and ``T(t)`` is the kernel's ``delay`` of it."""
+
+    _KIND: int
+
+    def _row(self) -> list[float]:
+        """The profile's float parameters (its kind's, as ``kernels.channel`` lays them out)."""
+        raise NotImplementedError
+
+    def _write(self) -> None:
+        pf = np.array(self._row(), dtype=float)
+        pi = np.zeros(_kc.QL_W, dtype=np.int64)
+        pi[_kc.QL_PROF] = self._KIND
+        trace = getattr(self, "_trace", None)
+        if trace is None:
+            trace = np.zeros((1, _kc.TR_W, 1))
+        pi[_kc.QL_TRACE_N] = trace.shape[2]
+        object.__setattr__(self, "_pf", pf)
+        object.__setattr__(self, "_pi", pi)
+        object.__setattr__(self, "_table", trace)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+        if name[0] != "_" and "_pf" in self.__dict__:
+            self._write()
+
+    def __call__(self, t: float) -> float:
+        return _k().profile_delay(self._pf, self._pi, self._table, float(t))
+
+    def write_row(self, pf: np.ndarray, pi: np.ndarray, trace: np.ndarray) -> None:
+        """Copy the profile's row into a link's: ``pf`` its ``kernels.channel.PROFILE_W``
+        float parameters, ``pi`` its ``QL_W`` int parameters, ``trace`` its table (3, n)."""
+        if self._pf.size > pf.size:
+            raise ValueError(
+                f"a smooth random delay of {(self._pf.size - 4) // 3} terms: the batched engine "
+                f"holds at most {(_kc.PROFILE_W - 4) // 3}"
+            )
+        pf[:] = 0.0
+        pf[: self._pf.size] = self._pf
+        pi[_kc.QL_PROF] = self._pi[_kc.QL_PROF]
+        pi[_kc.QL_TRACE_N] = self._pi[_kc.QL_TRACE_N]
+        n = self._table.shape[2]
+        trace[:] = 0.0
+        trace[:, :n] = self._table[0]
+
+
+class ConstantDelay(_RowProfile):
     """``T(t) = delay`` seconds; ``t_max`` may be declared larger than ``delay``."""
+
+    _KIND = _kc.CONSTANT
 
     def __init__(self, delay: float, t_max: float | None = None) -> None:
         self.delay = checks.nonnegative("delay", delay, "s")
         self.t_max = checks.declared_bound("t_max", t_max, self.delay, _TOL)
         self.rate_max = 0.0
+        self._write()
 
-    def __call__(self, t: float) -> float:
-        return self.delay
+    def _row(self) -> list[float]:
+        return [self.delay]
 
     def _identity(self) -> tuple:
         return ("constant", self.delay)
@@ -155,12 +234,14 @@ class ConstantDelay(DelayProfile):
         return f"ConstantDelay({self.delay!r})"
 
 
-class SinusoidalDelay(DelayProfile):
+class SinusoidalDelay(_RowProfile):
     """``T(t) = mean + amplitude sin(omega t + phase)`` (s, rad/s, rad), as in the paper's cases.
 
     The bounds are ``T* = mean + |amplitude|`` and ``T+ = |amplitude omega|`` unless declared
     larger. With ``random_phase=True`` each :meth:`reset` draws the phase uniformly in [0, 2 pi).
     """
+
+    _KIND = _kc.SINUSOID
 
     def __init__(
         self,
@@ -188,6 +269,7 @@ class SinusoidalDelay(DelayProfile):
         self.rate_max = checks.rate_bound(
             "rate_max", checks.declared_bound("rate_max", rate_max, own_rate, _TOL)
         )
+        self._write()
 
     @classmethod
     def case1(cls) -> SinusoidalDelay:
@@ -203,8 +285,8 @@ class SinusoidalDelay(DelayProfile):
         if self.random_phase:
             self.phase = float(rng.uniform(0.0, 2 * math.pi))
 
-    def __call__(self, t: float) -> float:
-        return self.mean + self.amplitude * math.sin(self.omega * t + self.phase)
+    def _row(self) -> list[float]:
+        return [self.mean, self.amplitude, self.omega, self.phase]
 
     def _identity(self) -> tuple | None:
         if self.random_phase:
@@ -218,7 +300,7 @@ class SinusoidalDelay(DelayProfile):
         )
 
 
-class RandomSmoothDelay(DelayProfile):
+class RandomSmoothDelay(_RowProfile):
     """A smooth random delay in ``[t_min, t_max]`` with ``|dT/dt| <= rate_max``, for training.
 
     ``T(t) = c + sum_k a_k sin(w_k t + phi_k)`` with ``c = (t_min + t_max) / 2``, positive
@@ -235,6 +317,8 @@ class RandomSmoothDelay(DelayProfile):
     ``t_max=0.6`` and any ``rate_max`` from 0.6 up). Use :class:`TriangleDelay` to realise a
     given ``T+``.
     """
+
+    _KIND = _kc.SMOOTH
 
     def __init__(
         self,
@@ -269,15 +353,14 @@ class RandomSmoothDelay(DelayProfile):
         rate = float(np.sum(amplitudes * omegas))
         if rate > self.rate_max:
             omegas = omegas * (self.rate_max / rate)
-        self._centre = 0.5 * (self.t_min + self.t_max)
-        self._terms = list(zip(amplitudes.tolist(), omegas.tolist(), phases.tolist(), strict=True))
+        # the kernel's row: centre, range, count, then each term's (a_k, w_k, phi_k); the
+        # clamp to the range keeps the rate bound and removes rounding outside it
+        self._terms = np.stack([amplitudes, omegas, phases], axis=1).ravel().tolist()
+        self._write()
 
-    def __call__(self, t: float) -> float:
-        value = self._centre
-        for a, w, p in self._terms:
-            value += a * math.sin(w * t + p)
-        # Clamping to the range keeps the rate bound and removes rounding outside it.
-        return min(max(value, self.t_min), self.t_max)
+    def _row(self) -> list[float]:
+        centre = 0.5 * (self.t_min + self.t_max)
+        return [centre, self.t_min, self.t_max, float(self.n_terms), *self._terms]
 
     def __repr__(self) -> str:
         return (
@@ -286,7 +369,7 @@ class RandomSmoothDelay(DelayProfile):
         )
 
 
-class TriangleDelay(DelayProfile):
+class TriangleDelay(_RowProfile):
     """A triangle wave between ``t_min`` and ``t_max`` (s) with slope ``+-rate_max`` (s/s).
 
     ``T(t)`` rises from ``t_min`` at slope ``rate_max`` to ``t_max``, falls back at the same
@@ -297,6 +380,8 @@ class TriangleDelay(DelayProfile):
     ``T(t) = tri(t + phase)``; with ``random_phase=True`` each :meth:`reset` draws it uniformly
     over one period.
     """
+
+    _KIND = _kc.TRIANGLE
 
     def __init__(
         self,
@@ -320,18 +405,15 @@ class TriangleDelay(DelayProfile):
             )
         self.phase = checks.finite("phase", phase)
         self.random_phase = checks.boolean("random_phase", random_phase)
-        self._range = self.t_max - self.t_min
-        self.period = 2.0 * self._range / self.rate_max
+        self.period = 2.0 * (self.t_max - self.t_min) / self.rate_max
+        self._write()
 
     def reset(self, rng: np.random.Generator) -> None:
         if self.random_phase:
             self.phase = float(rng.uniform(0.0, self.period))
 
-    def __call__(self, t: float) -> float:
-        rise = (self.rate_max * (t + self.phase)) % (2.0 * self._range)  # in [0, 2 range)
-        if rise > self._range:
-            rise = 2.0 * self._range - rise
-        return self.t_min + rise
+    def _row(self) -> list[float]:
+        return [self.t_min, self.t_max - self.t_min, self.rate_max, self.phase]
 
     def _identity(self) -> tuple | None:
         if self.random_phase:
@@ -345,15 +427,17 @@ class TriangleDelay(DelayProfile):
         )
 
 
-class TraceDelay(DelayProfile):
+class TraceDelay(_RowProfile):
     """Replay of a recorded delay trace: ``delays[i]`` (s) at receive times ``times[i]`` (s).
 
     Linearly interpolated between samples, held constant before the first and after the last.
     Times must increase strictly; every segment's slope must be < 1 in magnitude (Assumption
     1). ``t_max`` and ``rate_max`` default to the trace's own maximum delay and slope. The
     sample spacing must be a multiple of the control tick (checked by :meth:`check_dt`).
-    Evaluation is O(1) amortised for increasing ``t`` (a cursor), O(log n) otherwise.
+    Evaluation is O(log n) (a bisection of the sample times).
     """
+
+    _KIND = _kc.TRACE
 
     def __init__(
         self,
@@ -409,8 +493,11 @@ class TraceDelay(DelayProfile):
         )
         self._times = times_arr.tolist()
         self._delays = delays_arr.tolist()
-        self._slopes = slopes.tolist()
-        self._cursor = 0
+        self._trace = np.zeros((1, _kc.TR_W, times_arr.size))  # the kernel's table
+        self._trace[0, _kc.TR_TIMES] = times_arr
+        self._trace[0, _kc.TR_DELAYS] = delays_arr
+        self._trace[0, _kc.TR_SLOPES, : slopes.size] = slopes
+        self._write()
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike, **bounds: float | None) -> TraceDelay:
@@ -464,20 +551,8 @@ class TraceDelay(DelayProfile):
                 f"{self._times[i + 1] - self._times[i]!r} s at t={self._times[i]!r} s"
             )
 
-    def __call__(self, t: float) -> float:
-        times = self._times
-        if t <= times[0]:
-            return self._delays[0]
-        if t >= times[-1]:
-            return self._delays[-1]
-        i = self._cursor
-        if not times[i] <= t < times[i + 1]:
-            if times[i + 1] <= t < times[min(i + 2, len(times) - 1)]:
-                i += 1
-            else:
-                i = bisect.bisect_right(times, t) - 1
-            self._cursor = i
-        return self._delays[i] + (t - times[i]) * self._slopes[i]
+    def _row(self) -> list[float]:
+        return []
 
     def _identity(self) -> tuple:
         return ("trace", tuple(self._times), tuple(self._delays))
@@ -597,25 +672,56 @@ class LossModel:
         raise NotImplementedError
 
 
-class BernoulliLoss(LossModel):
+class _RowLoss(LossModel):
+    """A built-in loss model: its parameters and state are a link row of
+    :mod:`teleop_gym.kernels.channel` (``_pf``, ``_pi``, ``_st``, its variates in ``_ub``),
+    and :meth:`lost` is the kernel's ``lost`` of it."""
+
+    _KIND: int
+    _DRAWS = 1  # variates one packet takes (0: none, no stream)
+
+    def _row(self, *params: float) -> None:
+        self._pf = np.zeros(_kc.PL_W)
+        self._pf[_kc.PL_LOSS : _kc.PL_LOSS + len(params)] = params
+        self._pi = np.zeros(_kc.QL_W, dtype=np.int64)
+        self._pi[_kc.QL_LOSS] = self._KIND
+        self._st = np.zeros(_kc.LS_W + 1, dtype=np.int64)
+        self._ub = np.zeros((1, 1, _RING))
+        self._variates: _Variates | None = None
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._st[:] = 0
+        self._variates = _Variates(rng, self._st, self._ub, 0)
+
+    def lost(self) -> bool:
+        if self._variates is not None:
+            self._variates.need(self._DRAWS)
+        return bool(_k().loss_lost(self._st, self._pf, self._pi, self._ub))
+
+    def write_row(self, pf: np.ndarray, pi: np.ndarray, st: np.ndarray) -> None:
+        """Copy the model's parameters and state into a link's blocks (its variates are the
+        engine's to copy: ``_variates.left()``)."""
+        pf[_kc.PL_LOSS : _kc.PL_LOSS + 4] = self._pf[_kc.PL_LOSS : _kc.PL_LOSS + 4]
+        pi[_kc.QL_LOSS] = self._pi[_kc.QL_LOSS]
+        st[_kc.LS_BAD] = self._st[_kc.LS_BAD]
+
+
+class BernoulliLoss(_RowLoss):
     """Each packet is lost independently with probability ``p`` in [0, 1)."""
+
+    _KIND = _kc.BERNOULLI
 
     def __init__(self, p: float) -> None:
         self.p = checks.probability("loss probability p", p)
         self.rate = self.p
+        self._row(self.p)
         self.reset(np.random.default_rng(0))
-
-    def reset(self, rng: np.random.Generator) -> None:
-        self._u = _Uniforms(rng)
-
-    def lost(self) -> bool:
-        return self._u.next() < self.p
 
     def __repr__(self) -> str:
         return f"BernoulliLoss(p={self.p!r})"
 
 
-class GilbertElliottLoss(LossModel):
+class GilbertElliottLoss(_RowLoss):
     """Bursty loss: a two-state (good/bad) Markov chain, one step per packet.
 
     ``p_gb`` and ``p_bg`` are the per-packet probabilities of moving good -> bad and
@@ -625,6 +731,8 @@ class GilbertElliottLoss(LossModel):
     reset is drawn from that stationary distribution. :meth:`from_rate` builds the Gilbert
     model from a loss rate and a mean burst length (packets).
     """
+
+    _KIND, _DRAWS = _kc.GILBERT, 2
 
     def __init__(
         self, p_gb: float, p_bg: float, loss_good: float = 0.0, loss_bad: float = 1.0
@@ -642,6 +750,7 @@ class GilbertElliottLoss(LossModel):
         self.rate = self.pi_bad * self.loss_bad + (1 - self.pi_bad) * self.loss_good
         if self.rate >= 1:
             raise ValueError(f"long-run loss rate must be < 1, actual value: {self.rate!r}")
+        self._row(self.p_gb, self.p_bg, self.loss_good, self.loss_bad)
         self.reset(np.random.default_rng(0))
 
     @classmethod
@@ -663,14 +772,10 @@ class GilbertElliottLoss(LossModel):
         return cls(p_gb=p_gb, p_bg=p_bg)
 
     def reset(self, rng: np.random.Generator) -> None:
-        self._u = _Uniforms(rng)
-        self._bad = self._u.next() < self.pi_bad
-
-    def lost(self) -> bool:
-        u = self._u.next
-        lost = u() < (self.loss_bad if self._bad else self.loss_good)
-        self._bad = u() >= self.p_bg if self._bad else u() < self.p_gb
-        return lost
+        super().reset(rng)  # the first variate draws the state, stationary
+        self._variates.need(1)
+        self._st[_kc.LS_UREAD] += 1
+        self._st[_kc.LS_BAD] = self._ub[0, 0, 0] < self.pi_bad
 
     def __repr__(self) -> str:
         return (
@@ -679,12 +784,14 @@ class GilbertElliottLoss(LossModel):
         )
 
 
-class PacketRate(LossModel):
+class PacketRate(_RowLoss):
     """A network slower than the tick: one packet in ``every`` is sent, the others never
     leave (they count as lost), so packets go out at ``1 / (every dt)`` Hz, 100 Hz for
     ``every=10`` at 1 kHz. Deterministic: the first packet after a reset goes, then every
     ``every``-th; the receiver holds the newest one in between (up to ``(every - 1) dt`` of
     extra delay, a zero-order hold at the packet rate)."""
+
+    _KIND, _DRAWS = _kc.PACKET_RATE, 0
 
     def __init__(self, every: int) -> None:
         self.every = checks.count("packet period every", every)
@@ -694,15 +801,11 @@ class PacketRate(LossModel):
                 f"actual value: {every!r}"
             )
         self.rate = 1.0 - 1.0 / self.every
-        self._count = 0
+        self._row(float(self.every))
+        self._st[:] = 0
 
     def reset(self, rng: np.random.Generator) -> None:  # noqa: ARG002 - deterministic
-        self._count = 0
-
-    def lost(self) -> bool:
-        count = self._count
-        self._count = count + 1 if count + 1 < self.every else 0
-        return count != 0
+        self._st[:] = 0  # no variates: the first packet after a reset goes
 
     def __repr__(self) -> str:
         return f"PacketRate(every={self.every!r})"
@@ -757,10 +860,12 @@ class Link:
     """One direction of the channel: delay ``profile``, optional ``loss`` and ``jitter``.
 
     ``jitter`` (s) is the bound of an extra delay drawn uniformly in ``[0, jitter]`` per packet.
-    ``t_max`` is the bound on the delay including jitter. Pending packets are kept in a deque
+    ``t_max`` is the bound on the delay including jitter. Pending packets are kept in a ring
     ordered by stamp with strictly increasing arrival keys (a packet overtaken by a newer
     one can never be the newest arrived, so it is dropped at once): at most
-    ``max_buffer = ceil(t_max / dt) + 2`` packets, O(1) amortised work per tick.
+    ``max_buffer = ceil(t_max / dt) + 2`` packets, O(1) amortised work per tick. The link's
+    per-tick math is :mod:`teleop_gym.kernels.channel`'s, run on the link's own row (the
+    batched engine runs the same on its env rows).
     ``n_sent`` and ``n_lost`` count packets since the last reset.
 
     :attr:`arrivals` is the list of every packet that arrived at the tick of the latest
@@ -782,19 +887,29 @@ class Link:
                 f"jitter {self.jitter!r} s) is too large to count in ticks of dt = {self.dt!r} s"
             )
         self.max_buffer = math.ceil(self.t_max / self.dt - _TOL) + 2
-        self._profile_bound = self.profile.t_max + _TOL
+        # the link's kernel row (kernels.channel): parameters, state, the packets' keys and
+        # stamps in a ring (their payloads in _payloads, by slot), the jitter's variates
+        self._pf = np.zeros(_kc.PL_W)
+        self._pf[_kc.PL_BOUND] = self.profile.t_max + _TOL
+        self._pf[_kc.PL_JITTER] = self.jitter
+        self._f = np.zeros(_kc.LF_W + 1)
+        self._st = np.zeros(_kc.LS_W + 1, dtype=np.int64)
+        self._buf = _EMPTY  # grown as packets are in flight (to max_buffer, which may be huge)
+        self._ub = np.zeros((1, 2, _RING))
+        self._payloads: list[np.ndarray | None] = []
         # Usable before the first reset, with independent loss and jitter streams.
         self.reset(np.random.default_rng(0), reset_profile=False)
 
     def _clear(self) -> None:
-        self._buffer: deque[tuple[float, int, np.ndarray]] = deque()
+        self._f[:] = 0.0
+        self._f[_kc.LF_HORIZON] = -math.inf
+        self._f[_kc.LF_DELAY] = math.nan
+        self._st[: _kc.LS_UREAD] = 0
+        self._st[_kc.LS_HELD_STAMP] = -1
         self._held: Packet | None = None
         self.arrivals: list[Packet] = []
         self._last_sent = -math.inf
         self._last_tick = -math.inf
-        self._horizon = -math.inf
-        self.n_sent = 0
-        self.n_lost = 0
 
     def reset(self, rng: np.random.Generator, reset_profile: bool = True) -> None:
         """Empty the link and reseed the profile, loss and jitter from children of ``rng``.
@@ -807,8 +922,32 @@ class Link:
             self.profile.reset(profile_rng)
         if self.loss is not None:
             self.loss.reset(loss_rng)
-        self._jitter_u = _Uniforms(jitter_rng)
+        self._jitter = _Variates(jitter_rng, self._st, self._ub, 1)
         self._clear()
+
+    @property
+    def n_sent(self) -> int:
+        """Packets sent since the last reset."""
+        return int(self._st[_kc.LS_N_SENT])
+
+    @property
+    def n_lost(self) -> int:
+        """Packets lost since the last reset."""
+        return int(self._st[_kc.LS_N_LOST])
+
+    def write_row(self, f: np.ndarray, st: np.ndarray, pf: np.ndarray) -> None:
+        """Copy the link's row into an engine's link blocks: float state, int state (all but
+        the variate rings' counts, which are the engine's), float parameters (the profile's
+        and the loss model's are theirs to write)."""
+        f[: _kc.LF_W] = self._f[: _kc.LF_W]
+        st[: _kc.LS_UREAD] = self._st[: _kc.LS_UREAD]
+        pf[_kc.PL_BOUND] = self._pf[_kc.PL_BOUND]
+        pf[_kc.PL_JITTER] = self._pf[_kc.PL_JITTER]
+
+    def read_counters(self, st: np.ndarray) -> None:
+        """Take the packet counts of an engine's link block ``st`` (its int state)."""
+        self._st[_kc.LS_N_SENT] = st[_kc.LS_N_SENT]
+        self._st[_kc.LS_N_LOST] = st[_kc.LS_N_LOST]
 
     def send(self, tick: int, payload: Any) -> None:
         """Send a copy of ``payload`` (a float vector) stamped with ``tick``."""
@@ -817,71 +956,79 @@ class Link:
                 f"send tick must increase, actual value: {tick!r} after {self._last_sent!r}"
             )
         self._last_sent = tick
-        self.n_sent += 1
-        if self.loss is not None and self.loss.lost():
-            self.n_lost += 1
-            return
-        data = np.array(payload, dtype=np.float64)
-        data.setflags(write=False)
-        buffer = self._buffer
-        key = tick * self.dt
-        if self.jitter:
-            key += self.jitter * self._jitter_u.next()
-            while buffer and buffer[-1][0] >= key:
-                buffer.pop()
-        if len(buffer) >= self.max_buffer:
-            # Only reached when receive() is not called every tick: keep memory bounded anyway.
-            self.receive(tick)
-        buffer.append((key, tick, data))
+        dropped = self.loss is not None and bool(self.loss.lost())
+        if not dropped:
+            if self.jitter:
+                self._jitter.need(1)
+            cap = len(self._payloads)
+            if self._st[_kc.LS_LEN] >= cap:
+                if cap < self.max_buffer:  # the ring grows as packets are in flight
+                    self._grow(min(max(2 * cap, 16), self.max_buffer))
+                else:  # only when receive() is not called every tick: memory stays bounded
+                    self.receive(tick)
+        slot = _k().link_send(self._st, self._pf, self._buf, self._ub, tick, self.dt, dropped)
+        if slot >= 0:
+            data = np.array(payload, dtype=np.float64)
+            data.setflags(write=False)
+            self._payloads[slot] = data
+
+    def _grow(self, cap: int) -> None:
+        """The packet ring (keys and stamps, payloads) at ``cap`` slots, its head at 0."""
+        n, head = int(self._st[_kc.LS_LEN]), int(self._st[_kc.LS_HEAD])
+        order = (head + np.arange(n)) % max(len(self._payloads), 1)
+        buf = np.zeros((1, cap, 2))
+        buf[0, :n] = self._buf[0, order]
+        self._payloads = [self._payloads[i] for i in order] + [None] * (cap - n)
+        self._buf = buf
+        self._st[_kc.LS_HEAD] = 0
 
     def receive(self, tick: int) -> Packet | None:
         """The newest packet arrived by ``tick`` (held until a newer one arrives), or None.
 
         Every packet that arrived at ``tick`` is in :attr:`arrivals`, in stamp order.
         """
-        arrivals = self.arrivals
-        if tick != self._last_tick:
-            horizon = self._advance(tick)
-            arrivals.clear()
-        else:
-            horizon = self._horizon
-        buffer = self._buffer
-        if buffer and buffer[0][0] <= horizon:
-            _, stamp, data = buffer.popleft()
-            packet = Packet(stamp, stamp * self.dt, data)
-            arrivals.append(packet)
-            while buffer and buffer[0][0] <= horizon:  # the delay shrank: more than one
-                _, stamp, data = buffer.popleft()
-                packet = Packet(stamp, stamp * self.dt, data)
-                arrivals.append(packet)
-            self._held = packet
-        return self._held
-
-    def _advance(self, tick: int) -> float:
-        """Move the arrival horizon ``t - T(t)`` to ``tick``, checking eq (3) on the way;
-        returns the new horizon."""
         if tick < self._last_tick:
             raise ValueError(
                 f"receive tick must not decrease, actual value: {tick!r} after {self._last_tick!r}"
             )
+        profile, f, st = self.profile, self._f, self._st
+        if tick == self._last_tick:  # the delay of this tick again
+            row, given = _GIVEN, f[_kc.LF_DELAY]
+        elif type(profile).__call__ is _RowProfile.__call__:
+            row, given = (profile._pf, profile._pi, profile._table), 0.0
+        else:  # a profile the kernel cannot run: called here
+            row, given = _GIVEN, float(profile(tick * self.dt))
+        n = _k().link_receive(f, st, self._pf, *row, self._buf, tick, self.dt, given)
+        if st[_kc.LS_STATUS]:
+            self._raise(tick)
+        if tick != self._last_tick:
+            self._last_tick = tick
+            self.arrivals.clear()
+        if n:
+            cap, head, dt = len(self._payloads), int(st[_kc.LS_HEAD]), self.dt
+            for j in range(head - n, head):
+                stamp = int(self._buf[0, j % cap, _kc.B_STAMP])
+                self._held = Packet(stamp, stamp * dt, self._payloads[j % cap])
+                self.arrivals.append(self._held)
+        return self._held
+
+    def _raise(self, tick: int) -> None:
+        """The error of the status the kernel set (eq (3) broken at ``tick``)."""
+        status = int(self._st[_kc.LS_STATUS])
+        self._st[_kc.LS_STATUS] = 0
         t = tick * self.dt
-        delay = self.profile(t)
-        if not 0.0 <= delay <= self._profile_bound:
+        if status == _kc.DELAY_RANGE:
             raise ValueError(
                 f"delay at t={t!r} s must be in [0, t_max={self.profile.t_max!r}] s, "
-                f"actual value: {delay!r}"
+                f"actual value: {float(self._f[_kc.LF_DELAY])!r}"
             )
-        horizon = t - delay + _TOL
-        if horizon < self._horizon - _TOL:
+        if status == _kc.DELAY_RATE:
             raise ValueError(
                 f"delay profile violates Assumption 1 (|dT/dt| < 1) at t={t!r} s: t - T(t) "
-                f"went back from {self._horizon - _TOL!r} to {horizon - _TOL!r} s"
+                f"went back from {float(self._f[_kc.LF_HORIZON]) - _TOL!r} to "
+                f"{float(self._f[_kc.LF_STATUS_V])!r} s"
             )
-        self._last_tick = tick
-        if horizon > self._horizon:
-            self._horizon = horizon
-            return horizon
-        return self._horizon
+        raise RuntimeError(f"link status {status} at tick {tick} (a bug: the ring's bound)")
 
     def delay(self, tick: int) -> float:
         """The nominal profile delay (s) at tick ``tick`` (without jitter)."""
@@ -890,7 +1037,7 @@ class Link:
     @property
     def buffer_len(self) -> int:
         """Packets in flight (sent, not lost, not yet arrived nor overtaken)."""
-        return len(self._buffer)
+        return int(self._st[_kc.LS_LEN])
 
     @property
     def max_age_ticks(self) -> int:

@@ -29,8 +29,8 @@ PARTS = ("single", "vector", "certificates")
 
 def _warm_single() -> None:
     """The per-env paths: ``gym.make`` on both plants, the compiled tick of the built-in
-    controllers and the Python tick (a controller object) with its impedance and operator
-    kernels."""
+    controllers and the Python tick (a controller object) with its impedance, operator and
+    link kernels."""
     import gymnasium as gym
     import numpy as np
 
@@ -51,6 +51,14 @@ def _warm_single() -> None:
     operator.torque(0.0, np.zeros(2), np.zeros(2))
     operator.noise(0.0)
     operator.reference_fn(0.0)
+    # the links' own entry points: a profile's T(t), a loss model's draw, send and receive
+    from teleop_gym.channel import Link
+
+    link = Link({"type": "triangle", "t_max": 0.1, "rate_max": 0.5}, loss=0.1, jitter=0.001)
+    link.delay(0)
+    for k in range(3):
+        link.send(k, np.zeros(2))
+        link.receive(k)
 
 
 def _warm_vector() -> None:

@@ -153,6 +153,49 @@ def test_sinusoid_returns_value_sent_at_t_minus_T_within_one_tick(name):
         assert packet.payload[0] == packet.stamp
 
 
+_FORMULAS = {  # T(t) of a profile spec, written here from its definition (not the kernel)
+    "case1": ("case1", lambda t: 0.25 + 0.1 * np.sin(t)),
+    "triangle": (
+        {"type": "triangle", "t_min": 0.05, "t_max": 0.35, "rate_max": 0.9, "phase": 0.1},
+        lambda t: 0.05 + 0.3 - np.abs((0.9 * (t + 0.1)) % 0.6 - 0.3),
+    ),
+    "trace": (
+        {"type": "trace", "times": [0.0, 1.0, 2.5, 4.0], "delays": [0.1, 0.4, 0.2, 0.3]},
+        lambda t: np.interp(t, [0.0, 1.0, 2.5, 4.0], [0.1, 0.4, 0.2, 0.3]),
+    ),
+}
+
+
+def _equation_stamps(formula, n: int) -> np.ndarray:
+    """The newest stamp arrived at each tick: the largest ``j`` with ``j dt <= t - T(t)``
+    (1e-9 s of tolerance), -1 before the first; away from the rounding boundaries only."""
+    t = np.arange(n) * DT
+    horizon = np.maximum.accumulate(t - formula(t) + 1e-9)
+    return np.where(horizon >= 0, np.floor(horizon / DT), -1).astype(int), horizon / DT % 1
+
+
+@pytest.mark.parametrize("name", sorted(_FORMULAS))
+def test_link_and_engine_hold_the_packet_the_arrival_equation_names(name):
+    """A packet sent at tick ``k`` arrives at the first tick ``t`` with ``t - T(t) >= k dt``
+    and the newest by stamp is held: the Python link and the compiled engine (the runner's
+    ``age_s``, the slave's forward link) both hold the stamp of the equation, ``T`` computed
+    here from each profile's formula, at every tick of a 5 s run (a triangle at T+ = 0.9)."""
+    from teleop_gym.runner import run_scenario
+
+    spec, formula = _FORMULAS[name]
+    n = 5000
+    expected, frac = _equation_stamps(formula, n)
+    clear = (frac > 1e-8) & (frac < 1 - 1e-8)  # not within rounding (1e-11 s) of a boundary
+    assert clear.mean() > 0.99
+    link_stamps = stamps(run_link(Link(spec), n))
+    np.testing.assert_array_equal(link_stamps[clear], expected[clear])
+    series = run_scenario("case1.1", "pd", delay=spec, backend="numpy", duration=n * DT,
+                          delay_free_partner=False).series  # fmt: skip
+    age = np.asarray(series["age_s"])
+    engine = np.where(np.isnan(age), -1, np.rint((series["t"] - np.nan_to_num(age)) / DT))
+    np.testing.assert_array_equal(engine[clear], expected[clear])
+
+
 def test_payload_is_copied_and_read_only():
     link = Link(0.0)
     payload = np.array([1.0, 2.0])

@@ -10,7 +10,9 @@ that could drift. Kernels are compiled on first use and cached on disk (``cache=
 The kernels: the analytic plant (joint stops, the soft wall with Coulomb friction), per env
 and batched (:func:`teleop_gym.kernels.plant.step_batch`); the adaptive impedance layer
 (:func:`teleop_gym.kernels.impedance.impedance_step`); the scripted operator, its references
-and noise (:func:`teleop_gym.kernels.operator.torque`); and the whole closed-loop tick of the
-built-in pieces (operator, halves, channel, plant, rewards) in :mod:`teleop_gym.kernels.loop`,
-which the batched engine and the per-env system's compiled tick both run (design section 15).
+and noise (:func:`teleop_gym.kernels.operator.torque`); a link of the channel, its delay
+profiles, loss models, jitter and packet ring (:mod:`teleop_gym.kernels.channel`); and the
+whole closed-loop tick of the built-in pieces (operator, halves, channel, plant, rewards) in
+:mod:`teleop_gym.kernels.loop`, which the batched engine and the per-env system's compiled
+tick both run (design section 15).
 """

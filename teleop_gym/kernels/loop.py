@@ -8,9 +8,10 @@ gives ``tau_op``, each half emits its packet, the two links carry them (delay pr
 jitter, newest packet held), each half acts on its side's view and the newest packet, and the
 plant steps (:func:`teleop_gym.kernels.plant.step_env`, the numpy plant's own kernel). The
 impedance layer is :func:`teleop_gym.kernels.impedance.impedance_step`, the per-env halves'
-own kernel, and the operator's :func:`teleop_gym.kernels.operator.torque`, the operator
-object's own. Parameters and every random draw come from a per-env system that the engine
-builds and resets in Python (:func:`teleop_gym.batch.pack`), so the engine parses no
+own kernel, the operator's :func:`teleop_gym.kernels.operator.torque`, the operator
+object's own, and the links' :mod:`teleop_gym.kernels.channel`, the Link objects' own.
+Parameters and every random draw come from a per-env system that the engine builds and
+resets in Python (:func:`teleop_gym.batch.pack`), so the engine parses no
 configuration and draws no random number of its own: the loss and jitter variates are the
 links' own generators' streams, copied into ring buffers between calls.
 
@@ -30,16 +31,18 @@ from numba import njit, prange, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from . import channel as _ch
+from . import channel_row as _cr
 from . import impedance as _imp
 from . import operator as _op
+from .channel import ring as _ring
+from .channel_row import DELAY_RANGE, DELAY_RATE, NO_VARIATES, OVERFLOW
 from .impedance import impedance_step_trig
 from .plant import SCRATCH, step_rows_trig, tip_trig
 from .plant import tip_jacobian as _tip
 from .plant import tip_jacobian_trig as _tip_trig
 
 PREDICTIVE, PD, WAVE, PD_DAMPING, TDPA, SMITH, WAVE_INT = 0, 1, 2, 3, 4, 5, 6
-CONSTANT, SINUSOID, SMOOTH, TRIANGLE, TRACE = 0, 1, 2, 3, 4
-NO_LOSS, BERNOULLI, GILBERT, PACKET_RATE = 0, 1, 2, 3
 ROLE_NONE, ROLE_RESIDUAL, ROLE_OPERATOR, ROLE_CONTROLLER = -1, 0, 1, 2
 ROLE_OPERATOR_TASK = 3  # the operator's action is a hand force on the master tip (N)
 # the side an agent acts on (role_side): the master, the slave, or both (two agents, an action
@@ -47,16 +50,9 @@ ROLE_OPERATOR_TASK = 3  # the operator's action is a hand force on the master ti
 SIDE_MASTER, SIDE_SLAVE, SIDE_BOTH = 0, 1, 2
 TASK_NONE, TASK_REACH, TASK_PRESS = 0, 1, 2
 # status of an environment: running, or why it stopped
-RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE, DELAY_RANGE, DELAY_RATE, NO_VARIATES, OVERFLOW = (
-    0,
-    1,
-    2,
-    3,
-    4,
-    5,
-    6,
-)
-TOL = 1e-9  # s, the links' arrival tolerance (channel._TOL)
+RUNNING, UNSTABLE_STATE, UNSTABLE_TORQUE = 0, 1, 2  # and the links' (kernels.channel): a delay
+# outside its range, a horizon that went back, a variate ring read empty, a full packet ring
+assert (DELAY_RANGE, DELAY_RATE, NO_VARIATES, OVERFLOW) == (3, 4, 5, 6)
 PAYLOAD = 7  # widest packet (the Smith predictor's slave: z_d, tau_ext, the stamp it used)
 PRED = 6  # predictive PD's packet: z_d, tau_ext
 # columns of a recorded tick (rec[e, i, :]), the runner's series
@@ -117,7 +113,8 @@ S_ZM, S_ZHAT = ZHAT, ZHAT + 4
 W_SENT, W_SENT_E, W_RX, W_RX_E = ZHAT, ZHAT + 2, ZHAT + 3, ZHAT + 5
 W_APPLIED, W_TAKEN = ZHAT + 6, INIT_OWN
 F_LINK = F_SIDE + 2 * SIDE_W
-HORIZON, HELD, DELAY, LINK_W = 0, 1, 8, 9  # within a link: horizon, held payload (7), delay
+# within a link: kernels.channel's float state (horizon, held payload (7), delay)
+HORIZON, HELD, DELAY, LINK_W = _cr.LF_HORIZON, _cr.LF_HELD, _cr.LF_DELAY, _cr.LF_W
 F_TAU_OP = F_LINK + 2 * LINK_W  # (2)
 F_TAU_REF = F_TAU_OP + 2  # (2, 2): each half's own torque
 F_TAU_OUT = F_TAU_REF + 4  # (2, 2): each side's torque after the agent's
@@ -129,7 +126,10 @@ NF = F_STATUS_V + 1
 I_K, I_STATUS, I_SIDE = 0, 1, 2
 OWN_NEWEST, REC_NEWEST, STALE, ISIDE_W = 0, 1, 2, 3
 I_LINK = I_SIDE + 2 * ISIDE_W
-HELD_STAMP, N_SENT, N_LOST, HEAD, LEN, BAD, UREAD, UWRITE, ILINK_W = 0, 1, 2, 3, 4, 5, 6, 8, 10
+# within a link: kernels.channel's int state (LS_*)
+HELD_STAMP, N_SENT, N_LOST, HEAD, LEN = _cr.LS_HELD_STAMP, _cr.LS_N_SENT, _cr.LS_N_LOST, 3, 4
+BAD, UREAD, UWRITE, ILINK_W = _cr.LS_BAD, _cr.LS_UREAD, _cr.LS_UWRITE, _cr.LS_W
+assert (HEAD, LEN) == (_cr.LS_HEAD, _cr.LS_LEN)
 I_OP = I_LINK + 2 * ILINK_W  # the operator's state (kernels.operator's OST_* block)
 NI = I_OP + _op.OST_W
 # PF, float parameters (N, NPF)
@@ -143,22 +143,17 @@ P_WKW = P_WSQRT2B + 2  # (2)
 P_WSCALE = P_WKW + 2
 P_DAMP = P_WB  # pd_damping's D (2) in the wave's b slots, which only WAVE uses
 P_LINK = P_WSCALE + 1
-PROFILE_WIDTH = 4 + 3 * 32  # a smooth random delay of up to 32 terms
-PROF, BOUND, JITTER, LOSS, PLINK_W = (
-    0,
-    PROFILE_WIDTH,
-    PROFILE_WIDTH + 1,
-    PROFILE_WIDTH + 2,
-    (PROFILE_WIDTH + 6),
-)
+# within a link: kernels.channel's float parameters (profile, bound, jitter, loss)
+PROF, BOUND, JITTER, LOSS, PLINK_W = _cr.PL_PROF, _cr.PL_BOUND, _cr.PL_JITTER, _cr.PL_LOSS, _cr.PL_W
 P_OP = P_LINK + 2 * PLINK_W  # the operator's parameters (kernels.operator's OPF_* block)
 P_TARGET = P_OP + _op.OPF_W  # (2)
 P_BOUND = P_TARGET + 2
 P_MASTER_L = P_BOUND + 1  # (2) the master's link lengths (m), for a tip-force operator
 NPF = P_MASTER_L + 2
 # PI, int parameters (N, NPI)
-Q_KIND, Q_MEASURED, Q_KMAX, Q_HLEN, Q_PROF, Q_LOSS, Q_TRACE_N = 0, 1, 2, 3, 4, 6, 8
-Q_OP = 10  # the operator's int parameters (kernels.operator's OPI_* block)
+Q_KIND, Q_MEASURED, Q_KMAX, Q_HLEN = 0, 1, 2, 3
+Q_LINK = 4  # the links' int parameters (kernels.channel's QL_* block, each)
+Q_OP = Q_LINK + 2 * _cr.QL_W  # the operator's int parameters (kernels.operator's OPI_* block)
 Q_TASK = Q_OP + _op.OPI_W
 Q_PROF_SAME = Q_TASK + 1  # 1: both links have one delay profile (computed once a tick)
 NPI = Q_PROF_SAME + 1
@@ -214,54 +209,8 @@ def _borrow(typingctx, arr):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _profile(pf, pi, trace, l, t):
-    """The delay (s) of link ``l`` at receive time ``t`` (channel.DelayProfile.__call__)."""
-    kind = pi[Q_PROF + l]
-    o = P_LINK + l * PLINK_W + PROF  # the profile's parameters pf[o : o + PROFILE_WIDTH]
-    if kind == CONSTANT:
-        return pf[o]
-    if kind == SINUSOID:
-        return pf[o] + pf[o + 1] * math.sin(pf[o + 2] * t + pf[o + 3])
-    if kind == SMOOTH:
-        value = pf[o]
-        for i in range(int(pf[o + 3])):
-            value += pf[o + 4 + 3 * i] * math.sin(pf[o + 5 + 3 * i] * t + pf[o + 6 + 3 * i])
-        return min(max(value, pf[o + 1]), pf[o + 2])
-    if kind == TRIANGLE:
-        span = pf[o + 1]
-        rise = (pf[o + 2] * (t + pf[o + 3])) % (2.0 * span)
-        if rise > span:
-            rise = 2.0 * span - rise
-        return pf[o] + rise
-    # TRACE: linear between samples (trace[l, 0]: times, 1: delays, 2: slopes), held outside
-    n = pi[Q_TRACE_N + l]
-    if t <= trace[l, 0, 0]:
-        return trace[l, 1, 0]
-    if t >= trace[l, 0, n - 1]:
-        return trace[l, 1, n - 1]
-    lo, hi = 0, n - 1  # times[lo] <= t < times[hi]
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if trace[l, 0, mid] <= t:
-            lo = mid
-        else:
-            hi = mid
-    return trace[l, 1, lo] + (t - trace[l, 0, lo]) * trace[l, 2, lo]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _ring(a, m):
-    """``a % m`` for ``m > 0`` (Python's, in ``[0, m)``): a compare and an add or subtract where
-    ``a`` is in ``[-m, 2 m)``, which every ring index of a tick is; a division otherwise. An
-    integer division costs some 40 cycles, and a tick took about a dozen."""
-    if a >= m:
-        if a < 2 * m:
-            return a - m
-        return a % m
-    if a < 0:
-        if a >= -m:
-            return a + m
-        return a % m
-    return a
+    """The delay (s) of link ``l`` at receive time ``t`` (kernels.channel.delay of its row)."""
+    return _ch.delay(pf, P_LINK + l * PLINK_W + PROF, pi, Q_LINK + l * _cr.QL_W, trace, l, t)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -272,102 +221,39 @@ def _row(kr, k, j, m):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _uniform(st, ub, l, stream):
-    """The next variate of link ``l``'s loss (0) or jitter (1) stream; NaN when exhausted."""
-    base = I_LINK + l * ILINK_W
-    i = st[base + UREAD + stream]
-    if i >= st[base + UWRITE + stream]:
-        st[I_STATUS] = NO_VARIATES
-        return math.nan
-    st[base + UREAD + stream] = i + 1
-    return ub[l, stream, i % ub.shape[2]]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _send(f, st, pf, pi, buf, ub, l, k, dt, work):
-    """Link ``l`` sends the packet in ``work[W_PAYLOAD]`` stamped ``k`` (channel.Link.send)."""
-    base = I_LINK + l * ILINK_W
-    pbase = P_LINK + l * PLINK_W
-    st[base + N_SENT] += 1
-    loss = pi[Q_LOSS + l]
-    if loss == BERNOULLI:
-        if _uniform(st, ub, l, 0) < pf[pbase + LOSS]:
-            st[base + N_LOST] += 1
-            return
-    elif loss == GILBERT:  # p_gb, p_bg, loss_good, loss_bad
-        bad = st[base + BAD] != 0
-        lost = _uniform(st, ub, l, 0) < (pf[pbase + LOSS + 3] if bad else pf[pbase + LOSS + 2])
-        u = _uniform(st, ub, l, 0)
-        st[base + BAD] = (u >= pf[pbase + LOSS + 1]) if bad else (u < pf[pbase + LOSS])
-        if lost:
-            st[base + N_LOST] += 1
-            return
-    elif loss == PACKET_RATE:  # one packet in `every` (pf LOSS) goes; BAD counts the ticks
-        count = st[base + BAD]
-        st[base + BAD] = count + 1 if count + 1 < pf[pbase + LOSS] else 0
-        if count != 0:
-            st[base + N_LOST] += 1
-            return
-    key = k * dt
-    cap = buf.shape[1]
-    head = st[base + HEAD]
-    jitter = pf[pbase + JITTER]
-    if jitter != 0.0:
-        key += jitter * _uniform(st, ub, l, 1)
-        while st[base + LEN] > 0 and buf[l, _ring(head + st[base + LEN] - 1, cap), 0] >= key:
-            st[base + LEN] -= 1
-    n = st[base + LEN]
-    if n >= cap:  # cannot happen when receive runs every tick (the buffer's bound)
-        st[I_STATUS] = OVERFLOW
-        return
-    slot = _ring(head + n, cap)  # (scalar indexing: no views of the shared arrays per tick)
-    buf[l, slot, 0] = key
-    buf[l, slot, 1] = k
-    for i in range(PAYLOAD):
-        buf[l, slot, 2 + i] = work[W_PAYLOAD, i]
-    st[base + LEN] = n + 1
+    """Link ``l`` sends the packet in ``work[W_PAYLOAD]`` stamped ``k``: its loss model's
+    draw and the send of kernels.channel on the link's blocks, then the payload into the slot
+    the packet took."""
+    so, po = I_LINK + l * ILINK_W, P_LINK + l * PLINK_W
+    dropped = _ch.lost(st, so, pf, po, pi, Q_LINK + l * _cr.QL_W, ub, l, I_STATUS)
+    slot = _ch.send(st, so, pf, po, buf, ub, l, k, dt, dropped, I_STATUS)
+    if slot >= 0:
+        for i in range(PAYLOAD):
+            buf[l, slot, _cr.B_PAYLOAD + i] = work[W_PAYLOAD, i]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, kr, dt, delay):
     """Link ``l`` at tick ``k`` (``kr``: its history row) with its profile's ``delay`` (s) at
-    ``t = k dt``: the arrival horizon and every packet that arrived, held newest-by-stamp
-    (channel.Link.receive); a receiving predictive half in ``"max"`` mode keeps each arrival by
-    stamp (PredictivePDHalf.deliver)."""
-    base = I_LINK + l * ILINK_W
-    fbase = F_LINK + l * LINK_W
-    t = k * dt
-    f[fbase + DELAY] = delay
-    if not (0.0 <= delay <= pf[P_LINK + l * PLINK_W + BOUND]):
-        st[I_STATUS] = DELAY_RANGE
-        f[F_STATUS_V] = delay
+    ``t = k dt``: kernels.channel's receive on the link's blocks, then a receiving predictive
+    half in ``"max"`` mode keeps each arrival by stamp (PredictivePDHalf.deliver)."""
+    so = I_LINK + l * ILINK_W
+    n = _ch.receive(f, F_LINK + l * LINK_W, st, so, pf, P_LINK + l * PLINK_W, buf, l, k * dt,
+                    delay, I_STATUS, F_STATUS_V)  # fmt: skip
+    if n == 0 or not (pi[Q_KIND] == PREDICTIVE and pi[Q_MEASURED] == 0):
         return
-    horizon = t - delay + TOL
-    if horizon < f[fbase + HORIZON] - TOL:
-        st[I_STATUS] = DELAY_RATE
-        f[F_STATUS_V] = horizon - TOL
-        return
-    if horizon > f[fbase + HORIZON]:
-        f[fbase + HORIZON] = horizon
-    else:
-        horizon = f[fbase + HORIZON]
     h = 1 - l  # the receiving side
-    keep = pi[Q_KIND] == PREDICTIVE and pi[Q_MEASURED] == 0
     length = pi[Q_HLEN]
     cap = buf.shape[1]
     newest = I_SIDE + h * ISIDE_W + REC_NEWEST
-    while st[base + LEN] > 0 and buf[l, st[base + HEAD], 0] <= horizon:
-        slot = st[base + HEAD]
-        stamp = np.int64(buf[l, slot, 1])
-        st[base + HELD_STAMP] = stamp
-        for i in range(PAYLOAD):
-            f[fbase + HELD + i] = buf[l, slot, 2 + i]
-        st[base + HEAD] = _ring(st[base + HEAD] + 1, cap)
-        st[base + LEN] -= 1
-        if keep and stamp > st[newest]:
+    for j in range(n):  # the arrivals, in stamp order: the ring slots before the head
+        slot = _ring(st[so + HEAD] - n + j, cap)
+        stamp = np.int64(buf[l, slot, _cr.B_STAMP])
+        if stamp > st[newest]:
             r = _row(kr, k, stamp, length)
             for i in range(PAYLOAD):
-                hist[h, r, H_REC + i] = buf[l, slot, 2 + i]
+                hist[h, r, H_REC + i] = buf[l, slot, _cr.B_PAYLOAD + i]
             rstamp[h, r] = stamp
             st[newest] = stamp
 
