@@ -30,6 +30,7 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import select
@@ -94,6 +95,7 @@ DEFAULT_MOVE = (0.12, -0.053)
 FLAG_LIMITED = 1  # feedback flag: the hand force was limited to max_force this tick
 FLAG_HELD = 2  # feedback flag: no new hand packet this tick, the newest one was held
 _DRAIN_MAX = 256  # datagrams read per tick at most (a flood cannot hold the tick)
+RECEIVE_BUFFER = 1 << 22  # bytes of a socket's receive buffer asked for (4 MiB)
 _NONE = 0xFFFFFFFF  # u32 "none" (an ack before any hand packet)
 
 
@@ -371,6 +373,10 @@ def _udp_socket(bind: tuple[str, int], what: str) -> socket.socket:
         sock.close()
         raise DeviceError(f"cannot {what} on {bind[0]}:{bind[1]}: {err.strerror or err}") from None
     sock.setblocking(False)
+    # room for seconds of 1 kHz packets (the kernel caps it at net.core.rmem_max): a reader
+    # that a busy host starves for a while reads them late instead of losing them
+    with contextlib.suppress(OSError):
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER)
     return sock
 
 
