@@ -350,7 +350,6 @@ def model_name(study: Study, seed: int) -> str:
 def train_models(study: Study, args: argparse.Namespace) -> list[Path]:
     """The study's models (paths without suffix), trained where missing or ``--retrain``;
     a study with ``models_from`` has those of the other study (trained there, not again)."""
-    from . import train
 
     models = Path(args.models_dir)
     if study.models_from is not None:
@@ -375,15 +374,23 @@ def train_models(study: Study, args: argparse.Namespace) -> list[Path]:
                     "--no-progress"]  # fmt: skip
             if args.timesteps:
                 argv += ["--timesteps", str(args.timesteps)]
-            if args.hyperparams:
-                argv += ["--hyperparams", args.hyperparams]
-            train.main(argv)
-            run = Path(args.log_dir) / name
-            shutil.copy(run / "model.zip", path.with_suffix(".zip"))
-            shutil.copy(run / "model.json", path.with_suffix(".json"))
-            _write_curve(run, models / f"{name}_curve.csv")
+            _train_and_ship(argv, args, name, path, models)
         paths.append(path)
     return paths
+
+
+def _train_and_ship(argv: list[str], args, name: str, path: Path, models: Path) -> None:
+    """Train with ``baselines.train`` (``argv``, plus ``--hyperparams`` if given) and ship the
+    run's model, card and learning curve beside ``path`` in ``models``."""
+    from . import train  # (SB3 and torch load on first use)
+
+    if args.hyperparams:
+        argv = [*argv, "--hyperparams", args.hyperparams]
+    train.main(argv)
+    run = Path(args.log_dir) / name
+    shutil.copy(run / "model.zip", path.with_suffix(".zip"))
+    shutil.copy(run / "model.json", path.with_suffix(".json"))
+    _write_curve(run, models / f"{name}_curve.csv")
 
 
 def _write_curve(run_dir: Path, out: Path, points: int = 100) -> None:
@@ -1287,7 +1294,6 @@ def annotate_grid_card(path: Path) -> dict:
 def train_grid_models(args: argparse.Namespace) -> list[Path]:
     """The grid residuals of ``--seeds`` (default :data:`GRID_SEEDS`), trained where not
     shipped (``--retrain``: again), at ``--timesteps`` (default :data:`GRID_TIMESTEPS`)."""
-    from . import train
 
     models = Path(args.models_dir)
     models.mkdir(parents=True, exist_ok=True)
@@ -1300,13 +1306,7 @@ def train_grid_models(args: argparse.Namespace) -> list[Path]:
                     str(seed), "--timesteps", str(args.timesteps or GRID_TIMESTEPS),
                     "--eval-freq", "65536", "--name", name, "--log-dir", args.log_dir,
                     "--no-progress"]  # fmt: skip
-            if args.hyperparams:
-                argv += ["--hyperparams", args.hyperparams]
-            train.main(argv)
-            run = Path(args.log_dir) / name
-            shutil.copy(run / "model.zip", path.with_suffix(".zip"))
-            shutil.copy(run / "model.json", path.with_suffix(".json"))
-            _write_curve(run, models / f"{name}_curve.csv")
+            _train_and_ship(argv, args, name, path, models)
         annotate_grid_card(path)
         paths.append(path)
     return paths
