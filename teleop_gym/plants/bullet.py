@@ -236,6 +236,10 @@ class TeleopSim:
         v = self._viewer
         v.configureDebugVisualizer(pybullet.COV_ENABLE_MOUSE_PICKING, 0)
         v.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+        # no shadow pass: a top view of planar arms needs none, and on a software renderer
+        # (Mesa under Xvfb) it was two thirds of each frame, which the GUI's input and
+        # viewer calls wait on (a keyboard session ran at 0.2x real time here, 0.6x without)
+        v.configureDebugVisualizer(pybullet.COV_ENABLE_SHADOWS, 0)
         self._view_bodies = (
             self._load_arm(master_params, self.master_base, v),
             self._load_arm(slave_params, self.slave_base, v),
