@@ -824,8 +824,12 @@ def tick_external(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, dt
     h, rs, b, u, lm = (_borrow(hist[0]), _borrow(rstamp[0]), _borrow(buf[0]), _borrow(ub[0]),
                        _borrow(lmat[0]))  # fmt: skip
     nz, tr, wb, act = _borrow(noise[0]), _borrow(trace[0]), _borrow(work), _borrow(action)
-    if not _control(f, st, pf, pi, h, rs, b, u, lm, nz, tr, dt, act, role, role_side, True,
-                    rb, 0, wb):  # fmt: skip
+    # `recording` and the record's row as plain bool and int64, not the literals True and 0:
+    # _control is compiled for the types of its arguments, and literals would make this a
+    # second specialisation of the whole tick beside _tick's (about 40 s of a cold compile)
+    recording, row = np.bool_(True), np.int64(0)
+    if not _control(f, st, pf, pi, h, rs, b, u, lm, nz, tr, dt, act, role, role_side,
+                    recording, rb, row, wb):  # fmt: skip
         return False
     ok = _account(f, st, pf, pi, _borrow(G), dt, False, wb[W_SPARE], True, rb, 0, wb)
     if rec.shape[2] >= N_REC + N_SNAP:  # what the caller's Tick needs beside the record
