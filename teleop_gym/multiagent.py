@@ -84,6 +84,18 @@ def _held(obs: np.ndarray) -> np.ndarray:  # (never called: an AgentHalf without
     raise AssertionError("an AgentHalf without a policy takes its action from command()")
 
 
+def _refuse_single_agent_keywords(kwargs: Mapping[str, Any], hint: str = "") -> None:
+    """A ValueError naming the keywords that choose the single env's one agent (``role``,
+    ``side``...): the two-agent envs have one agent per side."""
+    given = sorted(k for k in _SINGLE_AGENT_KEYWORDS if k in kwargs)
+    if given:
+        raise ValueError(
+            f"keyword(s) {given} choose the single env's one agent; the two-agent env has "
+            f"one agent per side, {list(AGENTS)}{hint}, actual value(s): "
+            f"{[kwargs[k] for k in given]}"
+        )
+
+
 class AgentHalf(ResidualHalf):
     """A half driven by an agent: the residual hook (:class:`ResidualHalf`) with either
     ``action="residual"`` (``base`` half plus ``scale * a``, N m) or ``action="torque"``
@@ -244,13 +256,7 @@ class TeleopParallelEnv(_ParallelBase):
     }
 
     def __init__(self, action: str | Mapping[str, str] = "residual", **kwargs: Any) -> None:
-        given = sorted(k for k in _SINGLE_AGENT_KEYWORDS if k in kwargs)
-        if given:
-            raise ValueError(
-                f"keyword(s) {given} choose the single env's one agent; the two-agent env has "
-                f"one agent per side, {list(AGENTS)} (use gym.make for a single agent), "
-                f"actual value(s): {[kwargs[k] for k in given]}"
-            )
+        _refuse_single_agent_keywords(kwargs, " (use gym.make for a single agent)")
         self.actions = _per_agent_actions(action)
         self.scales = _agent_scales(kwargs, self.actions)
         # the single env parses every keyword and owns the tick loop, rewards, terminations;
@@ -572,13 +578,7 @@ class TeleopEngineParallelVectorEnv:
     def __init__(
         self, num_envs: int = 1, action: str | Mapping[str, str] = "residual", **kwargs: Any
     ) -> None:
-        given = sorted(k for k in _SINGLE_AGENT_KEYWORDS if k in kwargs)
-        if given:
-            raise ValueError(
-                f"keyword(s) {given} choose the single env's one agent; the two-agent env has "
-                f"one agent per side, {list(AGENTS)}, actual value(s): "
-                f"{[kwargs[k] for k in given]}"
-            )
+        _refuse_single_agent_keywords(kwargs)
         kinds = _per_agent_actions(action)
         if kinds["master"] != kinds["slave"]:
             raise ValueError(
