@@ -289,82 +289,28 @@ class BatchEngine:
             system.plant.read_state(f[L.F_S : L.F_WRENCH + 3])
         f[L.F_STATUS_T] = f[L.F_STATUS_V] = math.nan
         master, slave = system.controller.master, system.controller.slave
-        kind = _kind(L, master, slave)
-        pi[L.Q_KIND] = kind
-        for h, half in enumerate((master, slave)):
-            layer = half.layer
-            b, pb = L.F_SIDE + h * L.SIDE_W, L.P_SIDE + h * L.PSIDE_W
-            pf[pb + L.MINV : pb + L.MINV + 4] = layer._Minv
-            pf[pb + L.BBAR : pb + L.BBAR + 4] = layer._Bbar
-            pf[pb + L.GAIN : pb + L.GAIN + 4] = layer._K
-            pf[pb + L.GAM : pb + L.GAM + 9] = layer._Gam
-            pf[pb + L.LAM : pb + L.LAM + 4] = layer._Lam
-            pf[pb + L.PHIG : pb + L.PHIG + 24] = layer._PhiG.ravel()
-            pf[pb + L.SIGN] = layer.sign
-            f[b + L.ZD : b + L.ZD + 4] = layer._zd
-            f[b + L.TH : b + L.TH + 3] = layer._th
-            f[b + L.AGE] = math.nan
-            ib = L.I_SIDE + h * L.ISIDE_W
-            st[ib + L.OWN_NEWEST] = st[ib + L.REC_NEWEST] = -1
-            if kind == L.PREDICTIVE:
-                f[b + L.INIT_OWN : b + L.INIT_OWN + 6] = half.own.initial
-                f[b + L.INIT_ZHAT : b + L.INIT_ZHAT + 8] = half.zhat_hist.initial
-                f[b + L.INIT_REC : b + L.INIT_REC + 6] = half.received.initial
-                self.rstamp[e, h] = -1
-            elif kind == L.SMITH and h == 0:
-                f[b + L.INIT_OWN : b + L.INIT_OWN + 4] = half.own.initial
-            for attr, at, width in row_fields(L, half):
-                value = getattr(half, attr)
-                if width:
-                    f[b + at : b + at + width] = value
-                else:
-                    f[b + at] = value
-        pf[L.P_KP : L.P_KP + 4] = master._Kp
-        pf[L.P_KD : L.P_KD + 4] = master._Kd
-        pi[L.Q_HLEN] = 1
-        pi[L.Q_MEASURED] = 1
-        if kind == L.PREDICTIVE:
-            self.lmat[e] = master.L
-            pi[L.Q_MEASURED] = int(master.measured)
-            pi[L.Q_KMAX] = master.k_max
-            pi[L.Q_HLEN] = master.own.length
-            if master.own.length > self.history:
-                raise Unsupported(
-                    f"env {e} needs {master.own.length} ticks of history, the batch holds "
-                    f"{self.history}: pass its config in capacity="
-                )
-        elif kind == L.PD_DAMPING:
-            if not np.array_equal(master.damping, slave.damping):
-                raise Unsupported(UNSUPPORTED.format(
-                    what=f"pd_damping with different damping per side ({master.damping}, "
-                    f"{slave.damping})"))  # fmt: skip
-            pf[L.P_DAMP : L.P_DAMP + 2] = master.damping
-        elif kind == L.SMITH:
-            length = master.own.length
-            if length > self.history:
-                raise Unsupported(
-                    f"env {e} needs {length} ticks of history, the batch holds "
-                    f"{self.history}: pass its config in capacity="
-                )
-            pi[L.Q_HLEN] = length
-            pi[L.Q_KMAX] = master.delay_ticks
-            self.lmat[e] = 0.0
-            self.lmat[e, :4, :4] = master.A
-            self.lmat[e, :4, 4:8] = master.B
-            self.lmat[e, :4, 8:10] = master.G
-            self.hist[e, 0, 0, L.H_ZHAT : L.H_ZHAT + 4] = master.model.get(0)
-            self.hist[e, 1, :length, :16] = master._powers[:length].reshape(length, 16)
-        elif kind == L.WAVE_INT:
-            if not np.array_equal(master.b, slave.b):
-                what = f"wave_matched with a different b per side ({master.b}, {slave.b})"
-                raise Unsupported(UNSUPPORTED.format(what=what))
-            pf[L.P_WB : L.P_WB + 2] = master.b
-            pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
-        elif kind == L.WAVE:
-            pf[L.P_WB : L.P_WB + 2] = master.b
-            pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = master.sqrt2b
-            pf[L.P_WKW : L.P_WKW + 2] = master.K_w
-            pf[L.P_WSCALE] = master.scale
+        _kind(L, master, slave)
+        for h, half in enumerate((master, slave)):  # each half's rows (control.couplings)
+            hf, hi = half._fr, half._ir
+            b, ib = L.F_SIDE + h * L.SIDE_W, L.I_SIDE + h * L.ISIDE_W
+            pb = L.P_SIDE + h * L.PSIDE_W
+            f[b : b + L.SIDE_W] = hf[b : b + L.SIDE_W]
+            st[ib : ib + L.ISIDE_W] = hi[ib : ib + L.ISIDE_W]
+            pf[pb : pb + L.PSIDE_W] = half._pf[pb : pb + L.PSIDE_W]
+            length = half._hist.shape[1]
+            if half._hist_sides and length > self.history:
+                raise Unsupported(f"env {e} needs {length} ticks of history, the batch holds "
+                                  f"{self.history}: pass its config in capacity=")  # fmt: skip
+            for side in half._hist_sides:
+                self.hist[e, side, :length] = half._hist[side]
+                self.rstamp[e, side, :length] = half._rstamp[side]
+        shared = slice(L.P_KP, L.P_LINK)  # the coupling's parameters, one set for both sides
+        if not np.array_equal(master._pf[shared], slave._pf[shared]):
+            what = f"halves with different parameters per side ({master!r}, {slave!r})"
+            raise Unsupported(UNSUPPORTED.format(what=what))
+        pf[shared] = master._pf[shared]
+        pi[: L.Q_LINK] = master._pi[: L.Q_LINK]
+        self.lmat[e] = master._lmat
         # the operator first: what the kernel cannot run is refused before a link's variates
         # are taken (a system that falls back to its Python objects keeps its streams)
         self._pack_operator(L, e, system.operator)
@@ -909,49 +855,20 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
 # ---------------------------------------------------------------------- helpers
 
 
-def _slot(L, name: str) -> int:
-    """A half's slot ``"NAME"`` or ``"NAME+k"`` (``row_fields``, ``row_state``) in the side row."""
-    base, _, plus = name.partition("+")
-    return getattr(L, base) + (int(plus) if plus else 0)
-
-
-def row_fields(L, half) -> tuple[tuple[str, int, int], ...]:
-    """The state of ``half`` (a built-in half) in the kernel's side row: its attribute, offset
-    in the row and width (0: a float), from the half's ``row_fields``. :meth:`BatchEngine._pack`
-    writes them into the row and :func:`unpack_halves` reads them back, so the two agree by
-    construction."""
-    return tuple((attr, _slot(L, slot), width) for attr, slot, width in type(half).row_fields)
-
-
-def row_state(L, half_type: type, side: np.ndarray) -> list[np.ndarray]:
-    """The part of ``half_type``'s ``state()`` between ``z_d`` and ``theta_hat``, read off
-    side rows ``side`` (N, SIDE_W) by its ``row_state``: the vector env's observations."""
-    out = []
-    for slot, width in half_type.row_state:
-        first, _, minus = slot.partition("-")
-        at = _slot(L, first)
-        cols = side[:, at : at + width]
-        if minus:
-            at = _slot(L, minus)
-            cols = cols - side[:, at : at + width]
-        out.append(cols)
-    return out
-
-
 def unpack_halves(engine: BatchEngine, e: int, controller) -> None:
-    """Copy env ``e``'s live half state from the kernel's row into ``controller``'s Python
-    halves: the impedance layer's ``z_d`` and ``theta_hat``, the fields of
-    :func:`row_fields`, the stale-packet count and the newest packet's age. The halves'
-    histories stay the kernel's (a compiled system never steps its Python halves)."""
+    """Copy env ``e``'s live half state from the kernel's row into ``controller``'s halves'
+    rows: each side's blocks and the packet it holds (their histories stay the kernel's: a
+    compiled system never steps its Python halves)."""
     L = _kernel()
     f, st = engine.F[e], engine.I[e]
     for h, half in enumerate((controller.master, controller.slave)):
-        b = L.F_SIDE + h * L.SIDE_W
-        half.layer._state[:7] = f[b + L.ZD : b + L.ZD + 7]
-        for attr, at, width in row_fields(L, half):
-            setattr(half, attr, f[b + at : b + at + width].copy() if width else float(f[b + at]))
-        half.stale_packets = int(st[L.I_SIDE + h * L.ISIDE_W + L.STALE])
-        half.last_age = float(f[b + L.AGE])
+        b, ib = L.F_SIDE + h * L.SIDE_W, L.I_SIDE + h * L.ISIDE_W
+        held, stamp = L.F_LINK + (1 - h) * L.LINK_W + L.HELD, half._held_stamp
+        half._fr[b : b + L.SIDE_W] = f[b : b + L.SIDE_W]
+        half._fr[held : held + L.PAYLOAD] = f[held : held + L.PAYLOAD]
+        half._ir[ib : ib + L.ISIDE_W] = st[ib : ib + L.ISIDE_W]
+        half._ir[stamp] = st[stamp]
+        half._packet = False
 
 
 def _is_config(value: Any) -> bool:

@@ -42,8 +42,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import checks, metrics
 from .arm import ArmParams, tip_force
-from .batch import BatchEngine, _kernel, row_state
+from .batch import BatchEngine, _kernel
 from .control import OBS_BOUND
+from .control.couplings import side_state
 from .env import PredPDTeleopEnv
 
 __all__ = ["RANDOMIZE", "EngineEnv", "TeleopVectorEnv"]
@@ -367,9 +368,8 @@ class TeleopVectorEnv(VectorEnv):
             L.tau_env_rows(F, eng.PF[rows], tau_ext)
         b = L.F_SIDE + h * L.SIDE_W
         side = F[:, b : b + L.SIDE_W]
-        zd, th = side[:, L.ZD : L.ZD + 4], side[:, L.TH : L.TH + 3]
-        state = [zd, *row_state(L, self._half_types[h], side), th]
-        return np.concatenate([q, tau_ext, rx, age[:, None], *state], axis=1)
+        state = side_state(self._half_types[h], side)
+        return np.concatenate([q, tau_ext, rx, age[:, None], state], axis=1)
 
     def _reset_info(self) -> dict[str, Any]:
         eng = self.engine

@@ -137,8 +137,10 @@ def test_plain_pd_observer_goes_negative_where_tdpa_acts():
 
         def metered(view, packet, i=i, half=half, act=act):
             remote = half.remote_z if packet is None else packet.payload
-            c1, c2 = half._pd(remote.tolist())
-            _, _, v1, v2 = half.layer.z_d.tolist()
+            z_d = half.layer.z_d  # the PD coupling Kp (q_r - q_d) + Kd (dq_r - dq_d)
+            g = half.gains
+            c1, c2 = g.Kp @ (remote[:2] - z_d[:2]) + g.Kd @ (remote[2:] - z_d[2:])
+            _, _, v1, v2 = z_d.tolist()
             flow = half.dt * (c1 * v1 + c2 * v2)  # J out of the network into this side
             k = view.tick
             e_in[i, k + 1] = e_in[i, k] + max(-flow, 0.0)
@@ -367,8 +369,7 @@ def test_wave_matched_is_the_plain_wave_scheme_under_constant_delay(scenario):
         rows = []
         for _ in range(cfg.n_ticks):
             tick = system.tick()
-            out_m = m.wave_out if name == "plain" else m._wave_out
-            out_s = s.wave_out if name == "plain" else s._wave_out
+            out_m, out_s = m.wave_out, s.wave_out
             rows.append(np.concatenate([tick.q_m, tick.q_s, m.wave_in, s.wave_in, out_m, out_s]))
         runs[name] = np.array(rows)
     a, b, d = runs["plain"], runs["matched"], 200

@@ -195,17 +195,15 @@ def test_wave_ports_passive_without_drift_correction(delay):
         "wave", delay=delay, operator=ScriptedTorque(t_release=12.0), wave={"K_w": (0.0, 0.0)}
     )
     powers: dict[str, list[float]] = {"master": [], "slave": []}
-    for half in (system.controller.master, system.controller.slave):
-        layer, torque = half.layer, half.layer.torque
-
-        def recorded(q, dq, tau_ext, tau_c, layer=layer, torque=torque, out=powers[half.side]):
-            v0 = layer.z_d[2:]
-            tau = torque(q, dq, tau_ext, tau_c)
-            out.append(float(np.dot(tau_c, 0.5 * (v0 + layer.z_d[2:]))))
-            return tau
-
-        layer.torque = recorded
-    run(system, 20.0)
+    halves = (system.controller.master, system.controller.slave)
+    for _ in range(int(round(20.0 / system.dt))):
+        before = [half.layer.z_d[2:] for half in halves]  # dq_d at the start of the tick
+        system.tick()
+        for half, v0 in zip(halves, before, strict=True):
+            # the port's coupling torque of the tick, by the scheme's equation (K_w = 0):
+            # tau_c = sqrt(2b) w_in - b dq_d, the wave received this tick
+            tau_c = half.sqrt2b * half.wave_in - half.b * v0
+            powers[half.side].append(float(np.dot(tau_c, 0.5 * (v0 + half.layer.z_d[2:]))))
     p_m, p_s = np.array(powers["master"]), np.array(powers["slave"])
     delivered = np.cumsum(p_m + p_s) * system.dt
     flowed = np.sum(np.abs(p_m) + np.abs(p_s)) * system.dt
@@ -374,7 +372,8 @@ def test_max_mode_copies_agree_tick_by_tick_while_the_delay_shrinks(delay):
                 several += packet.stamp - last[side] > 1 and last[side] >= 0
                 last[side] = packet.stamp
     assert several > 0  # some ticks did bring two packets or more
-    assert np.abs(master.zhat - master.zhat_hist.initial).max() > 0.05  # it moved
+    initial = np.concatenate([Q0, np.zeros(2), Q0, np.zeros(2)])  # zhat(0): the start state
+    assert np.abs(master.zhat - initial).max() > 0.05  # it moved
     assert master.stale_packets == 0 and slave.stale_packets == 0
 
 

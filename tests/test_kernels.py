@@ -5,6 +5,7 @@ AnalyticPlant and batched over environments by step_batch (each env its own para
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from teleop_gym.arm import ArmParams
 from teleop_gym.kernels.plant import step_batch
@@ -154,6 +155,7 @@ def test_a_borrowed_local_is_freed_under_it() -> None:
 
     code = """
 import numpy as np
+import pytest
 from numba import njit
 from teleop_gym.kernels.loop import _borrow
 
@@ -177,3 +179,73 @@ print(borrow_a_local(), borrow_a_parameter(np.zeros(1000)))
     assert done.returncode == 0, done.stderr
     # glibc's allocator hands the freed block straight back; the parameter's is never freed
     assert done.stdout.split() == ["True", "False"], done.stdout
+
+
+@pytest.mark.parametrize("mode", ["measured", "max"])
+def test_a_predictive_half_is_eqs_16_to_23_tick_by_tick(mode) -> None:
+    """PredictivePDHalf (kernels.loop's _emit and _act) against the predictors (22)/(23) and
+    the coupling (16)/(17) written out by hand: each half of ``zhat`` held over the tick
+    (zero-order hold of ``Mbar ddq + Bbar dq = u``) with the coupling torque of the predicted
+    states and the delayed input of stamp ``j``, plus the correction ``dt E (zhat(j) - z(j))``;
+    ``j`` the packet's stamp ("measured") or ``k - ceil(T*/dt)`` ("max", every arrival kept by
+    stamp through ``deliver``); the torque the impedance layer's for ``tau_c = Kp (qhat_r -
+    q_d) + Kd (dqhat_r - dq_d)``."""
+    from teleop_gym.channel import Packet
+    from teleop_gym.control import Gains, Handshake, PredictivePDHalf, SideView
+    from teleop_gym.control.impedance import ImpedanceLayer, zoh
+
+    rng = np.random.default_rng(5)
+    gains, dt, theta, lag = Gains(), 1e-3, ArmParams().theta * 0.9, 3
+    z0 = {"master": np.array([-0.4, 1.6, 0.1, -0.2]), "slave": np.array([-0.3, 1.5, 0.0, 0.2])}
+    hs = Handshake(dt, 0.02, z0["master"][:2], z0["slave"][:2], z0["master"][2:],
+                   z0["slave"][2:])  # fmt: skip
+    phi_m, gam_m = zoh(gains.Mbar_m, gains.Bbar_m, dt)
+    phi_s, gam_s = zoh(gains.Mbar_s, gains.Bbar_s, dt)
+    kk = np.hstack([gains.Kp, gains.Kd])
+    for side in ("master", "slave"):
+        master = side == "master"
+        remote_side = "slave" if master else "master"
+        half = PredictivePDHalf(side, gains, theta, dt, compensation=mode)
+        half.reset(hs)
+        k_max = half.k_max if mode == "max" else None
+        assert k_max in (None, 20)
+        twin = ImpedanceLayer(side, gains, theta, dt)
+        twin.reset(hs.q0(side), hs.dq0(side))
+        sent, zhats, remote = {}, {}, {}
+        initial = (np.concatenate([z0[side], [0.0, 0.0]]),
+                   np.concatenate([z0[remote_side], [0.0, 0.0]]),
+                   np.concatenate([z0["master"], z0["slave"]]))  # fmt: skip
+        for k in range(80):
+            q, dq, tau_ext = (0.3 * rng.normal(size=2) for _ in range(3))
+            view = SideView(k, k * dt, q, dq, tau_ext)
+            zhat = half.zhat
+            zhats[k] = zhat
+            sent[k] = half.emit(view)
+            np.testing.assert_array_equal(sent[k], np.concatenate([twin.z_d, tau_ext]))
+            remote[k] = 0.3 * rng.normal(size=6)  # what the other side sent at tick k
+            packet = None
+            if k >= lag:
+                packet = Packet(k - lag, (k - lag) * dt, remote[k - lag])
+                half.deliver([packet])
+            j = (-1 if packet is None else packet.stamp) if mode == "measured" else k - k_max
+            own_j, remote_j, zhat_j = (
+                initial if j < 0 else (sent[j], remote[j], zhats[j])
+            )  # fmt: skip
+            (z_md, tau_op), (z_sd, tau_env) = (
+                ((own_j[:4], own_j[4:]), (remote_j[:4], remote_j[4:])) if master
+                else ((remote_j[:4], remote_j[4:]), (own_j[:4], own_j[4:]))
+            )  # fmt: skip
+            md, sd = zhat[:4], zhat[4:]
+            e_m, e_s = dt * gains.E_m, dt * gains.E_s
+            expected = np.concatenate([
+                phi_m @ md + gam_m @ (kk @ (sd - md) + tau_op) + e_m @ (zhat_j[:4] - z_md),
+                phi_s @ sd + gam_s @ (kk @ (md - sd) - tau_env) + e_s @ (zhat_j[4:] - z_sd),
+            ])  # fmt: skip
+            zr, zd = (sd if master else md), twin.z_d
+            tau_c = gains.Kp @ (zr[:2] - zd[:2]) + gains.Kd @ (zr[2:] - zd[2:])
+            tau = half.act(view, packet)
+            np.testing.assert_allclose(half.zhat, expected, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(tau, twin.torque(q, dq, tau_ext, tuple(tau_c)),
+                                       rtol=1e-11, atol=1e-13)  # fmt: skip
+            assert half.last_age == pytest.approx((k - j) * dt)
+        assert half.stale_packets == 0

@@ -41,8 +41,8 @@ import numpy as np
 
 from .. import checks
 from ..defaults import DT
-from .base import Handshake, SideView
-from .couplings import _THETA_HAT, _Z_D, PDHalf, _CouplingHalf, _History
+from .base import Handshake
+from .couplings import _THETA_HAT, _Z_D, PDHalf, _CouplingHalf, _loop, _slot
 from .gains import Gains
 from .impedance import zoh
 
@@ -112,42 +112,26 @@ class PDDampingHalf(_CouplingHalf):
     ``make_controller("pd_damping", delay_bounds=...)`` (:func:`pd_damping_condition`).
     """
 
+    kind = "PD_DAMPING"
     packet_fields = ("q_d1", "q_d2")
     state_fields = (*_Z_D, "q_rd1", "q_rd2", *_THETA_HAT)
-    row_fields = (("remote_q", "REM", 2),)
     row_state = (("REM", 2),)
+    remote_q = _slot("REM", 2, "The newest received remote ``q_d`` (rad).")
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT,
                  damping=DEFAULT_DAMPING) -> None:  # fmt: skip
         super().__init__(side, gains, theta_hat0, dt)
         self.damping = checks.nonnegative_vector("damping D", damping, 2, "N m s/rad")
-        self._damping = self.damping.tolist()
 
     def total_damping(self) -> np.ndarray:
         """``Bbar_i + D`` (N m s/rad, 2x2): the side's whole damping in the condition."""
         return self.gains.Bbar(self.side[0]) + np.diag(self.damping)
 
     def reset(self, handshake: Handshake) -> None:
-        self._reset_layer(handshake)
-        self.remote_q = np.array(handshake.q0(self.remote_side), dtype=float)
-
-    def emit(self, view: SideView) -> np.ndarray:
-        return self.layer.z_d[:2]
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        if packet is not None:
-            self.remote_q = packet.payload
-            self.last_age = view.t - packet.time
-        qd1, qd2, vd1, vd2 = self.layer._zd.tolist()
-        r1, r2 = self.remote_q.tolist()
-        p11, p12, p21, p22 = self._Kp
-        d1, d2 = self._damping
-        e1, e2 = r1 - qd1, r2 - qd2
-        tau_c = (p11 * e1 + p12 * e2 - d1 * vd1, p21 * e1 + p22 * e2 - d2 * vd2)
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.layer.z_d, self.remote_q, self.layer.theta_hat])
+        L = _loop()
+        self._reset_rows(handshake)
+        self._pf[L.P_DAMP : L.P_DAMP + 2] = self.damping
+        self._side[L.REM : L.REM + 2] = handshake.q0(self.remote_side)
 
 
 class TDPAHalf(PDHalf):
@@ -161,52 +145,20 @@ class TDPAHalf(PDHalf):
     the damping ``-alpha dq_d`` that leaves exactly ``W = 0`` (:attr:`dissipated` counts it).
     """
 
+    kind = "TDPA"
     packet_fields = (*_Z_D, "energy_in")
     state_fields = (*_Z_D, "q_rd1", "q_rd2", "dq_rd1", "dq_rd2", "observer", *_THETA_HAT)
     # the energies (J) sit in the predictor's slots; the observer W = E_in,remote - E_out
-    row_fields = (("remote_z", "REM", 4), ("energy_in", "T_EIN", 0), ("energy_out", "T_EOUT", 0),
-                  ("remote_energy_in", "T_ERX", 0), ("dissipated", "T_DISS", 0),
-                  ("min_observer", "T_MINW", 0))  # fmt: skip
     row_state = (("REM", 4), ("T_ERX-T_EOUT", 1))
-
-    def reset(self, handshake: Handshake) -> None:
-        super().reset(handshake)
-        self.energy_in = 0.0  # J put into the network by this side
-        self.energy_out = 0.0  # J taken out of it by this side
-        self.remote_energy_in = 0.0  # newest E_in of the other side received
-        self.dissipated = 0.0  # J the passivity controller removed
-        self.min_observer = 0.0  # smallest W seen (J); >= 0 by construction
-
-    def emit(self, view: SideView) -> np.ndarray:
-        return np.concatenate((self.layer._zd, (self.energy_in,)))
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        if packet is not None:
-            self.remote_z = packet.payload[:4]
-            self.remote_energy_in = max(self.remote_energy_in, float(packet.payload[4]))
-            self.last_age = view.t - packet.time
-        c1, c2 = self._pd(self.remote_z.tolist())
-        _, _, v1, v2 = self.layer._zd.tolist()
-        flow = self.dt * (c1 * v1 + c2 * v2)  # J out of the network into this side, this tick
-        if flow > 0.0:
-            allowed = max(self.remote_energy_in - self.energy_out, 0.0)
-            if flow > allowed:  # passivity controller: damp exactly the excess
-                alpha = (flow - allowed) / (self.dt * (v1 * v1 + v2 * v2))
-                c1, c2 = c1 - alpha * v1, c2 - alpha * v2
-                self.dissipated += flow - allowed
-                flow = allowed
-            self.energy_out += flow
-        else:
-            self.energy_in -= flow
-        self.min_observer = min(self.min_observer, self.remote_energy_in - self.energy_out)
-        return self.layer.torque(view.q, view.dq, view.tau_ext, (c1, c2))
+    energy_in = _slot("T_EIN", 0, "J put into the network by this side.")
+    energy_out = _slot("T_EOUT", 0, "J taken out of it by this side.")
+    remote_energy_in = _slot("T_ERX", 0, "The newest E_in of the other side received (J).")
+    dissipated = _slot("T_DISS", 0, "J the passivity controller removed.")
+    min_observer = _slot("T_MINW", 0, "The smallest W seen (J); >= 0 by construction.")
 
     def observer(self) -> float:
         """``W = E_in,remote - E_out`` (J), this side's passivity observer."""
         return self.remote_energy_in - self.energy_out
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([super().state()[:8], (self.observer(),), self.layer.theta_hat])
 
     def info(self) -> dict[str, float]:
         return {**super().info(), "tdpa_observer": self.observer(),
@@ -222,6 +174,7 @@ class SmithSlaveHalf(PDHalf):
     which the master learns the forward delay.
     """
 
+    kind = "SMITH"
     packet_fields = (*_Z_D, "tau_ext1", "tau_ext2", "used_stamp")
     remote_packet_fields = _Z_D
 
@@ -231,17 +184,10 @@ class SmithSlaveHalf(PDHalf):
             raise ValueError(f"SmithSlaveHalf is the slave's half, actual side: {side!r}")
         super().__init__(side, gains, theta_hat0, dt)
 
-    def reset(self, handshake: Handshake) -> None:
-        super().reset(handshake)
-        self.used_stamp = -1
-
-    def emit(self, view: SideView) -> np.ndarray:
-        return np.concatenate((self.layer._zd, view.tau_ext, (float(self.used_stamp),)))
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        if packet is not None:
-            self.used_stamp = packet.stamp
-        return super().act(view, packet)
+    @property
+    def used_stamp(self) -> int:
+        """The stamp of the master packet the latest act used (-1: none yet)."""
+        return int(self._ir[self._held_stamp])
 
 
 class SmithMasterHalf(_CouplingHalf):
@@ -256,11 +202,15 @@ class SmithMasterHalf(_CouplingHalf):
     With a constant delay, no loss and a known environment the prediction is exact.
     """
 
+    kind = "SMITH"
     packet_fields = _Z_D
     remote_packet_fields = SmithSlaveHalf.packet_fields
     state_fields = (*_Z_D, "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2", *_THETA_HAT)
-    row_fields = (("zm", "S_ZM", 4), ("zhat", "S_ZHAT", 4))
     row_state = (("S_ZHAT", 4),)
+    # its own z_md by tick and the model's in history side 0, A^m in side 1
+    _hist_sides = (0, 1)
+    zm = _slot("S_ZM", 4, "The model's slave state ``zm(k)``.")
+    zhat = _slot("S_ZHAT", 4, "The predicted slave state ``zhat_sd``.")
 
     def __init__(self, side: str = "master", gains: Gains | None = None, theta_hat0=None,
                  dt: float = DT) -> None:  # fmt: skip
@@ -272,63 +222,32 @@ class SmithMasterHalf(_CouplingHalf):
         self.A = phi - gam @ kk
         self.B = gam @ kk
         self.G = gam
-        self._powers = np.eye(4)[None]
 
     def reset(self, handshake: Handshake) -> None:
-        self._reset_layer(handshake)
+        L = _loop()
         h = handshake.history_ticks
-        if self._powers.shape[0] < h:  # A^m for every horizon the history can hold
-            powers = np.empty((h, 4, 4))
-            powers[0] = np.eye(4)
-            for m in range(1, h):
-                powers[m] = self.A @ powers[m - 1]
-            self._powers = powers
+        self._reset_rows(handshake, h)
+        powers = self._hist[1, :, :16].reshape(h, 4, 4)  # A^m for every horizon it can hold
+        powers[0] = np.eye(4)
+        for m in range(1, h):
+            np.matmul(self.A, powers[m - 1], out=powers[m])
         z_m0 = np.concatenate([handshake.q0_master, handshake.dq0_master])
         z_s0 = np.concatenate([handshake.q0_slave, handshake.dq0_slave])
-        self.own = _History(h, z_m0)
-        self.model = _History(h, z_s0)
-        self.model.put(0, z_s0)
-        self.zm = z_s0.copy()
-        self.zhat = z_s0.copy()
-        self.delay_ticks = int(math.ceil(handshake.t_max / self.dt - 1e-9))
-        self.tau_env = np.zeros(2)
-        self.received = None  # (stamp, z_sd) of the newest packet
+        self._hist[0, 0, L.H_ZHAT : L.H_ZHAT + 4] = z_s0  # the model at tick 0
+        side = self._side
+        side[L.INIT_OWN : L.INIT_OWN + 4] = z_m0
+        side[L.S_ZM : L.S_ZM + 4] = side[L.S_ZHAT : L.S_ZHAT + 4] = z_s0
+        self._pi[L.Q_KMAX] = int(math.ceil(handshake.t_max / self.dt - 1e-9))
+        lmat = self._lmat
+        lmat[:] = 0.0
+        lmat[:4, :4], lmat[:4, 4:8], lmat[:4, 8:10] = self.A, self.B, self.G
 
-    def emit(self, view: SideView) -> np.ndarray:
-        payload = self.layer.z_d
-        self.own.put(view.tick, payload)
-        return payload
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        k = view.tick
-        if packet is not None:
-            p = packet.payload
-            self.received = (packet.stamp, p[:4])
-            self.tau_env = p[4:6]
-            if p[6] >= 0:
-                self.delay_ticks = packet.stamp - 1 - int(p[6])
-            self.last_age = view.t - packet.time
-        zhat = self.zm
-        if self.received is not None:
-            j, z_j = self.received
-            if k - j < self.model.length and j >= self.model.oldest():
-                zhat = zhat + self._powers[k - j] @ (z_j - self.model.get(j))
-            else:
-                self.stale_packets += 1
-        self.zhat = zhat
-        tau_c = self._pd(zhat.tolist())
-        # the slave's tick k, as the model expects it: master stamp k - d, tau_env held
-        d = self.delay_ticks
-        if d >= self.own.length:  # an outage longer than the history: the oldest input kept
-            d = self.own.length - 1
-            self.stale_packets += 1
-        u = self.own.get(k - d)
-        self.zm = self.A @ self.zm + self.B @ u - self.G @ self.tau_env
-        self.model.put(k + 1, self.zm)
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c)
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.layer.z_d, self.zhat, self.layer.theta_hat])
+    @property
+    def delay_ticks(self) -> int:
+        """The forward delay (ticks) the model runs at: the slave's newest report, or
+        ``ceil(T* / dt)`` before one."""
+        stamp, used = int(self._ir[self._held_stamp]), self._held[6]
+        return stamp - 1 - int(used) if stamp >= 0 and used >= 0 else int(self._pi[_loop().Q_KMAX])
 
 
 class WaveIntegralHalf(_CouplingHalf):
@@ -345,15 +264,20 @@ class WaveIntegralHalf(_CouplingHalf):
     ``[U (2), E]``. :attr:`energy_in`: this port's net energy into the channel (J).
     """
 
+    kind = "WAVE_INT"
     packet_fields = ("wave_integral1", "wave_integral2", "wave_energy")
     state_fields = (*_Z_D, "wave_in1", "wave_in2", "wave_debt1", "wave_debt2", *_THETA_HAT)
-    # wave_in, then the integrals and energies in the predictor's slots; the debt: the wave
-    # received and not yet applied
-    row_fields = (("wave_in", "REM", 2), ("sent_integral", "W_SENT", 2),
-                  ("sent_energy", "W_SENT_E", 0), ("rx_integral", "W_RX", 2),
-                  ("rx_energy", "W_RX_E", 0), ("applied_integral", "W_APPLIED", 2),
-                  ("taken_energy", "W_TAKEN", 0), ("energy_in", "ENERGY", 0))  # fmt: skip
+    # wave_in, then the debt: the wave received and not yet applied
     row_state = (("REM", 2), ("W_RX-W_APPLIED", 2))
+    wave_in = _slot("REM", 2, "The wave applied at the latest act.")
+    wave_out = _slot("WOUT", 2, "The outgoing wave of the latest emit.")
+    sent_integral = _slot("W_SENT", 2, "``U``, the integral of the waves sent.")
+    sent_energy = _slot("W_SENT_E", 0, "``E``, the energy of the waves sent (J).")
+    rx_integral = _slot("W_RX", 2, "The newest ``U`` received.")
+    rx_energy = _slot("W_RX_E", 0, "The newest ``E`` received (J).")
+    applied_integral = _slot("W_APPLIED", 2, "The integral of the waves applied.")
+    taken_energy = _slot("W_TAKEN", 0, "The energy of the waves applied (J).")
+    energy_in = _slot("ENERGY", 0, "This port's net energy into the channel (J).")
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT,
                  b=None) -> None:  # fmt: skip
@@ -364,46 +288,9 @@ class WaveIntegralHalf(_CouplingHalf):
         self.sqrt2b = np.sqrt(2.0 * self.b)
 
     def reset(self, handshake: Handshake) -> None:
-        self._reset_layer(handshake)
-        self.sent_integral = np.zeros(2)
-        self.sent_energy = 0.0
-        self.rx_integral = np.zeros(2)
-        self.rx_energy = 0.0
-        self.applied_integral = np.zeros(2)
-        self.taken_energy = 0.0
-        self.wave_in = np.zeros(2)
-        self.energy_in = 0.0
-
-    def emit(self, view: SideView) -> np.ndarray:
-        wave_out = self.sqrt2b * self.layer._zd[2:] - self.wave_in
-        self.sent_integral = self.sent_integral + self.dt * wave_out
-        self.sent_energy += 0.5 * self.dt * float(wave_out @ wave_out)
-        self._wave_out = wave_out
-        return np.concatenate((self.sent_integral, (self.sent_energy,)))
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        if packet is not None:
-            p = packet.payload
-            self.rx_integral = p[:2].copy()  # packets arrive in stamp order
-            self.rx_energy = max(self.rx_energy, float(p[2]))
-            self.last_age = view.t - packet.time
-        wave = (self.rx_integral - self.applied_integral) / self.dt
-        cost = 0.5 * self.dt * float(wave @ wave)
-        available = self.rx_energy - self.taken_energy
-        if cost > available and cost > 0.0:  # energy limiter: never take out more than sent
-            wave = wave * math.sqrt(max(available, 0.0) / cost)
-            cost = max(available, 0.0)
-        self.taken_energy += cost
-        self.applied_integral = self.applied_integral + self.dt * wave
-        self.wave_in = wave
-        self.energy_in += 0.5 * self.dt * float(self._wave_out @ self._wave_out) - cost
-        z_d = self.layer._zd
-        tau_c = self.sqrt2b * wave - self.b * z_d[2:]
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c.tolist())
-
-    def state(self) -> np.ndarray:
-        debt = self.rx_integral - self.applied_integral
-        return np.concatenate([self.layer.z_d, self.wave_in, debt, self.layer.theta_hat])
+        L = _loop()
+        self._reset_rows(handshake)
+        self._pf[L.P_WB : L.P_WB + 2], self._pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = self.b, self.sqrt2b
 
     def info(self) -> dict[str, float]:
         return {**super().info(), "wave_energy_in": self.energy_in,

@@ -2,7 +2,10 @@
 """Controller halves of the paper's predictive PD and of the classical baselines.
 
 Every half wraps one :class:`~teleop_gym.control.impedance.ImpedanceLayer` and differs only
-in the coupling torque ``tau_md`` / ``tau_sd`` it feeds it and in what it sends.
+in the coupling torque ``tau_md`` / ``tau_sd`` it feeds it and in what it sends. The per-tick
+arithmetic is the batched engine's (:mod:`teleop_gym.kernels.loop`, ``_emit`` and ``_act``),
+run on the half's own rows (:class:`_CouplingHalf`); the classes check their parameters,
+write them into the rows at reset and read their state from them.
 
 Predictive PD (the paper): each side runs its own copy of the predictors (22)/(23) for
 ``zhat = [zhat_md; zhat_sd]`` with its own history. The delayed inputs are the same on
@@ -72,31 +75,6 @@ _Z_D = ("q_d1", "q_d2", "dq_d1", "dq_d2")
 _THETA_HAT = ("theta_hat1", "theta_hat2", "theta_hat3")
 
 
-class _History:
-    """Ring buffer of per-tick vectors, indexed by tick; ticks < 0 read the initial value.
-
-    Rows are copied into preallocated storage, so memory is fixed at reset.
-    """
-
-    def __init__(self, length: int, initial: np.ndarray) -> None:
-        self.length = length
-        self.initial = np.array(initial, dtype=float)
-        self.data = np.empty((length, self.initial.size))
-        self.newest = -1
-
-    def put(self, tick: int, value: np.ndarray) -> None:
-        self.data[tick % self.length] = value
-        self.newest = tick
-
-    def get(self, tick: int) -> np.ndarray:
-        if tick < 0:
-            return self.initial
-        return self.data[tick % self.length]
-
-    def oldest(self) -> int:
-        return max(0, self.newest - self.length + 1)
-
-
 def predictor_map(gains: Gains, dt: float) -> np.ndarray:
     """The one-tick predictor update (22)/(23) as one matrix ``L`` (8 x 28).
 
@@ -124,20 +102,65 @@ def predictor_map(gains: Gains, dt: float) -> np.ndarray:
     return L
 
 
-class _CouplingHalf(Half):
-    """Common plumbing: the impedance layer, received-packet bookkeeping, diagnostics.
+_LOOP = None  # kernels.loop, once loaded (numba loads with it: when a half is built)
 
-    A built-in half also says where it lives in the compiled kernel's side row (slots of
-    :mod:`teleop_gym.kernels.loop` by name, ``"NAME"`` or ``"NAME+k"``), so that the batched
-    engine, the compiled tick and the vector env's observations read it from this one place:
-    ``row_fields``, its state attributes there (``(attribute, slot, width)``, width 0 a float;
-    written at reset, read back when the Python half is handed out), and ``row_state``, the
-    part of :meth:`state` between ``z_d`` and ``theta_hat`` read off a row (``(slot, width)``,
-    or ``("A-B", width)`` for a difference of two slots).
+
+def _loop():
+    global _LOOP
+    if _LOOP is None:
+        from ..kernels import loop
+
+        _LOOP = loop
+    return _LOOP
+
+
+def side_state(half_type: type, side: np.ndarray) -> np.ndarray:
+    """``half_type``'s :meth:`~Half.state` of side rows ``side`` (N, ``kernels.loop.SIDE_W``):
+    ``z_d``, the slots its ``row_state`` names, ``theta_hat`` (the vector env's observations
+    and each half's own state)."""
+    L = _loop()
+    out = [side[:, L.ZD : L.ZD + 4]]
+    for slot, width in half_type.row_state:
+        first, _, minus = slot.partition("-")
+        at = getattr(L, first)
+        cols = side[:, at : at + width]
+        if minus:
+            at = getattr(L, minus)
+            cols = cols - side[:, at : at + width]
+        out.append(cols)
+    out.append(side[:, L.TH : L.TH + 3])
+    return np.concatenate(out, axis=1)
+
+
+def _slot(name: str, width: int = 0, doc: str = ""):
+    """A property reading the half's side row at slot ``name`` (kernels.loop), ``width``
+    floats (0: one float)."""
+
+    base, _, plus = name.partition("+")
+
+    def read(self):
+        at = getattr(_loop(), base) + int(plus or 0)
+        return np.array(self._side[at : at + width]) if width else float(self._side[at])
+
+    return property(read, doc=doc or f"The side row's ``{name}`` slot (``kernels.loop``).")
+
+
+class _CouplingHalf(Half):
+    """Common plumbing: the half's kernel rows, its impedance layer in them, diagnostics.
+
+    A built-in half is a face over :func:`teleop_gym.kernels.loop.emit_side` and
+    :func:`~teleop_gym.kernels.loop.act_side`, the batched engine's own ``_emit`` and ``_act``:
+    it keeps the engine's arrays of one env in two rows (``kernels.loop.HF_*``, ``HI_*``: its
+    side's blocks, the held slots of the link it receives on, its parameters and history),
+    writes its parameters and initial state there at reset, and reads its state from them.
+    ``kind``: its ``kernels.loop`` controller kind; ``row_state``: the part of :meth:`state`
+    between ``z_d`` and ``theta_hat`` in its side row (``(slot, width)``, or ``("A-B",
+    width)`` for a difference of two slots), which the vector env reads as well.
     """
 
-    row_fields: tuple[tuple[str, str, int], ...] = ()
+    kind = ""
     row_state: tuple[tuple[str, int], ...] = ()
+    _hist_sides: tuple[int, ...] = ()  # the sides of the history rows it keeps
 
     def __init__(self, side: str, gains: Gains | None, theta_hat0, dt: float) -> None:
         super().__init__(side)
@@ -146,31 +169,114 @@ class _CouplingHalf(Half):
             raise ValueError("theta_hat0 (the controller's parameter estimate) is required")
         self.dt = checks.positive("dt", dt, "s")
         self.layer = ImpedanceLayer(side, self.gains, theta_hat0, self.dt)
-        self._Kp = self.gains.Kp.ravel().tolist()
-        self._Kd = self.gains.Kd.ravel().tolist()
-        self.stale_packets = 0
-        self.last_age = math.nan
+        self._h = 0 if self.side == "master" else 1
+        self._fr = None
+        self._rows(1)
 
-    def _reset_layer(self, handshake: Handshake) -> None:
+    def _rows(self, length: int) -> None:
+        """The rows for ``length`` ticks of history (new ones if the length changed, the
+        impedance layer's state and parameters moved into them), the coupling's gains."""
+        L = _loop()
+        nf, ni = L.half_row_sizes(length)
+        if self._fr is None or self._fr.size != nf:
+            self._fr, self._ir = np.zeros(nf), np.zeros(ni, dtype=np.int64)
+            self._ir[L.HI_PI + L.Q_HLEN] = length
+            self._views()
+        pf = self._pf
+        pf[L.P_KP : L.P_KP + 4] = self.gains.Kp.ravel()
+        pf[L.P_KD : L.P_KD + 4] = self.gains.Kd.ravel()
+        self._pi[L.Q_KIND] = getattr(L, self.kind)
+        self._pi[L.Q_MEASURED] = 1
+
+    def _views(self) -> None:
+        L = _loop()
+        fr, ir, h = self._fr, self._ir, self._h
+        b = L.F_SIDE + h * L.SIDE_W
+        self._side = fr[b : b + L.SIDE_W]
+        self._iside = ir[L.I_SIDE + h * L.ISIDE_W : L.I_SIDE + (h + 1) * L.ISIDE_W]
+        self._pf, self._pi = fr[L.HF_PF : L.HF_PF + L.NPF], ir[L.HI_PI : L.HI_PI + L.NPI]
+        held = L.F_LINK + (1 - h) * L.LINK_W + L.HELD  # the link it receives on
+        self._held = fr[held : held + L.PAYLOAD]
+        self._held_stamp = L.I_LINK + (1 - h) * L.ILINK_W + L.HELD_STAMP
+        w = L.HF_WORK + L.W_PAYLOAD * L.SCRATCH
+        self._payload = fr[w : w + self.packet_size]
+        self._tau = fr[L.F_TAU_REF + 2 * h : L.F_TAU_REF + 2 * h + 2]
+        length = int(ir[L.HI_PI + L.Q_HLEN])
+        self._hist = fr[L.HF_HIST :].reshape(2, length, L.H_W)
+        self._rstamp = ir[L.HI_RSTAMP :].reshape(2, length)
+        self._lmat = fr[L.HF_LMAT : L.HF_HIST].reshape(8, 28)
+        pb = L.P_SIDE + h * L.PSIDE_W
+        self.layer._bind(self._side[L.ZD : L.TH + 3], self._pf[pb : pb + L.PSIDE_W])
+        self._arrived = np.zeros((2, 4, 2 + L.PAYLOAD))  # deliver()'s packets of a tick
+        self._n_arrived = 0
+        self._packet = False  # the packet last written into the held slots (False: none)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for name in ("_side", "_iside", "_pf", "_pi", "_held", "_payload", "_tau", "_hist",
+                     "_rstamp", "_lmat", "_arrived", "_packet"):  # fmt: skip
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        # a copy or an unpickled half: the views (the layer's among them) of *its* rows
+        self.__dict__.update(state)
+        self._views()
+
+    def _reset_rows(self, handshake: Handshake, length: int = 1) -> None:
+        """The rows cleared for an episode, the layer reset in them."""
         if abs(handshake.dt - self.dt) > 1e-12:
             raise ValueError(f"handshake dt {handshake.dt} differs from the half's dt {self.dt}")
+        L = _loop()
+        self._rows(length)
+        self._fr[: L.NF] = 0.0
+        self._ir[: L.NI] = 0
+        self._rstamp[:] = -1
+        self._iside[L.OWN_NEWEST] = self._iside[L.REC_NEWEST] = -1
+        self._ir[self._held_stamp] = -1
+        self._side[L.AGE] = math.nan
+        self._n_arrived = 0
+        self._packet = False
         self.layer.reset(handshake.q0(self.side), handshake.dq0(self.side))
-        self.stale_packets = 0
-        self.last_age = math.nan
+
+    def emit(self, view: SideView) -> np.ndarray:
+        x1, x2 = view.tau_ext.tolist()
+        _loop().emit_side(self._fr, self._ir, self._h, view.tick, self.dt, x1, x2)
+        return self._payload.copy()
+
+    def act(self, view: SideView, packet) -> np.ndarray:
+        if packet is not self._packet:  # the newest packet into the held slots
+            self._packet = packet
+            if packet is None:
+                self._ir[self._held_stamp] = -1
+            else:
+                payload = packet.payload
+                if len(payload) > len(self._held):
+                    raise ValueError(f"a packet of {len(payload)} values for a half that "
+                                     f"reads {len(self.received_fields)}: {packet!r}")  # fmt: skip
+                self._held[: len(payload)] = payload
+                self._ir[self._held_stamp] = packet.stamp
+        (q1, q2), (w1, w2), (x1, x2) = view.q.tolist(), view.dq.tolist(), view.tau_ext.tolist()
+        _loop().act_side(self._fr, self._ir, self._arrived, self._n_arrived, self._h, view.tick,
+                         self.dt, q1, q2, w1, w2, x1, x2)  # fmt: skip
+        self._n_arrived = 0
+        return self._tau.copy()
+
+    def state(self) -> np.ndarray:
+        return side_state(type(self), self._side[None])[0]
+
+    @property
+    def stale_packets(self) -> int:
+        """Packets (or predictor inputs) older than the history could hold, since reset."""
+        return int(self._iside[_loop().STALE])
+
+    @property
+    def last_age(self) -> float:
+        """Age (s) of the newest packet this half used (NaN before the first)."""
+        return float(self._side[_loop().AGE])
 
     def info(self) -> dict[str, float]:
         return {"stale_packets": float(self.stale_packets), "packet_age": self.last_age}
-
-    def _pd(self, zr) -> tuple[float, float]:
-        """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` against a remote (or predicted) state ``zr``."""
-        qd1, qd2, vd1, vd2 = self.layer._zd.tolist()
-        p11, p12, p21, p22 = self._Kp
-        d11, d12, d21, d22 = self._Kd
-        e1, e2, v1, v2 = zr[0] - qd1, zr[1] - qd2, zr[2] - vd1, zr[3] - vd2
-        return (
-            p11 * e1 + p12 * e2 + d11 * v1 + d12 * v2,
-            p21 * e1 + p22 * e2 + d21 * v1 + d22 * v2,
-        )
 
 
 class PredictivePDHalf(_CouplingHalf):
@@ -187,7 +293,7 @@ class PredictivePDHalf(_CouplingHalf):
         "qhat_sd1", "qhat_sd2", "dqhat_sd1", "dqhat_sd2",
         *_THETA_HAT,
     )  # fmt: skip
-    row_fields = (("zhat", "ZHAT", 8),)
+    kind = "PREDICTIVE"
     row_state = (("ZHAT", 8),)
 
     def __init__(
@@ -202,6 +308,7 @@ class PredictivePDHalf(_CouplingHalf):
         self.compensation = compensation
         self.L = predictor_map(self.gains, self.dt)
         self.master = self.side == "master"
+        self._hist_sides = (self._h,)
 
     @property
     def compensation(self) -> str:
@@ -220,6 +327,7 @@ class PredictivePDHalf(_CouplingHalf):
     def _use(self, mode: str) -> None:
         self._compensation = mode
         self.measured = mode == "measured"
+        self._pi[_loop().Q_MEASURED] = int(self.measured)
 
     def resolve_compensation(self, symmetric: bool) -> bool:
         """Fix the mode for a channel that is (``symmetric=True``) or is not symmetric.
@@ -236,95 +344,50 @@ class PredictivePDHalf(_CouplingHalf):
         return new and requested == "measured" and not symmetric
 
     def deliver(self, packets) -> None:
-        """Keep every packet that arrived this tick (stamp order), for ``"max"`` mode.
-
-        ``"measured"`` mode uses only the newest packet, which :meth:`act` gets anyway.
-        """
+        """Keep every packet that arrived this tick (stamp order), for ``"max"`` mode: they
+        go to the kernel with the next :meth:`act`, which keeps them by stamp as the engine's
+        receive does. ``"measured"`` mode uses only the newest packet, which ``act`` gets."""
         if self.measured:
             return
-        received = self.received
-        stamps = self.received_stamps
-        length = received.length
+        B_STAMP, B_PAYLOAD = 1, 2  # kernels.channel_row's packet layout
+        l, n = 1 - self._h, self._n_arrived
+        arrived = self._arrived
+        if n + len(packets) > arrived.shape[1]:
+            grown = np.zeros((2, 2 * (n + len(packets)), arrived.shape[2]))
+            grown[:, :n] = arrived[:, :n]
+            arrived = self._arrived = grown
         for packet in packets:
-            stamp = packet.stamp
-            if stamp > received.newest:
-                received.put(stamp, packet.payload)
-                stamps[stamp % length] = stamp
+            arrived[l, n, B_STAMP] = packet.stamp
+            payload = packet.payload
+            arrived[l, n, B_PAYLOAD : B_PAYLOAD + len(payload)] = payload
+            n += 1
+        self._n_arrived = n
 
     def reset(self, handshake: Handshake) -> None:
         if self._compensation == "auto":  # never resolved: the mode right for any channel
             self._use("max")
-        self._reset_layer(handshake)
+        L = _loop()
+        self._reset_rows(handshake, handshake.history_ticks)
         z_m0 = np.concatenate([handshake.q0_master, handshake.dq0_master])
         z_s0 = np.concatenate([handshake.q0_slave, handshake.dq0_slave])
-        self.zhat = np.concatenate([z_m0, z_s0])
-        h = handshake.history_ticks
-        # "max" mode uses the packet sent T* ago; a whole number of ticks, never less than T*
-        self.k_max = int(math.ceil(handshake.t_max / self.dt - 1e-9))
-        own_z0 = z_m0 if self.master else z_s0
-        remote_z0 = z_s0 if self.master else z_m0
-        self.own = _History(h, np.concatenate([own_z0, np.zeros(2)]))  # [z_d, tau_ext]
-        self.zhat_hist = _History(h, self.zhat)
-        self.received = _History(h, np.concatenate([remote_z0, np.zeros(2)]))
-        self.received_stamps = np.full(h, -1, dtype=np.int64)
-        self._v = np.empty(self.L.shape[1])  # the predictor's input, rebuilt every tick
-
-    def emit(self, view: SideView) -> np.ndarray:
-        payload = np.concatenate((self.layer._zd, view.tau_ext))
-        self.own.put(view.tick, payload)
-        self.zhat_hist.put(view.tick, self.zhat)
-        return payload
-
-    def _delayed(self, tick: int, packet) -> tuple[int, np.ndarray]:
-        """The stamp ``j`` the predictors are fed with and the remote payload at ``j``."""
-        if self.measured:
-            if packet is None:
-                return -1, self.received.initial
-            j, remote = packet.stamp, packet.payload
-        else:  # "max": keep what arrived, use the packet sent exactly T* ago
-            # deliver() has stored every arrival; this keeps a caller without it working
-            if packet is not None and packet.stamp > self.received.newest:
-                self.received.put(packet.stamp, packet.payload)
-                self.received_stamps[packet.stamp % self.received.length] = packet.stamp
-            j = tick - self.k_max
-            remote = self._received_at(j)
-        own = self.own
-        if 0 <= j <= own.newest - own.length:  # older than the history (j < 0: before t = 0)
-            self.stale_packets += 1
-            j = own.oldest()
-        return j, remote
-
-    def _received_at(self, j: int) -> np.ndarray:
-        """Newest received payload with stamp <= j (the packet itself unless it was lost)."""
-        if j < 0:
-            return self.received.initial
-        for stamp in range(j, max(-1, j - self.received.length), -1):
-            if self.received_stamps[stamp % self.received.length] == stamp:
-                return self.received.get(stamp)
-        self.stale_packets += 1
-        return (
-            self.received.initial
-            if self.received.newest < 0
-            else self.received.get(self.received.newest)
+        side = self._side
+        side[L.ZHAT : L.ZHAT + 8] = side[L.INIT_ZHAT : L.INIT_ZHAT + 8] = np.concatenate(
+            [z_m0, z_s0]
         )
+        own, remote = (z_m0, z_s0) if self.master else (z_s0, z_m0)
+        side[L.INIT_OWN : L.INIT_OWN + 4] = own  # [z_d, tau_ext] before t = 0
+        side[L.INIT_REC : L.INIT_REC + 4] = remote
+        self._lmat[:] = self.L
+        # "max" mode uses the packet sent T* ago; a whole number of ticks, never less than T*
+        self._pi[L.Q_KMAX] = int(math.ceil(handshake.t_max / self.dt - 1e-9))
+        self._use(self._compensation)
 
-    def act(self, view: SideView, packet) -> np.ndarray:
-        k = view.tick
-        j, remote = self._delayed(k, packet)
-        self.last_age = (k - j) * self.dt
-        own = self.own.get(j)
-        zhat = self.zhat
-        if self.master:
-            v = np.concatenate((zhat, own, remote, self.zhat_hist.get(j)), out=self._v)
-            zr = zhat.tolist()[4:]  # the predicted slave state zhat_sd, used in (16)
-        else:
-            v = np.concatenate((zhat, remote, own, self.zhat_hist.get(j)), out=self._v)
-            zr = zhat.tolist()[:4]  # zhat_md, used in (17)
-        self.zhat = np.dot(self.L, v)  # predictors (22)/(23), one tick (dot: less overhead)
-        return self.layer.torque(view.q, view.dq, view.tau_ext, self._pd(zr))
+    @property
+    def k_max(self) -> int:
+        """Ticks ``"max"`` mode delays everything by: ``ceil(T* / dt)``."""
+        return int(self._pi[_loop().Q_KMAX])
 
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.layer.z_d, self.zhat, self.layer.theta_hat])
+    zhat = _slot("ZHAT", 8, "The prediction ``[zhat_md; zhat_sd]`` (eqs 22, 23), this side's copy.")
 
 
 def resolve_compensation(controller: Controller, symmetric: bool) -> Controller:
@@ -351,30 +414,19 @@ def resolve_compensation(controller: Controller, symmetric: bool) -> Controller:
 class PDHalf(_CouplingHalf):
     """PD without prediction (Kawada et al. 2008): the received, delayed remote ``z_d``."""
 
+    kind = "PD"
     packet_fields = _Z_D
     state_fields = (*_Z_D, "q_rd1", "q_rd2", "dq_rd1", "dq_rd2", *_THETA_HAT)
-    row_fields = (("remote_z", "REM", 4),)
     row_state = (("REM", 4),)
+    remote_z = _slot("REM", 4, "The newest received remote ``z_d``.")
 
     def __init__(self, side: str, gains: Gains | None = None, theta_hat0=None, dt: float = DT):
         super().__init__(side, gains, theta_hat0, dt)
 
     def reset(self, handshake: Handshake) -> None:
-        self._reset_layer(handshake)
-        remote = self.remote_side
-        self.remote_z = np.concatenate([handshake.q0(remote), handshake.dq0(remote)])
-
-    def emit(self, view: SideView) -> np.ndarray:
-        return self.layer.z_d
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        if packet is not None:
-            self.remote_z = packet.payload
-            self.last_age = view.t - packet.time
-        return self.layer.torque(view.q, view.dq, view.tau_ext, self._pd(self.remote_z.tolist()))
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.layer.z_d, self.remote_z, self.layer.theta_hat])
+        self._reset_rows(handshake)
+        remote, at = self.remote_side, _loop().REM
+        self._side[at : at + 4] = np.concatenate([handshake.q0(remote), handshake.dq0(remote)])
 
 
 class WaveHalf(_CouplingHalf):
@@ -390,12 +442,14 @@ class WaveHalf(_CouplingHalf):
     side put into the channel (J): the channel stores ``master.energy_in + slave.energy_in``.
     """
 
+    kind = "WAVE"
     packet_fields = ("wave1", "wave2", "q_d1", "q_d2")
     state_fields = (*_Z_D, "wave_in1", "wave_in2", "q_rd1", "q_rd2", *_THETA_HAT)
-    # the incoming wave, the remote q_d, the outgoing wave and the port's energy
-    row_fields = (("wave_in", "REM", 2), ("remote_q", "REM+2", 2), ("wave_out", "WOUT", 2),
-                  ("energy_in", "ENERGY", 0))  # fmt: skip
-    row_state = (("REM", 4),)
+    row_state = (("REM", 4),)  # the incoming wave, the remote q_d
+    wave_in = _slot("REM", 2, "The newest incoming wave, scaled by ``sqrt(1 - T+)``.")
+    remote_q = _slot("REM+2", 2, "The newest received remote ``q_d`` (rad).")
+    wave_out = _slot("WOUT", 2, "The outgoing wave of the latest emit.")
+    energy_in = _slot("ENERGY", 0, "Energy this port has put into the channel (J).")
 
     def __init__(
         self,
@@ -417,30 +471,12 @@ class WaveHalf(_CouplingHalf):
         self.scale = math.sqrt(1.0 - rate_max)
 
     def reset(self, handshake: Handshake) -> None:
-        self._reset_layer(handshake)
-        self.wave_in = np.zeros(2)
-        self.remote_q = np.array(handshake.q0(self.remote_side), dtype=float)
-        self.wave_out = np.zeros(2)
-        self.energy_in = 0.0
-
-    def emit(self, view: SideView) -> np.ndarray:
-        self.wave_out = self.sqrt2b * self.layer.z_d[2:] - self.wave_in
-        return np.concatenate([self.wave_out, self.layer.z_d[:2]])
-
-    def act(self, view: SideView, packet) -> np.ndarray:
-        if packet is not None:
-            self.wave_in = self.scale * packet.payload[:2]
-            self.remote_q = packet.payload[2:]
-            self.last_age = view.t - packet.time
-        # what this port put into the channel store this tick: (out^2 - in^2) / 2 (J/s)
-        out, inn = self.wave_out, self.wave_in
-        self.energy_in += 0.5 * self.dt * float(out @ out - inn @ inn)
-        z_d = self.layer.z_d
-        tau_c = self.sqrt2b * self.wave_in - self.b * z_d[2:] + self.K_w * (self.remote_q - z_d[:2])
-        return self.layer.torque(view.q, view.dq, view.tau_ext, tau_c.tolist())
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self.layer.z_d, self.wave_in, self.remote_q, self.layer.theta_hat])
+        L = _loop()
+        self._reset_rows(handshake)
+        pf = self._pf
+        pf[L.P_WB : L.P_WB + 2], pf[L.P_WSQRT2B : L.P_WSQRT2B + 2] = self.b, self.sqrt2b
+        pf[L.P_WKW : L.P_WKW + 2], pf[L.P_WSCALE] = self.K_w, self.scale
+        self._side[L.REM + 2 : L.REM + 4] = handshake.q0(self.remote_side)
 
     def info(self) -> dict[str, float]:
         return {**super().info(), "wave_energy_in": self.energy_in}

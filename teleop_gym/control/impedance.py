@@ -120,6 +120,16 @@ class ImpedanceLayer:
         self._zd = self._state[k.ZD : k.ZD + 4]
         self._th = self._state[k.TH : k.TH + 3]
 
+    def _bind(self, state: np.ndarray, params: np.ndarray) -> None:
+        """Keep the state and parameters in ``state`` and ``params`` (a half's kernel rows,
+        kernels.impedance's layouts): the values copied there, ``_zd`` and ``_th`` views."""
+        state[:] = self._state
+        params[:] = self._params
+        self._state, self._params = state, params
+        k = _K
+        self._zd = state[k.ZD : k.ZD + 4]
+        self._th = state[k.TH : k.TH + 3]
+
     @property
     def z_d(self) -> np.ndarray:
         """Desired state ``[q_d; dq_d]`` (rad, rad/s) at the start of the current tick."""

@@ -9,7 +9,9 @@ jitter, newest packet held), each half acts on its side's view and the newest pa
 plant steps (:func:`teleop_gym.kernels.plant.step_env`, the numpy plant's own kernel). The
 impedance layer is :func:`teleop_gym.kernels.impedance.impedance_step`, the per-env halves'
 own kernel, the operator's :func:`teleop_gym.kernels.operator.torque`, the operator
-object's own, and the links' :mod:`teleop_gym.kernels.channel`, the Link objects' own.
+object's own, the links' :mod:`teleop_gym.kernels.channel`, the Link objects' own, and the
+halves' :func:`_emit` and :func:`_act` the built-in Half objects' own (:func:`emit_side`,
+:func:`act_side` on a half's rows).
 Parameters and every random draw come from a per-env system that the engine builds and
 resets in Python (:func:`teleop_gym.batch.pack`), so the engine parses no
 configuration and draws no random number of its own: the loss and jitter variates are the
@@ -241,14 +243,22 @@ def _receive(f, st, pf, pi, buf, hist, rstamp, l, k, kr, dt, delay):
     so = I_LINK + l * ILINK_W
     n = _ch.receive(f, F_LINK + l * LINK_W, st, so, pf, P_LINK + l * PLINK_W, buf, l, k * dt,
                     delay, I_STATUS, F_STATUS_V)  # fmt: skip
+    _keep(st, pi, buf, hist, rstamp, l, st[so + HEAD] - n, n, k, kr)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _keep(st, pi, buf, hist, rstamp, l, first, n, k, kr):
+    """A predictive half in ``"max"`` mode receiving on link ``l`` keeps each of the ``n``
+    arrivals of tick ``k`` by stamp (its ``deliver``): the packets in ``buf[l]``'s ring slots
+    ``first .. first + n - 1``, in stamp order."""
     if n == 0 or not (pi[Q_KIND] == PREDICTIVE and pi[Q_MEASURED] == 0):
         return
     h = 1 - l  # the receiving side
     length = pi[Q_HLEN]
     cap = buf.shape[1]
     newest = I_SIDE + h * ISIDE_W + REC_NEWEST
-    for j in range(n):  # the arrivals, in stamp order: the ring slots before the head
-        slot = _ring(st[so + HEAD] - n + j, cap)
+    for j in range(n):
+        slot = _ring(first + j, cap)
         stamp = np.int64(buf[l, slot, _cr.B_STAMP])
         if stamp > st[newest]:
             r = _row(kr, k, stamp, length)
@@ -318,7 +328,7 @@ def _emit(f, st, pf, pi, hist, h, k, kr, dt, x1, x2, work):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _pd(pf, f, b, r0, r1, r2, r3):
-    """``Kp (q_r - q_d) + Kd (dq_r - dq_d)`` (couplings._CouplingHalf._pd)."""
+    """``Kp (q_r - q_d) + Kd (dq_r - dq_d)``: the PD coupling of every scheme but the waves."""
     e1, e2 = r0 - f[b + ZD], r1 - f[b + ZD + 1]
     v1, v2 = r2 - f[b + ZD + 2], r3 - f[b + ZD + 3]
     p, d = P_KP, P_KD
@@ -841,3 +851,55 @@ def tick_external(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, dt
             for i in range(PAYLOAD):
                 x[N_REC + SNAP_HELD + l * PAYLOAD + i] = f[F_LINK + l * LINK_W + HELD + i]
     return ok
+
+
+# --- one half's own rows (teleop_gym.control's built-in halves, one env, one side) ---------
+# A half keeps the engine's arrays of one env in two flat rows, so that a call passes two: the
+# float row [f (NF) | pf (NPF) | work (N_WORK, SCRATCH) | lmat (8, 28) | hist (2, H, H_W)] and
+# the int row [st (NI) | pi (NPI) | rstamp (2, H)], H = pi[Q_HLEN]. It uses its side's blocks
+# and the held slots of the link it receives on; the rest stays zero.
+HF_PF = NF
+HF_WORK = HF_PF + NPF
+HF_LMAT = HF_WORK + N_WORK * SCRATCH
+HF_HIST = HF_LMAT + 8 * 28
+HI_PI = NI
+HI_RSTAMP = HI_PI + NPI
+
+
+def half_row_sizes(length: int) -> tuple[int, int]:
+    """The lengths of a half's float and int rows for ``length`` ticks of history."""
+    return HF_HIST + 2 * length * H_W, HI_RSTAMP + 2 * length
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _half_rows(fr, ir):
+    """The engine's arrays of one env as views of a half's rows (see HF_*, HI_*)."""
+    length = ir[HI_PI + Q_HLEN]
+    f, pf = fr[:NF], fr[HF_PF : HF_PF + NPF]
+    work = fr[HF_WORK:HF_LMAT].reshape((N_WORK, SCRATCH))
+    lmat = fr[HF_LMAT:HF_HIST].reshape((8, 28))
+    hist = fr[HF_HIST : HF_HIST + 2 * length * H_W].reshape((2, length, H_W))
+    st, pi = ir[:NI], ir[HI_PI : HI_PI + NPI]
+    rstamp = ir[HI_RSTAMP : HI_RSTAMP + 2 * length].reshape((2, length))
+    return f, pf, work, lmat, hist, st, pi, rstamp
+
+
+@njit(cache=True, error_model="numpy")
+def emit_side(fr, ir, h, k, dt, x1, x2):
+    """Side ``h``'s packet at tick ``k`` (:func:`_emit` on a half's rows; ``x1, x2`` its
+    measured external torque) into its work row ``W_PAYLOAD``."""
+    f, pf, work, lmat, hist, st, pi, rstamp = _half_rows(fr, ir)
+    _emit(f, st, pf, pi, hist, h, k, k % pi[Q_HLEN], dt, x1, x2, work)
+
+
+@njit(cache=True, error_model="numpy")
+def act_side(fr, ir, arrived, n, h, k, dt, q1, q2, dq1, dq2, x1, x2):
+    """Side ``h``'s torque at tick ``k`` into ``f[F_TAU_REF + 2 h]`` (:func:`_act` on a half's
+    rows, the newest packet in the held slots of link ``1 - h``), after keeping the ``n``
+    packets that arrived this tick (``arrived[1 - h, :n]``, the engine's packet layout) as
+    the engine's receive does (:func:`_keep`)."""
+    f, pf, work, lmat, hist, st, pi, rstamp = _half_rows(fr, ir)
+    kr = k % pi[Q_HLEN]
+    _keep(st, pi, arrived, hist, rstamp, 1 - h, 0, n, k, kr)
+    _act(f, st, pf, pi, hist, rstamp, lmat, h, k, kr, dt, q1, q2, dq1, dq2, x1, x2,
+         math.cos(q2), math.sin(q2), work)  # fmt: skip
