@@ -514,8 +514,9 @@ class CompiledTick:
     The system resets its Python objects as always (the same random draws) and
     :meth:`pack` copies them into the kernel's row; from then on the kernel runs the tick.
     The loss and jitter variates are the links' own generators' streams. The Python halves
-    are not stepped: :meth:`sync` copies their live state back (the system does so before
-    it hands out ``controller``), and the links' counters likewise.
+    are not stepped: they read their state from the row itself (``_CouplingHalf._bind``);
+    :meth:`sync` copies the links' and the operator's live counters back (the system does so
+    before it hands them out).
     """
 
     def __init__(self, config: EngineConfig) -> None:
@@ -545,6 +546,8 @@ class CompiledTick:
         eng._pack(0, system, None)
         eng.ready[0] = True
         ctrl = system.controller
+        for half in (ctrl.master, ctrl.slave):  # their state is the row's from now on
+            half._bind(eng.F, eng.I)
         sizes = (len(ctrl.master.received_fields), len(ctrl.slave.received_fields))
         self._layout = (eng.dt, *sizes)
         self._left = 0
@@ -706,13 +709,11 @@ class CompiledTick:
         return x[0:2], x[2:4], x[4:6], x[6:8], tau_env[0]
 
     def sync(self, system, name: str) -> None:
-        """Copy the kernel's live state into ``system``'s Python object ``name``: the halves
-        of ``"controller"``, the counters of ``"operator"``, ``"forward"`` or ``"backward"``."""
+        """Copy the kernel's live counters into ``system``'s Python object ``name``: those of
+        ``"operator"``, ``"forward"`` or ``"backward"`` (the halves read the row itself)."""
         L = _kernel()
         st = self.engine.I[0]
-        if name == "controller":
-            unpack_halves(self.engine, 0, system._controller)
-        elif name == "operator":
+        if name == "operator":
             operator = system._operator
             if operator is not None:
                 operator.read_counters(st[L.I_OP :])
@@ -853,22 +854,6 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
 
 
 # ---------------------------------------------------------------------- helpers
-
-
-def unpack_halves(engine: BatchEngine, e: int, controller) -> None:
-    """Copy env ``e``'s live half state from the kernel's row into ``controller``'s halves'
-    rows: each side's blocks and the packet it holds (their histories stay the kernel's: a
-    compiled system never steps its Python halves)."""
-    L = _kernel()
-    f, st = engine.F[e], engine.I[e]
-    for h, half in enumerate((controller.master, controller.slave)):
-        b, ib = L.F_SIDE + h * L.SIDE_W, L.I_SIDE + h * L.ISIDE_W
-        held, stamp = L.F_LINK + (1 - h) * L.LINK_W + L.HELD, half._held_stamp
-        half._fr[b : b + L.SIDE_W] = f[b : b + L.SIDE_W]
-        half._fr[held : held + L.PAYLOAD] = f[held : held + L.PAYLOAD]
-        half._ir[ib : ib + L.ISIDE_W] = st[ib : ib + L.ISIDE_W]
-        half._ir[stamp] = st[stamp]
-        half._packet = False
 
 
 def _is_config(value: Any) -> bool:

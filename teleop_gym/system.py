@@ -47,7 +47,7 @@ from .signals import OPERATOR_SPACES, ROLE_KINDS, Role, Tick, Unstable, Unsuppor
 __all__ = ["OPERATOR_SPACES", "ROLE_KINDS", "Role", "TeleopSystem", "Tick", "Unstable"]
 
 
-_COMPILED_OBJECTS = ("controller", "operator", "forward", "backward")
+_COMPILED_OBJECTS = ("operator", "forward", "backward")  # (the halves read its row)
 
 
 class TeleopSystem:
@@ -84,7 +84,7 @@ class TeleopSystem:
         self._hooks()
 
     # The Python objects the compiled tick stands in for: handed out with the kernel's live
-    # state copied into them (their counters, the halves' state), so nobody reads a stale one.
+    # counters copied into them, so nobody reads a stale one (the halves read its row).
     def _synced(self, name: str):
         if name in self._stale:
             self._stale = tuple(n for n in self._stale if n != name)
@@ -100,7 +100,7 @@ class TeleopSystem:
             self._replaced = name
         setattr(self, "_" + name, value)
 
-    controller = property(lambda self: self._synced("controller"),
+    controller = property(lambda self: self._controller,
                           lambda self, value: self._replace("controller", value))  # fmt: skip
     operator = property(lambda self: self._synced("operator"),
                         lambda self, value: self._replace("operator", value))  # fmt: skip

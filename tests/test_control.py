@@ -228,6 +228,15 @@ def test_controller_names_and_bad_configs():
         make_controller("pd", theta_hat=[1.0, np.nan, 1.0])
     with pytest.raises(ValueError, match="wave impedance"):
         make_controller("wave", wave={"b": (-1.0, 1.0)})
+    # a built-in half handed a packet of the wrong layout (e.g. paired with a user's half)
+    from teleop_gym.channel import Packet
+    from teleop_gym.control import SideView
+
+    system = build("pd")
+    view = SideView(0, 0.0, Q0, np.zeros(2), np.zeros(2))
+    for payload in (np.zeros(2), np.zeros(8)):
+        with pytest.raises(ValueError, match="a packet of .* values for a half that reads 4"):
+            system.controller.master.act(view, Packet(0, 0.0, payload))
 
 
 def test_compensation_mode_can_be_changed_and_is_checked():

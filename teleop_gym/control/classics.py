@@ -187,7 +187,7 @@ class SmithSlaveHalf(PDHalf):
     @property
     def used_stamp(self) -> int:
         """The stamp of the master packet the latest act used (-1: none yet)."""
-        return int(self._ir[self._held_stamp])
+        return int(self._st[self._held_stamp])
 
 
 class SmithMasterHalf(_CouplingHalf):
@@ -246,7 +246,7 @@ class SmithMasterHalf(_CouplingHalf):
     def delay_ticks(self) -> int:
         """The forward delay (ticks) the model runs at: the slave's newest report, or
         ``ceil(T* / dt)`` before one."""
-        stamp, used = int(self._ir[self._held_stamp]), self._held[6]
+        stamp, used = int(self._st[self._held_stamp]), self._held[6]
         return stamp - 1 - int(used) if stamp >= 0 and used >= 0 else int(self._pi[_loop().Q_KMAX])
 
 

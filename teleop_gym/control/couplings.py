@@ -170,7 +170,7 @@ class _CouplingHalf(Half):
         self.dt = checks.positive("dt", dt, "s")
         self.layer = ImpedanceLayer(side, self.gains, theta_hat0, self.dt)
         self._h = 0 if self.side == "master" else 1
-        self._fr = None
+        self._fr, self._bound = None, None
         self._rows(1)
 
     def _rows(self, length: int) -> None:
@@ -191,12 +191,7 @@ class _CouplingHalf(Half):
     def _views(self) -> None:
         L = _loop()
         fr, ir, h = self._fr, self._ir, self._h
-        b = L.F_SIDE + h * L.SIDE_W
-        self._side = fr[b : b + L.SIDE_W]
-        self._iside = ir[L.I_SIDE + h * L.ISIDE_W : L.I_SIDE + (h + 1) * L.ISIDE_W]
         self._pf, self._pi = fr[L.HF_PF : L.HF_PF + L.NPF], ir[L.HI_PI : L.HI_PI + L.NPI]
-        held = L.F_LINK + (1 - h) * L.LINK_W + L.HELD  # the link it receives on
-        self._held = fr[held : held + L.PAYLOAD]
         self._held_stamp = L.I_LINK + (1 - h) * L.ILINK_W + L.HELD_STAMP
         w = L.HF_WORK + L.W_PAYLOAD * L.SCRATCH
         self._payload = fr[w : w + self.packet_size]
@@ -205,35 +200,63 @@ class _CouplingHalf(Half):
         self._hist = fr[L.HF_HIST :].reshape(2, length, L.H_W)
         self._rstamp = ir[L.HI_RSTAMP :].reshape(2, length)
         self._lmat = fr[L.HF_LMAT : L.HF_HIST].reshape(8, 28)
-        pb = L.P_SIDE + h * L.PSIDE_W
-        self.layer._bind(self._side[L.ZD : L.TH + 3], self._pf[pb : pb + L.PSIDE_W])
         self._arrived = np.zeros((2, 4, 2 + L.PAYLOAD))  # deliver()'s packets of a tick
         self._n_arrived = 0
         self._packet = False  # the packet last written into the held slots (False: none)
+        self._state_rows(fr[: L.NF], ir[: L.NI])
+        self._bound = None
+
+    def _state_rows(self, f: np.ndarray, st: np.ndarray) -> None:
+        """The views of the half's state: of its side's blocks and held packet in the float
+        and int state rows ``f``, ``st`` (its own, or a compiled tick's, :meth:`_bind`)."""
+        L = _loop()
+        h = self._h
+        b = L.F_SIDE + h * L.SIDE_W
+        self._f, self._st = f, st
+        self._side = f[b : b + L.SIDE_W]
+        self._iside = st[L.I_SIDE + h * L.ISIDE_W : L.I_SIDE + (h + 1) * L.ISIDE_W]
+        held = L.F_LINK + (1 - h) * L.LINK_W + L.HELD  # the link it receives on
+        self._held = f[held : held + L.PAYLOAD]
+        pb = L.P_SIDE + h * L.PSIDE_W
+        self.layer._bind(self._side[L.ZD : L.TH + 3], self._pf[pb : pb + L.PSIDE_W])
+
+    def _bind(self, F: np.ndarray, I: np.ndarray) -> None:  # noqa: E741 (the engine's names)
+        """Read the state from row 0 of a compiled tick's arrays ``F``, ``I`` (its engine of
+        one, just packed from this half's rows), which steps it from now on: ``state()``,
+        ``info()`` and the attributes are live there. The next reset takes the half's own
+        rows back."""
+        self._state_rows(F[0], I[0])
+        self._bound = (F, I)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        for name in ("_side", "_iside", "_pf", "_pi", "_held", "_payload", "_tau", "_hist",
-                     "_rstamp", "_lmat", "_arrived", "_packet"):  # fmt: skip
+        for name in ("_f", "_st", "_side", "_iside", "_pf", "_pi", "_held", "_payload", "_tau",
+                     "_hist", "_rstamp", "_lmat", "_arrived", "_packet"):  # fmt: skip
             state.pop(name, None)
         return state
 
     def __setstate__(self, state: dict) -> None:
-        # a copy or an unpickled half: the views (the layer's among them) of *its* rows
+        # a copy or an unpickled half: the views (the layer's among them) of *its* rows, or of
+        # the copied compiled tick's arrays (the same copies as the tick's, in one copy)
         self.__dict__.update(state)
+        bound = self._bound
         self._views()
+        if bound is not None:
+            self._bind(*bound)
 
     def _reset_rows(self, handshake: Handshake, length: int = 1) -> None:
         """The rows cleared for an episode, the layer reset in them."""
         if abs(handshake.dt - self.dt) > 1e-12:
             raise ValueError(f"handshake dt {handshake.dt} differs from the half's dt {self.dt}")
         L = _loop()
+        if self._bound is not None:  # the state back from a compiled tick's rows
+            self._views()
         self._rows(length)
         self._fr[: L.NF] = 0.0
         self._ir[: L.NI] = 0
         self._rstamp[:] = -1
         self._iside[L.OWN_NEWEST] = self._iside[L.REC_NEWEST] = -1
-        self._ir[self._held_stamp] = -1
+        self._st[self._held_stamp] = -1
         self._side[L.AGE] = math.nan
         self._n_arrived = 0
         self._packet = False
@@ -248,14 +271,15 @@ class _CouplingHalf(Half):
         if packet is not self._packet:  # the newest packet into the held slots
             self._packet = packet
             if packet is None:
-                self._ir[self._held_stamp] = -1
+                self._st[self._held_stamp] = -1
             else:
                 payload = packet.payload
-                if len(payload) > len(self._held):
-                    raise ValueError(f"a packet of {len(payload)} values for a half that "
-                                     f"reads {len(self.received_fields)}: {packet!r}")  # fmt: skip
+                if not len(self.received_fields) <= len(payload) <= len(self._held):
+                    raise ValueError(f"a packet of {len(payload)} values for a half that reads "
+                                     f"{len(self.received_fields)} ({self.received_fields}): "
+                                     f"{packet!r}")  # fmt: skip
                 self._held[: len(payload)] = payload
-                self._ir[self._held_stamp] = packet.stamp
+                self._st[self._held_stamp] = packet.stamp
         (q1, q2), (w1, w2), (x1, x2) = view.q.tolist(), view.dq.tolist(), view.tau_ext.tolist()
         _loop().act_side(self._fr, self._ir, self._arrived, self._n_arrived, self._h, view.tick,
                          self.dt, q1, q2, w1, w2, x1, x2)  # fmt: skip
@@ -270,10 +294,7 @@ class _CouplingHalf(Half):
         """Packets (or predictor inputs) older than the history could hold, since reset."""
         return int(self._iside[_loop().STALE])
 
-    @property
-    def last_age(self) -> float:
-        """Age (s) of the newest packet this half used (NaN before the first)."""
-        return float(self._side[_loop().AGE])
+    last_age = _slot("AGE", 0, "Age (s) of the newest packet this half used (NaN before one).")
 
     def info(self) -> dict[str, float]:
         return {"stale_packets": float(self.stale_packets), "packet_age": self.last_age}

@@ -79,30 +79,20 @@ class ImpedanceLayer:
         s = "m" if side == "master" else "s"
         self.sign = 1.0 if s == "m" else -1.0
         self.Phi, self.Gam_u = zoh(gains.Mbar(s), gains.Bbar(s), dt)
-        # the kernel's arguments, built once; the kernel (numba) is loaded when the first layer
-        # is built, not when the package is imported
+        # the kernel (numba) is loaded when the first layer is built, not at import
         _load_kernel()
-        self._Minv = np.linalg.inv(gains.Mbar(s)).ravel()
-        self._Bbar = gains.Bbar(s).ravel().astype(float)
-        self._K = (gains.K_m if s == "m" else gains.K_s).ravel().astype(float)
-        self._Gam = (-dt * (gains.Gam_m if s == "m" else gains.Gam_s)).ravel().astype(float)
-        self._Lam = (gains.Lam_m if s == "m" else gains.Lam_s).ravel().astype(float)
-        self._PhiG = np.ascontiguousarray(np.hstack([self.Phi, self.Gam_u]), dtype=float)
         self.dt = dt
         self.theta_hat0 = theta_hat0.copy()
         # the kernel's rows (kernels.impedance's layout): the parameters and the state, of which
         # _zd and _th are views
         k = _K
         self._params = np.zeros(k.PARAMS)
-        for at, value in (
-            (k.MINV, self._Minv),
-            (k.BBAR, self._Bbar),
-            (k.GAIN, self._K),
-            (k.GAM, self._Gam),
-            (k.LAM, self._Lam),
-            (k.PHIG, self._PhiG.ravel()),
-        ):
-            self._params[at : at + value.size] = value  # fmt: skip
+        gain, gam, lam = ((gains.K_m, gains.Gam_m, gains.Lam_m) if s == "m"
+                          else (gains.K_s, gains.Gam_s, gains.Lam_s))  # fmt: skip
+        for at, value in ((k.MINV, np.linalg.inv(gains.Mbar(s))), (k.BBAR, gains.Bbar(s)),
+                          (k.GAIN, gain), (k.GAM, -dt * gam), (k.LAM, lam),
+                          (k.PHIG, np.hstack([self.Phi, self.Gam_u]))):  # fmt: skip
+            self._params[at : at + value.size] = value.ravel()
         self._params[k.SIGN] = self.sign
         self._state = np.zeros(k.STATE)
         self._zd = self._state[k.ZD : k.ZD + 4]
