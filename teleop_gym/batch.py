@@ -289,7 +289,7 @@ class BatchEngine:
             system.plant.read_state(f[L.F_S : L.F_WRENCH + 3])
         f[L.F_STATUS_T] = f[L.F_STATUS_V] = math.nan
         master, slave = system.controller.master, system.controller.slave
-        _kind(L, master, slave)
+        _check_halves(master, slave)
         for h, half in enumerate((master, slave)):  # each half's rows (control.couplings)
             hf, hi = half._fr, half._ir
             b, ib = L.F_SIDE + h * L.SIDE_W, L.I_SIDE + h * L.ISIDE_W
@@ -886,15 +886,15 @@ def _system(config: EngineConfig):
     return config.replace(backend="numpy", gui=False).build_system(operator=None, compiled=False)
 
 
-def _kind(loop, master, slave) -> int:
-    for cls, kind in ((PredictivePDHalf, loop.PREDICTIVE), (PDHalf, loop.PD),
-                      (WaveHalf, loop.WAVE), (PDDampingHalf, loop.PD_DAMPING),
-                      (TDPAHalf, loop.TDPA), (WaveIntegralHalf, loop.WAVE_INT)):  # fmt: skip
-        if type(master) is cls and type(slave) is cls:
-            return kind
-    if type(master) is SmithMasterHalf and type(slave) is SmithSlaveHalf:
-        return loop.SMITH
-    raise Unsupported(UNSUPPORTED.format(what=f"the halves {master!r}, {slave!r}"))
+# the halves the engine runs (exact types: a subclass may act otherwise)
+_HALVES = (PDDampingHalf, PDHalf, PredictivePDHalf, SmithMasterHalf, SmithSlaveHalf, TDPAHalf,
+           WaveHalf, WaveIntegralHalf)  # fmt: skip
+
+
+def _check_halves(master, slave) -> None:
+    """Refuse halves the engine cannot run: not built-in ones, or of two kinds."""
+    if not (type(master) in _HALVES and type(slave) in _HALVES and master.kind == slave.kind):
+        raise Unsupported(UNSUPPORTED.format(what=f"the halves {master!r}, {slave!r}"))
 
 
 def _limits() -> list[float]:
