@@ -75,8 +75,11 @@ def quick_out(tmp_path_factory) -> Path:
 
     from benchmarks import run
 
-    # the folder all workers of this run share (each worker's basetemp is a child of it)
-    shared = tmp_path_factory.getbasetemp().parent
+    # the folder all workers of this run share: under xdist each worker's basetemp is a child
+    # of the run's own folder; without it the basetemp is the run's own folder (its parent is
+    # shared by every run, whose bench_quick an older tree may have written)
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     out, done = shared / "bench_quick", shared / "bench_quick.done"
     with FileLock(str(shared / "bench_quick.lock")):
         if not done.is_file():
