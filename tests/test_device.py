@@ -504,7 +504,10 @@ def test_a_5s_loopback_session_with_the_device_in_a_second_process(tmp_path) -> 
 
 
 def test_a_peer_killed_mid_session_ends_it_with_a_named_error_within_the_timeout(tmp_path):
-    dev = device.UDPDevice("127.0.0.1:0", timeout_s=0.5)
+    # 1 s, not 0.5: a peer that a loaded host (load 8 on 2 cores) starved of CPU for 0.5 s
+    # went silent before it was killed, which is the feature working but not this test
+    TIMEOUT = 1.0
+    dev = device.UDPDevice("127.0.0.1:0", timeout_s=TIMEOUT)
     peer = _peer(dev.address)
     killed: list[float] = []
 
@@ -526,16 +529,17 @@ def test_a_peer_killed_mid_session_ends_it_with_a_named_error_within_the_timeout
     err = lost.value
     host, port = dev.peer
     assert f"the device peer {host}:{port} went silent: no new hand packet for" in str(err)
-    assert "(timeout_s = 0.5 s)" in str(err) and err.silence_s > 0.5
-    # lost 0.5 s after the peer's last hand packet: from just before the kill up to 50 ms less
-    # (under load the peer's last packet may precede the kill, and the clock read after it
-    # come late: 0.493 s measured once from just after it), within 0.25 s more from just after
+    assert f"(timeout_s = {TIMEOUT:g} s)" in str(err) and err.silence_s > TIMEOUT
+    # lost TIMEOUT after the peer's last hand packet: from just before the kill up to 50 ms
+    # less (under load the peer's last packet may precede the kill, and the clock read after it
+    # come late: 0.493 s of a 0.5 s timeout measured once from just after it), within 0.25 s
+    # more from just after
     assert len(killed) == 2, "the session ended before the peer was killed"
     before, after = killed
-    assert 0.5 - 0.05 <= err.detected_at - before and err.detected_at - after < 0.5 + 0.25
-    assert raised - after < 0.5 + 1.5
+    assert TIMEOUT - 0.05 <= err.detected_at - before and err.detected_at - after < TIMEOUT + 0.25
+    assert raised - after < TIMEOUT + 1.5
     s = err.session.series
-    assert 0.3 < s["t"][-1] < 3.0  # killed about 1 s in (wall), lost 0.5 s later
+    assert 0.3 < s["t"][-1] < 2.5 + TIMEOUT  # killed about 1 s in (wall), lost TIMEOUT later
     assert s["hand_seq"][-1] == -1 and np.all(s["tau_op"][-1] == 0.0)  # the hand let go
     assert np.all(s["hand_seq"][:-1] >= 0)
     summary = json.loads((tmp_path / "lost.json").read_text())
