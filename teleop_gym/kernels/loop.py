@@ -628,22 +628,29 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
             rec[i_rec, 21 + i] = f[F_SIDE + SIDE_W + ZD + i]
         for i in range(8):
             rec[i_rec, 25 + i] = f[F_SIDE + ZHAT + i]
-    _emit(f, st, pf, pi, hist, 0, k, kr, dt, o1, o2, work)
-    _send(f, st, pf, pi, buf, ub, 0, k, dt, work)
-    _emit(f, st, pf, pi, hist, 1, k, kr, dt, e1, e2, work)
-    _send(f, st, pf, pi, buf, ub, 1, k, dt, work)
-    delay = _profile(pf, pi, trace, 0, t)
-    _receive(f, st, pf, pi, buf, hist, rstamp, 0, k, kr, dt, delay)
-    if not pi[Q_PROF_SAME]:
-        delay = _profile(pf, pi, trace, 1, t)
-    _receive(f, st, pf, pi, buf, hist, rstamp, 1, k, kr, dt, delay)
+    # each side in turn through one inlined copy of emit and send, then of act below: two
+    # copies (side 0, side 1) doubled the tick's compile time for nothing measurable at run time
+    for h in range(2):
+        x1, x2 = (o1, o2) if h == 0 else (e1, e2)
+        _emit(f, st, pf, pi, hist, h, k, kr, dt, x1, x2, work)
+        _send(f, st, pf, pi, buf, ub, h, k, dt, work)
+    delay = 0.0
+    for l in range(2):  # each link in turn (one copy of receive); one T(t) if the same profile
+        if l == 0 or not pi[Q_PROF_SAME]:
+            delay = _profile(pf, pi, trace, l, t)
+        _receive(f, st, pf, pi, buf, hist, rstamp, l, k, kr, dt, delay)
     if st[I_STATUS] != RUNNING:
         f[F_STATUS_T] = t
         return False
-    _act(f, st, pf, pi, hist, rstamp, lmat, 0, k, kr, dt, qm1, qm2, wm1, wm2, o1, o2,
-         work[tr, TRIG_CM2], work[tr, TRIG_SM2], work)  # fmt: skip
-    _act(f, st, pf, pi, hist, rstamp, lmat, 1, k, kr, dt, qs1, qs2, ws1, ws2, e1, e2,
-         work[tr, TRIG_C2], work[tr, TRIG_S2], work)  # fmt: skip
+    for h in range(2):
+        if h == 0:
+            a1, a2, v1, v2, x1, x2 = qm1, qm2, wm1, wm2, o1, o2
+            cq, sq = work[tr, TRIG_CM2], work[tr, TRIG_SM2]
+        else:
+            a1, a2, v1, v2, x1, x2 = qs1, qs2, ws1, ws2, e1, e2
+            cq, sq = work[tr, TRIG_C2], work[tr, TRIG_S2]
+        _act(f, st, pf, pi, hist, rstamp, lmat, h, k, kr, dt, a1, a2, v1, v2, x1, x2, cq, sq,
+             work)  # fmt: skip
     out = F_TAU_OUT  # tau_m, tau_s after the agent's torque
     for i in range(4):
         f[out + i] = f[F_TAU_REF + i]
