@@ -762,8 +762,10 @@ def run(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
     for e in prange(F.shape[0]):
         if not active[e] or I[e, I_STATUS] != RUNNING:
             continue
+        # e as int64, the type the single env's kernel call passes: one _run_env, not two
         _run_env(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, n_ticks, dt,
-                 actions, role, role_side, accumulate, acc, record, rec, rec_at, e)  # fmt: skip
+                 actions, role, role_side, accumulate, acc, record, rec, rec_at,
+                 np.int64(e))  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
