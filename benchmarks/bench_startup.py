@@ -187,9 +187,17 @@ def table(result: dict) -> str:
         "| probe | tree | cold | warm-up | after install | warm |",
         "|---|---|---:|---:|---:|---:|",
     ]
+    dated = len({row.get("date", result["date"]) for row in result["rows"]}) > 1
+    if dated:  # rows of two runs (--probes measured some again): each says when it was
+        lines[0] = lines[0].replace(f", {result['date']},", ",") + " Rows measured in another "
+        lines[0] += (
+            "run than the others carry that run's date beside the probe ('both trees in the "
+        )
+        lines[0] += "same run' holds within each)."
     for row in result["rows"]:
+        when = f" ({row.get('date', result['date'])})" if dated else ""
         lines.append(
-            f"| {row['probe']} | {row['tree']} | {_s(row['cold_s'])} | "
+            f"| {row['probe']}{when} | {row['tree']} | {_s(row['cold_s'])} | "
             f"{_s(row.get('warm_up_s'))} | {_s(row.get('after_install_s'))} | "
             f"{_s(row['warm_s'])} |"
         )
@@ -279,11 +287,28 @@ def main(argv: list[str] | None = None) -> int:
     result = measure(args.baseline, tuple(args.probes))
     for text in verdicts(result):
         print(text)
+    if set(args.probes) != set(PROBES) and args.out.is_file():
+        result = merged(json.loads(args.out.read_text()), result)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.out}")
-    if not args.no_docs and set(args.probes) == set(PROBES):
+    if not args.no_docs and {row["probe"] for row in result["rows"]} == set(PROBES):
         _render_startup(result)
     return 0
+
+
+def merged(old: dict, new: dict) -> dict:
+    """``new``'s rows in place of ``old``'s for the probes it measured, the other probes'
+    rows kept; every row carries the date it was measured on (the table shows it where the
+    rows' dates differ: the new rows' with the hour, as the kept rows may be of the same day),
+    and a kept row keeps its own baseline."""
+    measured = {row["probe"] for row in new["rows"]}
+    kept = [{"date": old["date"], "baseline": old["baseline"], **row} for row in old["rows"]
+            if row["probe"] not in measured]  # fmt: skip
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    rows = [{"date": when, "baseline": new["baseline"], **row} for row in new["rows"]]
+    order = {probe: i for i, probe in enumerate(PROBES)}
+    rows = sorted(kept + rows, key=lambda row: order[row["probe"]])  # stable: trees stay put
+    return {**new, "rows": rows}
 
 
 def _render_startup(result: dict) -> None:

@@ -301,8 +301,10 @@ class BatchEngine:
             if half._hist_sides and length > self.history:
                 raise Unsupported(f"env {e} needs {length} ticks of history, the batch holds "
                                   f"{self.history}: pass its config in capacity=")  # fmt: skip
-            for side in half._hist_sides:
-                self.hist[e, side, :length] = half._hist[side]
+            for side in half._hist_sides:  # what the reset wrote (copying all the rows
+                # touched every page of N histories: make_vec(1024)'s reset 4.8 -> 7.1 s)
+                n = half._hist_written(side)
+                self.hist[e, side, :n] = half._hist[side, :n]
                 self.rstamp[e, side, :length] = half._rstamp[side]
         shared = slice(L.P_KP, L.P_LINK)  # the coupling's parameters, one set for both sides
         if not np.array_equal(master._pf[shared], slave._pf[shared]):

@@ -212,6 +212,10 @@ class SmithMasterHalf(_CouplingHalf):
     zm = _slot("S_ZM", 4, "The model's slave state ``zm(k)``.")
     zhat = _slot("S_ZHAT", 4, "The predicted slave state ``zhat_sd``.")
 
+    def _hist_written(self, side: int) -> int:
+        # side 1: A^m for every m it holds; side 0: the model's state at tick 0 (row 0)
+        return self._hist.shape[1] if side == 1 else 1
+
     def __init__(self, side: str = "master", gains: Gains | None = None, theta_hat0=None,
                  dt: float = DT) -> None:  # fmt: skip
         if side != "master":

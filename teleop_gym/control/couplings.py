@@ -162,6 +162,11 @@ class _CouplingHalf(Half):
     row_state: tuple[tuple[str, int], ...] = ()
     _hist_sides: tuple[int, ...] = ()  # the sides of the history rows it keeps
 
+    def _hist_written(self, side: int) -> int:
+        """How many leading rows of history ``side`` the reset writes (the rest is read only
+        after a tick of the episode wrote it, so a row's older content is never seen)."""
+        return 0
+
     def __init__(self, side: str, gains: Gains | None, theta_hat0, dt: float) -> None:
         super().__init__(side)
         self.gains = Gains() if gains is None else gains
