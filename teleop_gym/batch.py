@@ -545,6 +545,7 @@ class CompiledTick:
         for what the kernel cannot run)."""
         eng = self.engine
         eng.ready[0] = False
+        eng.bound = 1e300  # the bound on |X| is the caller's (account)
         eng._pack(0, system, None)
         eng.ready[0] = True
         ctrl = system.controller
@@ -554,8 +555,25 @@ class CompiledTick:
         self._layout = (eng.dt, *sizes)
         self._left = 0
         self.record = None
+        self.acc = np.zeros(_kernel().N_ACC)  # each tick's reward sums (kernels.loop.ACC_*)
+        self.unstable: str | None = None  # why the last tick's state crossed the bound
         self._args = self._arrays()
         self._bind_plant(system.plant)
+
+    def account(self, acc: np.ndarray, bound: float, task: str | None, target) -> None:
+        """Until the next :meth:`pack`, each tick adds the env's reward sums into ``acc``
+        (``kernels.loop.ACC_*``, in the env's order; per tick, the force terms are the env's:
+        ``_account``'s ``stepped``) and a state with ``|X| >= bound`` at a tick's start ends
+        the run (:attr:`unstable`). ``task``: ``"reach"`` or ``"press"`` with its ``target``,
+        or None."""
+        L = _kernel()
+        eng = self.engine
+        self.acc = acc
+        eng.bound = eng.PF[0, L.P_BOUND] = bound
+        eng.PI[0, L.Q_TASK] = {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(task, 0)
+        if task is not None:
+            flat = np.atleast_1d(np.asarray(target, dtype=float))
+            eng.PF[0, L.P_TARGET : L.P_TARGET + flat.size] = flat
 
     def _role(self, role) -> tuple[int, int]:
         codes = self._roles[role] = _role_codes(_kernel(), role.kind, role.side, role.space)
@@ -599,7 +617,8 @@ class CompiledTick:
         plant = system.plant
         if plant is not self._plant:
             self._bind_plant(plant)
-        if not _TICK(*self._args, action, code, side, self.rec, self.work):
+        self.unstable = None
+        if not _TICK(*self._args, action, code, side, self.acc, self.rec, self.work):
             self._stopped()
         if self._unchecked is not None:
             self._unchecked(self._tau4.tolist())
@@ -618,11 +637,11 @@ class CompiledTick:
 
         return type(plant) is AnalyticPlant and plant is self._plant
 
-    def advance(self, system, n: int, torque, role, acc: np.ndarray, bound: float):
+    def advance(self, system, n: int, torque, role):
         """``n`` ticks of ``system`` in one kernel call (the batched engine's tick: its numpy
         plant stepped in the row, then written back into the plant), each tick's reward sums
-        added to ``acc`` (``kernels.loop.ACC_*``: the env's ``_accumulate``, in its order)
-        and ``|X| < bound`` checked at each tick's start. Returns the ticks played, and None,
+        added to the accumulators and its start's ``|X|`` checked as :meth:`account` set
+        them up. Returns the ticks played, and None,
         None while the run goes on, or the last played tick's :class:`Tick` and the reason a
         tick ended the run (that tick is played, as on the per-tick path; a non-finite
         torque's is not); a channel error is a ``ValueError``, as per tick."""
@@ -640,14 +659,10 @@ class CompiledTick:
         F, I, PF = eng.F, eng.I, eng.PF
         k0 = int(I[0, L.I_K])
         rec = np.empty((1, n, L.N_REC + L.N_SNAP))  # each tick's record: the last one's Tick
-        PF[0, L.P_BOUND] = bound
-        try:
-            L._run_env(F, I, PF, eng.PI, eng.G, eng.hist, eng.rstamp, eng.buf, eng.ub, eng.lmat,
-                       eng.noise, eng.trace_table, n, eng.dt,
-                       np.array(action, dtype=float).reshape(1, -1), code, side, True,
-                       acc.reshape(1, -1), True, rec, 0, 0)  # fmt: skip
-        finally:
-            PF[0, L.P_BOUND] = 1e300  # the per-tick path leaves the bound to its caller
+        L._run_env(F, I, PF, eng.PI, eng.G, eng.hist, eng.rstamp, eng.buf, eng.ub, eng.lmat,
+                   eng.noise, eng.trace_table, n, eng.dt,
+                   np.array(action, dtype=float).reshape(1, -1), code, side, True,
+                   self.acc.reshape(1, -1), True, rec, 0, 0)  # fmt: skip
         plant = self._plant
         plant._s[:] = F[0, L.F_S : L.F_S + 8]
         plant._wrench[:] = F[0, L.F_WRENCH : L.F_WRENCH + 3]
@@ -672,7 +687,7 @@ class CompiledTick:
         reason = eng.reasons()[0]
         I[0, L.I_STATUS] = L.RUNNING  # (as _stopped: the caller ends the run)
         if status == L.UNSTABLE_STATE:
-            return played, tick, metrics.instability(value, t, bound)
+            return played, tick, metrics.instability(value, t, eng.bound)
         if status == L.UNSTABLE_TORQUE:
             return played, tick, reason
         raise ValueError(reason)
@@ -689,8 +704,8 @@ class CompiledTick:
                 eng.noise, eng.trace_table, eng.dt)  # fmt: skip
 
     def _stopped(self) -> None:
-        """Raise what stopped the tick, as the Python objects would (the bound on ``|X|`` is
-        the caller's: a non-finite state alone is left to it)."""
+        """Raise what stopped the tick, as the Python objects would; a state past the bound
+        of :meth:`account` (or non-finite) is the caller's to end: :attr:`unstable`."""
         L = _kernel()
         eng = self.engine
         status = int(eng.I[0, L.I_STATUS])
@@ -700,6 +715,7 @@ class CompiledTick:
             raise Unstable(reason)
         if status != L.UNSTABLE_STATE:
             raise ValueError(reason)
+        self.unstable = reason
 
     def measured(self):
         """``(q_m, dq_m, q_s, dq_s, tau_env)`` now, from the kernel's row."""

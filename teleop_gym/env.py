@@ -14,6 +14,7 @@ from gymnasium.utils import EzPickle
 
 from . import checks, defaults, metrics, views
 from .arm import ArmParams, forward_kinematics, tip_force
+from .batch import _kernel
 from .config import MAX_DELAY_BOUND, TeleopConfig, build_system, delay_free_twin
 from .control import OBS_BOUND, bounded_observation, side_observation
 from .scenarios import Scenario
@@ -310,15 +311,19 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         if self.twin is not None:
             self.twin.operator = self.config.make_operator(self.target)
             self.twin.reset(copy.deepcopy(system_rng), sc.q0_master, sc.q0_slave)
-        self.system.reset(system_rng, sc.q0_master, sc.q0_slave)
+        system = self.system
+        system.reset(system_rng, sc.q0_master, sc.q0_slave)
         if self._lemma2 is None:  # one cvxpy solve per process and bounds (cached)
             from .stability import channel_certificate
 
             gains = getattr(self.system.controller.master, "gains", None)
             self._lemma2 = channel_certificate(self.system.channel, gains)
-        self._sum_coord_sq = 0.0
-        self._n_ticks = 0
-        self._stop_ticks = [0, 0]  # ticks with a joint of the master / slave on a stop
+        # the episode's reward sums and counts (kernels.loop.ACC_*), which a compiled system's
+        # ticks add to in the kernel; the Python path (_accumulate) adds the same terms
+        self._acc = np.zeros(_kernel().N_ACC)
+        task = self.task.name if self.role == "operator" and self.target is not None else None
+        self._compiled = system.account(self._acc, self.stability_bound, task, self.target)
+        self._press = task == "press"
         self._last_tick = None
         self._next_text = 0.0
         self._ready = True
@@ -331,17 +336,19 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         a = _action(action)
         torque = a * self.scales
         system, agent = self.system, self.agent
-        # coordination (rad), force (N m), task, delay-free (rad), approach (m)
-        sums = [0.0, 0.0, 0.0, 0.0, 0.0]
-        reason = None
-        tick = None
-        n = 0
+        L = _kernel()
+        acc = self._acc  # this step's sums from 0, the episode's counts running on
+        acc[L.ACC_COORD] = acc[L.ACC_FORCE] = acc[L.ACC_TASK] = acc[L.ACC_APPROACH] = 0.0
+        acc[L.ACC_N] = 0.0
+        free_sum = 0.0  # the delay-free term (rad), of the twin's ticks
+        reason = tick = None
         played = 0
-        if self.n_sub > 1 and self.twin is None and self.target is None and system.can_advance:
-            # all ticks but the last in one kernel call, with these sums in this order (the
-            # last tick's Tick is what the observation and the info read)
-            played, tick, reason = self._advance(self.n_sub - 1, torque, sums)
-            n = played
+        compiled = self._compiled
+        press = self._press
+        if self.n_sub > 1 and self.twin is None and not press and system.can_advance:
+            # all ticks but the last in one kernel call (the last tick's Tick is what the
+            # observation and the info read)
+            played, tick, reason = system.advance(self.n_sub - 1, torque, agent)
         for _ in range(self.n_sub - played if reason is None else 0):
             try:
                 tick = system.tick(torque, agent)
@@ -350,13 +357,14 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 break
             if self.twin is not None:
                 free = self.twin.tick()
-                sums[3] += math.sqrt(
+                free_sum += math.sqrt(
                     float(np.sum((tick.q_s - free.q_s) ** 2 + (tick.q_m - free.q_m) ** 2))
                 )
-            n += 1
-            reason = self._accumulate(tick, sums)
+            reason = system.unstable if compiled else self._accumulate(tick, acc, L)
             if reason is not None:
                 break
+            if compiled and (self.wall or press):
+                self._force_terms(tick, acc, L, press)
         if tick is not None:
             self._last_tick = tick
         if reason is None:
@@ -365,8 +373,11 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 metrics.state_norm_sq(q_m, dq_m, q_s, dq_s), tick.t + CONTROL_DT,
                 self.stability_bound,
             )  # fmt: skip
+        got = acc.tolist()
+        # coordination (rad), force (N m), task, delay-free (rad), approach (m)
+        sums = [got[L.ACC_COORD], got[L.ACC_FORCE], got[L.ACC_TASK], free_sum, got[L.ACC_APPROACH]]
+        n = max(int(got[L.ACC_N]), 1)
         w = self.weights
-        n = max(n, 1)
         terms = {
             "coordination": -w["coordination"] * sums[0] / n,
             "force": -w["force"] * sums[1] / n,
@@ -385,27 +396,16 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         info["task_error"] = sums[2] / n  # the task's error, mean over the step (unweighted)
         return obs, reward, terminated, truncated, info
 
-    def _advance(self, ticks: int, torque, sums: list):
-        """``ticks`` ticks on the compiled kernel (:meth:`TeleopSystem.advance`), their terms
-        added to ``sums`` and to the episode's counts as :meth:`_accumulate` adds them, in the
-        same order (the kernel starts from the episode's running sums)."""
-        from .batch import _kernel
-
-        L = _kernel()
-        acc = np.zeros(L.N_ACC)
-        acc[L.ACC_COORD_SQ], acc[L.ACC_TICKS] = self._sum_coord_sq, self._n_ticks
-        acc[L.ACC_STOP_M], acc[L.ACC_STOP_S] = self._stop_ticks
-        played, tick, reason = self.system.advance(ticks, torque, self.agent, acc,
-                                                   self.stability_bound)  # fmt: skip
-        sums[0], sums[1] = float(acc[L.ACC_COORD]), float(acc[L.ACC_FORCE])
-        self._sum_coord_sq, self._n_ticks = float(acc[L.ACC_COORD_SQ]), int(acc[L.ACC_TICKS])
-        self._stop_ticks = [int(acc[L.ACC_STOP_M]), int(acc[L.ACC_STOP_S])]
-        return played, tick, reason
-
-    def _accumulate(self, tick, sums: list) -> str | None:
-        """Add this tick's reward terms; the reason when the state is unstable."""
+    def _accumulate(self, tick, acc: np.ndarray, L) -> str | None:
+        """Add this tick's reward terms into ``acc`` (``kernels.loop.ACC_*``); the reason when
+        the state is unstable. For a system whose ticks are not compiled (a user's half, faults,
+        a plant without ``read_state``): there the kernel's accounting has no row to read
+        (geometry, task, bands), so these are its terms in Python, in its order (the test
+        against the compiled path: tests/test_env.py).
+        """
         qm1, qm2 = tick.q_m.tolist()
         qs1, qs2 = tick.q_s.tolist()
+        acc[L.ACC_N] += 1.0
         vm1, vm2 = tick.dq_m.tolist()
         vs1, vs2 = tick.dq_s.tolist()
         e1, e2 = qm1 - qs1, qm2 - qs2
@@ -415,24 +415,32 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         if reason is not None:
             return reason
         (lo1, hi1), (lo2, hi2) = _STOP_BANDS
-        if not (lo1 < qm1 < hi1 and lo2 < qm2 < hi2):
-            self._stop_ticks[0] += 1
-        if not (lo1 < qs1 < hi1 and lo2 < qs2 < hi2):
-            self._stop_ticks[1] += 1
-        coord = math.sqrt(e_sq)
-        self._sum_coord_sq += e_sq
-        self._n_ticks += 1
-        sums[0] += coord
+        acc[L.ACC_STOP_M] += not (lo1 < qm1 < hi1 and lo2 < qm2 < hi2)
+        acc[L.ACC_STOP_S] += not (lo1 < qs1 < hi1 and lo2 < qs2 < hi2)
+        acc[L.ACC_COORD] += math.sqrt(e_sq)
+        acc[L.ACC_COORD_SQ] += e_sq
+        acc[L.ACC_TICKS] += 1.0
+        self._force_terms(tick, acc, L, self._press)
+        if self.role == "operator" and self.target is not None:
+            plant, params = self.system.plant, self.slave_params
+            if not self._press:
+                acc[L.ACC_TASK] += self.task.error(self.target, tick.q_s, plant, params)
+            acc[L.ACC_APPROACH] += self.task.approach(tick.q_s, plant, params)
+        return None
+
+    def _force_terms(self, tick, acc: np.ndarray, L, press: bool) -> None:
+        """The tick's force terms, which a compiled tick on a plant stepping outside the kernel
+        leaves to the env (``kernels.loop._account``'s ``stepped``): the force error in
+        contact (CPython's ``math.hypot``, which the kernel's libm one can differ from in the
+        last bit) and the press task's error (the plant's own contact force after its step)."""
         if self.wall:
             f1, f2 = tick.tau_env.tolist()
             if max(abs(f1), abs(f2)) > metrics.CONTACT_THRESHOLD:
                 o1, o2 = tick.tau_op.tolist()
-                sums[1] += math.hypot(o1 - f1, o2 - f2)
-        if self.role == "operator" and self.target is not None:
-            plant, params = self.system.plant, self.slave_params
-            sums[2] += self.task.error(self.target, tick.q_s, plant, params)
-            sums[4] += self.task.approach(tick.q_s, plant, params)
-        return None
+                acc[L.ACC_FORCE] += math.hypot(o1 - f1, o2 - f2)
+        if press:
+            acc[L.ACC_TASK] += self.task.error(self.target, tick.q_s, self.system.plant,
+                                               self.slave_params)  # fmt: skip
 
     # ------------------------------------------------------------------------ views
 
@@ -474,24 +482,24 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         return np.asarray(packet.payload, dtype=float), np.array([system.t - packet.time])
 
     def _info(self, tick, terms, reason) -> dict:
-        system = self.system
+        L = _kernel()
+        system, acc = self.system, self._acc
         k = system.k
+        ticks = acc[L.ACC_TICKS]
         info: dict[str, Any] = {
             "t": system.t,
             "phase": system.operator.phase(system.t) if system.operator is not None else "",
             "reward_terms": dict(terms),
             "delay_forward": system.channel.forward.delay(k),
             "delay_backward": system.channel.backward.delay(k),
-            "rms_coordination_error": math.sqrt(self._sum_coord_sq / self._n_ticks)
-            if self._n_ticks
-            else 0.0,
+            "rms_coordination_error": math.sqrt(acc[L.ACC_COORD_SQ] / ticks) if ticks else 0.0,
             # whether the declared delay bounds (T*, T+) lie where Lemma 2 certifies predictive
             # PD's prediction error (None: the solvers failed; "lemma2" holds the reason)
             "lemma2_certified": self._lemma2["certified"] if self._lemma2 else None,
             # time (s) with a joint within metrics.STOP_TOLERANCE of a stop (or past it)
             "time_on_stop": {
-                "master": self._stop_ticks[0] * CONTROL_DT,
-                "slave": self._stop_ticks[1] * CONTROL_DT,
+                "master": float(acc[L.ACC_STOP_M]) * CONTROL_DT,
+                "slave": float(acc[L.ACC_STOP_S]) * CONTROL_DT,
             },
         }
         if tick is not None:

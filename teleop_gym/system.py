@@ -248,13 +248,28 @@ class TeleopSystem:
         """Whether :meth:`advance` may run: a compiled episode on the numpy plant."""
         return self._kernel is not None and self._kernel.can_advance(self.plant)
 
-    def advance(self, n: int, torque, role: Role | None, acc: np.ndarray, bound: float):
+    def account(self, acc: np.ndarray, bound: float, task: str | None = None, target=None):
+        """Whether this episode's ticks are compiled; if so, from now to the next reset each
+        tick adds the env's reward sums into ``acc`` (``kernels.loop.ACC_*``; ``task``
+        ``"reach"`` or ``"press"`` with its ``target``) and a tick whose start has ``|X| >=
+        bound`` ends the run: :attr:`unstable` says why
+        (:meth:`teleop_gym.batch.CompiledTick.account`)."""
+        if self._kernel is None:
+            return False
+        self._kernel.account(acc, bound, task, target)
+        return True
+
+    @property
+    def unstable(self) -> str | None:
+        """Why the last compiled tick's state ended the run (see :meth:`account`), or None."""
+        return self._kernel.unstable if self._kernel is not None else None
+
+    def advance(self, n: int, torque, role: Role | None):
         """``n`` ticks in one call of the compiled kernel, the numpy plant stepped in its row
         (:attr:`can_advance`): the numbers of ``n`` calls of :meth:`tick`, without their
-        :class:`Tick` objects. Each tick's reward sums go into ``acc`` (``kernels.loop``'s
-        ``ACC_*``) and ``|X| < bound`` is checked at each tick's start. Returns ``(played,
-        tick, reason)``: the ticks played, and None, None, or the last played tick and why the
-        run ended (:meth:`teleop_gym.batch.CompiledTick.advance`)."""
+        :class:`Tick` objects, summed and bounded as :meth:`account` set up. Returns
+        ``(played, tick, reason)``: the ticks played, and None, None, or the last played tick
+        and why the run ended (:meth:`teleop_gym.batch.CompiledTick.advance`)."""
         if not self.can_advance:
             raise RuntimeError("advance() needs a compiled episode on the numpy plant "
                                "(system.can_advance)")  # fmt: skip
@@ -265,8 +280,7 @@ class TeleopSystem:
             what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
             torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
         self._stale = _COMPILED_OBJECTS
-        played, tick, reason = self._kernel.advance(self, checks.count("n", n), torque, role,
-                                                    acc, bound)  # fmt: skip
+        played, tick, reason = self._kernel.advance(self, checks.count("n", n), torque, role)
         self.k += played
         return played, tick, reason
 

@@ -495,3 +495,58 @@ def test_the_compiled_step_in_one_kernel_call_is_the_tick_by_tick_step(kwargs, m
     if unstable:
         assert runs[0][-1][2] and "unstable" in runs[0][-1][4]["termination_reason"]
         assert ended_in_a_block[-1]  # the run ended within the kernel call
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "numpy"])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(scenario="case1.1", operator_noise=0.1),
+        dict(scenario="case2.2", role="residual", side="master", controller="pd"),
+        dict(scenario="case2.1", role="controller", controller="tdpa", agent_dt=0.003),
+        dict(scenario="case1.2", duration=9.0),  # in contact from about 6 s
+        dict(scenario="reach", role="operator"),
+        dict(scenario="press", role="operator", reward_weights={"approach": 1.0}),
+        dict(scenario="press", role="operator", operator_space="task"),
+        dict(scenario="case1.1", reward_weights={"delay_free": 1.0}),
+        dict(scenario="case1.1", role="controller", side="slave", max_torque=(40.0, 20.0)),
+    ],
+)
+def test_the_kernels_reward_sums_are_the_python_terms_bit_for_bit(backend, kwargs, monkeypatch):
+    """A compiled system's ticks add the reward sums in the kernel (``kernels.loop._account``
+    into the env's accumulators, ``TeleopSystem.account``); a system that is not compiled
+    adds them in Python (``PredPDTeleopEnv._accumulate``). The two give every step's
+    observation, reward, flags and info bit for bit, on both plants, for every role, the
+    reach and press tasks, contact and a run that turns unstable."""
+    from teleop_gym.system import TeleopSystem
+
+    runs = []
+    for python_terms in (False, True):
+        make = {"duration": 2.0, **kwargs}
+        env = gym.make("PredPDTeleop-v0", backend=backend, **make).unwrapped
+        rng = np.random.default_rng(5)
+        with monkeypatch.context() as m:
+            # tick by tick (the numpy plant's steps in one kernel call: the test above)
+            m.setattr(TeleopSystem, "can_advance", property(lambda self: False))
+            if python_terms:  # the compiled tick, its sums left to the env's Python terms
+                m.setattr(TeleopSystem, "account", lambda self, *args: False)
+            steps = [env.reset(seed=11)]
+            assert env.system.compiled and env.unwrapped._compiled is not python_terms
+            for _ in range(env.n_steps):
+                a = rng.uniform(-1, 1, 2).astype(np.float32)
+                if "max_torque" in kwargs:
+                    a[:] = (1.0, -1.0)
+                steps.append(env.step(a))
+                if steps[-1][2] or steps[-1][3]:
+                    break
+        env.close()
+        runs.append(steps)
+    assert len(runs[0]) == len(runs[1]) > 2
+    for got, want in zip(*runs, strict=True):
+        for x, y in zip(got, want, strict=True):
+            assert _info_equal(x, y)
+    if "max_torque" in kwargs:
+        assert runs[0][-1][2] and "unstable" in runs[0][-1][4]["termination_reason"]
+    terms = [s[4]["reward_terms"] for s in runs[0][1:]]
+    for key in [*kwargs.get("reward_weights", ()), *(["force"] if "duration" in kwargs else [])]:
+        assert any(t[key] != 0.0 for t in terms), key  # the term was summed

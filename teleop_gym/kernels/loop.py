@@ -76,9 +76,9 @@ ACC_APPROACH = 8
 N_ACC = 9
 # rows of a tick's workspace (work[row, :SCRATCH]): the state at the tick's start (8), the
 # measured tau_env (2), a packet being sent (PAYLOAD), the predictor's input (28), the remote
-# reference (4), the plant's torques tau_m + tau_op, tau_s (4), a spare row (tick_external's
-# unused accumulators), the sines and cosines of the start's angles (TRIG_*)
-W_X, W_TAU_ENV, W_PAYLOAD, W_V, W_ZR, W_TAU, W_SPARE, W_TRIG, N_WORK = 0, 1, 2, 3, 4, 5, 6, 7, 8
+# reference (4), the plant's torques tau_m + tau_op, tau_s (4), the sines and cosines of
+# the start's angles (TRIG_*)
+W_X, W_TAU_ENV, W_PAYLOAD, W_V, W_ZR, W_TAU, W_TRIG, N_WORK = range(8)
 # work[W_TRIG]: sin, cos of the master's q2; of the slave's q1, q2, q1 + q2 (its first and last
 # pair only where the slave's tip is needed: a wall, a task or a wrench). The impedance layers,
 # the plant, tau_env and the tasks' tip all read them: each is computed once a tick
@@ -576,7 +576,7 @@ def _tick(f, st, pf, pi, g, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
                    pf[c + 1], pf[c + 2], work[tr, TRIG_SM2], work[tr, TRIG_CM2], work[tr, TRIG_S1],
                    work[tr, TRIG_C1], work[tr, TRIG_S2], work[tr, TRIG_C2], work[tr, TRIG_S12],
                    work[tr, TRIG_C12], scratch)  # fmt: skip
-    return _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
+    return _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work, True)
 
 
 @njit(cache=True, error_model="numpy")
@@ -674,11 +674,15 @@ def _control(f, st, pf, pi, hist, rstamp, buf, ub, lmat, noise, trace, dt, actio
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work):
+def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work, stepped):
     """The rest of a tick once its torques are known: the tick count, the record, the bound on
-    ``|X|`` and the reward sums, all of the state at the tick's start (``work[W_X]``,
-    ``work[W_TAU_ENV]`` from :func:`_control`); only the press task's force is the plant's
-    after its step."""
+    ``|X|`` and the env's reward sums (its one implementation: the single env's and the vector
+    env's), all of the state at the tick's start (``work[W_X]``, ``work[W_TAU_ENV]`` from
+    :func:`_control`); only the press task's force is the plant's after its step. With
+    ``stepped`` False (a plant that steps outside, :func:`tick_external`) the two force terms
+    are the caller's: the press task's is that plant's own, and the force error's
+    ``math.hypot`` is CPython's on the single env's per-tick path, which the libm hypot here
+    can differ from in the last bit."""
     k = st[I_K]
     t = k * dt
     x = W_X
@@ -712,7 +716,7 @@ def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
         f[F_STATUS_T] = t
         f[F_STATUS_V] = norm_sq
         return False
-    if accumulate:  # the env's reward terms (env.PredPDTeleopEnv._accumulate)
+    if accumulate:  # the env's reward terms, summed in its order (env.PredPDTeleopEnv.step)
         b = G_BANDS
         if not (g[b] < qm1 < g[b + 1] and g[b + 2] < qm2 < g[b + 3]):
             acc[ACC_STOP_M] += 1.0
@@ -722,7 +726,7 @@ def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
         acc[ACC_COORD_SQ] += e_sq
         acc[ACC_TICKS] += 1.0
         acc[ACC_N] += 1.0
-        if pf[P_WALL] != 0.0 and max(abs(e1), abs(e2)) > g[G_CONTACT]:
+        if stepped and pf[P_WALL] != 0.0 and max(abs(e1), abs(e2)) > g[G_CONTACT]:
             acc[ACC_FORCE] += math.hypot(o1 - e1, o2 - e2)
         task = pi[Q_TASK]
         ge, tr = P_GEOMETRY, W_TRIG
@@ -733,8 +737,9 @@ def _account(f, st, pf, pi, g, dt, accumulate, acc, recording, rec, i_rec, work)
             r1, r2 = px - pf[P_TARGET], py - pf[P_TARGET + 1]
             acc[ACC_TASK] += math.sqrt(r1 * r1 + r2 * r2)
         elif task == TASK_PRESS:
-            fx, fy = f[F_WRENCH], f[F_WRENCH + 1]
-            acc[ACC_TASK] += abs(math.sqrt(fx * fx + fy * fy) - pf[P_TARGET]) / pf[P_TARGET]
+            if stepped:
+                fx, fy = f[F_WRENCH], f[F_WRENCH + 1]
+                acc[ACC_TASK] += abs(math.sqrt(fx * fx + fy * fy) - pf[P_TARGET]) / pf[P_TARGET]
             # the gap of the tip's sphere to the wall face (tasks.PressTask.approach)
             px, py, _, _, _, _ = _tip_trig(pf[ge], pf[ge + 1], work[tr, TRIG_S1],
                                            work[tr, TRIG_C1], work[tr, TRIG_S12],
@@ -830,9 +835,10 @@ def delays_at(PF, PI, trace, ticks, dt, out):
 
 @njit(cache=True, error_model="numpy")
 def tick_external(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, dt, action, role,
-                  role_side, rec, work):  # fmt: skip
+                  role_side, acc, rec, work):  # fmt: skip
     """One tick of env 0 whose plant steps outside (PyBullet, or any :class:`Plant`): the tick
-    of :func:`run` up to the plant, then its record and count (``rec[0, 0]``). The caller
+    of :func:`run` up to the plant, then its record and count (``rec[0, 0]``) and its reward
+    sums into ``acc`` (N_ACC,) but the force terms (:func:`_account`'s ``stepped``). The caller
     applies ``work[W_TAU, 0:4]`` (``tau_m + tau_op, tau_s``) to its plant and writes the new state
     and wall wrench into ``F[0, F_S : F_WRENCH + 3]`` before the next tick. The per-env
     system's tick (:class:`teleop_gym.system.TeleopSystem`); False once the env has stopped.
@@ -850,7 +856,7 @@ def tick_external(F, I, PF, PI, G, hist, rstamp, buf, ub, lmat, noise, trace, dt
     if not _control(f, st, pf, pi, h, rs, b, u, lm, nz, tr, dt, act, role, role_side,
                     recording, rb, row, wb):  # fmt: skip
         return False
-    ok = _account(f, st, pf, pi, _borrow(G), dt, False, wb[W_SPARE], True, rb, 0, wb)
+    ok = _account(f, st, pf, pi, _borrow(G), dt, True, _borrow(acc), True, rb, 0, wb, False)
     if rec.shape[2] >= N_REC + N_SNAP:  # what the caller's Tick needs beside the record
         x = rb[0]
         for i in range(4):
