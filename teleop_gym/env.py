@@ -12,8 +12,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from . import checks, defaults, metrics, views
-from .arm import ArmParams, forward_kinematics, tip_force
+from . import checks, defaults, metrics, terms, views
+from .arm import ArmParams, forward_kinematics
 from .batch import _kernel
 from .config import MAX_DELAY_BOUND, TeleopConfig, build_system, delay_free_twin
 from .control import OBS_BOUND, bounded_observation, side_observation
@@ -265,20 +265,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         """Names of the observation entries for this role."""
         ctrl = self.system.controller
         if self.role == "operator":
-            half = ctrl.master
-            return (
-                ["q_m1", "q_m2", "dq_m1", "dq_m2"]
-                + [f"rx_{f}" for f in half.received_fields]
-                + ["rx_age", "target1", "target2", "x_m1", "x_m2"]
-                + (["rx_force1", "rx_force2"] if self._rx_force is not None else [])
-            )
-        half = ctrl.half(self.side)
-        return (
-            ["q1", "q2", "dq1", "dq2", "tau_ext1", "tau_ext2"]
-            + [f"rx_{f}" for f in half.received_fields]
-            + ["rx_age"]
-            + list(half.state_fields)
-        )
+            return terms.operator_layout(ctrl.master, self._rx_force is not None)
+        return terms.side_layout(ctrl.half(self.side))
 
     def _force_columns(self) -> tuple[list[int], list[int]] | None:
         """Where ``q_d1, q_d2`` and ``tau_ext1, tau_ext2`` lie in the master's received
@@ -374,26 +362,18 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 self.stability_bound,
             )  # fmt: skip
         got = acc.tolist()
-        # coordination (rad), force (N m), task, delay-free (rad), approach (m)
-        sums = [got[L.ACC_COORD], got[L.ACC_FORCE], got[L.ACC_TASK], free_sum, got[L.ACC_APPROACH]]
         n = max(int(got[L.ACC_N]), 1)
-        w = self.weights
-        terms = {
-            "coordination": -w["coordination"] * sums[0] / n,
-            "force": -w["force"] * sums[1] / n,
-            "task": -w["task"] * sums[2] / n,
-            "delay_free": -w["delay_free"] * sums[3] / n,
-            "approach": -w["approach"] * sums[4] / n,
-            "action": -w["action"] * float(a @ a),
-        }
-        reward = float(sum(terms.values()))
+        step_terms = terms.reward_terms(got[L.ACC_COORD], got[L.ACC_FORCE], got[L.ACC_TASK],
+                                        free_sum, got[L.ACC_APPROACH], n, self.weights,
+                                        float(a @ a))  # fmt: skip
+        reward = float(sum(step_terms.values()))
         terminated = reason is not None
         truncated = not terminated and system.k >= self.n_steps * self.n_sub
         if terminated or truncated:
             self._ready = False
         obs = self._observe(tick) if not terminated else self._last_obs.copy()
-        info = self._info(tick, terms, reason)
-        info["task_error"] = sums[2] / n  # the task's error, mean over the step (unweighted)
+        info = self._info(tick, step_terms, reason)
+        info["task_error"] = got[L.ACC_TASK] / n  # the task's error, mean over the step
         return obs, reward, terminated, truncated, info
 
     def _accumulate(self, tick, acc: np.ndarray, L) -> str | None:
@@ -458,13 +438,10 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             packet = None if tick is None else tick.packet_m
             target = self.task.vector(self.target) if self.task else np.zeros(2)
             x_m = forward_kinematics(self.master_params, q_m)
-            rx, age = self._packet_part(half, packet, system)
-            parts = [q_m, dq_m, rx, age, target, x_m]
-            columns = self._rx_force
-            if columns is not None:  # the slave's reported push, as a tip force (N)
-                parts.append(tip_force(self.master_params, rx[columns[0]], rx[columns[1]]))
-            obs = np.concatenate(parts)
-            obs = bounded_observation(obs)
+            rx, age = terms.packet_row(packet, len(half.received_fields), system.t)
+            obs = terms.operator_view(q_m[None], dq_m[None], rx, age, target[None], x_m[None],
+                                      self.master_params, self._rx_force)  # fmt: skip
+            obs = bounded_observation(obs[0])
         elif self.side == "master":
             # tau_op of the next tick does not exist yet: the one measured in the last tick
             tau_op = np.zeros(2) if tick is None else tick.view_m.tau_ext
@@ -475,11 +452,6 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
             obs = side_observation(q_s, dq_s, tau_env, packet, system.t, ctrl.slave)
         self._last_obs = obs
         return obs
-
-    def _packet_part(self, half, packet, system):
-        if packet is None:
-            return np.zeros(len(half.received_fields)), np.array([-1.0])  # age -1: none yet
-        return np.asarray(packet.payload, dtype=float), np.array([system.t - packet.time])
 
     def _info(self, tick, terms, reason) -> dict:
         L = _kernel()

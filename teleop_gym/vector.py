@@ -41,11 +41,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import checks, metrics
-from .arm import ArmParams, tip_force
+from .arm import ArmParams
 from .batch import BatchEngine, _kernel
 from .control import OBS_BOUND
 from .control.couplings import side_state
 from .env import PredPDTeleopEnv
+from .terms import operator_view, reward_terms, side_layout, side_view
 
 __all__ = ["RANDOMIZE", "EngineEnv", "TeleopVectorEnv"]
 
@@ -261,14 +262,8 @@ class TeleopVectorEnv(VectorEnv):
         engine.step(n_sub, actions=a * self.scales, active=active)
         acc = engine.acc
         n = np.maximum(acc[:, L.ACC_N], 1.0)
-        terms = {
-            "coordination": -w["coordination"] * acc[:, L.ACC_COORD] / n,
-            "force": -w["force"] * acc[:, L.ACC_FORCE] / n,
-            "task": -w["task"] * acc[:, L.ACC_TASK] / n,
-            "delay_free": np.zeros(self.num_envs) * w["delay_free"],
-            "approach": -w["approach"] * acc[:, L.ACC_APPROACH] / n,
-            "action": -w["action"] * np.einsum("ij,ij->i", a, a),
-        }
+        terms = reward_terms(acc[:, L.ACC_COORD], acc[:, L.ACC_FORCE], acc[:, L.ACC_TASK], None,
+                             acc[:, L.ACC_APPROACH], n, w, np.einsum("ij,ij->i", a, a))  # fmt: skip
         reward = (
             terms["coordination"]
             + terms["force"]
@@ -330,11 +325,8 @@ class TeleopVectorEnv(VectorEnv):
                 [params.l1 * np.cos(q[:, 0]) + params.l2 * np.cos(q12),
                  params.l1 * np.sin(q[:, 0]) + params.l2 * np.sin(q12)], axis=1
             )  # fmt: skip
-            parts = [x[:, 0:4], rx, age[:, None], target, tip]
-            columns = self.template._rx_force
-            if columns is not None:  # rx_force: the slave's reported push, as a tip force
-                parts.append(tip_force(params, rx[:, columns[0]], rx[:, columns[1]]))
-            obs = np.concatenate(parts, axis=1)
+            obs = operator_view(q, x[:, 2:4], rx, age, target, tip, params,
+                                self.template._rx_force)  # fmt: skip
         else:
             sides = [self._side_view(h, F, I, PI, rows, t, x, dt) for h in self._sides]
             obs = sides[0] if len(sides) == 1 else np.concatenate(sides, axis=1)
@@ -362,14 +354,15 @@ class TeleopVectorEnv(VectorEnv):
         eng = self.engine
         rx, age = self._received(h, F, I, t, dt)
         if h == 0:
-            q, tau_ext = x[:, 0:4], F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
+            tau_ext = F[:, L.F_TAU_OP : L.F_TAU_OP + 2]
         else:
-            q, tau_ext = x[:, 4:8], np.empty((len(F), 2))
+            tau_ext = np.empty((len(F), 2))
             L.tau_env_rows(F, eng.PF[rows], tau_ext)
         b = L.F_SIDE + h * L.SIDE_W
-        side = F[:, b : b + L.SIDE_W]
-        state = side_state(self._half_types[h], side)
-        return np.concatenate([q, tau_ext, rx, age[:, None], state], axis=1)
+        state = side_state(self._half_types[h], F[:, b : b + L.SIDE_W])
+        return side_view(
+            x[:, 4 * h : 4 * h + 2], x[:, 4 * h + 2 : 4 * h + 4], tau_ext, rx, age, state
+        )
 
     def _reset_info(self) -> dict[str, Any]:
         eng = self.engine
@@ -403,17 +396,6 @@ class TeleopVectorEnv(VectorEnv):
             )
             info["_termination_reason"] = terminated.copy()
         return info
-
-
-def side_layout(half) -> list[str]:
-    """Names of a side's observation entries (the single env's ``obs_layout`` of that side in
-    the ``residual`` and ``controller`` roles, :func:`teleop_gym.control.side_observation`)."""
-    return (
-        ["q1", "q2", "dq1", "dq2", "tau_ext1", "tau_ext2"]
-        + [f"rx_{f}" for f in half.received_fields]
-        + ["rx_age"]
-        + list(half.state_fields)
-    )
 
 
 def _is_int(value: Any) -> bool:

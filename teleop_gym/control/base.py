@@ -53,6 +53,7 @@ import numpy as np
 
 from .. import checks
 from ..signals import SideView  # (a signal type: defined with Tick, used by every half)
+from ..terms import packet_row, side_view
 
 __all__ = [
     "OBS_BOUND",
@@ -195,12 +196,9 @@ def side_observation(q, dq, tau_ext, packet, t: float, half: Half) -> np.ndarray
     one) and ``half.state()``.
     NaN entries become 0 and entries are bounded by :data:`OBS_BOUND`.
     """
-    if packet is None:
-        rx, age = np.zeros(len(half.received_fields)), -1.0
-    else:
-        rx, age = packet.payload, t - packet.time
-    obs = np.concatenate([q, dq, tau_ext, rx, (age,), half.state()])
-    return bounded_observation(obs)
+    rx, age = packet_row(packet, len(half.received_fields), t)
+    obs = side_view(q[None], dq[None], tau_ext[None], rx, age, half.state()[None])
+    return bounded_observation(obs[0])
 
 
 def bounded_observation(obs: np.ndarray) -> np.ndarray:
