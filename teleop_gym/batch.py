@@ -562,10 +562,9 @@ class CompiledTick:
 
     def account(self, acc: np.ndarray, bound: float, task: str | None, target) -> None:
         """Until the next :meth:`pack`, each tick adds the env's reward sums into ``acc``
-        (``kernels.loop.ACC_*``, in the env's order; per tick, the force terms are the env's:
-        ``_account``'s ``stepped``) and a state with ``|X| >= bound`` at a tick's start ends
-        the run (:attr:`unstable`). ``task``: ``"reach"`` or ``"press"`` with its ``target``,
-        or None."""
+        (``kernels.loop.ACC_*``; per tick the force terms are the env's) and a state with
+        ``|X| >= bound`` at a tick's start ends the run (:attr:`unstable`); ``task``
+        (``"reach"``, ``"press"`` or None) and its ``target``."""
         L = _kernel()
         eng = self.engine
         self.acc = acc

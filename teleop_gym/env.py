@@ -306,8 +306,8 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
 
             gains = getattr(self.system.controller.master, "gains", None)
             self._lemma2 = channel_certificate(self.system.channel, gains)
-        # the episode's reward sums and counts (kernels.loop.ACC_*), which a compiled system's
-        # ticks add to in the kernel; the Python path (_accumulate) adds the same terms
+        # the episode's counts and the step's reward sums (kernels.loop.ACC_*): a compiled
+        # system's ticks add to them in the kernel, any other's in _accumulate
         self._acc = np.zeros(_kernel().N_ACC)
         task = self.task.name if self.role == "operator" and self.target is not None else None
         self._compiled = system.account(self._acc, self.stability_bound, task, self.target)
@@ -348,7 +348,7 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
                 free_sum += math.sqrt(
                     float(np.sum((tick.q_s - free.q_s) ** 2 + (tick.q_m - free.q_m) ** 2))
                 )
-            reason = system.unstable if compiled else self._accumulate(tick, acc, L)
+            reason = compiled.unstable if compiled else self._accumulate(tick, acc, L)
             if reason is not None:
                 break
             if compiled and (self.wall or press):
@@ -377,12 +377,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         return obs, reward, terminated, truncated, info
 
     def _accumulate(self, tick, acc: np.ndarray, L) -> str | None:
-        """Add this tick's reward terms into ``acc`` (``kernels.loop.ACC_*``); the reason when
-        the state is unstable. For a system whose ticks are not compiled (a user's half, faults,
-        a plant without ``read_state``): there the kernel's accounting has no row to read
-        (geometry, task, bands), so these are its terms in Python, in its order (the test
-        against the compiled path: tests/test_env.py).
-        """
+        """Add this tick's reward terms into ``acc`` (``kernels.loop.ACC_*``), or say why the
+        state is unstable: for a system that is not compiled (a user's half, faults, a plant
+        without ``read_state``), which has no row for the kernel's ``_account`` to read."""
         qm1, qm2 = tick.q_m.tolist()
         qs1, qs2 = tick.q_s.tolist()
         acc[L.ACC_N] += 1.0
@@ -409,10 +406,9 @@ class PredPDTeleopEnv(gym.Env, EzPickle):
         return None
 
     def _force_terms(self, tick, acc: np.ndarray, L, press: bool) -> None:
-        """The tick's force terms, which a compiled tick on a plant stepping outside the kernel
-        leaves to the env (``kernels.loop._account``'s ``stepped``): the force error in
-        contact (CPython's ``math.hypot``, which the kernel's libm one can differ from in the
-        last bit) and the press task's error (the plant's own contact force after its step)."""
+        """The terms a compiled tick leaves to the env (``kernels.loop._account``'s ``stepped``):
+        the force error in contact (CPython's ``math.hypot``: libm's differs in the last bit)
+        and the press task's error (the plant's own contact force after its step)."""
         if self.wall:
             f1, f2 = tick.tau_env.tolist()
             if max(abs(f1), abs(f2)) > metrics.CONTACT_THRESHOLD:

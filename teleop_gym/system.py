@@ -177,16 +177,8 @@ class TeleopSystem:
         """
         k = self.k
         t = k * self.dt
-        if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
-            # (a non-finite torque of the right shape ends the run as Unstable below)
-            what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
-            torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
+        torque = self._agent_torque(torque, role)
         if self._kernel is not None:
-            if self._replaced:
-                raise RuntimeError(
-                    f"system.{self._replaced} was replaced during a compiled episode: it takes "
-                    "effect at the next reset()"
-                )
             self._stale = _COMPILED_OBJECTS  # (a tick that raises has moved them on too)
             tick = self._kernel.tick(self, torque, role)
             self.k = k + 1
@@ -249,20 +241,24 @@ class TeleopSystem:
         return self._kernel is not None and self._kernel.can_advance(self.plant)
 
     def account(self, acc: np.ndarray, bound: float, task: str | None = None, target=None):
-        """Whether this episode's ticks are compiled; if so, from now to the next reset each
-        tick adds the env's reward sums into ``acc`` (``kernels.loop.ACC_*``; ``task``
-        ``"reach"`` or ``"press"`` with its ``target``) and a tick whose start has ``|X| >=
-        bound`` ends the run: :attr:`unstable` says why
-        (:meth:`teleop_gym.batch.CompiledTick.account`)."""
-        if self._kernel is None:
-            return False
-        self._kernel.account(acc, bound, task, target)
-        return True
+        """The compiled tick of this episode, its ticks from now to the next reset adding the
+        env's reward sums into ``acc`` and bounded by ``bound`` (its ``unstable`` says why a
+        tick ended the run; :meth:`teleop_gym.batch.CompiledTick.account`); None if the
+        episode is not compiled."""
+        if self._kernel is not None:
+            self._kernel.account(acc, bound, task, target)
+        return self._kernel
 
-    @property
-    def unstable(self) -> str | None:
-        """Why the last compiled tick's state ended the run (see :meth:`account`), or None."""
-        return self._kernel.unstable if self._kernel is not None else None
+    def _agent_torque(self, torque, role: Role | None):
+        """The agent's torque checked (a non-finite one of the right shape ends the run as
+        Unstable), and a compiled episode whose objects were replaced refused."""
+        if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
+            what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
+            torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
+        if self._replaced and self._kernel is not None:
+            raise RuntimeError(f"system.{self._replaced} was replaced during a compiled "
+                               "episode: it takes effect at the next reset()")  # fmt: skip
+        return torque
 
     def advance(self, n: int, torque, role: Role | None):
         """``n`` ticks in one call of the compiled kernel, the numpy plant stepped in its row
@@ -273,12 +269,7 @@ class TeleopSystem:
         if not self.can_advance:
             raise RuntimeError("advance() needs a compiled episode on the numpy plant "
                                "(system.can_advance)")  # fmt: skip
-        if self._replaced:
-            raise RuntimeError(f"system.{self._replaced} was replaced during a compiled "
-                               "episode: it takes effect at the next reset()")  # fmt: skip
-        if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
-            what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
-            torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
+        torque = self._agent_torque(torque, role)
         self._stale = _COMPILED_OBJECTS
         played, tick, reason = self._kernel.advance(self, checks.count("n", n), torque, role)
         self.k += played

@@ -529,9 +529,9 @@ def test_the_kernels_reward_sums_are_the_python_terms_bit_for_bit(backend, kwarg
             # tick by tick (the numpy plant's steps in one kernel call: the test above)
             m.setattr(TeleopSystem, "can_advance", property(lambda self: False))
             if python_terms:  # the compiled tick, its sums left to the env's Python terms
-                m.setattr(TeleopSystem, "account", lambda self, *args: False)
+                m.setattr(TeleopSystem, "account", lambda self, *args: None)
             steps = [env.reset(seed=11)]
-            assert env.system.compiled and env.unwrapped._compiled is not python_terms
+            assert env.system.compiled and (env._compiled is None) is python_terms
             for _ in range(env.n_steps):
                 a = rng.uniform(-1, 1, 2).astype(np.float32)
                 if "max_torque" in kwargs:
