@@ -449,6 +449,7 @@ def _info_equal(a, b) -> bool:
         ),
         # a run that turns unstable within a step: test_instability_terminates_with_reason's
         dict(scenario="case1.1", role="controller", side="slave", max_torque=(40.0, 20.0)),
+        dict(scenario="reach", role="operator"),  # the task's error summed in the kernel
     ],
 )
 def test_the_compiled_step_in_one_kernel_call_is_the_tick_by_tick_step(kwargs, monkeypatch):
