@@ -249,7 +249,7 @@ def suite_line(row: dict, date: str, cpus: int | None) -> str:
     return (
         f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on a "
         f"fresh clone with empty caches ({date}, {cpus} cores, install excluded): "
-        f"{row['suite_s'] / 60:.1f} minutes wall, both cores busy (pytest-xdist), the kernels "
+        f"{row['suite_s'] / 60:.1f} minutes wall on pytest-xdist's `-n auto` workers, the kernels "
         f"compiled once before the workers start; pytest closed with `{row['closing_line']}`."
     )
 
