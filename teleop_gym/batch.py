@@ -235,6 +235,11 @@ class BatchEngine:
             if config is not None and config.dt != self.dt:
                 raise ValueError(f"every env of a batch needs dt = {self.dt} s, actual value: "
                                  f"{config.dt!r}")  # fmt: skip
+        # one system per distinct config: a system is only read while its env is packed (the
+        # rows, and the variate streams the env keeps, are the env's own), so envs of one config
+        # reset and pack the same objects in turn instead of each building its own
+        pairs = zip(self._built_for, self.systems, strict=True)
+        built = {id(c): s for c, s in pairs if c is not None}
         for e, rng, target, config in zip(ids, rngs, targets, configs, strict=True):
             self.ready[e] = False  # until packed: a failed pack leaves the env unusable
             if config is not None and config is not self.configs[e]:
@@ -248,13 +253,16 @@ class BatchEngine:
                         "in capacity= when the engine is built"
                     )
                 self.configs[e] = config
-            self._reset_one(e, rng, target)
+            self._reset_one(e, rng, target, built)
             self.ready[e] = True
 
-    def _reset_one(self, e: int, rng: np.random.Generator, target: Any) -> None:
+    def _reset_one(self, e: int, rng: np.random.Generator, target: Any, built: dict) -> None:
         config = self.configs[e]
         if self._built_for[e] is not config:
-            self.systems[e] = _system(config)
+            system = built.get(id(config))
+            if system is None:
+                system = built[id(config)] = _system(config)
+            self.systems[e] = system
             self._built_for[e] = config
         system = self.systems[e]
         self.targets[e] = target

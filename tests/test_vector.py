@@ -68,6 +68,9 @@ def _compare(env_id: str, n: int, steps: int, seed: int = 5, **kw) -> int:
             150,
             {"controller": "wave_matched", "delay": {"delay": "case1", "loss": 0.2}},
         ),
+        # loss and jitter both drawing: the envs of one config share the objects the engine
+        # resets and packs, each keeping its own variate streams
+        ("PredPDTeleop-v0", 150, {"delay": {"delay": 0.1, "loss": 0.2, "jitter": 0.003}}),
     ],
 )
 def test_each_env_of_the_vector_env_is_the_single_env_with_seed_s_plus_i(env_id, steps, kw):
