@@ -235,11 +235,7 @@ class BatchEngine:
             if config is not None and config.dt != self.dt:
                 raise ValueError(f"every env of a batch needs dt = {self.dt} s, actual value: "
                                  f"{config.dt!r}")  # fmt: skip
-        # one system per distinct config: a system is only read while its env is packed (the
-        # rows, and the variate streams the env keeps, are the env's own), so envs of one config
-        # reset and pack the same objects in turn instead of each building its own
-        pairs = zip(self._built_for, self.systems, strict=True)
-        built = {id(c): s for c, s in pairs if c is not None}
+        built: dict[int, Any] | None = None  # the systems by config, once an env needs one
         for e, rng, target, config in zip(ids, rngs, targets, configs, strict=True):
             self.ready[e] = False  # until packed: a failed pack leaves the env unusable
             if config is not None and config is not self.configs[e]:
@@ -253,17 +249,22 @@ class BatchEngine:
                         "in capacity= when the engine is built"
                     )
                 self.configs[e] = config
-            self._reset_one(e, rng, target, built)
+            current = self.configs[e]
+            if self._built_for[e] is not current:
+                # one system per distinct config: a system is only read while its env is packed
+                # (the rows, and the variate streams the env keeps, are the env's own), so envs
+                # of one config reset and pack the same objects in turn, not each its own
+                if built is None:
+                    pairs = zip(self._built_for, self.systems, strict=True)
+                    built = {id(c): s for c, s in pairs if c is not None}
+                if id(current) not in built:
+                    built[id(current)] = _system(current)
+                self.systems[e], self._built_for[e] = built[id(current)], current
+            self._reset_one(e, rng, target)
             self.ready[e] = True
 
-    def _reset_one(self, e: int, rng: np.random.Generator, target: Any, built: dict) -> None:
+    def _reset_one(self, e: int, rng: np.random.Generator, target: Any) -> None:
         config = self.configs[e]
-        if self._built_for[e] is not config:
-            system = built.get(id(config))
-            if system is None:
-                system = built[id(config)] = _system(config)
-            self.systems[e] = system
-            self._built_for[e] = config
         system = self.systems[e]
         self.targets[e] = target
         system.operator = None if self.role == "operator" else config.make_operator(target)
@@ -331,9 +332,7 @@ class BatchEngine:
         kind, other_kind = (pi[L.Q_LINK + l * L._cr.QL_W + L._cr.QL_PROF] for l in range(2))
         pi[L.Q_PROF_SAME] = int(kind == other_kind != L._cr.TRACE
                                 and np.array_equal(pf[width], pf[other]))  # fmt: skip
-        task = {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(
-            system_task(self.configs[e]), L.TASK_NONE
-        )
+        task = _task_code(L, system_task(self.configs[e]))
         if self.role == "operator" and target is not None:
             pi[L.Q_TASK] = task
         if target is not None:
@@ -577,7 +576,7 @@ class CompiledTick:
         eng = self.engine
         self.acc = acc
         eng.bound = eng.PF[0, L.P_BOUND] = bound
-        eng.PI[0, L.Q_TASK] = {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(task, 0)
+        eng.PI[0, L.Q_TASK] = _task_code(L, task)
         if task is not None:
             flat = np.atleast_1d(np.asarray(target, dtype=float))
             eng.PF[0, L.P_TARGET : L.P_TARGET + flat.size] = flat
@@ -843,6 +842,11 @@ def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[i
     if side == "both":
         return code, L.SIDE_BOTH
     return code, 1 if (side == "slave" and role != "operator") else 0
+
+
+def _task_code(L, task: str | None) -> int:
+    """The kernel's code of a task name (``"reach"``, ``"press"``; None: no task)."""
+    return {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(task, L.TASK_NONE)
 
 
 def system_task(config: EngineConfig) -> str | None:
