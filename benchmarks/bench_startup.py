@@ -224,34 +224,71 @@ SUITE_PAGE = REPO / "docs" / "index.md"
 SUITE_MARKERS = ("<!-- suite-line:start -->", "<!-- suite-line:end -->")
 
 
+def readme_test_command() -> list[str]:
+    """The pytest part of the README's test command (command 2), as arguments."""
+    import shlex
+
+    text = README.read_text().split("## Two commands", 1)[1].split("```bash", 1)[1]
+    lines = [ln for ln in text.split("```", 1)[0].splitlines() if ln and not ln.startswith("#")]
+    pytest_part = lines[1].split("&& ")[-1]
+    args = shlex.split(pytest_part)
+    if args[:3] != ["python", "-m", "pytest"]:
+        raise ValueError(f"the README's test command does not end in pytest: {lines[1]!r}")
+    return [sys.executable, *args[1:]]
+
+
+def _group(args: list[str], clone: Path, caches: Path) -> dict:
+    start = time.perf_counter()
+    done = subprocess.run([*args, "-p", "no:cacheprovider"], cwd=clone, env=_env(clone, caches),
+                          capture_output=True, text=True)  # fmt: skip
+    seconds = time.perf_counter() - start
+    closing = [ln for ln in done.stdout.splitlines() if " passed" in ln or " failed" in ln]
+    return {"s": seconds, "returncode": done.returncode,
+            "closing_line": closing[-1].strip("= ") if closing else ""}  # fmt: skip
+
+
 def suite(progress: bool = True) -> dict:
-    """The README's test command's pytest part (``-n auto --dist loadgroup``) on a fresh
-    ``git clone`` of this repository's HEAD, with empty caches, install excluded: wall time,
-    the compile warm-up inside it, and pytest's closing line."""
+    """The README's test command's pytest part on a fresh ``git clone`` of this repository's
+    HEAD, with empty caches, install excluded (wall time, the compile warm-up inside it, and
+    pytest's closing line); then, in the same clone, the ``integration`` group that command
+    leaves out and ``.ci/run`` runs after it."""
+    command = readme_test_command()
+    rest = [a for a in command if a not in ("-m", "not integration")] + ["-m", "integration"]
     with tempfile.TemporaryDirectory(prefix="bench_suite_") as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
-        args = [sys.executable, "-m", "pytest", "-q", "-n", "auto", "--dist", "loadgroup",
-                "-p", "no:cacheprovider"]  # fmt: skip
-        start = time.perf_counter()
-        done = subprocess.run(args, cwd=clone, env=_env(clone, Path(tmp) / "caches"),
-                              capture_output=True, text=True)  # fmt: skip
-        seconds = time.perf_counter() - start
-    closing = [ln for ln in done.stdout.splitlines() if " passed" in ln or " failed" in ln]
-    row = {"suite_s": seconds, "returncode": done.returncode,
-           "closing_line": closing[-1].strip("= ") if closing else ""}  # fmt: skip
-    if progress:
-        print(f"test suite on a fresh clone: {seconds:.0f} s, {row['closing_line']}", flush=True)
-    return row
+        caches = Path(tmp) / "caches"
+        core = _group(command, clone, caches)
+        if progress:
+            print(f"test command on a fresh clone: {core['s']:.0f} s, {core['closing_line']}",
+                  flush=True)  # fmt: skip
+        group = _group(rest, clone, caches)
+        if progress:
+            print(f"then the integration group: {group['s']:.0f} s, {group['closing_line']}",
+                  flush=True)  # fmt: skip
+    return {
+        "suite_s": core["s"],
+        "returncode": core["returncode"] or group["returncode"],
+        "closing_line": core["closing_line"],
+        "command": " ".join(["python", *command[1:]]),
+        "integration_s": group["s"],
+        "integration_closing_line": group["closing_line"],
+    }
 
 
 def suite_line(row: dict, date: str, cpus: int | None) -> str:
-    return (
+    text = (
         f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on a "
         f"fresh clone with empty caches ({date}, {cpus} cores, install excluded): "
         f"{row['suite_s'] / 60:.1f} minutes wall on pytest-xdist's `-n auto` workers, the kernels "
         f"compiled once before the workers start; pytest closed with `{row['closing_line']}`."
     )
+    if "integration_s" in row:
+        text += (
+            f" The `integration` group that `.ci/run` runs after it, in the same clone: "
+            f"{row['integration_s'] / 60:.1f} minutes, `{row['integration_closing_line']}`."
+        )
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -263,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS / "startup.json")
     parser.add_argument("--no-docs", action="store_true", help="leave docs/ and README alone")
     parser.add_argument(
-        "--suite", action="store_true", help="only time the test suite on a fresh clone (5 min)"
+        "--suite", action="store_true", help="only time the test suite on a fresh clone (7 min)"
     )
     parser.add_argument(
         "--render-only", action="store_true", help="rewrite the docs from the JSON files"

@@ -9,6 +9,11 @@
 * Each process of the run keeps its Lemma 2 certificates in a store of its own in a temporary
   folder (``TELEOP_GYM_CACHE_DIR``), never in the user's cache: tests that clear the store or
   inject solver failures cannot see another worker's answers.
+* Two groups: the README's test command runs the suite without the marker ``integration``
+  (``-m "not integration"``); ``.ci/run`` runs the ``integration`` group after it, so CI runs
+  every test. The group holds the end-to-end runs of the optional extras and of packaging
+  (Ray, the documentation site in Chromium, the GUI session, training, video files, the wheel
+  and sdist installs).
 * ``quick_out``: one quick benchmark run (``python -m benchmarks.paper --quick --workers 2``)
   that the benchmark tests read and the Ray test compares against, made once per run: the
   first worker that needs it makes it under a file lock, the others read it.
@@ -47,13 +52,24 @@ def pytest_configure(config: pytest.Config) -> None:
     config._teleop_gym_compile = lines[-1] if lines else ""  # reported in the header
 
 
+# The fixtures whose tests are end-to-end runs of an optional extra (marker ``integration``,
+# pyproject.toml): a local Ray instance, the built documentation site in Chromium, the GUI
+# session on a virtual display. Further such tests carry the marker themselves (training,
+# video files, the wheel and sdist installs).
+INTEGRATION_FIXTURES = {"local_ray", "site", "served", "virtual_display"}
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The tests of ``quick_out`` and of the local Ray instance (``local_ray``) run on one
     worker (``--dist loadgroup``), one after the other: no second worker waits on the lock
-    while the first makes ``quick_out``, and Ray starts once, not once per worker."""
+    while the first makes ``quick_out``, and Ray starts once, not once per worker. The tests
+    of :data:`INTEGRATION_FIXTURES` join the ``integration`` group."""
     for item in items:
-        if {"quick_out", "local_ray"} & set(getattr(item, "fixturenames", ())):
+        fixtures = set(getattr(item, "fixturenames", ()))
+        if {"quick_out", "local_ray"} & fixtures:
             item.add_marker(pytest.mark.xdist_group("quick_out_and_ray"))
+        if INTEGRATION_FIXTURES & fixtures:
+            item.add_marker(pytest.mark.integration)
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:

@@ -38,6 +38,7 @@ def _tiny_yaml(tmp_path: Path, algo: str) -> Path:
     return path
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_train_save_reload_evaluate(tmp_path, algo):
     card = train.main(
@@ -180,6 +181,7 @@ def test_shipped_results_are_stable():
     assert all(r["stable"] == "True" for r in rows)
 
 
+@pytest.mark.integration
 def test_training_on_the_batched_engine_saves_reloads_and_penalises_termination(tmp_path):
     """``n_envs > 1``: PPO on the batched engine (gym.make_vec + SB3VecEnv + VecMonitor) for a
     few hundred steps, saved, reloaded and evaluated on the single env; a forced termination
@@ -226,6 +228,7 @@ def test_training_on_the_batched_engine_saves_reloads_and_penalises_termination(
                      {"delay_free_weight": 1.0})  # fmt: skip
 
 
+@pytest.mark.integration
 def test_study_trains_evaluates_and_reports_paired_effects(tmp_path):
     """``python -m baselines.study`` end to end at a tiny budget: two training seeds on the
     batched engine (one rollout each), shipped with card and curve, evaluated with the
@@ -500,6 +503,7 @@ def test_study_verdict_and_interval():
     assert study.verdict(math.nan, math.nan) == "n/a"
 
 
+@pytest.mark.integration
 def test_training_behind_vecnormalize_ships_its_statistics_in_the_card(tmp_path):
     """``normalize: true``: SB3's VecNormalize in training; the card keeps the observation
     statistics, and the loaded policy applies them (the same action as the model on the
@@ -666,6 +670,7 @@ def test_linear_learning_rate_schedule():
             train.learning_rate(bad)
 
 
+@pytest.mark.integration
 @pytest.mark.filterwarnings("error:Mean of empty slice:RuntimeWarning")  # (NaN metrics: no warning)
 def test_offline_records_a_minari_dataset_clones_it_and_evaluates_the_clone(tmp_path):
     """``python -m baselines.offline`` at a tiny size: the dataset's actions are the slave

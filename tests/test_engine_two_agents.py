@@ -189,6 +189,7 @@ def test_bad_input_is_refused_naming_the_value() -> None:
 # ---------------------------------------------------------------- the example on the engine
 
 
+@pytest.mark.integration
 def test_the_two_policy_example_trains_on_the_engine_at_smoke_size(tmp_path) -> None:
     pytest.importorskip("torch", reason="the example trains torch policies (extra `rl`)")
     import json

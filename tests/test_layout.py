@@ -377,9 +377,39 @@ def test_ci_runs_the_readme_test_command() -> None:
     commands = _readme_commands()
     assert len(commands) == 2, commands
     test_command = commands[1]
-    assert test_command.endswith("python -m pytest -q -n auto --dist loadgroup"), test_command
+    suite = 'python -m pytest -q -n auto --dist loadgroup -m "not integration"'
+    assert test_command.endswith(suite), test_command
     ci = (REPO / ".ci" / "run").read_text().splitlines()
     assert test_command in ci, f".ci/run does not run the README's test command {test_command!r}"
+    # and the group that command leaves out, after it: CI runs every test
+    rest = "python -m pytest -q -n auto --dist loadgroup -m integration"
+    assert rest in ci and ci.index(rest) > ci.index(test_command), ".ci/run skips a group"
+
+
+def test_the_integration_group_is_declared_and_holds_the_extras_runs() -> None:
+    """The marker is registered (a typo would deselect nothing) and the group holds what the
+    README says it does: Ray, the site in Chromium and the GUI session by their fixtures
+    (conftest.py), training and the installs by their own marker."""
+    import ast
+
+    markers = _read_pyproject()["tool"]["pytest"]["ini_options"]["markers"]
+    assert any(m.startswith("integration:") for m in markers), markers
+    conftest = ast.parse((REPO / "tests" / "conftest.py").read_text())
+    (fixtures,) = [ast.literal_eval(node.value) for node in conftest.body
+                   if isinstance(node, ast.Assign)
+                   and getattr(node.targets[0], "id", "") == "INTEGRATION_FIXTURES"]  # fmt: skip
+    assert {"local_ray", "site", "virtual_display"} <= fixtures
+    marked = set()
+    for path in (REPO / "tests").glob("test_*.py"):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.FunctionDef) and any(
+                ast.unparse(d) == "pytest.mark.integration" for d in node.decorator_list
+            ):
+                marked.add(node.name)
+    for name in ("test_study_trains_evaluates_and_reports_paired_effects",
+                 "test_wheel_installs_and_runs_an_episode_outside_the_repo",
+                 "test_train_save_reload_evaluate"):  # fmt: skip
+        assert name in marked, name
 
 
 def test_the_test_command_installs_every_extra() -> None:

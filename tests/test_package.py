@@ -233,6 +233,7 @@ def test_wheel_holds_license_urdfs_and_every_module(dist):
     assert f"Version: {teleop_gym.__version__}" in metadata
 
 
+@pytest.mark.integration
 def test_wheel_installs_and_runs_an_episode_outside_the_repo(dist, tmp_path):
     _, wheel = dist
     python = _venv(tmp_path / "venv")
@@ -251,6 +252,7 @@ def test_wheel_installs_and_runs_an_episode_outside_the_repo(dist, tmp_path):
     np.testing.assert_allclose(result["obs"], obs, rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.integration
 def test_sdist_installs_and_loads_its_urdfs_outside_the_repo(dist, tmp_path):
     sdist, _ = dist
     python = _venv(tmp_path / "venv")

@@ -20,6 +20,7 @@ def _configs(*controllers: str, scenario: str = "case1.1") -> list[TeleopConfig]
     return [TeleopConfig.make(scenario, controller=c, backend="numpy") for c in controllers]
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(not video.encoder_available(), reason="imageio-ffmpeg is not installed")
 def test_mp4_has_the_stated_length_frame_rate_and_size(tmp_path: Path) -> None:
     still = tmp_path / "still.png"
@@ -38,6 +39,7 @@ def test_mp4_has_the_stated_length_frame_rate_and_size(tmp_path: Path) -> None:
     assert image.shape[:2] == frames[0].shape[:2]
 
 
+@pytest.mark.integration
 def test_gif_has_the_stated_frames_and_frame_duration(tmp_path: Path) -> None:
     path = video.record(_configs("pd"), tmp_path / "clip.gif", seconds=0.4, fps=5)
     assert path.suffix == ".gif"

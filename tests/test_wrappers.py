@@ -411,6 +411,7 @@ def test_delayed_vector_env_refuses_same_step_autoreset():
 # ----------------------------------------------------------------- PPO smoke
 
 
+@pytest.mark.integration
 def test_ppo_runs_on_delayed_pendulum():
     """4096 PPO steps on Pendulum with a 0.1 s observation delay (and its age as a stamp): the
     run completes with finite losses and returns. (It is far too short to learn Pendulum; the
