@@ -375,13 +375,16 @@ def test_close_twice_and_use_after_close():
         world.state()
 
 
-def test_thousand_open_close_cycles_leave_no_client():
+def test_open_close_cycles_leave_no_client():
+    # 200 cycles (1000 before: 8 s more of the suite's CPU for nothing more): a client that
+    # close() left connected is a new id every cycle and stays connected, so both asserts
+    # fail (checked by making close() a no-op)
     ids = set()
-    for _ in range(1000):
+    for _ in range(200):
         world = TeleopSim()
         ids.add(world.client_id)
         world.close()
-    for _ in range(50):  # dropped without close(): __del__ disconnects
+    for _ in range(20):  # dropped without close(): __del__ disconnects
         ids.add(TeleopSim().client_id)
     gc.collect()
     assert len(ids) <= 3, f"client ids are not reused: {sorted(ids)[:10]}..."
