@@ -109,6 +109,32 @@ def single_env(steps: int, backend: str = "numpy") -> float:
     return _steps_per_s(env, np.zeros(2, dtype=np.float32), steps)
 
 
+def engine_as_the_env_steps_it(n: int, steps: int) -> tuple[float, float, int]:
+    """Env-ticks/s of the engine ``gym.make_vec`` builds (its config, role and reward sums),
+    stepped without the Gymnasium layer: one kernel call per agent step of ``n_sub`` ticks,
+    and one call for all ``steps * n_sub`` ticks; and ``n_sub``. Their ratio is what a kernel
+    call costs beyond its ticks, which the vector env pays once per agent step."""
+    import gymnasium as gym
+
+    venv = gym.make_vec("PredPDTeleop-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    engine, n_sub = venv.unwrapped.engine, venv.unwrapped.n_sub
+    actions = np.zeros((n, engine.action_width))
+    engine.step(n_sub, actions)
+    per_step = long = 0.0
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        for _ in range(steps):
+            engine.step(n_sub, actions)
+        per_step = max(per_step, n * n_sub * steps / (time.perf_counter() - start))
+        start = time.perf_counter()
+        engine.step(n_sub * steps, actions)
+        long = max(long, n * n_sub * steps / (time.perf_counter() - start))
+    assert (engine.status == 0).all(), engine.reasons()
+    venv.close()
+    return per_step, long, n_sub
+
+
 def gym_layer(out: dict, quick: bool) -> dict:
     """What the Gymnasium layer keeps of the engine's rate (issue 32's targets): ``make_vec``
     at N = 1024 and a 10 ms agent step (10 ticks) in env-ticks/s against the bare engine's
@@ -120,11 +146,17 @@ def gym_layer(out: dict, quick: bool) -> dict:
     vec = n_sub * vector_env(1024, 20 if quick else 100)
     single = n_sub * out["single_env_agent_steps_per_s"]
     tick = out["per_env_compiled_numpy_ticks_per_s"]
+    per_step, long, _ = engine_as_the_env_steps_it(1024, 20 if quick else 100)
     row = {"vector_env_ticks_per_s_N1024": vec, "bare_engine_ticks_per_s_N1024": bare,
            "vector_over_bare": vec / bare, "single_env_ticks_per_s": single,
-           "compiled_tick_ticks_per_s": tick, "single_over_tick": single / tick}  # fmt: skip
+           "compiled_tick_ticks_per_s": tick, "single_over_tick": single / tick,
+           "env_engine_per_agent_step_ticks_per_s_N1024": per_step,
+           "env_engine_one_call_ticks_per_s_N1024": long}  # fmt: skip
     print(f"gym.make_vec, N = 1024, 10 ms agent step: {vec:,.0f} env-ticks/s, the bare engine "
           f"{bare:,.0f}: {vec / bare:.0%} (target >= 80 %)")  # fmt: skip
+    print(f"  where it goes: make_vec's own engine, one kernel call per agent step without the "
+          f"Gymnasium layer {per_step:,.0f} (the layer keeps {vec / per_step:.0%} of it), in "
+          f"one call {long:,.0f} (a call per agent step keeps {per_step / long:.0%})")  # fmt: skip
     print(f"gym.make, numpy plant, 10 ms agent step: {single:,.0f} env-ticks/s, the compiled "
           f"per-env tick {tick:,.0f}: {single / tick:.0%} (target >= 60 %)")  # fmt: skip
     return row
@@ -256,6 +288,14 @@ def table(out: dict) -> str:
                     f"{g['vector_env_ticks_per_s_N1024'] / 1e6:.2f} M env-ticks/s | the bare "
                     f"engine, N = 1024: {g['bare_engine_ticks_per_s_N1024'] / 1e6:.2f} M "
                     f"({g['vector_over_bare']:.0%}; target >= 80 %) |")  # fmt: skip
+        if "env_engine_per_agent_step_ticks_per_s_N1024" in g:
+            step_rate = g["env_engine_per_agent_step_ticks_per_s_N1024"]
+            one = g["env_engine_one_call_ticks_per_s_N1024"]
+            rows.append(f"| where it goes: `make_vec`'s engine stepped by hand, one kernel call "
+                        f"per agent step | {step_rate / 1e6:.2f} M env-ticks/s (the Gymnasium "
+                        f"layer keeps {g['vector_env_ticks_per_s_N1024'] / step_rate:.0%}) | the "
+                        f"same engine in one call {one / 1e6:.2f} M (a call per agent step "
+                        f"keeps {step_rate / one:.0%}) |")  # fmt: skip
         rows.append(f"| one `gym.make` env, numpy plant, 10 ms agent step | "
                     f"{g['single_env_ticks_per_s'] / 1e3:.0f}k env-ticks/s | the compiled "
                     f"per-env tick {g['compiled_tick_ticks_per_s'] / 1e3:.0f}k "
