@@ -237,6 +237,16 @@ def readme_test_command() -> list[str]:
     return [sys.executable, *args[1:]]
 
 
+def group_commands() -> tuple[list[str], list[str]]:
+    """The README's test command (its pytest part) and the one of the ``integration`` group
+    it leaves out (the same options, ``-m integration``), as ``.ci/run`` runs them."""
+    command = readme_test_command()
+    if command[-2:] != ["-m", "not integration"]:
+        raise ValueError(f"the README's test command no longer leaves out the integration "
+                         f"group: {command!r}")  # fmt: skip
+    return command, [*command[:-1], "integration"]
+
+
 def _group(args: list[str], clone: Path, caches: Path) -> dict:
     start = time.perf_counter()
     done = subprocess.run([*args, "-p", "no:cacheprovider"], cwd=clone, env=_env(clone, caches),
@@ -252,8 +262,7 @@ def suite(progress: bool = True) -> dict:
     HEAD, with empty caches, install excluded (wall time, the compile warm-up inside it, and
     pytest's closing line); then, in the same clone, the ``integration`` group that command
     leaves out and ``.ci/run`` runs after it."""
-    command = readme_test_command()
-    rest = [a for a in command if a not in ("-m", "not integration")] + ["-m", "integration"]
+    command, rest = group_commands()
     with tempfile.TemporaryDirectory(prefix="bench_suite_") as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)

@@ -24,3 +24,12 @@ def test_the_suite_line_names_both_groups() -> None:
     text = bench_startup.suite_line(row, "2026-12-22", 2)
     assert "4.0 minutes" in text and "`1060 passed in 230.00s`" in text
     assert "`integration` group" in text and "2.5 minutes" in text and "25 passed" in text
+
+
+def test_the_integration_group_runs_with_the_same_options() -> None:
+    """(A filter that dropped every ``-m`` once ran ``python pytest ...``: no test at all.)"""
+    core, rest = bench_startup.group_commands()
+    assert rest[:3] == [sys.executable, "-m", "pytest"] and rest[-2:] == ["-m", "integration"]
+    assert rest[:-1] == core[:-1]
+    ci = (bench_startup.REPO / ".ci" / "run").read_text()
+    assert " ".join(["python", *rest[1:]]) in ci
