@@ -543,7 +543,7 @@ def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None
         rows["force"].append(float(np.linalg.norm(base.system.plant.contact_force())))
         rows["action"].append(action)
         if predictive:
-            ctrl = base.system.controller  # (synced with a compiled tick each step)
+            ctrl = base.system.controller  # (a compiled tick's halves read its row)
             rows["zhat"].append(np.array(ctrl.master.zhat, dtype=float))
             rows["z_md"].append(np.array(ctrl.master.layer.z_d, dtype=float))
             rows["z_sd"].append(np.array(ctrl.slave.layer.z_d, dtype=float))

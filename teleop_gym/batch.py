@@ -522,10 +522,9 @@ class CompiledTick:
 
     The system resets its Python objects as always (the same random draws) and
     :meth:`pack` copies them into the kernel's row; from then on the kernel runs the tick.
-    The loss and jitter variates are the links' own generators' streams. The Python halves
-    are not stepped: they read their state from the row itself (``_CouplingHalf._bind``);
-    :meth:`sync` copies the links' and the operator's live counters back (the system does so
-    before it hands them out).
+    The loss and jitter variates are the links' own generators' streams. The Python objects
+    are not stepped: the halves, the links and the operator read their state from the row
+    itself (their ``_bind``) until their next reset.
     """
 
     def __init__(self, config: EngineConfig) -> None:
@@ -555,14 +554,19 @@ class CompiledTick:
         eng.bound = 1e300  # the bound on |X| is the caller's (account)
         eng._pack(0, system, None)
         eng.ready[0] = True
+        L = _kernel()
         ctrl = system.controller
         for half in (ctrl.master, ctrl.slave):  # their state is the row's from now on
             half._bind(eng.F, eng.I)
+        for l, link in enumerate((system.forward, system.backward)):  # as the links'
+            link._bind(eng.F, eng.I, L.F_LINK + l * L.LINK_W, L.I_LINK + l * L.ILINK_W)
+        if system.operator is not None:  # and the operator's
+            system.operator._bind(eng.I, L.I_OP)
         sizes = (len(ctrl.master.received_fields), len(ctrl.slave.received_fields))
         self._layout = (eng.dt, *sizes)
         self._left = 0
         self.record = None
-        self.acc = np.zeros(_kernel().N_ACC)  # each tick's reward sums (kernels.loop.ACC_*)
+        self.acc = np.zeros(L.N_ACC)  # each tick's reward sums (kernels.loop.ACC_*)
         self.unstable: str | None = None  # why the last tick's state crossed the bound
         self._args = self._arrays()
         self._bind_plant(system.plant)
@@ -731,20 +735,6 @@ class CompiledTick:
         tau_env = np.empty((1, 2))
         L.tau_env_rows(eng.F, eng.PF, tau_env)
         return x[0:2], x[2:4], x[4:6], x[6:8], tau_env[0]
-
-    def sync(self, system, name: str) -> None:
-        """Copy the kernel's live counters into ``system``'s Python object ``name``: those of
-        ``"operator"``, ``"forward"`` or ``"backward"`` (the halves read the row itself)."""
-        L = _kernel()
-        st = self.engine.I[0]
-        if name == "operator":
-            operator = system._operator
-            if operator is not None:
-                operator.read_counters(st[L.I_OP :])
-        else:
-            l = 0 if name == "forward" else 1
-            link = system._forward if l == 0 else system._backward
-            link.read_counters(st[L.I_LINK + l * L.ILINK_W :])
 
 
 _TICK = _SideView = _Packet = None  # bound on first use (numba loads then)

@@ -894,6 +894,7 @@ class Link:
         self._pf[_kc.PL_JITTER] = self.jitter
         self._f = np.zeros(_kc.LF_W + 1)
         self._st = np.zeros(_kc.LS_W + 1, dtype=np.int64)
+        self._own, self._bound = (self._f, self._st), None
         self._buf = _EMPTY  # grown as packets are in flight (to max_buffer, which may be huge)
         self._ub = np.zeros((1, 2, _RING))
         self._payloads: list[np.ndarray | None] = []
@@ -918,6 +919,7 @@ class Link:
         other direction is reset once, by the channel).
         """
         profile_rng, loss_rng, jitter_rng = _spawn(rng, 3)
+        (self._f, self._st), self._bound = self._own, None  # its own rows again (_bind)
         if reset_profile:
             self.profile.reset(profile_rng)
         if self.loss is not None:
@@ -944,10 +946,25 @@ class Link:
         pf[_kc.PL_BOUND] = self._pf[_kc.PL_BOUND]
         pf[_kc.PL_JITTER] = self._pf[_kc.PL_JITTER]
 
-    def read_counters(self, st: np.ndarray) -> None:
-        """Take the packet counts of an engine's link block ``st`` (its int state)."""
-        self._st[_kc.LS_N_SENT] = st[_kc.LS_N_SENT]
-        self._st[_kc.LS_N_LOST] = st[_kc.LS_N_LOST]
+    def _bind(self, F: np.ndarray, I: np.ndarray, fb: int, ib: int) -> None:  # noqa: E741
+        """Read the state (counts, packets in flight, the held packet's stamp and payload)
+        from the link blocks at ``fb``, ``ib`` of row 0 of a compiled tick's arrays ``F``,
+        ``I`` (just packed from this link's rows), which step it from now on; the next reset
+        takes the link's own rows back. (:meth:`send` and :meth:`receive` are not for a bound
+        link: the compiled tick runs them.)"""
+        self._f, self._st = F[0, fb : fb + _kc.LF_W], I[0, ib : ib + _kc.LS_W]
+        self._bound = (F, I, fb, ib)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if self._bound is not None:  # views of a compiled tick's rows: made again
+            del state["_f"], state["_st"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._bound is not None:  # (a copy's: of the copied tick's arrays)
+            self._bind(*self._bound)
 
     def send(self, tick: int, payload: Any) -> None:
         """Send a copy of ``payload`` (a float vector) stamped with ``tick``."""

@@ -376,6 +376,7 @@ class ImpedanceOperator:
         k = _kernels()
         self._st = np.zeros(k.OST_W, dtype=np.int64)
         self._st[k.OST_NOISE_K] = -1
+        self._own_st, self._bound = self._st, None
         self._noise = np.zeros((self.n_noise, k.NOISE_W))
         self._reference_fn = reference
         self.phases = (Phase("free", 0.0, math.inf, "free"),) if not phases else tuple(phases)
@@ -439,10 +440,23 @@ class ImpedanceOperator:
             noise[:n, k.N_ROT : k.N_ROT + 4 : 2] = np.cos(step)
             noise[:n, k.N_ROT + 1 : k.N_ROT + 4 : 2] = np.sin(step)
 
-    def read_counters(self, st) -> None:
-        """Take the saturation counters from another store's state block ``st``."""
-        k = _kernels()
-        self._st[: k.OST_NOISE_K] = st[: k.OST_NOISE_K]
+    def _bind(self, I: np.ndarray, at: int) -> None:  # noqa: E741 (the engine's name)
+        """Read the state (the saturation counters) from the block at ``at`` of row 0 of a
+        compiled tick's int state ``I`` (just packed from this operator's rows), which steps
+        it from now on; the next reset takes the operator's own row back."""
+        self._st = I[0, at : at + _kernels().OST_W]
+        self._bound = (I, at)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if self._bound is not None:  # a view of a compiled tick's row: made again
+            del state["_st"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._bound is not None:  # (a copy's: of the copied tick's arrays)
+            self._bind(*self._bound)
 
     @property
     def reference_fn(self) -> Callable[[float], tuple[FloatArray, FloatArray]]:
@@ -482,6 +496,7 @@ class ImpedanceOperator:
         self._noise[:, k.N_PHASE : k.N_PHASE + 2] = rng.uniform(0.0, 2.0 * math.pi, shape)
         self._drawn = True
         _reset_child(self._reference_fn, rng)
+        self._st, self._bound = self._own_st, None  # its own row again (_bind)
         self._st[:] = 0
         self._st[k.OST_NOISE_K] = -1
 

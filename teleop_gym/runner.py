@@ -236,7 +236,7 @@ def _record(
         if observe is not None and observe(system, tick):
             out = {name: arr[: k + 1] for name, arr in out.items()}  # ended by the observer
             break
-    ctrl = system.controller  # (a compiled system's halves, synced with the kernel's state)
+    ctrl = system.controller  # (a compiled system's halves read its row)
     info = {
         "stopped_early": reason is not None,
         "termination_reason": reason or "",

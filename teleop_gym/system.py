@@ -47,7 +47,7 @@ from .signals import OPERATOR_SPACES, ROLE_KINDS, Role, Tick, Unstable, Unsuppor
 __all__ = ["OPERATOR_SPACES", "ROLE_KINDS", "Role", "TeleopSystem", "Tick", "Unstable"]
 
 
-_COMPILED_OBJECTS = ("operator", "forward", "backward")  # (the halves read its row)
+_PACKED = ("controller", "operator", "forward", "backward")  # what a compiled tick runs
 
 
 class TeleopSystem:
@@ -66,8 +66,6 @@ class TeleopSystem:
         if not isinstance(controller, Controller):
             raise ValueError(f"controller must be a Controller, got {controller!r}")
         self._kernel = None  # the compiled tick, once packed (see compiled below)
-        self._stale = ()  # what the compiled tick has moved on since the objects were synced
-        self._replaced = None  # the object replaced during a compiled episode, if any
         self.plant = plant
         self.controller = controller
         self.channel: Channel = make_channel(0.0 if controller.zero_delay else channel, dt=dt)
@@ -82,32 +80,6 @@ class TeleopSystem:
         self._compiled_config = compiled
         resolve_compensation(controller, self.channel.symmetric)
         self._hooks()
-
-    # The Python objects the compiled tick stands in for: handed out with the kernel's live
-    # counters copied into them, so nobody reads a stale one (the halves read its row).
-    def _synced(self, name: str):
-        if name in self._stale:
-            self._stale = tuple(n for n in self._stale if n != name)
-            self._kernel.sync(self, name)
-        return getattr(self, "_" + name)
-
-    def _replace(self, name: str, value) -> None:
-        # a compiled episode runs what was packed at its reset: a new controller, operator or
-        # link is the next episode's (ticking before that reset is refused, not silently
-        # ignored)
-        if self._kernel is not None and value is not getattr(self, "_" + name, None):
-            self._stale = tuple(n for n in self._stale if n != name)
-            self._replaced = name
-        setattr(self, "_" + name, value)
-
-    controller = property(lambda self: self._controller,
-                          lambda self, value: self._replace("controller", value))  # fmt: skip
-    operator = property(lambda self: self._synced("operator"),
-                        lambda self, value: self._replace("operator", value))  # fmt: skip
-    forward = property(lambda self: self._synced("forward"),
-                       lambda self, value: self._replace("forward", value))  # fmt: skip
-    backward = property(lambda self: self._synced("backward"),
-                        lambda self, value: self._replace("backward", value))  # fmt: skip
 
     @property
     def tick_record(self) -> np.ndarray | None:
@@ -125,13 +97,11 @@ class TeleopSystem:
 
     def _hooks(self) -> None:
         """Look up the halves' optional ``deliver`` hooks (once, not every tick)."""
-        self._deliver_m = getattr(self._controller.master, "deliver", None)
-        self._deliver_s = getattr(self._controller.slave, "deliver", None)
+        self._deliver_m = getattr(self.controller.master, "deliver", None)
+        self._deliver_s = getattr(self.controller.slave, "deliver", None)
 
     def reset(self, rng: np.random.Generator, q0_master, q0_slave, dq0_master=None, dq0_slave=None):
         """Place the arms, reset channel, halves and operator from child generators of ``rng``."""
-        self._stale = ()
-        self._replaced = None
         kernel, self._kernel = self._kernel, None
         z = np.zeros(2)
         q0_m = np.array(q0_master, dtype=float)
@@ -165,8 +135,9 @@ class TeleopSystem:
             try:
                 kernel = kernel or CompiledTick(self._compiled_config)
                 if hasattr(self.plant, "read_state"):
-                    kernel.pack(self)
+                    kernel.pack(self)  # the objects read their state from its row from now on
                     self._kernel = kernel
+                    self._packed = (self.controller, self.operator, self.forward, self.backward)
             except Unsupported:  # e.g. a user's operator object: the Python objects tick
                 self._kernel = None
 
@@ -179,7 +150,6 @@ class TeleopSystem:
         t = k * self.dt
         torque = self._agent_torque(torque, role)
         if self._kernel is not None:
-            self._stale = _COMPILED_OBJECTS  # (a tick that raises has moved them on too)
             tick = self._kernel.tick(self, torque, role)
             self.k = k + 1
             return tick
@@ -255,9 +225,17 @@ class TeleopSystem:
         if role is not None and (type(torque) is not np.ndarray or torque.shape != (2,)):
             what, unit = ("tip force", "N") if role.space == "task" else ("torque", "N m")
             torque = checks.vector(f"{what} of the {role.kind} role", torque, 2, unit)
-        if self._replaced and self._kernel is not None:
-            raise RuntimeError(f"system.{self._replaced} was replaced during a compiled "
-                               "episode: it takes effect at the next reset()")  # fmt: skip
+        if self._kernel is not None:
+            # a compiled episode runs what was packed at its reset: a new controller, operator
+            # or link is the next episode's (ticking before that reset is refused, not
+            # silently ignored)
+            c, o, f, b = self._packed
+            if (self.controller is not c or self.operator is not o or self.forward is not f
+                    or self.backward is not b):  # fmt: skip
+                name = next(n for n, v in zip(_PACKED, self._packed, strict=True)
+                            if getattr(self, n) is not v)  # fmt: skip
+                raise RuntimeError(f"system.{name} was replaced during a compiled episode: it "
+                                   "takes effect at the next reset()")  # fmt: skip
         return torque
 
     def advance(self, n: int, torque, role: Role | None):
@@ -270,7 +248,6 @@ class TeleopSystem:
             raise RuntimeError("advance() needs a compiled episode on the numpy plant "
                                "(system.can_advance)")  # fmt: skip
         torque = self._agent_torque(torque, role)
-        self._stale = _COMPILED_OBJECTS
         played, tick, reason = self._kernel.advance(self, checks.count("n", n), torque, role)
         self.k += played
         return played, tick, reason

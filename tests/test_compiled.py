@@ -79,7 +79,7 @@ def _assert_objects_equal(py, ck) -> None:
             np.testing.assert_allclose(info_ck[key], value, rtol=0, atol=TOL, err_msg=key)
     for name in ("forward", "backward"):
         a, b = getattr(py, name), getattr(ck, name)
-        assert (a.n_sent, a.n_lost) == (b.n_sent, b.n_lost), name
+        assert (a.n_sent, a.n_lost, a.buffer_len) == (b.n_sent, b.n_lost, b.buffer_len), name
     if py.operator is not None:
         assert py.operator.info() == ck.operator.info()
     (true_py, m_py), (true_ck, m_ck) = py.sense(), ck.sense()
@@ -309,6 +309,37 @@ def test_copies_of_a_compiled_system_and_of_its_ticks() -> None:
         assert clone.k == tick.k and clone.packet_m.stamp == tick.packet_m.stamp
         np.testing.assert_array_equal(clone.q_m, tick.q_m)
         np.testing.assert_array_equal(clone.packet_m.payload, tick.packet_m.payload)
+
+
+def test_a_compiled_systems_objects_read_its_row_live() -> None:
+    """The links and the operator of a compiled episode are faces over the kernel's row: their
+    counts move with each tick (no copy on demand), reading them changes nothing, and a deep
+    copy's objects follow the copy's row; after the next reset they are their own again."""
+    import copy
+
+    config = TeleopConfig.make("case1.1", backend="numpy", delay={
+        "forward": {"delay": 0.1, "loss": 0.05, "jitter": 0.002}, "backward": "case1"})  # fmt: skip
+    system = build_system(config)
+    sc = config.scenario
+    system.reset(np.random.default_rng(4), sc.q0_master, sc.q0_slave)
+    assert system.compiled
+    fwd, op = system.forward, system.operator
+
+    def counts(s):
+        return (s.forward.n_sent, s.forward.n_lost, s.forward.buffer_len, s.backward.n_sent,
+                s.operator.n_active)  # fmt: skip
+
+    for k in range(1, 400):
+        system.tick()
+        assert fwd.n_sent == k and op.n_active == k
+    assert counts(system) == counts(system)
+    twin = copy.deepcopy(system)
+    for _ in range(300):
+        system.tick(), twin.tick()
+    assert counts(twin) == counts(system) and system.forward.n_lost > 0
+    assert twin.forward.n_sent == 699 and twin.forward is not fwd
+    system.reset(np.random.default_rng(4), sc.q0_master, sc.q0_slave)
+    assert counts(system) == (0, 0, 0, 0, 0) and counts(twin)[0] == 699
 
 
 @pytest.mark.parametrize("link", ["forward", "backward"])
