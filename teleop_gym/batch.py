@@ -90,6 +90,7 @@ __all__ = [
     "UNSUPPORTED",
     "Unsupported",
     "batch_series",
+    "record_series",
 ]
 
 
@@ -771,7 +772,7 @@ def _kernel_tick_class(tick_type: type) -> type:
             return (tick_type, tuple(getattr(self, name) for name in names))
 
         q_m, dq_m, q_s, dq_s, tau_op, tau_env, tau_m, tau_s = [
-            pair(col[name + "1"]) for name in _REC_PAIRS
+            pair(col[name + "1"]) for name in REC_PAIRS
         ]
         tau_m_ref, tau_s_ref = pair(ref), pair(ref + 2)
 
@@ -804,8 +805,9 @@ def _kernel_tick_class(tick_type: type) -> type:
 
 
 _NONE = object()  # a packet not yet read
-# the Tick fields that are pairs of the record's columns (<name>1, <name>2)
-_REC_PAIRS = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
+# the Tick fields that are pairs of the record's columns (<name>1, <name>2): the runner's
+# series of two columns
+REC_PAIRS = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
 
 
 def _bind(L) -> None:
@@ -851,25 +853,29 @@ def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray
         raise ValueError("batch_series records from the start of an episode: reset every env")
     loop = _kernel()
     rec = engine.step(n_ticks, record=True)
-    col = {name: i for i, name in enumerate(loop.REC_COLUMNS)}
     out = []
     for e in range(engine.n):
         r = rec[e]
-        code = int(engine.status[e])
-        played = int(engine.ticks[e])
-        if code != loop.RUNNING:  # the runner's rule: NaN from the first tick not played
-            r[played:] = np.nan  # (the tick that crossed |X|'s bound was played and is kept)
-        series = {"t": r[:, col["t"]].copy()}
-        for name in _REC_PAIRS:
-            series[name] = r[:, [col[name + "1"], col[name + "2"]]]  # (a copy: fancy index)
-        series["z_md"] = r[:, col["z_md1"] : col["z_md4"] + 1].copy()
-        series["z_sd"] = r[:, col["z_sd1"] : col["z_sd4"] + 1].copy()
-        if engine.PI[e, loop.Q_KIND] == loop.PREDICTIVE:
-            series["zhat"] = r[:, col["zhat1"] : col["zhat8"] + 1].copy()
-        for name in ("age_m", "age_s", "delay_forward", "delay_backward"):
-            series[name] = r[:, col[name]].copy()
-        out.append(series)
+        if engine.status[e] != loop.RUNNING:  # the runner's rule: NaN from the first tick not
+            r[int(engine.ticks[e]) :] = np.nan  # played (the tick that crossed |X|'s bound
+            # was played and is kept)
+        out.append(record_series(r, engine.PI[e, loop.Q_KIND] == loop.PREDICTIVE))
     return out
+
+
+def record_series(r: np.ndarray, predictive: bool) -> dict[str, np.ndarray]:
+    """The runner's series (``runner._record``'s names) of recorded ticks ``r`` (n, >=
+    ``N_REC``: ``kernels.loop.REC_COLUMNS``), ``zhat`` with them if ``predictive``."""
+    col = {name: i for i, name in enumerate(_kernel().REC_COLUMNS)}
+    series = {name: r[:, [col[name + "1"], col[name + "2"]]] for name in REC_PAIRS}  # copies
+    series["t"] = r[:, col["t"]].copy()
+    series["z_md"] = r[:, col["z_md1"] : col["z_md4"] + 1].copy()
+    series["z_sd"] = r[:, col["z_sd1"] : col["z_sd4"] + 1].copy()
+    for name in ("age_m", "age_s", "delay_forward", "delay_backward"):
+        series[name] = r[:, col[name]].copy()
+    if predictive:
+        series["zhat"] = r[:, col["zhat1"] : col["zhat8"] + 1].copy()
+    return series
 
 
 # ---------------------------------------------------------------------- helpers

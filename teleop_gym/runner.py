@@ -26,8 +26,6 @@ from .system import TeleopSystem, Unstable
 
 __all__ = ["RunResult", "delay_free_deviation", "run_config", "run_scenario", "summarize_series"]
 
-SERIES_2 = ("q_m", "dq_m", "q_s", "dq_s", "tau_op", "tau_env", "tau_m", "tau_s")
-
 
 @dataclass
 class RunResult:
@@ -166,76 +164,58 @@ def _lemma2(system: TeleopSystem) -> dict[str, Any]:
 def _record(
     system: TeleopSystem, n: int, observe=None
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    from .batch import REC_PAIRS, record_series
+    from .kernels.loop import N_REC, N_SNAP, REC_COLUMNS
+
     ctrl = system.controller
     predictive = isinstance(ctrl.master, PredictivePDHalf)
-    out = {name: np.empty((n, 2)) for name in SERIES_2}
-    out["t"] = np.empty(n)
-    out["z_md"] = np.empty((n, 4))
-    out["z_sd"] = np.empty((n, 4))
-    out["age_m"] = np.full(n, np.nan)
-    out["age_s"] = np.full(n, np.nan)
-    out["delay_forward"] = np.empty(n)
-    out["delay_backward"] = np.empty(n)
-    if predictive:
-        out["zhat"] = np.empty((n, 8))  # the master's predictor copy, at the start of each tick
+    # one row a tick in the compiled tick's record columns (its record as it is, or the same
+    # signals read from the Python objects), made series as the batched engine's at the end
+    rec = np.full((n, N_REC + N_SNAP), np.nan)  # (a tick not played: NaN)
+    col = {name: i for i, name in enumerate(REC_COLUMNS)}
+    pairs = [(col[name + "1"], name) for name in REC_PAIRS]
+    md, sd, zh = col["z_md1"], col["z_sd1"], col["zhat1"]
+    ages = [col[name] for name in ("age_m", "age_s", "delay_forward", "delay_backward")]
     fwd, bwd = system.channel.forward, system.channel.backward
-    t_out, age_m, age_s = out["t"], out["age_m"], out["age_s"]
-    z_md_out, z_sd_out = out["z_md"], out["z_sd"]
-    d_fwd, d_bwd = out["delay_forward"], out["delay_backward"]
-    rows = [(out[name], name) for name in SERIES_2]
-    zhat_out = out["zhat"] if predictive else None
     # desired trajectories of halves built on the impedance layer; NaN for other halves
-    nan4 = np.full(4, np.nan)
     layer_m, layer_s = getattr(ctrl.master, "layer", None), getattr(ctrl.slave, "layer", None)
+    compiled = system.compiled
     reason = None
-    compiled = system.compiled  # the kernel records the tick's start (kernels.loop.REC_COLUMNS)
-    if compiled:
-        from .kernels.loop import REC_COLUMNS
-
-        col = {name: i for i, name in enumerate(REC_COLUMNS)}
-        md, sd, zh = col["z_md1"], col["z_sd1"], col["zhat1"]
-        ages = [col[name] for name in ("age_m", "age_s", "delay_forward", "delay_backward")]
+    end = n
     for k in range(n):
-        if not compiled:
-            z_md = layer_m.z_d if layer_m is not None else nan4
-            z_sd = layer_s.z_d if layer_s is not None else nan4
-            if zhat_out is not None:
-                zhat_out[k] = ctrl.master.zhat
+        r = rec[k]
+        if not compiled:  # the signals at the tick's start, as the kernel records them
+            if layer_m is not None:
+                r[md : md + 4] = layer_m.z_d
+            if layer_s is not None:
+                r[sd : sd + 4] = layer_s.z_d
+            if predictive:
+                r[zh : zh + 8] = ctrl.master.zhat
         try:
             tick = system.tick()
         except Unstable as err:
             reason = str(err)
-            for arr in out.values():
-                arr[k:] = np.nan
+            r[:] = np.nan
             break
         t = tick.t
-        t_out[k] = t
-        for arr, name in rows:
-            arr[k] = getattr(tick, name)
         if compiled:
-            r = system.tick_record
-            z_md_out[k] = r[md : md + 4]
-            z_sd_out[k] = r[sd : sd + 4]
-            if zhat_out is not None:
-                zhat_out[k] = r[zh : zh + 8]
-            age_m[k], age_s[k], d_fwd[k], d_bwd[k] = r[ages]
+            r[:] = system.tick_record
         else:
-            z_md_out[k] = z_md
-            z_sd_out[k] = z_sd
-            if tick.packet_m is not None:
-                age_m[k] = t - tick.packet_m.time
-            if tick.packet_s is not None:
-                age_s[k] = t - tick.packet_s.time
-            d_fwd[k] = fwd.delay(k)
-            d_bwd[k] = bwd.delay(k)
+            r[0] = t
+            for at, name in pairs:
+                r[at : at + 2] = getattr(tick, name)
+            packet_m, packet_s = tick.packet_m, tick.packet_s
+            r[ages[0]] = np.nan if packet_m is None else t - packet_m.time
+            r[ages[1]] = np.nan if packet_s is None else t - packet_s.time
+            r[ages[2]] = fwd.delay(k)
+            r[ages[3]] = bwd.delay(k)
         reason = instability(state_norm_sq(tick.q_m, tick.dq_m, tick.q_s, tick.dq_s), t)
         if reason is not None:
-            for arr in out.values():
-                arr[k + 1 :] = np.nan
             break
         if observe is not None and observe(system, tick):
-            out = {name: arr[: k + 1] for name, arr in out.items()}  # ended by the observer
+            end = k + 1  # ended by the observer
             break
+    out = record_series(rec[:end], predictive)
     ctrl = system.controller  # (a compiled system's halves read its row)
     info = {
         "stopped_early": reason is not None,
