@@ -57,6 +57,7 @@ from .control import (
     WaveIntegralHalf,
 )
 from .control.base import history_ticks
+from .control.couplings import _loop as _kernel  # kernels.loop, loaded on first use
 from .operator import ImpedanceOperator
 from .signals import OPERATOR_SPACES, ROLE_KINDS, Tick, Unstable, Unsupported
 
@@ -107,18 +108,6 @@ _ROW_LOSSES = (BernoulliLoss, GilbertElliottLoss, PacketRate)  # (the kernel's; 
 _U = 4096  # variates per stream held in the kernel's ring
 _BLOCK = 1024  # variates drawn from a generator at a time (channel._BLOCK)
 _CHUNK = 1024  # ticks per kernel call of a long run (variates are fed between calls)
-
-
-_LOOP = None  # kernels.loop, once loaded (an import statement costs tens of us per step)
-
-
-def _kernel():
-    global _LOOP
-    if _LOOP is None:
-        from .kernels import loop
-
-        _LOOP = loop
-    return _LOOP
 
 
 class BatchEngine:
@@ -612,19 +601,23 @@ class CompiledTick:
         self._args = self._arrays()
         self._plant = self._unchecked = None
 
-    def tick(self, system, torque, role):
-        """One tick of ``system`` (:meth:`TeleopSystem.tick`'s contract)."""
-        if self._left == 0:  # the links' variates for the next _CHUNK ticks
+    def _inputs(self, n: int, torque, role) -> tuple[int, int, np.ndarray]:
+        """The links' variates for ``n`` more ticks (topped up for the next ``_CHUNK``), and
+        the kernel's codes of ``role`` and the agent's action."""
+        if self._left < n:
             self.engine._top_up(_CHUNK, self._active)
             self._left = _CHUNK
-        self._left -= 1
+        self._left -= n
         if role is None:
-            code, side, action = self._no_role, 0, self._zero
-        else:
-            code, side = self._roles.get(role) or self._role(role)
-            action = torque
-            if action.dtype != np.float64 or not action.flags.c_contiguous:
-                action = np.array(action, dtype=float)  # (one compiled signature)
+            return self._no_role, 0, self._zero
+        code, side = self._roles.get(role) or self._role(role)
+        if torque.dtype != np.float64 or not torque.flags.c_contiguous:
+            torque = np.array(torque, dtype=float)  # (one compiled signature)
+        return code, side, torque
+
+    def tick(self, system, torque, role):
+        """One tick of ``system`` (:meth:`TeleopSystem.tick`'s contract)."""
+        code, side, action = self._inputs(1, torque, role)
         plant = system.plant
         if plant is not self._plant:
             self._bind_plant(plant)
@@ -658,15 +651,7 @@ class CompiledTick:
         torque's is not); a channel error is a ``ValueError``, as per tick."""
         L = _kernel()
         eng = self.engine
-        if self._left < n:
-            eng._top_up(_CHUNK, self._active)
-            self._left = _CHUNK
-        self._left -= n
-        if role is None:
-            code, side, action = self._no_role, 0, self._zero
-        else:
-            code, side = self._roles.get(role) or self._role(role)
-            action = torque
+        code, side, action = self._inputs(n, torque, role)
         F, I, PF = eng.F, eng.I, eng.PF
         k0 = int(I[0, L.I_K])
         rec = np.empty((1, n, L.N_REC + L.N_SNAP))  # each tick's record: the last one's Tick
