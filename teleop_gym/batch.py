@@ -322,7 +322,7 @@ class BatchEngine:
         kind, other_kind = (pi[L.Q_LINK + l * L._cr.QL_W + L._cr.QL_PROF] for l in range(2))
         pi[L.Q_PROF_SAME] = int(kind == other_kind != L._cr.TRACE
                                 and np.array_equal(pf[width], pf[other]))  # fmt: skip
-        task = _task_code(L, system_task(self.configs[e]))
+        task = _task_code(L, self.configs[e].scenario.name)  # (NONE: not a task's scenario)
         if self.role == "operator" and target is not None:
             pi[L.Q_TASK] = task
         if target is not None:
@@ -679,14 +679,10 @@ class CompiledTick:
                 r[at : at + L.PAYLOAD] = F[0, held : held + L.PAYLOAD]
             self.record = r[: L.N_REC].copy()
             tick = self._Tick(k0 + played - 1, r.copy(), self._layout)
-        t, value = float(F[0, L.F_STATUS_T]), float(F[0, L.F_STATUS_V])
-        reason = eng.reasons()[0]
-        I[0, L.I_STATUS] = L.RUNNING  # (as _stopped: the caller ends the run)
-        if status == L.UNSTABLE_STATE:
-            return played, tick, metrics.instability(value, t, eng.bound)
-        if status == L.UNSTABLE_TORQUE:
-            return played, tick, reason
-        raise ValueError(reason)
+        status, reason = self._status()
+        if status not in (L.UNSTABLE_STATE, L.UNSTABLE_TORQUE):
+            raise ValueError(reason)
+        return played, tick, reason
 
     def _arrays(self) -> tuple:
         """The kernel's arrays (and views of the row the tick reads) as the tick passes them."""
@@ -699,14 +695,20 @@ class CompiledTick:
         return (F, I, eng.PF, eng.PI, eng.G, eng.hist, eng.rstamp, eng.buf, eng.ub, eng.lmat,
                 eng.noise, eng.trace_table, eng.dt)  # fmt: skip
 
+    def _status(self) -> tuple[int, str]:
+        """The status that stopped the row and why (the per-env path's words); the row runs
+        again (the caller ends the run)."""
+        L = _kernel()
+        I = self.engine.I  # noqa: E741
+        status, reason = int(I[0, L.I_STATUS]), self.engine.reasons()[0]
+        I[0, L.I_STATUS] = L.RUNNING
+        return status, reason
+
     def _stopped(self) -> None:
         """Raise what stopped the tick, as the Python objects would; a state past the bound
         of :meth:`account` (or non-finite) is the caller's to end: :attr:`unstable`."""
         L = _kernel()
-        eng = self.engine
-        status = int(eng.I[0, L.I_STATUS])
-        reason = eng.reasons()[0]  # (the per-env path's words)
-        eng.I[0, L.I_STATUS] = L.RUNNING
+        status, reason = self._status()
         if status == L.UNSTABLE_TORQUE:
             raise Unstable(reason)
         if status != L.UNSTABLE_STATE:
@@ -824,10 +826,6 @@ def _role_codes(L, role: str | None, side: str, space: str = "joint") -> tuple[i
 def _task_code(L, task: str | None) -> int:
     """The kernel's code of a task name (``"reach"``, ``"press"``; None: no task)."""
     return {"reach": L.TASK_REACH, "press": L.TASK_PRESS}.get(task, L.TASK_NONE)
-
-
-def system_task(config: EngineConfig) -> str | None:
-    return config.scenario.name if config.scenario.name in ("reach", "press") else None
 
 
 def batch_series(engine: BatchEngine, n_ticks: int) -> list[dict[str, np.ndarray]]:
