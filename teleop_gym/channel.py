@@ -950,10 +950,16 @@ class Link:
         """Read the state (counts, packets in flight, the held packet's stamp and payload)
         from the link blocks at ``fb``, ``ib`` of row 0 of a compiled tick's arrays ``F``,
         ``I`` (just packed from this link's rows), which step it from now on; the next reset
-        takes the link's own rows back. (:meth:`send` and :meth:`receive` are not for a bound
-        link: the compiled tick runs them.)"""
+        takes the link's own rows back. :meth:`send` and :meth:`receive` refuse a bound link
+        (the compiled tick runs them: its ticks bound the calls' ticks from below)."""
         self._f, self._st = F[0, fb : fb + _kc.LF_W], I[0, ib : ib + _kc.LS_W]
         self._bound = (F, I, fb, ib)
+        self._last_sent = self._last_tick = math.inf
+
+    def _refuse_bound(self) -> None:
+        if self._bound is not None:
+            raise RuntimeError("this link runs on a compiled tick's row until its next reset: "
+                               "send() and receive() are the compiled tick's")  # fmt: skip
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -969,6 +975,7 @@ class Link:
     def send(self, tick: int, payload: Any) -> None:
         """Send a copy of ``payload`` (a float vector) stamped with ``tick``."""
         if tick <= self._last_sent:
+            self._refuse_bound()
             raise ValueError(
                 f"send tick must increase, actual value: {tick!r} after {self._last_sent!r}"
             )
@@ -1005,6 +1012,7 @@ class Link:
         Every packet that arrived at ``tick`` is in :attr:`arrivals`, in stamp order.
         """
         if tick < self._last_tick:
+            self._refuse_bound()
             raise ValueError(
                 f"receive tick must not decrease, actual value: {tick!r} after {self._last_tick!r}"
             )

@@ -443,7 +443,8 @@ class ImpedanceOperator:
     def _bind(self, I: np.ndarray, at: int) -> None:  # noqa: E741 (the engine's name)
         """Read the state (the saturation counters) from the block at ``at`` of row 0 of a
         compiled tick's int state ``I`` (just packed from this operator's rows), which steps
-        it from now on; the next reset takes the operator's own row back."""
+        it from now on (:meth:`torque` refuses it); the next reset takes the operator's own row
+        back."""
         self._st = I[0, at : at + _kernels().OST_W]
         self._bound = (I, at)
 
@@ -545,6 +546,9 @@ class ImpedanceOperator:
     def torque(self, t: float, q_m, dq_m) -> FloatArray:
         """``tau_op`` (N m, shape (2,)) from the master's own joint angles and rates only (the
         kernel :func:`teleop_gym.kernels.operator.torque`, its noise exact at ``t``)."""
+        if self._bound is not None:
+            raise RuntimeError("this operator runs on a compiled tick's row until its next "
+                               "reset: its torque is the compiled tick's")  # fmt: skip
         q_m = np.asarray(q_m, dtype=float)
         dq_m = np.asarray(dq_m, dtype=float)
         if q_m.shape != (2,) or dq_m.shape != (2,):

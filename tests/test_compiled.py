@@ -338,8 +338,20 @@ def test_a_compiled_systems_objects_read_its_row_live() -> None:
         system.tick(), twin.tick()
     assert counts(twin) == counts(system) and system.forward.n_lost > 0
     assert twin.forward.n_sent == 699 and twin.forward is not fwd
+    with pytest.raises(RuntimeError, match="compiled tick's row"):  # (it would step the row)
+        fwd.receive(10_000)
+    with pytest.raises(RuntimeError, match="compiled tick's row"):
+        system.backward.send(10_000, np.zeros(6))
+    with pytest.raises(RuntimeError, match="compiled tick's row"):
+        op.torque(0.5, np.zeros(2), np.zeros(2))
     system.reset(np.random.default_rng(4), sc.q0_master, sc.q0_slave)
     assert counts(system) == (0, 0, 0, 0, 0) and counts(twin)[0] == 699
+    assert counts(system) == counts(system)  # (bound to the new episode's row)
+    fwd.reset(np.random.default_rng(0))  # an object's own reset takes its own rows back
+    op.reset(np.random.default_rng(0))
+    fwd.send(0, np.zeros(6))
+    op.torque(0.0, np.zeros(2), np.zeros(2))
+    assert fwd.n_sent == 1 and op.n_active == 1 and system.forward is fwd
 
 
 @pytest.mark.parametrize("link", ["forward", "backward"])
