@@ -224,17 +224,23 @@ SUITE_PAGE = REPO / "docs" / "index.md"
 SUITE_MARKERS = ("<!-- suite-line:start -->", "<!-- suite-line:end -->")
 
 
-def readme_test_command() -> list[str]:
-    """The pytest part of the README's test command (command 2), as arguments."""
+def readme_test_steps() -> list[list[str]]:
+    """The steps of the README's test command (command 2) after its pip installs, as
+    arguments: the kernels' warm-up (``python -m teleop_gym.compile``), then pytest."""
     import shlex
 
     text = README.read_text().split("## Two commands", 1)[1].split("```bash", 1)[1]
     lines = [ln for ln in text.split("```", 1)[0].splitlines() if ln and not ln.startswith("#")]
-    pytest_part = lines[1].split("&& ")[-1]
-    args = shlex.split(pytest_part)
-    if args[:3] != ["python", "-m", "pytest"]:
+    steps = [shlex.split(part) for part in lines[1].split(" && ")]
+    steps = [s for s in steps if s[:4] != ["python", "-m", "pip", "install"]]
+    if not steps or steps[-1][:3] != ["python", "-m", "pytest"]:
         raise ValueError(f"the README's test command does not end in pytest: {lines[1]!r}")
-    return [sys.executable, *args[1:]]
+    return [[sys.executable, *s[1:]] for s in steps]
+
+
+def readme_test_command() -> list[str]:
+    """The pytest part of the README's test command (command 2), as arguments."""
+    return readme_test_steps()[-1]
 
 
 def group_commands() -> tuple[list[str], list[str]]:
@@ -249,7 +255,8 @@ def group_commands() -> tuple[list[str], list[str]]:
 
 def _group(args: list[str], clone: Path, caches: Path) -> dict:
     start = time.perf_counter()
-    done = subprocess.run([*args, "-p", "no:cacheprovider"], cwd=clone, env=_env(clone, caches),
+    extra = ["-p", "no:cacheprovider"] if args[1:3] == ["-m", "pytest"] else []
+    done = subprocess.run([*args, *extra], cwd=clone, env=_env(clone, caches),
                           capture_output=True, text=True)  # fmt: skip
     seconds = time.perf_counter() - start
     closing = [ln for ln in done.stdout.splitlines() if " passed" in ln or " failed" in ln]
@@ -267,6 +274,15 @@ def suite(progress: bool = True) -> dict:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True)
         caches = Path(tmp) / "caches"
+        warm_up = 0.0
+        for step in readme_test_steps()[:-1]:  # the install line's warm-up: compile
+            done = _group(step, clone, caches)
+            if done["returncode"]:
+                raise RuntimeError(f"{' '.join(step)} failed (exit {done['returncode']})")
+            warm_up += done["s"]
+        if progress:
+            print(f"the test command's warm-up (python -m teleop_gym.compile): {warm_up:.0f} s",
+                  flush=True)  # fmt: skip
         core = _group(command, clone, caches)
         if progress:
             print(f"test command on a fresh clone: {core['s']:.0f} s, {core['closing_line']}",
@@ -276,6 +292,7 @@ def suite(progress: bool = True) -> dict:
             print(f"then the integration group: {group['s']:.0f} s, {group['closing_line']}",
                   flush=True)  # fmt: skip
     return {
+        "warm_up_s": warm_up,
         "suite_s": core["s"],
         "returncode": core["returncode"] or group["returncode"],
         "closing_line": core["closing_line"],
@@ -286,12 +303,22 @@ def suite(progress: bool = True) -> dict:
 
 
 def suite_line(row: dict, date: str, cpus: int | None) -> str:
-    text = (
-        f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on a "
-        f"fresh clone with empty caches ({date}, {cpus} cores, install excluded): "
-        f"{row['suite_s'] / 60:.1f} minutes wall on pytest-xdist's `-n auto` workers, the kernels "
-        f"compiled once before the workers start; pytest closed with `{row['closing_line']}`."
-    )
+    if "warm_up_s" in row:
+        text = (
+            f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on "
+            f"a fresh clone with empty caches ({date}, {cpus} cores): after its install line, "
+            f"whose `python -m teleop_gym.compile --kernels-only` compiled the kernels in "
+            f"{row['warm_up_s']:.0f} s, pytest took {row['suite_s'] / 60:.1f} minutes wall on "
+            f"pytest-xdist's `-n auto` workers and closed with `{row['closing_line']}`."
+        )
+    else:
+        text = (
+            f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on "
+            f"a fresh clone with empty caches ({date}, {cpus} cores, install excluded): "
+            f"{row['suite_s'] / 60:.1f} minutes wall on pytest-xdist's `-n auto` workers, the "
+            f"kernels compiled once before the workers start; pytest closed with "
+            f"`{row['closing_line']}`."
+        )
     if "integration_s" in row:
         text += (
             f" The `integration` group that `.ci/run` runs after it, in the same clone: "

@@ -18,11 +18,18 @@ def test_the_suite_timing_runs_the_readme_test_command() -> None:
     assert " ".join(["python", *command[1:-1]]) + ' "not integration"' in readme
 
 
+def test_the_warm_up_before_pytest_is_the_compile_command() -> None:
+    steps = bench_startup.readme_test_steps()
+    assert [s[1:3] for s in steps] == [["-m", "teleop_gym.compile"], ["-m", "pytest"]]
+    assert steps[0][-1] == "--kernels-only"
+
+
 def test_the_suite_line_names_both_groups() -> None:
-    row = {"suite_s": 240.0, "closing_line": "1060 passed in 230.00s", "integration_s": 150.0,
-           "integration_closing_line": "25 passed in 140.00s"}  # fmt: skip
+    row = {"warm_up_s": 55.0, "suite_s": 240.0, "closing_line": "1060 passed in 230.00s",
+           "integration_s": 150.0, "integration_closing_line": "25 passed in 140.00s"}  # fmt: skip
     text = bench_startup.suite_line(row, "2026-12-22", 2)
     assert "4.0 minutes" in text and "`1060 passed in 230.00s`" in text
+    assert "compiled the kernels in 55 s" in text
     assert "`integration` group" in text and "2.5 minutes" in text and "25 passed" in text
 
 

@@ -81,24 +81,46 @@ def _solve_in_a_fresh_process(store, t_max: float, cwd=None) -> dict:
     return json.loads(done.stdout.splitlines()[-1])
 
 
-def test_a_solved_certificate_is_kept_on_disk_and_read_without_cvxpy(tmp_path):
+def test_a_solved_certificate_is_kept_on_disk_and_read_without_cvxpy(tmp_path, monkeypatch):
     """The first process solves and stores one file; the next returns the same answer, bit for
     bit, without importing cvxpy (what makes a warm env's reset fast); a torn file is a miss
-    that is solved and written again; ``off`` keeps nothing."""
+    that is solved and written again; ``off`` keeps nothing. (Three fresh interpreters, for what
+    only a new process shows; the torn file and ``off`` in this one, counting the solves: seven
+    interpreters took 12 s of the suite's CPU.)"""
+    from teleop_gym import stability as st
+
     first = _solve_in_a_fresh_process(tmp_path, 0.35)
     assert first["cvxpy"] is True and first["cert"]["certified"] is True
     (stored,) = (tmp_path / "certificates").glob("*.json")
     second = _solve_in_a_fresh_process(tmp_path, 0.35)
     assert second["cvxpy"] is False and second["cert"] == first["cert"]
     assert second["cert"]["min_gamma"] > 0  # a real solve's answer, not a default
-    stored.write_text('{"certificate": [["t_max"')  # torn by a crash mid-write
-    third = _solve_in_a_fresh_process(tmp_path, 0.35)
-    assert third["cvxpy"] is True and third["cert"]["certified"] == first["cert"]["certified"]
-    assert abs(third["cert"]["min_gamma"] - first["cert"]["min_gamma"]) < 1e-6
-    assert _solve_in_a_fresh_process(tmp_path, 0.35)["cvxpy"] is False  # rewritten whole
-    assert _solve_in_a_fresh_process("off", 0.35, cwd=tmp_path)["cvxpy"] is True
-    assert _solve_in_a_fresh_process("off", 0.35, cwd=tmp_path)["cvxpy"] is True  # solved again
-    assert not (tmp_path / "off").exists()
+
+    solves = []
+    real = st._solve
+    monkeypatch.setattr(st, "_solve", lambda *a: solves.append(a[1]) or real(*a))
+
+    def in_this_process(store) -> dict:
+        monkeypatch.setenv("TELEOP_GYM_CACHE_DIR", str(store))
+        st._certificate_cached.cache_clear()  # a new process, as far as memory goes
+        return st.certificate(0.35, 0.1)
+
+    try:
+        assert in_this_process(tmp_path) == first["cert"] and not solves  # read, not solved
+        stored.write_text('{"certificate": [["t_max"')  # torn by a crash mid-write
+        third = in_this_process(tmp_path)
+        assert solves and third["certified"] == first["cert"]["certified"]
+        assert abs(third["min_gamma"] - first["cert"]["min_gamma"]) < 1e-6
+        n = len(solves)
+        assert in_this_process(tmp_path) == third and len(solves) == n  # rewritten whole
+        assert _solve_in_a_fresh_process(tmp_path, 0.35)["cvxpy"] is False  # ... for others too
+        monkeypatch.chdir(tmp_path)
+        for _ in range(2):  # off: no store, so every process solves again
+            n = len(solves)
+            assert in_this_process("off")["certified"] is True and len(solves) > n
+        assert not (tmp_path / "off").exists()
+    finally:
+        st._certificate_cached.cache_clear()
 
 
 def test_the_store_is_keyed_by_the_bounds_the_code_and_the_solvers(tmp_path, monkeypatch):
