@@ -31,7 +31,16 @@ HYPERPARAMS = HERE / "hyperparams"
 MODELS = HERE / "models"
 RESULTS = HERE / "results"
 ALGOS = ("ppo", "sac")
-RESERVED = ("n_timesteps", "policy", "env_kwargs", "reward", "eval", "n_envs", "normalize")
+RESERVED = (
+    "n_timesteps",
+    "policy",
+    "env_kwargs",
+    "reward",
+    "eval",
+    "n_envs",
+    "normalize",
+    "frame_stack",
+)
 # the ``reward`` options of a config: training-side wrappers around the env's own reward
 REWARD_OPTIONS = (
     "delay_free_weight",
@@ -505,6 +514,17 @@ def VecTaskPrecision(venv, weight: float = 1.0, scale: float = 0.1):
     )  # fmt: skip
 
 
+def frame_stack(hyperparams: dict | None) -> int:
+    """The observation history of a config (or a card's ``hyperparams``): ``frame_stack`` k,
+    the policy sees its last k observations, oldest first, zeros before the episode's first
+    (SB3's ``VecFrameStack``); 1 without it."""
+    k = (hyperparams or {}).get("frame_stack")
+    k = 1 if k is None else k
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"frame_stack must be an integer >= 1, actual value: {k!r}")
+    return k
+
+
 def zero_policy(obs: np.ndarray) -> np.ndarray:
     """The zero residual (the reference controller alone)."""
     return np.zeros(2, dtype=np.float32)
@@ -513,6 +533,8 @@ def zero_policy(obs: np.ndarray) -> np.ndarray:
 def rollout(env: gym.Env, policy: Policy, seed: int, options: dict | None = None) -> dict:
     """Play one episode; per-step series of the plant, torques, predictions and task signals."""
     obs, info = env.reset(seed=seed, options=options)
+    if callable(getattr(policy, "reset", None)):  # a policy with a history starts afresh
+        policy.reset()
     base = env.unwrapped
     # TODO(info): the predictor state (master's zhat, both halves' desired states z_md, z_sd)
     # is not in info; read info["zhat"], info["z_md"], info["z_sd"] once the env returns them

@@ -29,6 +29,7 @@ from teleop_gym.metrics import SUMMARY_KEYS, time_on_stop
 from .common import (
     MODELS,
     Policy,
+    frame_stack,
     normalize_observation,
     rollout,
     summarize_rollout,
@@ -99,14 +100,27 @@ def load_policy(name: str | Path) -> Policy:
     model = _load_model(str(_path(name, ".zip")), card["algo"])
     stats = card.get("obs_normalization")  # trained behind VecNormalize: its frozen statistics
 
+    stack = frame_stack(card.get("hyperparams"))
+    history: list[np.ndarray] = []  # trained behind VecFrameStack: the last `stack` inputs
+
     def policy(obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         if stats is not None:
             obs = normalize_observation(obs, stats)
+        if stack > 1:  # oldest first, zeros before the episode's first (VecFrameStack's)
+            if not history:
+                history.append(np.zeros(stack * obs.size, dtype=np.float32))
+            history[0] = np.concatenate([history[0][obs.size :], obs.ravel()])
+            obs = history[0]
         action, _ = model.predict(obs, deterministic=True)
         return np.asarray(action, dtype=np.float32)
 
+    def reset() -> None:
+        """Forget the history (a new episode); a no-op without frame stacking."""
+        history.clear()
+
     policy.card = card  # type: ignore[attr-defined]
+    policy.reset = reset  # type: ignore[attr-defined]
     return policy
 
 

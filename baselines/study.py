@@ -298,6 +298,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--grid-report-only", action="store_true",
                    help="the grid stage's tables from grid_learned_runs.csv")  # fmt: skip
     p.add_argument("--workers", type=int, default=1, help="grid stage: processes")
+    p.add_argument("--grid-config", default=None, choices=sorted(GRID_CONFIGS),
+                   help="grid stage: the config of hyperparams/ppo.yml to train and evaluate"
+                   " (default residual_grid_engine; the others' shipped runs stay in the"
+                   " tables)")  # fmt: skip
+    p.add_argument("--grid-train-only", action="store_true",
+                   help="grid stage: train (and ship) the models of --grid-config and --seeds"
+                   " not shipped; no evaluation")  # fmt: skip
+    p.add_argument("--grid-rates", nargs="+", default=None, choices=sorted(GRID_CONFIGS),
+                   metavar="CONFIG",
+                   help="measure PPO agent steps/s of these grid configs in one run (each"
+                   " trained --timesteps steps, default 131072, seed --seeds[0] or 100, no"
+                   " evaluation) and write grid_learned_rates.csv/.md")  # fmt: skip
     p.add_argument(
         "--classics-only",
         action="store_true",
@@ -1147,7 +1159,9 @@ def main(argv: list[str] | None = None) -> dict:
     from .policies import OPERATOR_COLUMNS as OP_ROW_COLUMNS
 
     args = _parser().parse_args(argv)
-    if args.grid or args.grid_report_only:
+    if args.grid_rates:
+        return {"rates": grid_rates(args)}
+    if args.grid or args.grid_report_only or args.grid_train_only:
         return grid_stage(args)
     studies = [STUDIES[k] for k in (args.study or STUDIES)]
     out_dir = Path(args.out_dir)
@@ -1209,6 +1223,14 @@ def main(argv: list[str] | None = None) -> dict:
 
 GRID_KEY = "grid_residual"  # its models: models/study/grid_residual_ppo_seed<S>
 GRID_ENV, GRID_CONFIG = "PredPDTeleop-Case1.2-v0", "residual_grid_engine"
+# each grid config of hyperparams/ppo.yml (PredPDTeleop-Case1.2-v0) -> the key of its models
+# (models/study/<key>_ppo_seed<S>) and of its rows in the tables (<key>_s<S>[_bounded])
+GRID_CONFIGS = {
+    GRID_CONFIG: GRID_KEY,
+    "residual_grid_large": "grid_large",  # large-batch PPO (256 envs x 64 steps, 5 epochs)
+    "residual_grid_large_stack1": "grid_stack1",  # the same, frame-stacking measurement
+    "residual_grid_large_stack4": "grid_stack4",  # the same, the last 4 observations
+}
 GRID_SEEDS = (100, 200, 300, 400, 500)  # training seeds: envs seed..seed+63, none a grid seed
 ENERGY_BUDGET = 1.0  # J: the safety layer's budget (ResidualHalf), fixed before evaluation
 GRID_MARKERS = ("<!-- grid-learned:start -->", "<!-- grid-learned:end -->")
@@ -1259,9 +1281,16 @@ def load_training_kwargs(hyperparams: str | None = None) -> dict:
 
 
 GRID_TIMESTEPS = 196_608  # 3 x 65,536 agent steps per seed: what fit here (see the cards)
+# the budget per seed of each config (--timesteps overrides) and the evaluation interval
+GRID_BUDGETS = {GRID_CONFIG: (GRID_TIMESTEPS, 65_536),
+                "residual_grid_large": (2_097_152, 262_144),  # 128 rollouts of 16,384
+                "residual_grid_large_stack1": (1_048_576, 262_144),  # half of it
+                "residual_grid_large_stack4": (1_048_576, 262_144)}  # fmt: skip
+GRID_RATE_STEPS = 131_072  # --grid-rates: agent steps per config (--timesteps overrides)
 GRID_NOTES = {
     "trained_on": "case 1.2 (the grid's contact task, its whole 42 s protocol), residual on the"
-    " master half of predictive PD, 64 envs of the batched engine, each episode drawn from:"
+    " master half of predictive PD, {n_envs} envs of the batched engine{stack}, each episode"
+    " drawn from:"
     " one-way delay 0.05, 0.15, 0.25, 0.35 or 0.45 s, constant, as T (1 + 0.4 sin t), or"
     " constant with Gilbert-Elliott loss (10 %, 50 ms bursts); wall log-uniform on 2e3-2e4"
     " N/m; operator noise uniform on 0-0.1 N m (env_kwargs)",
@@ -1274,38 +1303,119 @@ GRID_NOTES = {
     " shared with other work) put 1M steps per seed past the session's training time; the"
     " issue's 10M would take hours per seed here",
 }
+# the budget's reason per config (the cards' "budget"); {n}: agent steps, {r}: rollouts
+GRID_BUDGET_NOTES = {
+    "residual_grid_large": "{n:,} agent steps per seed ({r:g} PPO rollouts of 256 envs x 64"
+    " steps), 5 seeds: the large-batch config's rate measured here (results/"
+    "grid_learned_rates.md: 6,620 agent steps/s on one niced core of 2 shared with other work,"
+    " 9.5x the first config's) puts the issue's 5 x 10M at over 2 hours of training, past the"
+    " about 90 minutes of one core this session had for all its training (these 5 seeds, the"
+    " 4 frame-stacking runs, at a rate that halves when the host is busy); 5 x 2.1M was the"
+    " largest equal budget that fit. Whether more steps would help is read from the learning"
+    " curves (results/grid_learned_configs.md: the training return over the 40-50 % and the"
+    " last 10 % of the episodes, the evaluation returns at half the budget and at the end)",
+    "residual_grid_large_stack1": "{n:,} agent steps per seed ({r:g} PPO rollouts of 256 envs"
+    " x 64 steps), 2 seeds: the frame-stacking measurement's arm without a history, the same"
+    " budget and seeds as grid_stack4 (half the large-batch residual's budget, so that both"
+    " arms fit beside its 5 seeds)",
+    "residual_grid_large_stack4": "{n:,} agent steps per seed ({r:g} PPO rollouts of 256 envs"
+    " x 64 steps), 2 seeds: the frame-stacking measurement's arm with the last 4"
+    " observations, the same budget and seeds as grid_stack1 (half the large-batch"
+    " residual's budget, so that both arms fit beside its 5 seeds)",
+}
 
 
 def annotate_grid_card(path: Path) -> dict:
     """The shipped card of a grid residual with what it was trained on, what was held out,
-    its budget and the agent steps/s of its run (from its own ``n_timesteps`` and
-    ``training_time_s``); written back when it lacks them."""
+    its budget, the agent steps/s of its run (from its own ``n_timesteps`` and
+    ``training_time_s``) and its return on the training range (:func:`range_return`);
+    written back when it lacks them."""
+    from .common import frame_stack
+
     card_path = path.with_suffix(".json")
     card = json.loads(card_path.read_text())
     n = int(card["n_timesteps"])
-    notes = {**GRID_NOTES, "budget": GRID_NOTES["budget"].format(n=n, k=n / 65536),
+    config = card.get("config", GRID_CONFIG)
+    stack = frame_stack(card.get("hyperparams"))
+    rollout = int(card.get("n_envs", 64)) * int(card["hyperparams"].get("n_steps", 2048))
+    budget = (GRID_BUDGET_NOTES[config].format(n=n, r=n / rollout) if config in GRID_BUDGET_NOTES
+              else GRID_NOTES["budget"].format(n=n, k=n / 65536))  # fmt: skip
+    trained_on = GRID_NOTES["trained_on"].format(
+        n_envs=card.get("n_envs", 64),
+        stack=f", the policy seeing its last {stack} observations" if stack > 1 else "",
+    )
+    notes = {**GRID_NOTES, "trained_on": trained_on, "budget": budget,
              "agent_steps_per_s": round(n / card["training_time_s"], 1)}  # fmt: skip
+    if "range_return" not in card:
+        notes["range_return"] = range_return(path)
     if any(card.get(k) != v for k, v in notes.items()):
         card.update(notes)
         card_path.write_text(json.dumps(card, indent=2) + "\n")
     return card
 
 
-def train_grid_models(args: argparse.Namespace) -> list[Path]:
-    """The grid residuals of ``--seeds`` (default :data:`GRID_SEEDS`), trained where not
-    shipped (``--retrain``: again), at ``--timesteps`` (default :data:`GRID_TIMESTEPS`)."""
+RANGE_EPISODES, RANGE_SEED = 32, 20_000  # the training-range evaluation: envs 20000-20031
 
+
+def range_return(path: Path, episodes: int = RANGE_EPISODES, seed: int = RANGE_SEED) -> dict:
+    """The model's mean episode return (deterministic, the training reward with its
+    termination penalty) over ``episodes`` episodes of its training range (the card's
+    ``env_kwargs``, domain randomisation included) on the batched engine, env ``i`` seeded
+    ``seed + i`` (none a training or EvalCallback seed); with its frame stack if it has one.
+    Also how many of the episodes ended unstable."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from .common import frame_stack, make_vec_env
+
+    card = json.loads(path.with_suffix(".json").read_text())
+    env = make_vec_env(card["env_id"], episodes, seed, card["env_kwargs"], card["reward"])
+    stack = frame_stack(card.get("hyperparams"))
+    if stack > 1:
+        env = VecFrameStack(env, stack)
+    model = PPO.load(str(path.with_suffix(".zip")), device="cpu")
+    obs = env.reset()
+    total = np.zeros(episodes)
+    live = np.ones(episodes, dtype=bool)
+    unstable = 0
+    while live.any():
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, done, infos = env.step(action)
+        total[live] += reward[live]
+        for i in np.flatnonzero(done & live):
+            unstable += not infos[i].get("TimeLimit.truncated", False)
+        live &= ~done
+    env.close()
+    return {"episodes": episodes, "seeds": f"{seed}-{seed + episodes - 1}",
+            "mean": round(float(total.mean()), 2), "unstable": int(unstable)}  # fmt: skip
+
+
+def grid_config(args: argparse.Namespace) -> tuple[str, str]:
+    """``(config, key)`` of the grid stage's ``--grid-config`` (default :data:`GRID_CONFIG`)."""
+    config = getattr(args, "grid_config", None) or GRID_CONFIG
+    return config, GRID_CONFIGS[config]
+
+
+def train_grid_models(args: argparse.Namespace) -> list[Path]:
+    """The grid residuals of ``--grid-config`` and ``--seeds`` (default :data:`GRID_SEEDS`),
+    trained where not shipped (``--retrain``: again), at ``--timesteps`` (default the
+    config's :data:`GRID_BUDGETS`)."""
+
+    config, key = grid_config(args)
+    steps, every = GRID_BUDGETS[config]
     models = Path(args.models_dir)
     models.mkdir(parents=True, exist_ok=True)
     paths = []
     for seed in GRID_SEEDS if args.seeds is None else args.seeds:
-        name = f"{GRID_KEY}_ppo_seed{seed}"
+        name = f"{key}_ppo_seed{seed}"
         path = models / name
         if args.retrain or not path.with_suffix(".json").exists():
-            argv = ["--algo", "ppo", "--env", GRID_ENV, "--config", GRID_CONFIG, "--seed",
-                    str(seed), "--timesteps", str(args.timesteps or GRID_TIMESTEPS),
-                    "--eval-freq", "65536", "--name", name, "--log-dir", args.log_dir,
+            argv = ["--algo", "ppo", "--env", GRID_ENV, "--config", config, "--seed",
+                    str(seed), "--timesteps", str(args.timesteps or steps),
+                    "--eval-freq", str(every), "--name", name, "--log-dir", args.log_dir,
                     "--no-progress"]  # fmt: skip
+            if config != GRID_CONFIG:  # (the first config's models kept the default)
+                argv += ["--checkpoint-freq", str(every)]
             _train_and_ship(argv, args, name, path, models)
         annotate_grid_card(path)
         paths.append(path)
@@ -1318,11 +1428,30 @@ def _grid_factory(path: str, budget: float | None, label: str):
     return residual_controller(path, label=label, energy_budget=budget)
 
 
-def grid_models(models_dir: Path) -> list[Path]:
-    """The shipped grid residuals (paths without suffix), by training seed."""
-    found = sorted(models_dir.glob(f"{GRID_KEY}_ppo_seed*.json"),
+def grid_models(models_dir: Path, key: str = GRID_KEY) -> list[Path]:
+    """The shipped grid residuals of ``key`` (paths without suffix), by training seed."""
+    found = sorted(models_dir.glob(f"{key}_ppo_seed*.json"),
                    key=lambda p: int(p.stem.split("seed")[-1]))  # fmt: skip
     return [p.with_suffix("") for p in found]
+
+
+def policy_name(path: Path, bounded: bool = False) -> str:
+    """The rows' label of a grid model: ``<key>_s<seed>``, ``_bounded`` behind the rule."""
+    key, seed = path.name.split("_ppo_seed")
+    return f"{key}_s{seed}" + (BOUNDED if bounded else "")
+
+
+def policy_order(name: str) -> tuple[int, int, str]:
+    """Rows of the grid stage in order: by config (:data:`GRID_CONFIGS`), then seed."""
+    key, _, rest = name.rpartition("_s")
+    keys = list(GRID_CONFIGS.values())
+    return (keys.index(key) if key in keys else len(keys), int(rest.split("_")[0]), name)
+
+
+def grid_cards(models_dir: Path) -> list[dict]:
+    """The cards of every shipped grid model (all of :data:`GRID_CONFIGS`)."""
+    return [json.loads(m.with_suffix(".json").read_text())
+            for key in GRID_CONFIGS.values() for m in grid_models(models_dir, key)]  # fmt: skip
 
 
 def evaluate_grid(models: list[Path], workers: int = 1) -> list[dict]:
@@ -1335,9 +1464,8 @@ def evaluate_grid(models: list[Path], workers: int = 1) -> list[dict]:
     cfg = grid_eval_config()
     rows = []
     for path in models:
-        seed = path.name.split("seed")[-1]
         for budget in (None, ENERGY_BUDGET):
-            name = f"{GRID_KEY}_s{seed}" + (BOUNDED if budget is not None else "")
+            name = policy_name(path, budget is not None)
             factory = partial(_grid_factory, str(path), budget, name)
             rows += grid.evaluate(factory, name, cfg, workers=workers, progress=False)
     return rows
@@ -1366,7 +1494,7 @@ def rule_record(path: Path) -> dict:
     config = play_config(p, ctrl)
     metrics = run_config(config, p.seed, delay_free_partner=False).metrics
     half = config.controller.master if ctrl.master.energy_budget else config.controller.slave
-    return {"policy": f"{GRID_KEY}_s{path.name.split('seed')[-1]}{BOUNDED}", "round_trip_s": rt,
+    return {"policy": policy_name(path, True), "round_trip_s": rt,
             "loss": loss, "seed": seed, "budget_J": ENERGY_BUDGET,
             "energy_max_J": half.energy_max, "energy_end_J": half.energy,
             "cut_ticks": half.cut_ticks, "ticks": round(play_duration(p) / 1e-3),
@@ -1575,11 +1703,14 @@ def read_rule(path: Path) -> list[dict]:
 
 
 def grid_report(learned: list[dict], out_dir: Path, training: dict,
-                pages: tuple[Path, ...] = (), rules: list[dict] = ()) -> dict:  # fmt: skip
+                pages: tuple[Path, ...] = (), rules: list[dict] = (), cards: list[dict] = (),
+                models_dir: Path | None = None) -> dict:  # fmt: skip
     """Verdicts, summary and leaderboard of the learned rows beside the shipped grid's
     (``benchmarks/results/grid_runs.csv``) on the same cells and seeds; writes
     ``grid_learned.csv``, ``grid_learned_leaderboard.csv``, ``grid_learned.md`` and the
-    ``grid-learned`` section of ``pages``."""
+    ``grid-learned`` section of ``pages``; with the models' ``cards`` (and their curves in
+    ``models_dir``) also the configs' comparison (:func:`config_rows`),
+    ``grid_learned_configs.csv`` and ``.md``, appended to the section."""
     from benchmarks import grid
 
     # the paper's rows (the common tuning rule's rows rank in the grid's own second board)
@@ -1605,6 +1736,14 @@ def grid_report(learned: list[dict], out_dir: Path, training: dict,
     _write_csv(out_dir / "grid_learned.csv", verdicts, GRID_COLUMNS)
     _write_csv(out_dir / "grid_learned_leaderboard.csv", board, grid.LEADER_COLUMNS)
     body = grid_markdown(verdicts, summary, board_md)
+    configs = config_rows(cards, summary, models_dir) if cards else []
+    if configs:
+        _write_csv(out_dir / "grid_learned_configs.csv", configs, CONFIG_COLUMNS)
+        table_md = config_markdown(configs)
+        (out_dir / "grid_learned_configs.md").write_text(
+            "# The grid residuals per config and training seed\n\n" + table_md
+        )
+        body += "\n" + table_md
     if rules:
         body += (
             "\nThe safety layer's observer (`energy_budget`) on one cell, the whole protocol"
@@ -1620,6 +1759,193 @@ def grid_report(learned: list[dict], out_dir: Path, training: dict,
     return {"verdicts": verdicts, "summary": summary, "leaderboard": board}
 
 
+CONFIG_COLUMNS = ("policy", "config", "seed", "frame_stack", "n_envs", "n_timesteps",
+                  "training_time_s", "agent_steps_per_s", "train_return_40_50",
+                  "train_return_90_100", "eval_return_half", "eval_return_final",
+                  "range_return", "range_unstable", "range_episodes", "better_than_every_classic",
+                  "better_than_the_reference_only", "cells", "unstable_runs",
+                  "runs")  # fmt: skip
+
+
+def curve_points(path: Path) -> dict:
+    """From a model's ``_curve.csv``: the mean training return (stochastic, on the training
+    range) over the 40-50 % and the last 10 % of its training episodes in order (the curve's
+    training points, equal groups of episodes), and the EvalCallback returns
+    (deterministic, the env's nominal cell) at the evaluation nearest half the budget and at
+    the last."""
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    train = [(int(r["timesteps"]), float(r["mean_return"])) for r in rows
+             if r["kind"] == "training"]  # fmt: skip
+    evals = [(int(r["timesteps"]), float(r["mean_return"])) for r in rows
+             if r["kind"] == "evaluation"]  # fmt: skip
+    end = max([t for t, _ in train + evals], default=0)
+
+    def window(lo, hi):
+        a = int(lo * len(train))
+        b = max(a + 1, int(hi * len(train)))  # (at least one point)
+        return _mean([x for _, x in train[a:b]])
+
+    half = min(evals, key=lambda e: abs(e[0] - end / 2)) if evals else (0, math.nan)
+    return {"train_return_40_50": window(0.4, 0.5), "train_return_90_100": window(0.9, 1.0),
+            "eval_return_half": half[1],
+            "eval_return_final": evals[-1][1] if evals else math.nan}  # fmt: skip
+
+
+def config_rows(cards: list[dict], summary: list[dict], models_dir: Path | None) -> list[dict]:
+    """One row per grid model: its config, budget, training time and rate, its learning
+    curve's points (:func:`curve_points`), its return on the training range
+    (:func:`range_return`, from the card) and its grid summary (unbounded)."""
+    from .common import frame_stack
+
+    by_policy = {s["policy"]: s for s in summary}
+    out = []
+    for card in cards:
+        key = GRID_CONFIGS.get(card["config"])
+        if key is None:
+            continue
+        name = f"{key}_s{card['seed']}"
+        curve = None if models_dir is None else models_dir / f"{card['name']}_curve.csv"
+        points = curve_points(curve) if curve is not None and curve.exists() else {}
+        got = by_policy.get(name, {})
+        ranged = card.get("range_return") or {}
+        out.append({"policy": name, "config": card["config"], "seed": card["seed"],
+                    "frame_stack": frame_stack(card.get("hyperparams")),
+                    "n_envs": card["n_envs"], "n_timesteps": card["n_timesteps"],
+                    "training_time_s": card["training_time_s"],
+                    "agent_steps_per_s": card.get("agent_steps_per_s", math.nan),
+                    **{k: points.get(k, math.nan) for k in CONFIG_COLUMNS[8:12]},
+                    "range_return": ranged.get("mean", math.nan),
+                    "range_unstable": ranged.get("unstable", ""),
+                    "range_episodes": ranged.get("episodes", ""),
+                    "better_than_every_classic": got.get(GRID_VERDICTS[0], ""),
+                    "better_than_the_reference_only": got.get(GRID_VERDICTS[1], ""),
+                    "cells": got.get("cells", ""), "unstable_runs": got.get("unstable_runs", ""),
+                    "runs": got.get("runs", "")})  # fmt: skip
+    out.sort(key=lambda r: policy_order(r["policy"]))
+    return out
+
+
+def _g(x, digits: int = 4) -> str:
+    return "n/a" if isinstance(x, float) and not math.isfinite(x) else f"{x:.{digits}g}"
+
+
+def config_markdown(rows: list[dict]) -> str:
+    """The configs' comparison as a markdown table, with the mean over seeds per config."""
+    lines = [
+        "Per config and training seed (`grid_learned_configs.csv`): budget, training time, its"
+        " agent steps/s; the learning curve's training return (stochastic policy, training"
+        " range) over the 40-50 % and the last 10 % of its episodes in order, and its"
+        " EvalCallback return (deterministic, the env's nominal cell, 2 episodes) at half the"
+        " budget and at the end; the return on the training range (deterministic,"
+        f" {RANGE_EPISODES} episodes, seeds {RANGE_SEED}-{RANGE_SEED + RANGE_EPISODES - 1},"
+        " with how many of them ended unstable); and the grid's verdicts of the unbounded"
+        " policy (cells better than every classic / than the reference only, unstable runs).",
+        "",
+        "| policy | config | frame stack | agent steps | training (s) | agent steps/s |"
+        " training return, episodes 40-50 % | 90-100 % | eval return half | final | training-range"
+        " return | unstable episodes | beats every classic | beats the reference only |"
+        " unstable runs |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+
+    def line(r, name):
+        return (f"| {name} | `{r['config']}` | {r['frame_stack']} | {r['n_timesteps']:,} | "
+                f"{_g(r['training_time_s'])} | {_g(r['agent_steps_per_s'])} | "
+                f"{_g(r['train_return_40_50'])} | {_g(r['train_return_90_100'])} | "
+                f"{_g(r['eval_return_half'])} | {_g(r['eval_return_final'])} | "
+                f"{_g(r['range_return'])} | {r['range_unstable']}/{r['range_episodes']} | "
+                f"{r['better_than_every_classic']}/{r['cells']} | "
+                f"{r['better_than_the_reference_only']}/{r['cells']} | "
+                f"{r['unstable_runs']}/{r['runs']} |")  # fmt: skip
+
+    for r in rows:
+        lines.append(line(r, f"`{r['policy']}`"))
+    for config in dict.fromkeys(r["config"] for r in rows):
+        mine = [r for r in rows if r["config"] == config]
+        mean = {k: _mean([r[k] for r in mine]) for k in CONFIG_COLUMNS[6:13]}
+
+        def total(k, mine=mine):
+            vals = [r[k] for r in mine if r[k] != ""]
+            return sum(vals) if vals else ""
+
+        agg = {**mine[0], **mean, "n_timesteps": mine[0]["n_timesteps"],
+               **{k: total(k) for k in ("range_unstable", "range_episodes",
+                                        "better_than_every_classic",
+                                        "better_than_the_reference_only", "cells",
+                                        "unstable_runs", "runs")}}  # fmt: skip
+        lines.append(line(agg, f"mean of {len(mine)} seeds (sums of counts)"))
+    return "\n".join(lines) + "\n"
+
+
+RATE_COLUMNS = ("config", "seed", "n_envs", "n_steps", "batch_size", "n_epochs", "frame_stack",
+                "agent_steps", "training_time_s", "agent_steps_per_s", "load_before",
+                "load_after")  # fmt: skip
+
+
+def grid_rates(args: argparse.Namespace) -> list[dict]:
+    """``--grid-rates``: PPO agent steps/s of each named grid config, one after the other in
+    this run on the same seed and budget (``--timesteps``, default :data:`GRID_RATE_STEPS`),
+    trained by ``baselines.train`` without evaluations or checkpoints (the time of
+    ``model.learn``); the host's 1-minute load average before and after each. Writes
+    ``grid_learned_rates.csv`` and ``.md`` in ``--out-dir``."""
+    import os
+
+    from . import train
+    from .common import frame_stack, load_config
+
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seed = args.seeds[0] if args.seeds else GRID_SEEDS[0]
+    steps = args.timesteps or GRID_RATE_STEPS
+    rows = []
+    for config in args.grid_rates:
+        cfg = load_config("ppo", GRID_ENV, config, args.hyperparams)
+        before = os.getloadavg()[0]
+        argv = ["--algo", "ppo", "--env", GRID_ENV, "--config", config, "--seed", str(seed),
+                "--timesteps", str(steps), "--eval-freq", str(10**12), "--checkpoint-freq",
+                str(10**12), "--name", f"rate_{config}", "--log-dir", args.log_dir,
+                "--no-progress"]  # fmt: skip
+        if args.hyperparams:
+            argv += ["--hyperparams", args.hyperparams]
+        card = train.main(argv)
+        seconds = float(card["training_time_s"])
+        rows.append({"config": config, "seed": seed, "n_envs": cfg["n_envs"],
+                     "n_steps": cfg["n_steps"], "batch_size": cfg["batch_size"],
+                     "n_epochs": cfg["n_epochs"], "frame_stack": frame_stack(cfg),
+                     "agent_steps": steps, "training_time_s": seconds,
+                     "agent_steps_per_s": round(steps / seconds, 1),
+                     "load_before": round(before, 2),
+                     "load_after": round(os.getloadavg()[0], 2)})  # fmt: skip
+        print(f"{config}: {steps} agent steps in {seconds:.1f} s, {steps / seconds:.0f} agent"
+              " steps/s", flush=True)  # fmt: skip
+    _write_csv(out_dir / "grid_learned_rates.csv", rows, RATE_COLUMNS)
+    lines = [
+        "# PPO agent steps/s of the grid configs, measured in one run",
+        "",
+        f"`python -m baselines.study --grid-rates {' '.join(args.grid_rates)} --timesteps"
+        f" {steps}`: each config trained {steps:,} agent steps on seed {seed} by"
+        " `baselines.train` on the batched engine, one torch thread, without evaluations or"
+        " checkpoints (the time of `model.learn`), one after the other; the host's 1-minute"
+        " load average before and after each (2 cores, shared with other work).",
+        "",
+        "| config | envs | n_steps | batch | epochs | frame stack | agent steps | time (s) |"
+        " agent steps/s | load before | load after |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(f"| `{r['config']}` | {r['n_envs']} | {r['n_steps']} | {r['batch_size']} |"
+                     f" {r['n_epochs']} | {r['frame_stack']} | {r['agent_steps']:,} |"
+                     f" {r['training_time_s']:.1f} | {r['agent_steps_per_s']:.0f} |"
+                     f" {r['load_before']:g} | {r['load_after']:g} |")  # fmt: skip
+    if len(rows) > 1:
+        base = rows[0]["agent_steps_per_s"]
+        lines += ["", *(f"- `{r['config']}`: {r['agent_steps_per_s'] / base:.2f}x the rate of"
+                        f" `{rows[0]['config']}`." for r in rows[1:])]  # fmt: skip
+    (out_dir / "grid_learned_rates.md").write_text("\n".join(lines) + "\n")
+    return rows
+
+
 def grid_stage(args: argparse.Namespace) -> dict:
     """``--grid``: evaluate the shipped grid residuals (``--grid-report-only``: from
     ``grid_learned_runs.csv``) and write the grid stage's tables."""
@@ -1627,6 +1953,8 @@ def grid_stage(args: argparse.Namespace) -> dict:
 
     out_dir = Path(args.out_dir)
     runs_csv = out_dir / "grid_learned_runs.csv"
+    if args.grid_train_only:
+        return {"models": train_grid_models(args)}
     if args.grid_report_only:
         learned = grid.load_runs(runs_csv)
     else:
@@ -1636,32 +1964,34 @@ def grid_stage(args: argparse.Namespace) -> dict:
         kept = grid.load_runs(runs_csv) if runs_csv.exists() else []
         have = {r["controller"] for r in kept}
         # a model whose runs are in the CSV is not evaluated again (unless --retrain)
-        todo = [m for m in models if args.retrain
-                or f"{GRID_KEY}_s{m.name.split('seed')[-1]}" not in have]  # fmt: skip
+        todo = [m for m in models if args.retrain or policy_name(m) not in have]
         tic = time.perf_counter()
         new = evaluate_grid(todo, workers=args.workers)
         print(f"grid stage: {len(new)} runs in {time.perf_counter() - tic:.0f} s")
         done = {r["controller"] for r in new}
         learned = [r for r in kept if r["controller"] not in done] + new
-        learned.sort(key=lambda r: int(r["controller"].split("_s")[-1].split("_")[0]))
+        learned.sort(key=lambda r: policy_order(r["controller"]))
         write_csv(runs_csv, learned, grid.RUN_COLUMNS)
         rule_csv = out_dir / "grid_learned_rule.csv"
         records = read_rule(rule_csv) if rule_csv.exists() else []
         known = {r["policy"] for r in records}
         for m in models:
-            name = f"{GRID_KEY}_s{m.name.split('seed')[-1]}{BOUNDED}"
+            name = policy_name(m, True)
             if args.retrain or name not in known:
                 records = [r for r in records if r["policy"] != name] + [rule_record(m)]
-        records.sort(key=lambda r: int(r["policy"].split("_s")[-1].split("_")[0]))
+        records.sort(key=lambda r: policy_order(r["policy"]))
         write_csv(rule_csv, records, RULE_COLUMNS)
     training = load_training_kwargs(args.hyperparams)
     pages = () if args.no_readme else README_PAGES[1:]
     rule_csv = out_dir / "grid_learned_rule.csv"
     rules = read_rule(rule_csv) if rule_csv.exists() else []
-    curves = Study(key=GRID_KEY, title="", env_id=GRID_ENV, config=GRID_CONFIG,
-                   scenario="case1.2", metric="rms_force_error_contact", others=())  # fmt: skip
-    plot_curves([curves], Path(args.models_dir), out_dir / "grid_learned_curves.png")
-    return grid_report(learned, out_dir, training, pages, rules)
+    models_dir = Path(args.models_dir)
+    curves = [Study(key=key, title="", env_id=GRID_ENV, config=config, scenario="case1.2",
+                    metric="rms_force_error_contact", others=())
+              for config, key in GRID_CONFIGS.items() if grid_models(models_dir, key)]  # fmt: skip
+    plot_curves(curves, models_dir, out_dir / "grid_learned_curves.png")
+    cards = grid_cards(models_dir)
+    return grid_report(learned, out_dir, training, pages, rules, cards, models_dir)
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ from .common import (
     ALGOS,
     MODELS,
     RESERVED,
+    frame_stack,
     load_config,
     make_env,
     make_vec_env,
@@ -234,6 +235,18 @@ def train(args: argparse.Namespace, argv: list[str]) -> dict:
             eval_env = DummyVecEnv([lambda e=eval_env: e])
         eval_options = {k: v for k, v in options.items() if k != "norm_reward"}
         eval_env = VecNormalize(eval_env, training=False, norm_reward=False, **eval_options)
+        eval_env.seed(10_000 + args.seed)
+
+    stack = frame_stack(cfg)
+    if stack > 1:  # observation history: the last `stack` observations (SB3's VecFrameStack)
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecFrameStack
+
+        if normalize:
+            raise ValueError("frame_stack with normalize is not supported: use one of them")
+        if not isinstance(env, VecEnv):
+            env = DummyVecEnv([lambda e=env: e])
+        env = VecFrameStack(env, stack)
+        eval_env = VecFrameStack(DummyVecEnv([lambda e=eval_env: e]), stack)
         eval_env.seed(10_000 + args.seed)
 
     tb_dir = None

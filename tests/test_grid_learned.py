@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from baselines import study
@@ -88,8 +89,13 @@ def test_randomisation_needs_the_batched_engine(tmp_path):
 def test_shipped_grid_tables_regenerate_from_the_shipped_runs(tmp_path):
     learned = grid.load_runs(RESULTS / "grid_learned_runs.csv")
     rules = study.read_rule(RESULTS / "grid_learned_rule.csv")
-    got = study.grid_report(learned, tmp_path, study.load_training_kwargs(), rules=rules)
-    for name in ("grid_learned.csv", "grid_learned_leaderboard.csv", "grid_learned.md"):
+    models = study.STUDY_MODELS
+    got = study.grid_report(learned, tmp_path, study.load_training_kwargs(), rules=rules,
+                            cards=study.grid_cards(models), models_dir=models)  # fmt: skip
+    names = ["grid_learned.csv", "grid_learned_leaderboard.csv", "grid_learned.md"]
+    if (RESULTS / "grid_learned_configs.csv").exists():
+        names += ["grid_learned_configs.csv", "grid_learned_configs.md"]
+    for name in names:
         assert (tmp_path / name).read_text() == (RESULTS / name).read_text(), name
     page = (Path(study.__file__).resolve().parent.parent / "docs" / "learned.md").read_text()
     body = (tmp_path / "grid_learned.md").read_text().split("\n\n", 1)[1].rstrip("\n")
@@ -109,3 +115,125 @@ def test_evaluation_drops_every_randomisation_keyword():
     from teleop_gym.vector import RANDOMIZE
 
     assert set(RANDOMIZE) <= set(TRAINING_ONLY)
+
+
+def _tiny_yaml(tmp_path, **extra):
+    """hyperparams/ppo.yml's large-batch grid configs at a test's size: 2 envs x 8 steps."""
+    import yaml
+
+    from baselines.common import HYPERPARAMS
+
+    table = yaml.safe_load((HYPERPARAMS / "ppo.yml").read_text())
+    entry = table[study.GRID_ENV]
+    for config in ("residual_grid_large", "residual_grid_large_stack4"):
+        entry[config].update(n_envs=2, n_steps=8, batch_size=16, n_epochs=1, **extra)
+    path = tmp_path / "ppo.yml"
+    path.write_text(yaml.safe_dump({study.GRID_ENV: entry}))
+    return path
+
+
+def test_frame_stacked_policy_sees_the_history_it_was_trained_on(tmp_path):
+    """A residual trained behind VecFrameStack: ``load_policy`` keeps the same stack (oldest
+    first, zeros before the first observation) from the raw observations, so it acts as the
+    model does on VecFrameStack's observations; ``reset`` forgets the history."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecFrameStack
+
+    from baselines import train
+    from baselines.common import make_vec_env
+    from baselines.policies import load_policy
+
+    yml = _tiny_yaml(tmp_path)
+    card = train.main(["--algo", "ppo", "--env", study.GRID_ENV, "--config",
+                       "residual_grid_large_stack4", "--timesteps", "16", "--hyperparams",
+                       str(yml), "--log-dir", str(tmp_path), "--name", "stack",
+                       "--no-progress"])  # fmt: skip
+    assert card["hyperparams"]["frame_stack"] == 4
+    path = tmp_path / "stack" / "model"
+    model = PPO.load(str(path) + ".zip", device="cpu")
+    assert model.observation_space.shape[0] % 4 == 0
+    raw = make_vec_env(study.GRID_ENV, 1, 7, card["env_kwargs"], card["reward"])
+    stacked = VecFrameStack(make_vec_env(study.GRID_ENV, 1, 7, card["env_kwargs"],
+                                         card["reward"]), 4)  # fmt: skip
+    policy = load_policy(path)
+    for _ in range(2):  # two episodes' starts: reset clears the history
+        policy.reset()
+        obs, obs_stack = raw.reset(), stacked.reset()
+        for _ in range(6):
+            want, _ = model.predict(obs_stack, deterministic=True)
+            got = policy(obs[0])
+            np.testing.assert_allclose(got, want[0], rtol=1e-6, atol=1e-7)
+            obs, *_ = raw.step(want)
+            obs_stack, *_ = stacked.step(want)
+    policy.reset()
+    first = policy(obs[0])  # after reset: the zeros again, not the previous steps
+    history_free = load_policy(path)(obs[0])
+    np.testing.assert_allclose(first, history_free)
+
+
+def test_frame_stack_refuses_normalize_and_bad_values(tmp_path):
+    from baselines import train
+    from baselines.common import frame_stack
+
+    assert frame_stack({}) == 1 and frame_stack({"frame_stack": 3}) == 3
+    for bad in (0, -1, 2.5, True, "4"):
+        with pytest.raises(ValueError, match="frame_stack"):
+            frame_stack({"frame_stack": bad})
+    yml = _tiny_yaml(tmp_path, normalize=True)
+    with pytest.raises(ValueError, match="frame_stack with normalize"):
+        train.main(["--algo", "ppo", "--env", study.GRID_ENV, "--config",
+                    "residual_grid_large_stack4", "--timesteps", "16", "--hyperparams",
+                    str(yml), "--log-dir", str(tmp_path), "--no-progress"])  # fmt: skip
+
+
+def test_grid_rates_measures_each_config_in_one_run(tmp_path):
+    yml = _tiny_yaml(tmp_path)
+    got = study.main(["--grid-rates", "residual_grid_large", "residual_grid_large_stack4",
+                      "--timesteps", "32", "--seeds", "5", "--hyperparams", str(yml),
+                      "--log-dir", str(tmp_path / "logs"), "--out-dir", str(tmp_path)])  # fmt: skip
+    rows = got["rates"]
+    assert [r["config"] for r in rows] == ["residual_grid_large", "residual_grid_large_stack4"]
+    assert [r["frame_stack"] for r in rows] == [1, 4]
+    for r in rows:
+        assert r["agent_steps"] == 32 and r["seed"] == 5 and r["n_envs"] == 2
+        assert r["agent_steps_per_s"] == pytest.approx(32 / r["training_time_s"], rel=1e-2)
+    md = (tmp_path / "grid_learned_rates.md").read_text()
+    assert "| `residual_grid_large_stack4` | 2 | 8 | 16 | 1 | 4 | 32 |" in md
+    assert "x the rate of `residual_grid_large`" in md
+    assert (tmp_path / "grid_learned_rates.csv").read_text().count("\n") == 3
+
+
+def test_config_rows_read_the_curve_and_the_card(tmp_path):
+    rows = [("training", t, r) for t, r in ((100, -9.0), (450, -5.0), (480, -3.0), (950, -1.0),
+                                            (1000, -2.0))]  # fmt: skip
+    rows += [("evaluation", 500, -4.0), ("evaluation", 1000, -0.5)]
+    with open(tmp_path / "grid_large_ppo_seed7_curve.csv", "w") as fh:
+        fh.write("kind,timesteps,mean_return\n")
+        fh.writelines(f"{k},{t},{r}\n" for k, t, r in rows)
+    card = {"name": "grid_large_ppo_seed7", "config": "residual_grid_large", "seed": 7,
+            "hyperparams": {"frame_stack": 4}, "n_envs": 256, "n_timesteps": 1000,
+            "training_time_s": 2.0, "agent_steps_per_s": 500.0,
+            "range_return": {"episodes": 32, "mean": -1.5, "unstable": 1}}  # fmt: skip
+    summary = [{"policy": "grid_large_s7", "cells": 7, study.GRID_VERDICTS[0]: 1,
+                study.GRID_VERDICTS[1]: 2, study.GRID_VERDICTS[2]: 4, "unstable_runs": 3,
+                "runs": 14}]  # fmt: skip
+    (row,) = study.config_rows([card], summary, tmp_path)
+    assert row["train_return_40_50"] == pytest.approx(-3.0)  # the 3rd of 5 points
+    assert row["train_return_90_100"] == pytest.approx(-2.0)  # the last of 5
+    assert row["eval_return_half"] == -4.0 and row["eval_return_final"] == -0.5
+    assert row["frame_stack"] == 4 and row["range_return"] == -1.5
+    assert row["better_than_every_classic"] == 1 and row["unstable_runs"] == 3
+    md = study.config_markdown([row])
+    assert "| `grid_large_s7` | `residual_grid_large` | 4 | 1,000 |" in md
+    assert "| mean of 1 seeds (sums of counts) |" in md and "| 1/7 | 2/7 | 3/14 |" in md
+
+
+def test_policy_names_and_order_follow_the_configs():
+    assert study.policy_name(Path("m/grid_stack4_ppo_seed200"), True) == "grid_stack4_s200_bounded"
+    names = ["grid_stack4_s100", "grid_large_s300", "grid_residual_s200", "grid_large_s100_bounded"]
+    assert sorted(names, key=study.policy_order) == [
+        "grid_residual_s200",
+        "grid_large_s100_bounded",
+        "grid_large_s300",
+        "grid_stack4_s100",
+    ]

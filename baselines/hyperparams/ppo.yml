@@ -367,3 +367,75 @@ PredPDTeleop-Case1.2-v0:
     gamma: 0.98
     gae_lambda: 0.95
     policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+
+  # Issue 36, the next slice: the same residual at the rate the batched engine allows. The
+  # environment, reward and policy are residual_grid_engine's (merged from it below); the
+  # rollout and the update are a large-batch PPO: 256 envs x 64 steps = 16,384 agent steps a
+  # rollout (64 envs x 64 = 4,096 above), 4 minibatches of 4,096, 5 epochs (10 above), so that
+  # the engine's vector step and SB3's per-step overhead are shared by 4x the envs and each
+  # agent step costs half the gradient passes. The agent steps/s of both, measured in one run,
+  # are in results/grid_learned_rates.md (python -m baselines.study --grid-rates).
+  residual_grid_large:
+    <<: &grid_env
+      n_envs: 64
+      policy: MlpPolicy
+      env_kwargs:
+        backend: numpy
+        side: master
+        agent_dt: 0.05
+        operator_noise: 0.02
+        max_residual: [4.0, 2.0]
+        reward_weights: {coordination: 2.0, force: 1.0, action: 0.1}
+        delay_choices:
+          - 0.05
+          - 0.15
+          - 0.25
+          - 0.35
+          - 0.45
+          - {type: sinusoid, mean: 0.05, amplitude: 0.02}
+          - {type: sinusoid, mean: 0.15, amplitude: 0.06}
+          - {type: sinusoid, mean: 0.25, amplitude: 0.1}
+          - {type: sinusoid, mean: 0.35, amplitude: 0.14}
+          - {type: sinusoid, mean: 0.45, amplitude: 0.18}
+          - {delay: 0.05, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+          - {delay: 0.15, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+          - {delay: 0.25, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+          - {delay: 0.35, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+          - {delay: 0.45, loss: {type: gilbert_elliott, rate: 0.1, burst: 50.0}}
+        wall_stiffness_range: [2000.0, 20000.0]
+        operator_noise_range: [0.0, 0.1]
+      reward:
+        termination_penalty: 1.0
+      eval: {eval_freq: 262144, n_eval_episodes: 2}
+      learning_rate: 0.0003
+      gamma: 0.98
+      gae_lambda: 0.95
+      policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+    n_timesteps: 2000000
+    n_envs: 256
+    n_steps: 64
+    batch_size: 4096
+    n_epochs: 5
+
+  # The same with an observation history: the policy sees its last 4 observations (0.2 s at
+  # agent_dt 0.05; SB3's VecFrameStack in training, the same stack in evaluation), for the
+  # frame-stacking measurement of issue 36 (results/grid_learned_configs.md).
+  residual_grid_large_stack4:
+    <<: *grid_env
+    n_timesteps: 1000000
+    n_envs: 256
+    n_steps: 64
+    batch_size: 4096
+    n_epochs: 5
+    frame_stack: 4
+
+  # Its twin without the history, for the frame-stacking measurement at the same budget and
+  # seeds (residual_grid_large itself, at the stacking runs' budget: frame_stack 1 is none).
+  residual_grid_large_stack1:
+    <<: *grid_env
+    n_timesteps: 1000000
+    n_envs: 256
+    n_steps: 64
+    batch_size: 4096
+    n_epochs: 5
+    frame_stack: 1

@@ -56,6 +56,8 @@ class ResidualHalf(Half):
 
     def reset(self, handshake: Handshake) -> None:
         self.base.reset(handshake)
+        if callable(getattr(self.policy, "reset", None)):  # a policy with a history: afresh
+            self.policy.reset()
         self._packet = None  # the newest packet as of the previous tick (the env's view)
         self._tau_ext_prev = np.zeros(2)
         self._residual = np.zeros(2)
