@@ -1228,7 +1228,6 @@ GRID_ENV, GRID_CONFIG = "PredPDTeleop-Case1.2-v0", "residual_grid_engine"
 GRID_CONFIGS = {
     GRID_CONFIG: GRID_KEY,
     "residual_grid_large": "grid_large",  # large-batch PPO (256 envs x 64 steps, 5 epochs)
-    "residual_grid_large_stack1": "grid_stack1",  # the same, frame-stacking measurement
     "residual_grid_large_stack4": "grid_stack4",  # the same, the last 4 observations
 }
 GRID_SEEDS = (100, 200, 300, 400, 500)  # training seeds: envs seed..seed+63, none a grid seed
@@ -1283,8 +1282,7 @@ def load_training_kwargs(hyperparams: str | None = None) -> dict:
 GRID_TIMESTEPS = 196_608  # 3 x 65,536 agent steps per seed: what fit here (see the cards)
 # the budget per seed of each config (--timesteps overrides) and the evaluation interval
 GRID_BUDGETS = {GRID_CONFIG: (GRID_TIMESTEPS, 65_536),
-                "residual_grid_large": (2_097_152, 262_144),  # 128 rollouts of 16,384
-                "residual_grid_large_stack1": (1_048_576, 262_144),  # half of it
+                "residual_grid_large": (1_048_576, 262_144),  # 64 rollouts of 16,384
                 "residual_grid_large_stack4": (1_048_576, 262_144)}  # fmt: skip
 GRID_RATE_STEPS = 131_072  # --grid-rates: agent steps per config (--timesteps overrides)
 GRID_NOTES = {
@@ -1307,21 +1305,17 @@ GRID_NOTES = {
 GRID_BUDGET_NOTES = {
     "residual_grid_large": "{n:,} agent steps per seed ({r:g} PPO rollouts of 256 envs x 64"
     " steps), 5 seeds: the large-batch config's rate measured here (results/"
-    "grid_learned_rates.md: 6,620 agent steps/s on one niced core of 2 shared with other work,"
-    " 9.5x the first config's) puts the issue's 5 x 10M at over 2 hours of training, past the"
-    " about 90 minutes of one core this session had for all its training (these 5 seeds, the"
-    " 4 frame-stacking runs, at a rate that halves when the host is busy); 5 x 2.1M was the"
-    " largest equal budget that fit. Whether more steps would help is read from the learning"
-    " curves (results/grid_learned_configs.md: the training return over the 40-50 % and the"
-    " last 10 % of the episodes, the evaluation returns at half the budget and at the end)",
-    "residual_grid_large_stack1": "{n:,} agent steps per seed ({r:g} PPO rollouts of 256 envs"
-    " x 64 steps), 2 seeds: the frame-stacking measurement's arm without a history, the same"
-    " budget and seeds as grid_stack4 (half the large-batch residual's budget, so that both"
-    " arms fit beside its 5 seeds)",
+    "grid_learned_rates.md: 6,620 agent steps/s on one niced core of 2, 9.5x the first"
+    " config's) puts the issue's 5 x 10M at over 2 hours of training even at that rate, and"
+    " the rate this run got beside the host's other work was about a third of it (load 8-10"
+    " on 2 cores): 7 runs of 1M (these 5 seeds and the 2 frame-stacking runs) were the"
+    " largest equal budget that fit in the about 90 minutes of one core this session had for"
+    " training. Whether more steps would help is read from the learning curves"
+    " (results/grid_learned_configs.md: the training return over the 40-50 % and the last"
+    " 10 % of the episodes, the evaluation returns at half the budget and at the end)",
     "residual_grid_large_stack4": "{n:,} agent steps per seed ({r:g} PPO rollouts of 256 envs"
-    " x 64 steps), 2 seeds: the frame-stacking measurement's arm with the last 4"
-    " observations, the same budget and seeds as grid_stack1 (half the large-batch"
-    " residual's budget, so that both arms fit beside its 5 seeds)",
+    " x 64 steps), 2 seeds (100, 200): the frame-stacking measurement, the same budget and"
+    " seeds as grid_large's seeds 100 and 200 (its arm without a history)",
 }
 
 

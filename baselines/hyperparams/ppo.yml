@@ -411,7 +411,7 @@ PredPDTeleop-Case1.2-v0:
       gamma: 0.98
       gae_lambda: 0.95
       policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
-    n_timesteps: 2000000
+    n_timesteps: 1000000
     n_envs: 256
     n_steps: 64
     batch_size: 4096
@@ -419,7 +419,8 @@ PredPDTeleop-Case1.2-v0:
 
   # The same with an observation history: the policy sees its last 4 observations (0.2 s at
   # agent_dt 0.05; SB3's VecFrameStack in training, the same stack in evaluation), for the
-  # frame-stacking measurement of issue 36 (results/grid_learned_configs.md).
+  # frame-stacking measurement of issue 36 (results/grid_learned_configs.md), against
+  # residual_grid_large on the same seeds and budget.
   residual_grid_large_stack4:
     <<: *grid_env
     n_timesteps: 1000000
@@ -428,14 +429,3 @@ PredPDTeleop-Case1.2-v0:
     batch_size: 4096
     n_epochs: 5
     frame_stack: 4
-
-  # Its twin without the history, for the frame-stacking measurement at the same budget and
-  # seeds (residual_grid_large itself, at the stacking runs' budget: frame_stack 1 is none).
-  residual_grid_large_stack1:
-    <<: *grid_env
-    n_timesteps: 1000000
-    n_envs: 256
-    n_steps: 64
-    batch_size: 4096
-    n_epochs: 5
-    frame_stack: 1
