@@ -1342,6 +1342,8 @@ def annotate_grid_card(path: Path) -> dict:
              "agent_steps_per_s": round(n / card["training_time_s"], 1)}  # fmt: skip
     if "range_return" not in card:
         notes["range_return"] = range_return(path)
+    if "range_reference" not in card:  # the zero residual on the same episodes
+        notes["range_reference"] = range_return(path, reference=True)
     if any(card.get(k) != v for k, v in notes.items()):
         card.update(notes)
         card_path.write_text(json.dumps(card, indent=2) + "\n")
@@ -1351,12 +1353,14 @@ def annotate_grid_card(path: Path) -> dict:
 RANGE_EPISODES, RANGE_SEED = 32, 20_000  # the training-range evaluation: envs 20000-20031
 
 
-def range_return(path: Path, episodes: int = RANGE_EPISODES, seed: int = RANGE_SEED) -> dict:
+def range_return(path: Path, episodes: int = RANGE_EPISODES, seed: int = RANGE_SEED,
+                 reference: bool = False) -> dict:  # fmt: skip
     """The model's mean episode return (deterministic, the training reward with its
     termination penalty) over ``episodes`` episodes of its training range (the card's
     ``env_kwargs``, domain randomisation included) on the batched engine, env ``i`` seeded
     ``seed + i`` (none a training or EvalCallback seed); with its frame stack if it has one.
-    Also how many of the episodes ended unstable."""
+    Also how many of the episodes ended unstable. ``reference``: the zero residual
+    (predictive PD alone) on the same episodes instead of the model."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecFrameStack
 
@@ -1367,13 +1371,16 @@ def range_return(path: Path, episodes: int = RANGE_EPISODES, seed: int = RANGE_S
     stack = frame_stack(card.get("hyperparams"))
     if stack > 1:
         env = VecFrameStack(env, stack)
-    model = PPO.load(str(path.with_suffix(".zip")), device="cpu")
+    model = None if reference else PPO.load(str(path.with_suffix(".zip")), device="cpu")
     obs = env.reset()
     total = np.zeros(episodes)
     live = np.ones(episodes, dtype=bool)
     unstable = 0
     while live.any():
-        action, _ = model.predict(obs, deterministic=True)
+        if model is None:
+            action = np.zeros((episodes, 2))
+        else:
+            action, _ = model.predict(obs, deterministic=True)
         obs, reward, done, infos = env.step(action)
         total[live] += reward[live]
         for i in np.flatnonzero(done & live):
@@ -1756,7 +1763,8 @@ def grid_report(learned: list[dict], out_dir: Path, training: dict,
 CONFIG_COLUMNS = ("policy", "config", "seed", "frame_stack", "n_envs", "n_timesteps",
                   "training_time_s", "agent_steps_per_s", "train_return_40_50",
                   "train_return_90_100", "eval_return_half", "eval_return_final",
-                  "range_return", "range_unstable", "range_episodes", "better_than_every_classic",
+                  "range_return", "range_reference", "range_unstable", "range_episodes",
+                  "better_than_every_classic",
                   "better_than_the_reference_only", "cells", "unstable_runs",
                   "runs")  # fmt: skip
 
@@ -1810,6 +1818,7 @@ def config_rows(cards: list[dict], summary: list[dict], models_dir: Path | None)
                     "agent_steps_per_s": card.get("agent_steps_per_s", math.nan),
                     **{k: points.get(k, math.nan) for k in CONFIG_COLUMNS[8:12]},
                     "range_return": ranged.get("mean", math.nan),
+                    "range_reference": (card.get("range_reference") or {}).get("mean", math.nan),
                     "range_unstable": ranged.get("unstable", ""),
                     "range_episodes": ranged.get("episodes", ""),
                     "better_than_every_classic": got.get(GRID_VERDICTS[0], ""),
@@ -1833,14 +1842,15 @@ def config_markdown(rows: list[dict]) -> str:
         " EvalCallback return (deterministic, the env's nominal cell, 2 episodes) at half the"
         " budget and at the end; the return on the training range (deterministic,"
         f" {RANGE_EPISODES} episodes, seeds {RANGE_SEED}-{RANGE_SEED + RANGE_EPISODES - 1},"
-        " with how many of them ended unstable); and the grid's verdicts of the unbounded"
+        " with how many of them ended unstable) beside the zero residual's (predictive PD"
+        " alone) on the same episodes; and the grid's verdicts of the unbounded"
         " policy (cells better than every classic / than the reference only, unstable runs).",
         "",
         "| policy | config | frame stack | agent steps | training (s) | agent steps/s |"
         " training return, episodes 40-50 % | 90-100 % | eval return half | final | training-range"
-        " return | unstable episodes | beats every classic | beats the reference only |"
-        " unstable runs |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        " return | zero residual | unstable episodes | beats every classic | beats the"
+        " reference only | unstable runs |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
 
     def line(r, name):
@@ -1848,7 +1858,8 @@ def config_markdown(rows: list[dict]) -> str:
                 f"{_g(r['training_time_s'])} | {_g(r['agent_steps_per_s'])} | "
                 f"{_g(r['train_return_40_50'])} | {_g(r['train_return_90_100'])} | "
                 f"{_g(r['eval_return_half'])} | {_g(r['eval_return_final'])} | "
-                f"{_g(r['range_return'])} | {r['range_unstable']}/{r['range_episodes']} | "
+                f"{_g(r['range_return'])} | {_g(r['range_reference'])} | "
+                f"{r['range_unstable']}/{r['range_episodes']} | "
                 f"{r['better_than_every_classic']}/{r['cells']} | "
                 f"{r['better_than_the_reference_only']}/{r['cells']} | "
                 f"{r['unstable_runs']}/{r['runs']} |")  # fmt: skip
@@ -1857,7 +1868,7 @@ def config_markdown(rows: list[dict]) -> str:
         lines.append(line(r, f"`{r['policy']}`"))
     for config in dict.fromkeys(r["config"] for r in rows):
         mine = [r for r in rows if r["config"] == config]
-        mean = {k: _mean([r[k] for r in mine]) for k in CONFIG_COLUMNS[6:13]}
+        mean = {k: _mean([r[k] for r in mine]) for k in CONFIG_COLUMNS[6:14]}
 
         def total(k, mine=mine):
             vals = [r[k] for r in mine if r[k] != ""]

@@ -213,7 +213,8 @@ def test_config_rows_read_the_curve_and_the_card(tmp_path):
     card = {"name": "grid_large_ppo_seed7", "config": "residual_grid_large", "seed": 7,
             "hyperparams": {"frame_stack": 4}, "n_envs": 256, "n_timesteps": 1000,
             "training_time_s": 2.0, "agent_steps_per_s": 500.0,
-            "range_return": {"episodes": 32, "mean": -1.5, "unstable": 1}}  # fmt: skip
+            "range_return": {"episodes": 32, "mean": -1.5, "unstable": 1},
+            "range_reference": {"episodes": 32, "mean": -2.5, "unstable": 0}}  # fmt: skip
     summary = [{"policy": "grid_large_s7", "cells": 7, study.GRID_VERDICTS[0]: 1,
                 study.GRID_VERDICTS[1]: 2, study.GRID_VERDICTS[2]: 4, "unstable_runs": 3,
                 "runs": 14}]  # fmt: skip
@@ -222,10 +223,12 @@ def test_config_rows_read_the_curve_and_the_card(tmp_path):
     assert row["train_return_90_100"] == pytest.approx(-2.0)  # the last of 5
     assert row["eval_return_half"] == -4.0 and row["eval_return_final"] == -0.5
     assert row["frame_stack"] == 4 and row["range_return"] == -1.5
+    assert row["range_reference"] == -2.5
     assert row["better_than_every_classic"] == 1 and row["unstable_runs"] == 3
     md = study.config_markdown([row])
     assert "| `grid_large_s7` | `residual_grid_large` | 4 | 1,000 |" in md
     assert "| mean of 1 seeds (sums of counts) |" in md and "| 1/7 | 2/7 | 3/14 |" in md
+    assert "| -1.5 | -2.5 | 1/32 |" in md
 
 
 def test_policy_names_and_order_follow_the_configs():
