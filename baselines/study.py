@@ -1611,7 +1611,8 @@ def grid_verdicts(learned: list[dict], builtin: list[dict], training: dict) -> l
                         "classics_beaten": sum(w for w, _ in wins.values()),
                         "classics": len(wins), "verdict": word,
                         "score_metric": metric})  # fmt: skip
-    out.sort(key=lambda r: (r["part"], r["setting"], r["round_trip_s"], r["loss"], r["policy"]))
+    out.sort(key=lambda r: (r["part"], r["setting"], r["round_trip_s"], r["loss"],
+                            policy_order(r["policy"])))  # fmt: skip
     return out
 
 
@@ -1643,7 +1644,7 @@ def grid_summary(verdicts: list[dict], learned: list[dict]) -> list[dict]:
     from benchmarks.grid import FAILED
 
     out = []
-    for name in sorted({v["policy"] for v in verdicts}):
+    for name in sorted({v["policy"] for v in verdicts}, key=policy_order):
         mine = [v for v in verdicts if v["policy"] == name]
         runs = [r for r in learned if r["controller"] == name and r["part"] != "delay_free"]
         out.append({"policy": name, "cells": len(mine),
