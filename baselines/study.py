@@ -1742,6 +1742,10 @@ def grid_report(learned: list[dict], out_dir: Path, training: dict,
     if configs:
         _write_csv(out_dir / "grid_learned_configs.csv", configs, CONFIG_COLUMNS)
         table_md = config_markdown(configs)
+        stacking = stack_rows(configs)
+        if stacking:
+            _write_csv(out_dir / "grid_learned_stacking.csv", stacking, STACK_COLUMNS)
+            table_md += "\n" + stack_markdown(stacking)
         (out_dir / "grid_learned_configs.md").write_text(
             "# The grid residuals per config and training seed\n\n" + table_md
         )
@@ -1881,6 +1885,63 @@ def config_markdown(rows: list[dict]) -> str:
                                         "better_than_the_reference_only", "cells",
                                         "unstable_runs", "runs")}}  # fmt: skip
         lines.append(line(agg, f"mean of {len(mine)} seeds (sums of counts)"))
+    return "\n".join(lines) + "\n"
+
+
+STACK_PAIRS = (("residual_grid_large_stack4", "residual_grid_large"),)  # (history, none)
+STACK_COLUMNS = ("seed", "n_timesteps", "none", "stacked", "frame_stack", "range_none",
+                 "range_stacked", "range_change", "eval_none", "eval_stacked", "beats_ref_none",
+                 "beats_ref_stacked", "unstable_none", "unstable_stacked", "runs")  # fmt: skip
+
+
+def stack_rows(rows: list[dict]) -> list[dict]:
+    """The frame-stacking measurement: per training seed, a frame-stacked model beside the
+    model of its twin config without history (:data:`STACK_PAIRS`) at the same budget."""
+    out = []
+    for stacked_cfg, none_cfg in STACK_PAIRS:
+        none = {(r["seed"], r["n_timesteps"]): r for r in rows if r["config"] == none_cfg}
+        for r in rows:
+            twin = none.get((r["seed"], r["n_timesteps"]))
+            if r["config"] != stacked_cfg or twin is None:
+                continue
+            out.append({"seed": r["seed"], "n_timesteps": r["n_timesteps"],
+                        "none": twin["policy"], "stacked": r["policy"],
+                        "frame_stack": r["frame_stack"], "range_none": twin["range_return"],
+                        "range_stacked": r["range_return"],
+                        "range_change": r["range_return"] - twin["range_return"],
+                        "eval_none": twin["eval_return_final"],
+                        "eval_stacked": r["eval_return_final"],
+                        "beats_ref_none": twin["better_than_the_reference_only"],
+                        "beats_ref_stacked": r["better_than_the_reference_only"],
+                        "unstable_none": twin["unstable_runs"],
+                        "unstable_stacked": r["unstable_runs"], "runs": r["runs"]})  # fmt: skip
+    return out
+
+
+def stack_markdown(rows: list[dict]) -> str:
+    """The frame-stacking measurement as a table, with the mean change and its 95 % t
+    interval over the seeds."""
+    from benchmarks.stats import interval as t_interval
+
+    lines = [
+        "Frame stacking against none, the same seeds and budget (`grid_learned_stacking.csv`;"
+        " returns: higher is better; the training-range return as above, the EvalCallback"
+        " return at the end; the grid's cells better than the reference only, and unstable"
+        " runs, of the unbounded policy):",
+        "",
+        "| seed | agent steps | none | stacked | training-range return, none | stacked |"
+        " stacked - none | eval return, none | stacked | cells beating the reference, none |"
+        " stacked | unstable runs, none | stacked |",
+        "|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['seed']} | {r['n_timesteps']:,} | `{r['none']}` | `{r['stacked']}` |"
+                     f" {_g(r['range_none'])} | {_g(r['range_stacked'])} |"
+                     f" {r['range_change']:+.4g} | {_g(r['eval_none'])} | {_g(r['eval_stacked'])} |"
+                     f" {r['beats_ref_none']} | {r['beats_ref_stacked']} | {r['unstable_none']}/"
+                     f"{r['runs']} | {r['unstable_stacked']}/{r['runs']} |")  # fmt: skip
+    mean, low, high, n = t_interval([r["range_change"] for r in rows])
+    lines += ["", f"Training-range return, stacked minus none: {_diff(mean, low, high, n)}."]
     return "\n".join(lines) + "\n"
 
 

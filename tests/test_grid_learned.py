@@ -240,3 +240,28 @@ def test_policy_names_and_order_follow_the_configs():
         "grid_large_s300",
         "grid_stack4_s100",
     ]
+
+
+def test_stacking_pairs_each_seed_with_its_twin_without_history():
+    def row(policy, config, seed, steps, ret, stack=1):
+        return {"policy": policy, "config": config, "seed": seed, "n_timesteps": steps,
+                "frame_stack": stack, "range_return": ret, "eval_return_final": ret / 2,
+                "better_than_the_reference_only": 3, "unstable_runs": 2, "runs": 14}  # fmt: skip
+
+    rows = [
+        row("grid_large_s1", "residual_grid_large", 1, 100, -10.0),
+        row("grid_large_s2", "residual_grid_large", 2, 100, -12.0),
+        row("grid_large_s3", "residual_grid_large", 3, 100, -11.0),  # no stacked twin
+        row("grid_stack4_s1", "residual_grid_large_stack4", 1, 100, -14.0, 4),
+        row("grid_stack4_s2", "residual_grid_large_stack4", 2, 100, -13.0, 4),
+        row("grid_stack4_s3", "residual_grid_large_stack4", 3, 50, -9.0, 4),
+    ]  # other budget
+    got = study.stack_rows(rows)
+    assert [(r["none"], r["stacked"]) for r in got] == [
+        ("grid_large_s1", "grid_stack4_s1"),
+        ("grid_large_s2", "grid_stack4_s2"),
+    ]
+    assert [r["range_change"] for r in got] == [-4.0, -1.0]
+    md = study.stack_markdown(got)
+    assert "| 1 | 100 | `grid_large_s1` | `grid_stack4_s1` | -10 | -14 | -4 |" in md
+    assert "stacked minus none: -2.5 [" in md and "(n 2)" in md
