@@ -1307,8 +1307,8 @@ GRID_BUDGET_NOTES = {
     " steps), 5 seeds: the large-batch config's rate measured here (results/"
     "grid_learned_rates.md: 6,620 agent steps/s on one niced core of 2, 9.5x the first"
     " config's) puts the issue's 5 x 10M at over 2 hours of training even at that rate, and"
-    " the rate this run got beside the host's other work was about a third of it (load 8-10"
-    " on 2 cores): 7 runs of 1M (these 5 seeds and the 2 frame-stacking runs) were the"
+    " the runs got a fifth to a half of it beside the host's other work (agent_steps_per_s;"
+    " load 8-11 on 2 cores): 7 runs of 1M (these 5 seeds and the 2 frame-stacking runs) were the"
     " largest equal budget that fit in the about 90 minutes of one core this session had for"
     " training. Whether more steps would help is read from the learning curves"
     " (results/grid_learned_configs.md: the training return over the 40-50 % and the last"
@@ -1446,7 +1446,9 @@ def policy_order(name: str) -> tuple[int, int, str]:
     """Rows of the grid stage in order: by config (:data:`GRID_CONFIGS`), then seed."""
     key, _, rest = name.rpartition("_s")
     keys = list(GRID_CONFIGS.values())
-    return (keys.index(key) if key in keys else len(keys), int(rest.split("_")[0]), name)
+    head = rest.split("_")[0]  # (another name, e.g. a user's: after the grid's, by name)
+    return (keys.index(key) if key in keys else len(keys), int(head) if head.isdigit() else -1,
+            name)  # fmt: skip
 
 
 def grid_cards(models_dir: Path) -> list[dict]:
