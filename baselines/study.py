@@ -1983,11 +1983,12 @@ def grid_rates(args: argparse.Namespace) -> list[dict]:
                      "n_steps": cfg["n_steps"], "batch_size": cfg["batch_size"],
                      "n_epochs": cfg["n_epochs"], "frame_stack": frame_stack(cfg),
                      "agent_steps": steps, "training_time_s": seconds,
-                     "agent_steps_per_s": round(steps / seconds, 1),
+                     "agent_steps_per_s": round(steps / seconds, 1) if seconds > 0 else math.nan,
                      "load_before": round(before, 2),
                      "load_after": round(os.getloadavg()[0], 2)})  # fmt: skip
-        print(f"{config}: {steps} agent steps in {seconds:.1f} s, {steps / seconds:.0f} agent"
-              " steps/s", flush=True)  # fmt: skip
+        rate = rows[-1]["agent_steps_per_s"]
+        print(f"{config}: {steps} agent steps in {seconds:.1f} s, {rate:.0f} agent steps/s",
+              flush=True)  # fmt: skip
     _write_csv(out_dir / "grid_learned_rates.csv", rows, RATE_COLUMNS)
     lines = [
         "# PPO agent steps/s of the grid configs, measured in one run",

@@ -196,7 +196,10 @@ def test_grid_rates_measures_each_config_in_one_run(tmp_path):
     assert [r["frame_stack"] for r in rows] == [1, 4]
     for r in rows:
         assert r["agent_steps"] == 32 and r["seed"] == 5 and r["n_envs"] == 2
-        assert r["agent_steps_per_s"] == pytest.approx(32 / r["training_time_s"], rel=1e-2)
+        if r["training_time_s"] > 0:  # (the card's time is rounded to 0.1 s)
+            assert r["agent_steps_per_s"] == pytest.approx(32 / r["training_time_s"], rel=1e-2)
+        else:
+            assert math.isnan(r["agent_steps_per_s"])
     md = (tmp_path / "grid_learned_rates.md").read_text()
     assert "| `residual_grid_large_stack4` | 2 | 8 | 16 | 1 | 4 | 32 |" in md
     assert "x the rate of `residual_grid_large`" in md
