@@ -132,6 +132,7 @@ def _tiny_yaml(tmp_path, **extra):
     return path
 
 
+@pytest.mark.integration  # (it trains)
 def test_frame_stacked_policy_sees_the_history_it_was_trained_on(tmp_path):
     """A residual trained behind VecFrameStack: ``load_policy`` keeps the same stack (oldest
     first, zeros before the first observation) from the raw observations, so it acts as the
@@ -186,6 +187,7 @@ def test_frame_stack_refuses_normalize_and_bad_values(tmp_path):
                     str(yml), "--log-dir", str(tmp_path), "--no-progress"])  # fmt: skip
 
 
+@pytest.mark.integration  # (it trains)
 def test_grid_rates_measures_each_config_in_one_run(tmp_path):
     yml = _tiny_yaml(tmp_path)
     got = study.main(["--grid-rates", "residual_grid_large", "residual_grid_large_stack4",
