@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -227,8 +228,6 @@ SUITE_MARKERS = ("<!-- suite-line:start -->", "<!-- suite-line:end -->")
 def readme_test_steps() -> list[list[str]]:
     """The steps of the README's test command (command 2) after its pip installs, as
     arguments: the kernels' warm-up (``python -m teleop_gym.compile``), then pytest."""
-    import shlex
-
     text = README.read_text().split("## Two commands", 1)[1].split("```bash", 1)[1]
     lines = [ln for ln in text.split("```", 1)[0].splitlines() if ln and not ln.startswith("#")]
     steps = [shlex.split(part) for part in lines[1].split(" && ")]
@@ -296,7 +295,7 @@ def suite(progress: bool = True) -> dict:
         "suite_s": core["s"],
         "returncode": core["returncode"] or group["returncode"],
         "closing_line": core["closing_line"],
-        "command": " ".join(["python", *command[1:]]),
+        "command": shlex.join(["python", *command[1:]]),
         "integration_s": group["s"],
         "integration_closing_line": group["closing_line"],
     }
