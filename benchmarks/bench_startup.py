@@ -264,10 +264,10 @@ def _group(args: list[str], clone: Path, caches: Path) -> dict:
 
 
 def suite(progress: bool = True) -> dict:
-    """The README's test command's pytest part on a fresh ``git clone`` of this repository's
-    HEAD, with empty caches, install excluded (wall time, the compile warm-up inside it, and
-    pytest's closing line); then, in the same clone, the ``integration`` group that command
-    leaves out and ``.ci/run`` runs after it."""
+    """The README's test command after its pip installs, on a fresh ``git clone`` of this
+    repository's HEAD with empty caches: its warm-up step (the kernels' compile) and its pytest
+    part, each timed, with pytest's closing line; then, in the same clone, the
+    ``integration`` group that command leaves out and ``.ci/run`` runs after it."""
     command, rest = group_commands()
     with tempfile.TemporaryDirectory(prefix="bench_suite_") as tmp:
         clone = Path(tmp) / "clone"
@@ -302,28 +302,15 @@ def suite(progress: bool = True) -> dict:
 
 
 def suite_line(row: dict, date: str, cpus: int | None) -> str:
-    if "warm_up_s" in row:
-        text = (
-            f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on "
-            f"a fresh clone with empty caches ({date}, {cpus} cores): after its install line, "
-            f"whose `python -m teleop_gym.compile --kernels-only` compiled the kernels in "
-            f"{row['warm_up_s']:.0f} s, pytest took {row['suite_s'] / 60:.1f} minutes wall on "
-            f"pytest-xdist's `-n auto` workers and closed with `{row['closing_line']}`."
-        )
-    else:
-        text = (
-            f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on "
-            f"a fresh clone with empty caches ({date}, {cpus} cores, install excluded): "
-            f"{row['suite_s'] / 60:.1f} minutes wall on pytest-xdist's `-n auto` workers, the "
-            f"kernels compiled once before the workers start; pytest closed with "
-            f"`{row['closing_line']}`."
-        )
-    if "integration_s" in row:
-        text += (
-            f" The `integration` group that `.ci/run` runs after it, in the same clone: "
-            f"{row['integration_s'] / 60:.1f} minutes, `{row['integration_closing_line']}`."
-        )
-    return text
+    return (
+        f"Command 2's test run, measured by `python -m benchmarks.bench_startup --suite` on "
+        f"a fresh clone with empty caches ({date}, {cpus} cores): after its install line, "
+        f"whose `python -m teleop_gym.compile --kernels-only` compiled the kernels in "
+        f"{row['warm_up_s']:.0f} s, pytest took {row['suite_s'] / 60:.1f} minutes wall on "
+        f"pytest-xdist's `-n auto` workers and closed with `{row['closing_line']}`. The "
+        f"`integration` group that `.ci/run` runs after it, in the same clone: "
+        f"{row['integration_s'] / 60:.1f} minutes, `{row['integration_closing_line']}`."
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
